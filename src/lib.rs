@@ -1,0 +1,23 @@
+//! Specula: a GPU-free physically based renderer.
+//!
+//! ```text
+//! scene file (TOML) ──► Scene { camera, meshes, materials, lights, environment }   scene/
+//!     │ prepare once, cache: env map ─► cubemap ─► prefiltered mips, SH9, DFG LUT   env/
+//!     ▼
+//! vertex transform ─► clip (near plane, guard band) + cull ─► setup (fixed point)   raster/
+//!     ─► bin triangles into 64×64 tiles ─► per tile, in parallel (rayon):
+//!           rasterize 8-pixel blocks (coverage mask, depth) ─► visibility buffer
+//!           ─► shade visible pixels 8 at a time (PBR: lights + IBL)                 shade/
+//!     ─► resolve (exposure, tone map, sRGB) ─► PNG / EXR                            resolve.rs, output.rs
+//! ```
+//!
+//! Every stage is a module named after it; [`render::render`] runs them in order and
+//! reports the time of each.
+
+pub mod assets;
+pub mod error;
+pub mod scene;
+pub mod shade;
+pub mod simd;
+
+pub use error::{Error, Result};

@@ -1,0 +1,446 @@
+//! The TOML scene format: parse, check, and turn into a [`Scene`].
+//!
+//! Takes: the text of a scene file and the directory its relative paths start from.
+//! Produces: a validated [`Scene`] or one error line `file: line N: problem`.
+//!
+//! Every table denies unknown keys (a typo such as `roughnes` is an error naming the key,
+//! not a silently ignored setting). Angles are in degrees. See `assets/scenes/example.toml`
+//! for the format and README for the full reference.
+
+use super::{
+    Camera, EnvSource, Environment, ImageSettings, Light, LightKind, Material, Scene, Tonemap, obj,
+    primitives,
+};
+use crate::error::{Error, Result};
+use glam::{EulerRot, Mat4, Quat, Vec3};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileScene {
+    camera: FileCamera,
+    #[serde(default)]
+    image: FileImage,
+    #[serde(default)]
+    environment: Option<FileEnv>,
+    #[serde(default, rename = "material")]
+    materials: Vec<FileMaterial>,
+    #[serde(default, rename = "mesh")]
+    meshes: Vec<FileMesh>,
+    #[serde(default, rename = "light")]
+    lights: Vec<FileLight>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileCamera {
+    eye: [f32; 3],
+    target: [f32; 3],
+    #[serde(default = "default_up")]
+    up: [f32; 3],
+    #[serde(default = "default_fov")]
+    fov_y: f32,
+    #[serde(default = "default_near")]
+    near: f32,
+}
+fn default_up() -> [f32; 3] {
+    [0.0, 1.0, 0.0]
+}
+fn default_fov() -> f32 {
+    45.0
+}
+fn default_near() -> f32 {
+    0.05
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileImage {
+    #[serde(default = "default_w")]
+    width: u32,
+    #[serde(default = "default_h")]
+    height: u32,
+    #[serde(default)]
+    exposure: f32,
+    #[serde(default = "default_tonemap")]
+    tonemap: String,
+}
+fn default_w() -> u32 {
+    640
+}
+fn default_h() -> u32 {
+    360
+}
+fn default_tonemap() -> String {
+    "aces".into()
+}
+impl Default for FileImage {
+    fn default() -> Self {
+        Self { width: default_w(), height: default_h(), exposure: 0.0, tonemap: default_tonemap() }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileEnv {
+    color: Option<[f32; 3]>,
+    map: Option<String>,
+    #[serde(default = "one")]
+    intensity: f32,
+    #[serde(default)]
+    rotation_y: f32,
+    #[serde(default = "yes")]
+    background: bool,
+    #[serde(default = "yes")]
+    lighting: bool,
+}
+fn one() -> f32 {
+    1.0
+}
+fn yes() -> bool {
+    true
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileMaterial {
+    name: String,
+    #[serde(default = "default_base")]
+    base_color: [f32; 3],
+    #[serde(default)]
+    metallic: f32,
+    #[serde(default = "half")]
+    roughness: f32,
+    #[serde(default = "half")]
+    reflectance: f32,
+    #[serde(default)]
+    emissive: [f32; 3],
+}
+fn default_base() -> [f32; 3] {
+    [0.8, 0.8, 0.8]
+}
+fn half() -> f32 {
+    0.5
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum Scale {
+    Uniform(f32),
+    PerAxis([f32; 3]),
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileMesh {
+    obj: Option<String>,
+    sphere: Option<FileSphere>,
+    plane: Option<FilePlane>,
+    material: Option<String>,
+    #[serde(default)]
+    translate: [f32; 3],
+    /// Euler angles in degrees, applied X then Y then Z.
+    #[serde(default)]
+    rotate: [f32; 3],
+    scale: Option<Scale>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileSphere {
+    #[serde(default = "one")]
+    radius: f32,
+    #[serde(default = "default_seg")]
+    segments: u32,
+    #[serde(default = "default_rings")]
+    rings: u32,
+}
+fn default_seg() -> u32 {
+    64
+}
+fn default_rings() -> u32 {
+    32
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FilePlane {
+    /// Side lengths along X and Z (the plane faces +Y).
+    #[serde(default = "default_plane")]
+    size: [f32; 2],
+}
+fn default_plane() -> [f32; 2] {
+    [2.0, 2.0]
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileLight {
+    #[serde(rename = "type")]
+    kind: String,
+    #[serde(default = "white")]
+    color: [f32; 3],
+    #[serde(default = "one")]
+    intensity: f32,
+    direction: Option<[f32; 3]>,
+    position: Option<[f32; 3]>,
+    /// 0 or absent: no range limit.
+    #[serde(default)]
+    range: f32,
+    /// Spot cone half-angles, degrees.
+    inner_angle: Option<f32>,
+    outer_angle: Option<f32>,
+}
+fn white() -> [f32; 3] {
+    [1.0, 1.0, 1.0]
+}
+
+/// Read and parse a scene file.
+pub fn parse_file(path: &Path) -> Result<Scene> {
+    let text = crate::assets::read_text(path)?;
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into());
+    parse_str(&text, path, &base, &name)
+}
+
+/// 1-based line of a byte offset.
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
+}
+
+/// Parse scene text; `path` is used in error messages, `base` for relative paths.
+pub fn parse_str(text: &str, path: &Path, base: &Path, name: &str) -> Result<Scene> {
+    let fs: FileScene = toml::from_str(text).map_err(|e| {
+        let at = e.span().map(|s| format!("line {}: ", line_of(text, s.start))).unwrap_or_default();
+        Error::file(path, format!("{at}{}", e.message()))
+    })?;
+    build(fs, path, base, name)
+}
+
+fn v3(a: [f32; 3]) -> Vec3 {
+    Vec3::from_array(a)
+}
+
+fn finite(path: &Path, what: &str, vals: &[f32]) -> Result<()> {
+    if vals.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(Error::file(path, format!("{what} must be finite")))
+    }
+}
+
+fn non_negative(path: &Path, what: &str, vals: &[f32]) -> Result<()> {
+    finite(path, what, vals)?;
+    if vals.iter().all(|v| *v >= 0.0) {
+        Ok(())
+    } else {
+        Err(Error::file(path, format!("{what} must not be negative")))
+    }
+}
+
+fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
+    let c = &fs.camera;
+    let camera =
+        Camera { eye: v3(c.eye), target: v3(c.target), up: v3(c.up), fov_y: c.fov_y, near: c.near };
+    camera.validate().map_err(|m| Error::file(path, m))?;
+
+    let tonemap = Tonemap::parse(&fs.image.tonemap).ok_or_else(|| {
+        Error::file(path, format!("unknown tonemap '{}' (one of: {})", fs.image.tonemap, Tonemap::NAMES))
+    })?;
+    let image = ImageSettings {
+        width: fs.image.width,
+        height: fs.image.height,
+        exposure: fs.image.exposure,
+        tonemap,
+    };
+    image.validate().map_err(|m| Error::file(path, m))?;
+
+    let environment = match fs.environment {
+        None => Environment {
+            source: EnvSource::Color(Vec3::ZERO),
+            intensity: 1.0,
+            rotation_y: 0.0,
+            background: true,
+            lighting: true,
+        },
+        Some(e) => {
+            let source = match (e.color, e.map) {
+                (Some(_), Some(_)) => {
+                    return Err(Error::file(path, "environment: give either `color` or `map`, not both"));
+                }
+                (Some(col), None) => {
+                    non_negative(path, "environment color", &col)?;
+                    EnvSource::Color(v3(col))
+                }
+                (None, Some(m)) => EnvSource::Map(crate::assets::normalize(&base.join(m))),
+                (None, None) => EnvSource::Color(Vec3::ZERO),
+            };
+            non_negative(path, "environment intensity", &[e.intensity])?;
+            finite(path, "environment rotation_y", &[e.rotation_y])?;
+            Environment {
+                source,
+                intensity: e.intensity,
+                rotation_y: e.rotation_y,
+                background: e.background,
+                lighting: e.lighting,
+            }
+        }
+    };
+
+    let mut materials = Vec::with_capacity(fs.materials.len());
+    for m in &fs.materials {
+        let what = format!("material '{}'", m.name);
+        non_negative(path, &what, &m.base_color)?;
+        non_negative(path, &what, &m.emissive)?;
+        non_negative(path, &what, &[m.metallic, m.roughness, m.reflectance])?;
+        if materials.iter().any(|x: &Material| x.name == m.name) {
+            return Err(Error::file(path, format!("material '{}' is defined twice", m.name)));
+        }
+        if m.metallic > 1.0 || m.roughness > 1.0 || m.reflectance > 1.0 {
+            return Err(Error::file(path, format!("{what}: metallic, roughness and reflectance must be in [0, 1]")));
+        }
+        materials.push(Material {
+            name: m.name.clone(),
+            base_color: v3(m.base_color),
+            metallic: m.metallic,
+            roughness: m.roughness,
+            reflectance: m.reflectance,
+            emissive: v3(m.emissive),
+        });
+    }
+
+    let mut warnings = Vec::new();
+    let mut meshes = Vec::with_capacity(fs.meshes.len());
+    for (i, m) in fs.meshes.iter().enumerate() {
+        let material = match &m.material {
+            None => {
+                if materials.iter().all(|x| x.name != "default") {
+                    materials.push(Material::default());
+                }
+                materials.iter().position(|x| x.name == "default").unwrap_or(0)
+            }
+            Some(n) => materials.iter().position(|x| &x.name == n).ok_or_else(|| {
+                Error::file(path, format!("mesh {}: material '{n}' is not defined", i + 1))
+            })?,
+        } as u32;
+        let mut mesh = match (&m.obj, &m.sphere, &m.plane) {
+            (Some(o), None, None) => {
+                let p: PathBuf = crate::assets::normalize(&base.join(o));
+                let (mesh, w) = obj::load(&p)?;
+                warnings.extend(w);
+                mesh
+            }
+            (None, Some(s), None) => {
+                if !(s.radius.is_finite() && s.radius > 0.0) {
+                    return Err(Error::file(path, format!("mesh {}: sphere radius must be > 0", i + 1)));
+                }
+                if !(3..=4096).contains(&s.segments) || !(2..=4096).contains(&s.rings) {
+                    return Err(Error::file(
+                        path,
+                        format!("mesh {}: sphere needs 3..=4096 segments and 2..=4096 rings", i + 1),
+                    ));
+                }
+                primitives::uv_sphere(s.radius, s.segments, s.rings)
+            }
+            (None, None, Some(pl)) => {
+                if pl.size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+                    return Err(Error::file(path, format!("mesh {}: plane size must be > 0", i + 1)));
+                }
+                primitives::plane(pl.size[0], pl.size[1])
+            }
+            _ => {
+                return Err(Error::file(
+                    path,
+                    format!("mesh {}: give exactly one of `obj`, `sphere` or `plane`", i + 1),
+                ));
+            }
+        };
+        finite(path, &format!("mesh {} translate/rotate", i + 1), &[m.translate, m.rotate].concat())?;
+        let scale = match m.scale {
+            None => Vec3::ONE,
+            Some(Scale::Uniform(s)) => Vec3::splat(s),
+            Some(Scale::PerAxis(s)) => v3(s),
+        };
+        if !scale.is_finite() || scale.cmpeq(Vec3::ZERO).any() {
+            return Err(Error::file(path, format!("mesh {}: scale must be finite and non-zero", i + 1)));
+        }
+        let r = Vec3::from_array(m.rotate) * (std::f32::consts::PI / 180.0);
+        mesh.transform = Mat4::from_scale_rotation_translation(
+            scale,
+            Quat::from_euler(EulerRot::ZYX, r.z, r.y, r.x),
+            v3(m.translate),
+        );
+        mesh.material = material;
+        meshes.push(mesh);
+    }
+
+    let mut lights = Vec::with_capacity(fs.lights.len());
+    for (i, l) in fs.lights.iter().enumerate() {
+        let what = format!("light {} ({})", i + 1, l.kind);
+        non_negative(path, &what, &l.color)?;
+        non_negative(path, &what, &[l.intensity, l.range])?;
+        let need = |v: Option<[f32; 3]>, key: &str| -> Result<Vec3> {
+            let v = v.ok_or_else(|| Error::file(path, format!("{what} needs `{key}`")))?;
+            finite(path, &what, &v)?;
+            Ok(v3(v))
+        };
+        let dir = |v: Option<[f32; 3]>| -> Result<Vec3> {
+            let d = need(v, "direction")?;
+            if d.length() == 0.0 {
+                return Err(Error::file(path, format!("{what}: direction is zero")));
+            }
+            Ok(d.normalize())
+        };
+        let deny = |v: bool, key: &str| -> Result<()> {
+            if v { Err(Error::file(path, format!("{what}: `{key}` does not apply to this type"))) } else { Ok(()) }
+        };
+        let kind = match l.kind.as_str() {
+            "directional" => {
+                deny(l.position.is_some(), "position")?;
+                deny(l.range != 0.0, "range")?;
+                deny(l.inner_angle.is_some() || l.outer_angle.is_some(), "inner_angle/outer_angle")?;
+                LightKind::Directional { direction: dir(l.direction)? }
+            }
+            "point" => {
+                deny(l.direction.is_some(), "direction")?;
+                deny(l.inner_angle.is_some() || l.outer_angle.is_some(), "inner_angle/outer_angle")?;
+                LightKind::Point { position: need(l.position, "position")?, range: l.range }
+            }
+            "spot" => {
+                let outer = l.outer_angle.unwrap_or(45.0);
+                let inner = l.inner_angle.unwrap_or(0.0);
+                finite(path, &what, &[inner, outer])?;
+                if !(0.0..=90.0).contains(&outer) || !(0.0..=outer).contains(&inner) {
+                    return Err(Error::file(path, format!("{what}: need 0 <= inner_angle <= outer_angle <= 90")));
+                }
+                LightKind::Spot {
+                    position: need(l.position, "position")?,
+                    direction: dir(l.direction)?,
+                    range: l.range,
+                    cos_inner: inner.to_radians().cos(),
+                    cos_outer: outer.to_radians().cos(),
+                }
+            }
+            other => {
+                return Err(Error::file(
+                    path,
+                    format!("light {}: unknown type '{other}' (one of: directional, point, spot)", i + 1),
+                ));
+            }
+        };
+        lights.push(Light { kind, radiance: v3(l.color) * l.intensity });
+    }
+
+    Ok(Scene {
+        name: name.to_string(),
+        base_dir: base.to_path_buf(),
+        camera,
+        image,
+        environment,
+        materials,
+        meshes,
+        lights,
+        warnings,
+    })
+}

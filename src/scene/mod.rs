@@ -1,0 +1,300 @@
+//! The scene model every renderer takes: camera, image settings, environment, materials,
+//! meshes (object space plus a transform) and punctual lights.
+//!
+//! Takes: a TOML scene file or a built-in name ([`load`]). Produces: a validated [`Scene`]
+//! in which every vertex is finite, every material reference resolved and every number in
+//! range, so the stages after it need no checks of their own.
+//!
+//! Conventions: right-handed world, +Y up; the camera looks along −Z in view space; the
+//! vertical field of view is in degrees; radiance is linear RGB, unbounded f32.
+
+pub mod builtin;
+pub mod file;
+pub mod obj;
+pub mod primitives;
+
+use crate::error::{Error, Result};
+use crate::shade::brdf::BrdfParams;
+use glam::{Mat3, Mat4, Vec3, Vec4};
+use std::path::{Path, PathBuf};
+
+/// Largest width or height accepted.
+pub const MAX_DIM: u32 = 16384;
+/// Largest pixel count accepted (8192², 256 MiB of f32 RGBA): refused before allocating.
+pub const MAX_PIXELS: u64 = 8192 * 8192;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Camera {
+    pub eye: Vec3,
+    pub target: Vec3,
+    pub up: Vec3,
+    /// Vertical field of view, degrees, in (0, 180).
+    pub fov_y: f32,
+    /// Distance of the near clipping plane.
+    pub near: f32,
+}
+
+impl Camera {
+    /// Check the camera can form a view: eye ≠ target, up not parallel to the view
+    /// direction, fov in (0°, 180°), near > 0.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let all = [self.eye, self.target, self.up];
+        if all.iter().any(|v| !v.is_finite()) || !self.fov_y.is_finite() || !self.near.is_finite() {
+            return Err("camera values must be finite".into());
+        }
+        let dir = self.target - self.eye;
+        if dir.length() < 1e-12 * self.eye.length().max(1.0) {
+            return Err("camera eye and target are the same point".into());
+        }
+        if self.up.length() == 0.0 {
+            return Err("camera up vector is zero".into());
+        }
+        if dir.normalize().cross(self.up.normalize()).length() < 1e-6 {
+            return Err("camera up vector is parallel to the view direction".into());
+        }
+        if !(self.fov_y > 0.0 && self.fov_y < 180.0) {
+            return Err(format!("camera fov_y = {} must be in (0, 180) degrees", self.fov_y));
+        }
+        if self.near <= 0.0 {
+            return Err(format!("camera near = {} must be > 0", self.near));
+        }
+        Ok(())
+    }
+
+    /// World → view (right-handed, looking along −Z).
+    pub fn view(&self) -> Mat4 {
+        let (r, u, b) = self.basis();
+        let e = self.eye;
+        Mat4::from_cols(
+            Vec4::new(r.x, u.x, b.x, 0.0),
+            Vec4::new(r.y, u.y, b.y, 0.0),
+            Vec4::new(r.z, u.z, b.z, 0.0),
+            Vec4::new(-r.dot(e), -u.dot(e), -b.dot(e), 1.0),
+        )
+    }
+
+    /// View → clip: reversed-Z with an infinite far plane (depth = near / distance, in (0, 1]),
+    /// which keeps f32 depth precise far away and needs no far clipping.
+    /// clip = (f/aspect·x, f·y, near, −z) for view-space (x, y, z), f = 1/tan(fov_y/2).
+    pub fn projection(&self, aspect: f32) -> Mat4 {
+        let f = 1.0 / (self.fov_y.to_radians() * 0.5).tan();
+        Mat4::from_cols(
+            Vec4::new(f / aspect, 0.0, 0.0, 0.0),
+            Vec4::new(0.0, f, 0.0, 0.0),
+            Vec4::new(0.0, 0.0, 0.0, -1.0),
+            Vec4::new(0.0, 0.0, self.near, 0.0),
+        )
+    }
+
+    /// Camera basis: (right, up, back) as world vectors.
+    pub fn basis(&self) -> (Vec3, Vec3, Vec3) {
+        let back = (self.eye - self.target).normalize();
+        let right = self.up.cross(back).normalize();
+        (right, back.cross(right), back)
+    }
+
+    /// World-space direction (normalised) through NDC point (x, y), each in [−1, 1]
+    /// (y up).
+    pub fn ray_dir(&self, aspect: f32, ndc_x: f32, ndc_y: f32) -> Vec3 {
+        let (r, u, b) = self.basis();
+        let t = (self.fov_y.to_radians() * 0.5).tan();
+        (r * (ndc_x * t * aspect) + u * (ndc_y * t) - b).normalize()
+    }
+}
+
+/// The tone-mapping operator applied by `resolve`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Tonemap {
+    /// Clamp to [0, 1].
+    None,
+    /// Narkowicz's fit of the ACES filmic curve.
+    Aces,
+    /// Reinhard, x / (1 + x) per channel.
+    Reinhard,
+}
+
+impl Tonemap {
+    pub const NAMES: &'static str = "none, aces, reinhard";
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "none" => Some(Self::None),
+            "aces" => Some(Self::Aces),
+            "reinhard" => Some(Self::Reinhard),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct ImageSettings {
+    pub width: u32,
+    pub height: u32,
+    /// Exposure in EV: radiance is scaled by 2^exposure before tone mapping.
+    pub exposure: f32,
+    pub tonemap: Tonemap,
+}
+
+impl ImageSettings {
+    /// Refuse sizes that are zero or too large to allocate sensibly.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        validate_size(self.width, self.height)?;
+        if !self.exposure.is_finite() {
+            return Err("image exposure must be finite".into());
+        }
+        Ok(())
+    }
+    pub fn aspect(&self) -> f32 {
+        self.width as f32 / self.height as f32
+    }
+}
+
+/// Refuse a zero or absurd resolution before anything is allocated.
+pub fn validate_size(w: u32, h: u32) -> std::result::Result<(), String> {
+    if w == 0 || h == 0 {
+        return Err(format!("image size {w}x{h}: width and height must be at least 1"));
+    }
+    if w > MAX_DIM || h > MAX_DIM || (w as u64) * (h as u64) > MAX_PIXELS {
+        return Err(format!(
+            "image size {w}x{h} is too large (at most {MAX_DIM} per side and {MAX_PIXELS} pixels)"
+        ));
+    }
+    Ok(())
+}
+
+/// Where the surroundings' light comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum EnvSource {
+    /// Uniform radiance in every direction.
+    Color(Vec3),
+    /// An equirectangular HDR map (EXR or Radiance .hdr).
+    Map(PathBuf),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Environment {
+    pub source: EnvSource,
+    /// Multiplies the radiance.
+    pub intensity: f32,
+    /// Rotation of the map about +Y, degrees.
+    pub rotation_y: f32,
+    /// Draw the environment behind the geometry (otherwise black).
+    pub background: bool,
+    /// Light the scene with the environment (image-based lighting).
+    pub lighting: bool,
+}
+
+impl Environment {
+    /// True when the environment contributes no light and no background.
+    pub fn is_black(&self) -> bool {
+        self.intensity == 0.0 || matches!(self.source, EnvSource::Color(c) if c == Vec3::ZERO)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Material {
+    pub name: String,
+    pub base_color: Vec3,
+    pub metallic: f32,
+    pub roughness: f32,
+    pub reflectance: f32,
+    pub emissive: Vec3,
+}
+
+impl Material {
+    pub fn brdf(&self) -> BrdfParams {
+        BrdfParams::new(self.base_color, self.metallic, self.roughness, self.reflectance)
+    }
+}
+
+impl Default for Material {
+    fn default() -> Self {
+        Self {
+            name: "default".into(),
+            base_color: Vec3::splat(0.8),
+            metallic: 0.0,
+            roughness: 0.5,
+            reflectance: 0.5,
+            emissive: Vec3::ZERO,
+        }
+    }
+}
+
+/// An indexed triangle mesh in object space.
+#[derive(Clone, Debug, Default)]
+pub struct Mesh {
+    pub name: String,
+    pub positions: Vec<Vec3>,
+    pub normals: Vec<Vec3>,
+    pub indices: Vec<[u32; 3]>,
+    pub material: u32,
+    /// Object → world.
+    pub transform: Mat4,
+}
+
+impl Mesh {
+    /// Normal matrix (inverse transpose of the upper 3×3).
+    pub fn normal_matrix(&self) -> Mat3 {
+        Mat3::from_mat4(self.transform).inverse().transpose()
+    }
+
+    /// Object-space bounding box (min, max).
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        self.positions.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)))
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LightKind {
+    /// Light arriving from one direction; `intensity` is illuminance.
+    Directional { direction: Vec3 },
+    /// Inverse-square point light; `intensity` is radiant intensity. `range` > 0 fades it
+    /// smoothly to zero at that distance.
+    Point { position: Vec3, range: f32 },
+    /// A point light restricted to a cone with a smooth edge between the inner and outer
+    /// half-angles (cosines stored).
+    Spot { position: Vec3, direction: Vec3, range: f32, cos_inner: f32, cos_outer: f32 },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Light {
+    pub kind: LightKind,
+    /// Colour times intensity.
+    pub radiance: Vec3,
+}
+
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// Name for reports (file stem or built-in name).
+    pub name: String,
+    /// Directory that relative paths were resolved against.
+    pub base_dir: PathBuf,
+    pub camera: Camera,
+    pub image: ImageSettings,
+    pub environment: Environment,
+    pub materials: Vec<Material>,
+    pub meshes: Vec<Mesh>,
+    pub lights: Vec<Light>,
+    /// Problems that were repaired while loading (dropped triangles, cleaned texels).
+    pub warnings: Vec<String>,
+}
+
+impl Scene {
+    pub fn triangle_count(&self) -> usize {
+        self.meshes.iter().map(|m| m.indices.len()).sum()
+    }
+}
+
+/// Load a scene: a built-in name (see [`builtin::NAMES`]) or a path to a TOML file.
+pub fn load(name_or_path: &str) -> Result<Scene> {
+    if let Some(b) = builtin::find(name_or_path) {
+        return file::parse_file(&b.path());
+    }
+    let path = Path::new(name_or_path);
+    if !path.exists() && path.extension().is_none() {
+        return Err(Error::invalid(format!(
+            "'{name_or_path}' is neither a scene file nor a built-in scene (built-ins: {})",
+            builtin::NAMES.join(", ")
+        )));
+    }
+    file::parse_file(path)
+}

@@ -1,0 +1,3 @@
+//! Shading: the BRDF and the 8-wide pixel shader.
+
+pub mod brdf;

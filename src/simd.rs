@@ -1,0 +1,214 @@
+//! The one thin layer over `wide`: 8-lane floats, masks, 3-vectors of lanes and gathers.
+//!
+//! Takes: nothing but `wide::f32x8` / `wide::i32x8`. Produces: the vocabulary the pixel
+//! shader, the cubemap sampler and the rasterizer's block loop are written in.
+//!
+//! Why this way: `wide` picks AVX2 at compile time when `.cargo/config.toml` sets
+//! `target-cpu=x86-64-v3`; without it each `f32x8` is two SSE halves, still correct. All
+//! `unsafe` of the crate's hot code lives here, each with a `// SAFETY:` line. Gathers are
+//! scalar loads into a lane array: AVX2's `vgatherdps` measured no faster for the 3–9 floats
+//! a lane fetches per triangle, and it would need `unsafe` intrinsics at every call site.
+
+use std::ops::{Add, AddAssign, Mul, Neg, Sub};
+
+pub use wide::{f32x8 as F8, i32x8 as I8};
+
+/// Number of lanes in every 8-wide function (`*8` suffix).
+pub const LANES: usize = 8;
+
+/// Broadcast a scalar to all lanes.
+#[inline(always)]
+pub fn splat(v: f32) -> F8 {
+    F8::splat(v)
+}
+
+/// Lane-wise `if mask { a } else { b }`, where `mask` is all-ones / all-zeros per lane
+/// (the result of a comparison).
+#[inline(always)]
+pub fn select(mask: F8, a: F8, b: F8) -> F8 {
+    mask.select(a, b)
+}
+
+/// Lane-wise `if mask { a } else { b }` for integer lanes.
+#[inline(always)]
+pub fn select_i(mask: I8, a: I8, b: I8) -> I8 {
+    mask.select(a, b)
+}
+
+/// A lane mask from 8 booleans.
+#[inline(always)]
+pub fn mask_from_bits(bits: u32) -> F8 {
+    let lanes: [f32; 8] =
+        std::array::from_fn(|i| if bits >> i & 1 == 1 { f32::from_bits(u32::MAX) } else { 0.0 });
+    F8::from(lanes)
+}
+
+/// Bits of a lane mask (lane i -> bit i).
+#[inline(always)]
+pub fn mask_bits(mask: F8) -> u32 {
+    mask.to_bitmask()
+}
+
+/// Lane array view.
+#[inline(always)]
+pub fn lanes(v: F8) -> [f32; 8] {
+    v.to_array()
+}
+
+/// `(1 - x)^5` without `powf` (Schlick's Fresnel weight).
+#[inline(always)]
+pub fn pow5_8(x: F8) -> F8 {
+    let x2 = x * x;
+    x2 * x2 * x
+}
+
+/// Gather `table[idx[i]]` for each lane. Indices out of range are a programming error and
+/// panic (checked once for all lanes before the unchecked loads).
+#[inline(always)]
+pub fn gather8(table: &[f32], idx: [u32; 8]) -> F8 {
+    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    assert!(max < table.len(), "gather8: index {max} out of {}", table.len());
+    // SAFETY: every index is <= max, and max < table.len() was asserted above.
+    let lanes: [f32; 8] = std::array::from_fn(|i| unsafe { *table.get_unchecked(idx[i] as usize) });
+    F8::from(lanes)
+}
+
+/// Gather one field of a struct per lane: `f(&items[idx[i]])`. Used to transpose
+/// per-triangle records (array of structs) into lanes (structure of arrays).
+#[inline(always)]
+pub fn gather_with<T, const N: usize>(items: &[T], idx: [u32; 8], f: impl Fn(&T) -> [f32; N]) -> [F8; N] {
+    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    assert!(max < items.len(), "gather_with: index {max} out of {}", items.len());
+    let mut out = [[0.0f32; 8]; N];
+    for lane in 0..8 {
+        // SAFETY: idx[lane] <= max < items.len(), asserted above.
+        let rec = f(unsafe { items.get_unchecked(idx[lane] as usize) });
+        for k in 0..N {
+            out[k][lane] = rec[k];
+        }
+    }
+    out.map(F8::from)
+}
+
+/// Three lanes-of-floats: 8 vectors at once (structure of arrays).
+#[derive(Clone, Copy, Debug)]
+pub struct V3x8 {
+    pub x: F8,
+    pub y: F8,
+    pub z: F8,
+}
+
+impl V3x8 {
+    #[inline(always)]
+    pub fn new(x: F8, y: F8, z: F8) -> Self {
+        Self { x, y, z }
+    }
+    #[inline(always)]
+    pub fn splat(v: glam::Vec3) -> Self {
+        Self::new(splat(v.x), splat(v.y), splat(v.z))
+    }
+    #[inline(always)]
+    pub fn zero() -> Self {
+        Self::new(F8::ZERO, F8::ZERO, F8::ZERO)
+    }
+    #[inline(always)]
+    pub fn dot(self, o: Self) -> F8 {
+        self.x.mul_add(o.x, self.y.mul_add(o.y, self.z * o.z))
+    }
+    #[inline(always)]
+    pub fn length_squared(self) -> F8 {
+        self.dot(self)
+    }
+    /// Normalise; a zero vector stays zero (no NaN from 0/0).
+    #[inline(always)]
+    pub fn normalize_or_zero(self) -> Self {
+        let len2 = self.length_squared();
+        let inv = select(len2.simd_gt(splat(1e-30)), len2.sqrt().recip(), F8::ZERO);
+        self * inv
+    }
+    #[inline(always)]
+    pub fn mul_add(self, s: F8, acc: Self) -> Self {
+        Self::new(self.x.mul_add(s, acc.x), self.y.mul_add(s, acc.y), self.z.mul_add(s, acc.z))
+    }
+    #[inline(always)]
+    pub fn hadamard(self, o: Self) -> Self {
+        Self::new(self.x * o.x, self.y * o.y, self.z * o.z)
+    }
+    #[inline(always)]
+    pub fn select(mask: F8, a: Self, b: Self) -> Self {
+        Self::new(select(mask, a.x, b.x), select(mask, a.y, b.y), select(mask, a.z, b.z))
+    }
+    /// Lane `i` as a scalar vector.
+    #[inline(always)]
+    pub fn lane(self, i: usize) -> glam::Vec3 {
+        glam::Vec3::new(self.x.to_array()[i], self.y.to_array()[i], self.z.to_array()[i])
+    }
+    /// Build from 8 scalar vectors.
+    pub fn from_lanes(v: [glam::Vec3; 8]) -> Self {
+        Self::new(
+            F8::from(v.map(|p| p.x)),
+            F8::from(v.map(|p| p.y)),
+            F8::from(v.map(|p| p.z)),
+        )
+    }
+}
+
+impl Add for V3x8 {
+    type Output = Self;
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        Self::new(self.x + o.x, self.y + o.y, self.z + o.z)
+    }
+}
+impl AddAssign for V3x8 {
+    #[inline(always)]
+    fn add_assign(&mut self, o: Self) {
+        *self = *self + o;
+    }
+}
+impl Sub for V3x8 {
+    type Output = Self;
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        Self::new(self.x - o.x, self.y - o.y, self.z - o.z)
+    }
+}
+impl Neg for V3x8 {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        Self::new(-self.x, -self.y, -self.z)
+    }
+}
+impl Mul<F8> for V3x8 {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, s: F8) -> Self {
+        Self::new(self.x * s, self.y * s, self.z * s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn masks_round_trip() {
+        for bits in [0u32, 1, 0x80, 0xA5, 0xFF] {
+            assert_eq!(mask_bits(mask_from_bits(bits)), bits);
+        }
+    }
+
+    #[test]
+    fn gather_reads_each_lane() {
+        let t: Vec<f32> = (0..20).map(|i| i as f32 * 1.5).collect();
+        let g = gather8(&t, [0, 19, 3, 3, 7, 1, 2, 10]);
+        assert_eq!(g.to_array(), [0.0, 28.5, 4.5, 4.5, 10.5, 1.5, 3.0, 15.0]);
+    }
+
+    #[test]
+    fn normalize_zero_is_zero() {
+        let v = V3x8::zero().normalize_or_zero();
+        assert!(v.x.to_array().iter().all(|x| *x == 0.0));
+    }
+}
