@@ -15,6 +15,7 @@
 //! reports the time of each.
 
 pub mod assets;
+pub mod env;
 pub mod error;
 pub mod scene;
 pub mod shade;

@@ -1,0 +1,127 @@
+//! The environment: equirectangular HDR maps and what image lighting derives from them.
+//!
+//! Takes: an [`crate::scene::Environment`] (a uniform colour or a map file). Produces: an
+//! [`EnvMap`] of cleaned linear radiance with the scene's intensity and rotation applied,
+//! which every renderer samples the same way.
+//!
+//! Orientation (fixed by a test with a sun map): row 0 is the zenith (+Y), the last row the
+//! nadir; the map's centre column (u = 0.5) looks along −Z (the default view direction), and
+//! u increases towards +X, so a camera looking along −Z sees the map unmirrored:
+//!
+//! ```text
+//! u = 0.5 + atan2(d.x, −d.z) / 2π        v = acos(d.y) / π
+//! d = (sin θ sin φ, cos θ, −sin θ cos φ)   θ = v π,  φ = (u − 0.5) 2π
+//! ```
+//! `rotation_y` turns the environment about +Y by that many degrees (counter-clockwise seen
+//! from above): the radiance arriving from direction d is the map's at R(−rotation_y)·d.
+
+use glam::Vec3;
+use std::f32::consts::PI;
+
+/// An equirectangular radiance map, `width × height` texels, row-major from the zenith row.
+/// Texel (i, j) covers u ∈ [i/w, (i+1)/w), v ∈ [j/h, (j+1)/h); its value is at the centre.
+#[derive(Clone, Debug)]
+pub struct EnvMap {
+    pub width: usize,
+    pub height: usize,
+    /// Linear RGB radiance, finite and non-negative, intensity already applied.
+    pub texels: Vec<Vec3>,
+    /// Rotation about +Y in radians (applied at lookup via [`EnvMap::to_map`]).
+    pub rotation_y: f32,
+}
+
+/// Map direction (unit) → (u, v) in [0, 1]², in the map's own frame.
+#[inline]
+pub fn dir_to_uv(d: Vec3) -> (f32, f32) {
+    let u = 0.5 + d.x.atan2(-d.z) / (2.0 * PI);
+    let v = d.y.clamp(-1.0, 1.0).acos() / PI;
+    (u.rem_euclid(1.0), v)
+}
+
+/// (u, v) → unit direction, in the map's own frame.
+#[inline]
+pub fn uv_to_dir(u: f32, v: f32) -> Vec3 {
+    let (st, ct) = (v * PI).sin_cos();
+    let (sp, cp) = ((u - 0.5) * 2.0 * PI).sin_cos();
+    Vec3::new(st * sp, ct, -st * cp)
+}
+
+impl EnvMap {
+    /// A map of one constant radiance (a uniform environment), 1×1 texel.
+    pub fn uniform(radiance: Vec3) -> Self {
+        Self { width: 1, height: 1, texels: vec![radiance], rotation_y: 0.0 }
+    }
+
+    /// True for a map with a single texel (uniform radiance).
+    pub fn is_uniform(&self) -> bool {
+        self.texels.len() == 1
+    }
+
+    /// World direction → the map's frame (undo `rotation_y`).
+    #[inline]
+    pub fn to_map(&self, d: Vec3) -> Vec3 {
+        if self.rotation_y == 0.0 {
+            return d;
+        }
+        let (s, c) = (-self.rotation_y).sin_cos();
+        Vec3::new(c * d.x + s * d.z, d.y, -s * d.x + c * d.z)
+    }
+
+    /// The map's frame → world direction (apply `rotation_y`).
+    #[inline]
+    pub fn to_world(&self, d: Vec3) -> Vec3 {
+        let (s, c) = self.rotation_y.sin_cos();
+        Vec3::new(c * d.x + s * d.z, d.y, -s * d.x + c * d.z)
+    }
+
+    #[inline]
+    pub fn texel(&self, i: usize, j: usize) -> Vec3 {
+        self.texels[j * self.width + i]
+    }
+
+    /// Radiance arriving from world direction `d`: bilinear between texel centres,
+    /// wrapping in u and clamping in v.
+    pub fn radiance(&self, d: Vec3) -> Vec3 {
+        if self.is_uniform() {
+            return self.texels[0];
+        }
+        let (u, v) = dir_to_uv(self.to_map(d));
+        let x = u * self.width as f32 - 0.5;
+        let y = (v * self.height as f32 - 0.5).clamp(0.0, (self.height - 1) as f32);
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let w = self.width as i64;
+        let i0 = (x0 as i64).rem_euclid(w) as usize;
+        let i1 = (x0 as i64 + 1).rem_euclid(w) as usize;
+        let j0 = y0 as usize;
+        let j1 = (j0 + 1).min(self.height - 1);
+        let top = self.texel(i0, j0).lerp(self.texel(i1, j0), fx);
+        let bot = self.texel(i0, j1).lerp(self.texel(i1, j1), fx);
+        top.lerp(bot, fy)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uv_round_trip_and_centre_is_minus_z() {
+        let d = uv_to_dir(0.5, 0.5);
+        assert!((d - Vec3::NEG_Z).length() < 1e-6);
+        assert!((uv_to_dir(0.75, 0.5) - Vec3::X).length() < 1e-6);
+        assert!((uv_to_dir(0.3, 0.0) - Vec3::Y).length() < 1e-6);
+        for (u, v) in [(0.1, 0.2), (0.6, 0.9), (0.99, 0.5)] {
+            let (u2, v2) = dir_to_uv(uv_to_dir(u, v));
+            assert!((u - u2).abs() < 1e-5 && (v - v2).abs() < 1e-5, "{u},{v} -> {u2},{v2}");
+        }
+    }
+
+    #[test]
+    fn rotation_turns_counter_clockwise_from_above() {
+        let m = EnvMap { width: 1, height: 1, texels: vec![Vec3::ONE], rotation_y: PI / 2.0 };
+        // Rotating the environment by +90° about +Y carries what was at −Z to −X.
+        assert!((m.to_world(Vec3::NEG_Z) - Vec3::NEG_X).length() < 1e-6);
+        assert!((m.to_map(m.to_world(Vec3::new(0.3, 0.2, 0.9))) - Vec3::new(0.3, 0.2, 0.9)).length() < 1e-6);
+    }
+}
