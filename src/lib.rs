@@ -17,6 +17,10 @@
 pub mod assets;
 pub mod env;
 pub mod error;
+pub mod output;
+pub mod raster;
+pub mod render;
+pub mod resolve;
 pub mod scene;
 pub mod shade;
 pub mod simd;

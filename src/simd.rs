@@ -11,7 +11,7 @@
 
 use std::ops::{Add, AddAssign, Mul, Neg, Sub};
 
-pub use wide::{f32x8 as F8, i32x8 as I8};
+pub use wide::{f32x8 as F8, i32x8 as I8, i64x4 as I64x4};
 
 /// Number of lanes in every 8-wide function (`*8` suffix).
 pub const LANES: usize = 8;
@@ -88,6 +88,48 @@ pub fn gather_with<T, const N: usize>(items: &[T], idx: [u32; 8], f: impl Fn(&T)
         }
     }
     out.map(F8::from)
+}
+
+/// Per-lane offsets of the three edge functions of a triangle along a row of 8 pixels:
+/// lane i gets `i·step[k]`, split in two halves of 4 × i64 (AVX2 has 64-bit compares).
+#[derive(Clone, Copy, Debug)]
+pub struct EdgeSteps8 {
+    lo: [I64x4; 3],
+    hi: [I64x4; 3],
+}
+
+impl EdgeSteps8 {
+    #[inline(always)]
+    pub fn new(step: [i64; 3]) -> Self {
+        let lane = |k: usize, base: i64| I64x4::from([base * step[k], (base + 1) * step[k], (base + 2) * step[k], (base + 3) * step[k]]);
+        Self { lo: [lane(0, 0), lane(1, 0), lane(2, 0)], hi: [lane(0, 4), lane(1, 4), lane(2, 4)] }
+    }
+}
+
+/// Bit i set when all three edge values `e[k] + i·step[k]` are > 0 (the pixel i of the
+/// row is inside the triangle). Exact: edge values are 64-bit integers.
+#[inline(always)]
+pub fn edge_mask8(e: [i64; 3], steps: &EdgeSteps8) -> u32 {
+    let z = I64x4::ZERO;
+    let mut lo = I64x4::splat(-1);
+    let mut hi = I64x4::splat(-1);
+    for k in 0..3 {
+        let ek = I64x4::splat(e[k]);
+        lo &= (ek + steps.lo[k]).simd_gt(z);
+        hi &= (ek + steps.hi[k]).simd_gt(z);
+    }
+    lo.to_bitmask() | hi.to_bitmask() << 4
+}
+
+/// Scalar twin of [`edge_mask8`].
+pub fn edge_mask(e: [i64; 3], step: [i64; 3]) -> u32 {
+    (0..8).filter(|&i| (0..3).all(|k| e[k] + i as i64 * step[k] > 0)).fold(0, |m, i| m | 1 << i)
+}
+
+/// Lane index 0..7 as floats.
+#[inline(always)]
+pub fn iota8() -> F8 {
+    F8::from([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0])
 }
 
 /// Three lanes-of-floats: 8 vectors at once (structure of arrays).
@@ -204,6 +246,22 @@ mod tests {
         let t: Vec<f32> = (0..20).map(|i| i as f32 * 1.5).collect();
         let g = gather8(&t, [0, 19, 3, 3, 7, 1, 2, 10]);
         assert_eq!(g.to_array(), [0.0, 28.5, 4.5, 4.5, 10.5, 1.5, 3.0, 15.0]);
+    }
+
+    #[test]
+    fn edge_mask_lanes_match_scalar() {
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % 2_000_001) as i64 - 1_000_000
+        };
+        for _ in 0..10_000 {
+            let e = [next() << 20, next(), next() * 3];
+            let s = [next() << 10, next(), -next()];
+            assert_eq!(edge_mask8(e, &EdgeSteps8::new(s)), edge_mask(e, s), "e={e:?} s={s:?}");
+        }
     }
 
     #[test]

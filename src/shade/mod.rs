@@ -1,3 +1,185 @@
-//! Shading: the BRDF and the 8-wide pixel shader.
+//! The pixel shader: 8 visible pixels per call, each with its own triangle and material.
+//!
+//! Takes: a span of 8 pixels from the visibility buffer (triangle id and depth per lane)
+//! and the frame's [`ShadeCtx`]. Produces: linear RGB radiance per lane.
+//!
+//! Per lane it reconstructs perspective-correct barycentrics from the triangle's
+//! [`ShadeTri`] matrix (so clipping never has to interpolate attributes), the world position
+//! from depth and the camera ray (no position gather), the interpolated normal, and then
+//! evaluates emission + Σ punctual lights (Cook-Torrance, [`brdf::eval_cos8`]) + image
+//! light. Lanes of a span may belong to different triangles and materials: attributes are
+//! gathered per lane, so all 8 lanes do useful work except at background pixels.
+//!
+//! No NaN or Inf leaves this module: a lane whose result is not finite is written as 0
+//! (and counted by the stress tests, which expect the count to stay 0).
 
 pub mod brdf;
+pub mod lights;
+
+use crate::raster::setup::ShadeTri;
+use crate::scene::{Light, Material};
+use crate::simd::{F8, V3x8, gather_with, gather8, iota8, select, splat};
+use brdf::{BrdfParams8, Surface8};
+use glam::Vec3;
+
+/// Marks a pixel no triangle covers.
+pub const NO_TRIANGLE: u32 = u32::MAX;
+
+/// Materials as structure-of-arrays, for per-lane gathers.
+#[derive(Clone, Debug, Default)]
+pub struct MaterialTable {
+    pub f0: [Vec<f32>; 3],
+    pub diffuse: [Vec<f32>; 3],
+    pub emissive: [Vec<f32>; 3],
+    pub roughness: Vec<f32>,
+    pub alpha: Vec<f32>,
+}
+
+impl MaterialTable {
+    pub fn new(materials: &[Material]) -> Self {
+        let mut t = Self::default();
+        for m in materials {
+            let p = m.brdf();
+            for c in 0..3 {
+                t.f0[c].push(p.f0[c]);
+                t.diffuse[c].push(p.diffuse[c]);
+                t.emissive[c].push(m.emissive[c]);
+            }
+            t.roughness.push(p.roughness);
+            t.alpha.push(p.alpha);
+        }
+        t
+    }
+
+    #[inline(always)]
+    fn gather(&self, idx: [u32; 8]) -> (BrdfParams8, V3x8) {
+        let v = |a: &[Vec<f32>; 3]| V3x8::new(gather8(&a[0], idx), gather8(&a[1], idx), gather8(&a[2], idx));
+        let p = BrdfParams8 {
+            f0: v(&self.f0),
+            diffuse: v(&self.diffuse),
+            roughness: gather8(&self.roughness, idx),
+            alpha: gather8(&self.alpha, idx),
+        };
+        (p, v(&self.emissive))
+    }
+}
+
+/// Image-based lighting as the shader sees it (implemented by `env::ibl::Ibl`).
+pub trait ImageLight: Sync {
+    /// Outgoing radiance towards `v` from the environment, for 8 pixels.
+    fn shade8(&self, p: &BrdfParams8, n: V3x8, v: V3x8, nv: F8) -> V3x8;
+    /// Radiance seen along the unit directions `d` (the background).
+    fn background8(&self, d: V3x8) -> V3x8;
+}
+
+/// What the shader needs for a frame.
+pub struct ShadeCtx<'a> {
+    pub width: u32,
+    pub height: u32,
+    pub eye: Vec3,
+    /// Camera forward (unit), and right/up scaled so that the ray through NDC (x, y) is
+    /// `forward + right·x + up·y` (unit forward component: its length along forward is 1).
+    pub forward: Vec3,
+    pub right: Vec3,
+    pub up: Vec3,
+    pub near: f32,
+    pub materials: MaterialTable,
+    pub lights: &'a [Light],
+    pub environment: Option<&'a dyn ImageLight>,
+    /// Uniform background when there is no environment map (already × intensity; black when
+    /// the scene hides the background).
+    pub background: Vec3,
+    /// Draw the environment map as background (when `environment` is set).
+    pub env_background: bool,
+    /// Add image light (when `environment` is set).
+    pub env_lighting: bool,
+}
+
+impl<'a> ShadeCtx<'a> {
+    /// The camera ray through pixel centres (x + i + ½, y + ½), unnormalised, with unit
+    /// forward component.
+    #[inline(always)]
+    pub fn ray8(&self, x: u32, y: u32) -> V3x8 {
+        let sx = splat(x as f32 + 0.5) + iota8();
+        let ndc_x = sx * splat(2.0 / self.width as f32) - F8::ONE;
+        let ndc_y = splat(1.0 - 2.0 * (y as f32 + 0.5) / self.height as f32);
+        V3x8::splat(self.forward) + V3x8::splat(self.right) * ndc_x + V3x8::splat(self.up) * ndc_y
+    }
+
+    /// Radiance of the background along 8 rays.
+    #[inline(always)]
+    pub fn background8(&self, ray: V3x8) -> V3x8 {
+        match self.environment {
+            Some(ibl) if self.env_background => ibl.background8(ray.normalize_or_zero()),
+            _ => V3x8::splat(self.background),
+        }
+    }
+
+    /// Shade the 8 pixels (x..x+8, y). `ids[i]` is the triangle of lane i or
+    /// [`NO_TRIANGLE`]; `depth` is the visibility buffer's z/w. Returns radiance per lane;
+    /// background lanes get the background.
+    #[inline]
+    pub fn shade8(&self, tris: &[ShadeTri], ids: [u32; 8], depth: F8, x: u32, y: u32) -> V3x8 {
+        let ray = self.ray8(x, y);
+        let bg_bits = ids.iter().enumerate().fold(0u32, |m, (i, &id)| m | ((id == NO_TRIANGLE) as u32) << i);
+        if bg_bits == 0xFF {
+            return self.background8(ray);
+        }
+        // Background lanes borrow a valid lane's triangle so every gather is in bounds and
+        // the math stays finite; their result is replaced below.
+        let fill = ids[(!bg_bits).trailing_zeros() as usize];
+        let idx = ids.map(|i| if i == NO_TRIANGLE { fill } else { i });
+
+        let sx = splat(x as f32 + 0.5) + iota8();
+        let sy = splat(y as f32 + 0.5);
+        let [m0x, m0y, m0z, m1x, m1y, m1z, m2x, m2y, m2z] = gather_with(tris, idx, |t| {
+            [t.m[0].x, t.m[0].y, t.m[0].z, t.m[1].x, t.m[1].y, t.m[1].z, t.m[2].x, t.m[2].y, t.m[2].z]
+        });
+        let u0 = m0x.mul_add(sx, m0y.mul_add(sy, m0z));
+        let u1 = m1x.mul_add(sx, m1y.mul_add(sy, m1z));
+        let u2 = m2x.mul_add(sx, m2y.mul_add(sy, m2z));
+        let inv = (u0 + u1 + u2).recip();
+        let (b0, b1, b2) = (u0 * inv, u1 * inv, u2 * inv);
+        let [n0x, n0y, n0z, n1x, n1y, n1z, n2x, n2y, n2z] = gather_with(tris, idx, |t| {
+            [t.n[0].x, t.n[0].y, t.n[0].z, t.n[1].x, t.n[1].y, t.n[1].z, t.n[2].x, t.n[2].y, t.n[2].z]
+        });
+        let n = V3x8::new(
+            n0x.mul_add(b0, n1x.mul_add(b1, n2x * b2)),
+            n0y.mul_add(b0, n1y.mul_add(b1, n2y * b2)),
+            n0z.mul_add(b0, n1z.mul_add(b1, n2z * b2)),
+        )
+        .normalize_or_zero();
+        let mat = gather_with(tris, idx, |t| [f32::from_bits(t.material)]);
+        let mat_idx = mat[0].to_array().map(f32::to_bits);
+
+        // World position from depth: distance along forward = near / (z/w).
+        let dist = splat(self.near) / depth.max(splat(1e-30));
+        let p = V3x8::splat(self.eye) + ray * dist;
+        let v = (-ray).normalize_or_zero();
+
+        let (params, emissive) = self.materials.gather(mat_idx);
+        let surf = Surface8::new(n, v, &params);
+        let mut c = emissive;
+        for light in self.lights {
+            let (l, falloff) = lights::incident8(light, p);
+            let f = brdf::eval_cos8(&params, &surf, l);
+            c += f.hadamard(V3x8::splat(light.radiance)) * falloff;
+        }
+        if let (Some(ibl), true) = (self.environment, self.env_lighting) {
+            c += ibl.shade8(&params, n, v, surf.nv);
+        }
+        let c = finite_or_zero(c);
+        if bg_bits != 0 {
+            let bg_mask = crate::simd::mask_from_bits(bg_bits);
+            return V3x8::select(bg_mask, self.background8(ray), c);
+        }
+        c
+    }
+}
+
+/// Replace non-finite lanes (per channel) by 0, and clamp negatives to 0.
+#[inline(always)]
+pub fn finite_or_zero(c: V3x8) -> V3x8 {
+    let f = |x: F8| select(x.is_finite(), x.max(F8::ZERO), F8::ZERO);
+    V3x8::new(f(c.x), f(c.y), f(c.z))
+}

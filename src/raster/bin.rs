@@ -1,0 +1,281 @@
+//! The front end: clip, cull and set up every triangle, then bin the results into tiles.
+//!
+//! Takes: the scene's meshes and their transformed vertices. Produces: a [`Binned`] frame —
+//! chunks of [`RasterTri`]s, each with its own per-tile lists (a counting sort by tile, so
+//! a list is one contiguous range), plus the [`ShadeTri`] table indexed by the global
+//! triangle id (mesh-major order).
+//!
+//! Parallel and deterministic: triangles are cut into fixed-size chunks processed in
+//! parallel; a tile later walks the chunks in order, so it sees its triangles in submission
+//! order whatever the thread count, and the image is bit-identical with 1 or N threads.
+//! Large triangles are only binned into tiles their edges do not exclude (a corner test per
+//! tile), so a screen-filling triangle does not visit empty tiles.
+
+use super::clip::{self, MAX_POLY};
+use super::setup::{self, RasterTri, Setup, ShadeTri};
+use super::tile::TILE;
+use super::transform::Vertices;
+use crate::scene::Mesh;
+use glam::Vec4;
+use rayon::prelude::*;
+
+/// Triangles per front-end chunk (a unit of parallel work). 4096: ~100 µs of work, small
+/// enough to balance 2 threads on 14k-triangle meshes.
+pub const CHUNK: usize = 4096;
+
+/// One chunk's set-up triangles and their tile lists.
+#[derive(Default)]
+pub struct Chunk {
+    pub tris: Vec<RasterTri>,
+    /// Items of tile t are `items[tile_start[t]..tile_start[t + 1]]` (indices into `tris`).
+    pub tile_start: Vec<u32>,
+    pub items: Vec<u32>,
+}
+
+impl Chunk {
+    #[inline]
+    pub fn tile_items(&self, tile: usize) -> &[u32] {
+        &self.items[self.tile_start[tile] as usize..self.tile_start[tile + 1] as usize]
+    }
+}
+
+/// Front-end counters.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FrontStats {
+    pub triangles: u64,
+    pub meshes_culled: u64,
+    pub culled_frustum: u64,
+    pub culled_backface: u64,
+    pub culled_zero_area: u64,
+    pub clipped: u64,
+    pub raster_tris: u64,
+    pub bin_entries: u64,
+}
+
+impl FrontStats {
+    fn add(&mut self, o: &FrontStats) {
+        self.triangles += o.triangles;
+        self.meshes_culled += o.meshes_culled;
+        self.culled_frustum += o.culled_frustum;
+        self.culled_backface += o.culled_backface;
+        self.culled_zero_area += o.culled_zero_area;
+        self.clipped += o.clipped;
+        self.raster_tris += o.raster_tris;
+        self.bin_entries += o.bin_entries;
+    }
+}
+
+/// Tile grid of a viewport.
+#[derive(Clone, Copy, Debug)]
+pub struct Grid {
+    pub width: u32,
+    pub height: u32,
+    pub tiles_x: u32,
+    pub tiles_y: u32,
+}
+
+impl Grid {
+    pub fn new(width: u32, height: u32) -> Self {
+        Self { width, height, tiles_x: width.div_ceil(TILE), tiles_y: height.div_ceil(TILE) }
+    }
+    pub fn tiles(&self) -> usize {
+        (self.tiles_x * self.tiles_y) as usize
+    }
+    pub fn rect(&self, t: usize) -> super::tile::TileRect {
+        let (tx, ty) = (t as u32 % self.tiles_x, t as u32 / self.tiles_x);
+        super::tile::TileRect {
+            x0: tx * TILE,
+            y0: ty * TILE,
+            x1: ((tx + 1) * TILE).min(self.width),
+            y1: ((ty + 1) * TILE).min(self.height),
+        }
+    }
+}
+
+pub struct Binned {
+    pub grid: Grid,
+    pub chunks: Vec<Chunk>,
+    pub shade: Vec<ShadeTri>,
+    pub stats: FrontStats,
+}
+
+/// Options of the front end (each skip can be switched off for tests and benchmarks).
+#[derive(Clone, Copy, Debug)]
+pub struct FrontOptions {
+    pub cull_backfaces: bool,
+}
+
+impl Default for FrontOptions {
+    fn default() -> Self {
+        Self { cull_backfaces: true }
+    }
+}
+
+/// A contiguous range of one mesh's triangles.
+struct Work {
+    mesh: usize,
+    start: usize,
+    end: usize,
+}
+
+/// Run the front end over all meshes. `verts[m]` is `None` for a mesh culled as a whole.
+pub fn front_end(meshes: &[Mesh], verts: &[Option<Vertices>], grid: Grid, opts: FrontOptions) -> Binned {
+    let total: usize = meshes.iter().map(|m| m.indices.len()).sum();
+    let mut shade = vec![ShadeTri::default(); total];
+    let mut work = Vec::new();
+    let mut stats = FrontStats::default();
+    for (mi, m) in meshes.iter().enumerate() {
+        stats.triangles += m.indices.len() as u64;
+        if verts[mi].is_none() {
+            stats.meshes_culled += 1;
+            stats.culled_frustum += m.indices.len() as u64;
+        }
+        let mut s = 0;
+        while s < m.indices.len() {
+            let e = (s + CHUNK).min(m.indices.len());
+            work.push(Work { mesh: mi, start: s, end: e });
+            s = e;
+        }
+    }
+    // Disjoint slices of the shade table, one per work item, in global order.
+    let mut slices = Vec::with_capacity(work.len());
+    let mut rest: &mut [ShadeTri] = &mut shade;
+    for w in &work {
+        let (a, b) = rest.split_at_mut(w.end - w.start);
+        slices.push(a);
+        rest = b;
+    }
+    let mut bases = vec![0usize; meshes.len()];
+    for i in 1..meshes.len() {
+        bases[i] = bases[i - 1] + meshes[i - 1].indices.len();
+    }
+    let planes = clip::planes(grid.width, grid.height);
+    let results: Vec<(Chunk, FrontStats)> = work
+        .par_iter()
+        .zip(slices.into_par_iter())
+        .map(|(w, out)| {
+            let mesh = &meshes[w.mesh];
+            match &verts[w.mesh] {
+                None => (Chunk { tile_start: vec![0; grid.tiles() + 1], ..Default::default() }, FrontStats::default()),
+                Some(v) => process_chunk(mesh, v, w, bases[w.mesh], out, grid, &planes, opts),
+            }
+        })
+        .collect();
+    let mut chunks = Vec::with_capacity(results.len());
+    for (c, s) in results {
+        stats.add(&s);
+        chunks.push(c);
+    }
+    Binned { grid, chunks, shade, stats }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn process_chunk(
+    mesh: &Mesh,
+    v: &Vertices,
+    w: &Work,
+    base: usize,
+    out: &mut [ShadeTri],
+    grid: Grid,
+    planes: &[Vec4; 5],
+    opts: FrontOptions,
+) -> (Chunk, FrontStats) {
+    let mut st = FrontStats::default();
+    let mut tris = Vec::with_capacity(w.end - w.start);
+    let mut poly = [Vec4::ZERO; MAX_POLY + 1];
+    for (slot, t) in (w.start..w.end).enumerate() {
+        let idx = mesh.indices[t];
+        let c = idx.map(|i| v.clip[i as usize]);
+        let fcode = c.iter().fold(u32::MAX, |acc, p| acc & clip::frustum_outcode(*p));
+        let nonfinite = c.iter().any(|p| !p.is_finite());
+        if fcode != 0 || nonfinite {
+            st.culled_frustum += 1;
+            continue;
+        }
+        let id = (base + t) as u32;
+        let gcode = c.iter().fold(0, |acc, p| acc | clip::outcode(*p, planes));
+        let before = tris.len();
+        let mut zero = false;
+        let mut back = false;
+        let mut push = |s: Setup, tris: &mut Vec<RasterTri>| match s {
+            Setup::Tri(r) => tris.push(r),
+            Setup::BackFace => back = true,
+            Setup::ZeroArea => zero = true,
+            Setup::Empty => {}
+        };
+        if gcode == 0 {
+            let s = c.map(|p| setup::snap(p, grid.width, grid.height));
+            push(setup::setup(s, grid.width, grid.height, id, opts.cull_backfaces), &mut tris);
+        } else {
+            st.clipped += 1;
+            let n = clip::clip_triangle(c, gcode, planes, &mut poly);
+            if n >= 3 {
+                let s0 = setup::snap(poly[0], grid.width, grid.height);
+                for k in 1..n - 1 {
+                    let s1 = setup::snap(poly[k], grid.width, grid.height);
+                    let s2 = setup::snap(poly[k + 1], grid.width, grid.height);
+                    push(setup::setup([s0, s1, s2], grid.width, grid.height, id, opts.cull_backfaces), &mut tris);
+                }
+            }
+        }
+        if tris.len() > before {
+            let Some(m) = setup::barycentric_matrix(c, grid.width, grid.height) else {
+                tris.truncate(before);
+                st.culled_zero_area += 1;
+                continue;
+            };
+            out[slot] = ShadeTri { m, n: idx.map(|i| v.normal[i as usize]), material: mesh.material };
+        } else if back {
+            st.culled_backface += 1;
+        } else if zero {
+            st.culled_zero_area += 1;
+        }
+    }
+    st.raster_tris = tris.len() as u64;
+    let chunk = bin(tris, grid, &mut st);
+    (chunk, st)
+}
+
+/// Counting sort of a chunk's triangles into tiles.
+fn bin(tris: Vec<RasterTri>, grid: Grid, st: &mut FrontStats) -> Chunk {
+    let nt = grid.tiles();
+    let mut count = vec![0u32; nt + 1];
+    let for_tiles = |t: &RasterTri, f: &mut dyn FnMut(usize)| {
+        let (tx0, tx1) = (t.bbox[0] / TILE, (t.bbox[1] - 1) / TILE);
+        let (ty0, ty1) = (t.bbox[2] / TILE, (t.bbox[3] - 1) / TILE);
+        let single = tx0 == tx1 && ty0 == ty1;
+        for ty in ty0..=ty1 {
+            for tx in tx0..=tx1 {
+                if single || touches_tile(t, tx * TILE, ty * TILE) {
+                    f((ty * grid.tiles_x + tx) as usize);
+                }
+            }
+        }
+    };
+    for t in &tris {
+        for_tiles(t, &mut |tile| count[tile + 1] += 1);
+    }
+    for i in 0..nt {
+        count[i + 1] += count[i];
+    }
+    let mut items = vec![0u32; count[nt] as usize];
+    let mut fill = count.clone();
+    for (i, t) in tris.iter().enumerate() {
+        for_tiles(t, &mut |tile| {
+            items[fill[tile] as usize] = i as u32;
+            fill[tile] += 1;
+        });
+    }
+    st.bin_entries += items.len() as u64;
+    Chunk { tris, tile_start: count, items }
+}
+
+/// False when one edge excludes the whole tile at (x, y) (its maximum over the tile's
+/// pixel centres is ≤ 0).
+fn touches_tile(t: &RasterTri, x: u32, y: u32) -> bool {
+    let last = (TILE - 1) as i64;
+    (0..3).all(|k| {
+        let e = t.e0[k] + t.dx[k] * x as i64 + t.dy[k] * y as i64;
+        e + (t.dx[k] * last).max(0) + (t.dy[k] * last).max(0) > 0
+    })
+}

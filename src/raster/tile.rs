@@ -1,0 +1,119 @@
+//! Tile rasterizer: coverage and depth for one triangle inside one 64×64 tile.
+//!
+//! Takes: a [`RasterTri`] and a tile rectangle. Produces: calls to a span sink with
+//! (row, column of an 8-pixel span, lane mask, 8 depths) — the visibility pass uses it to
+//! depth-test and record triangle ids, the tests use it to count coverage.
+//!
+//! Hierarchical coverage: the tile is walked in 8×8 blocks; a block whose corners put it
+//! outside one edge is skipped, a block inside all three edges is emitted row by row with
+//! no edge tests at all (only the bounding-box mask), and only blocks an edge crosses run
+//! the exact 64-bit edge test, 8 lanes at a time ([`crate::simd::edge_mask8`]).
+
+use super::setup::RasterTri;
+use crate::simd::{EdgeSteps8, F8, edge_mask8, iota8, splat};
+
+/// Tile side in pixels. 64: 16 KiB of depth + 16 KiB of ids + 48 KiB of colour per tile
+/// stay in L2 while the tile is rasterized and shaded.
+pub const TILE: u32 = 64;
+/// Block side in pixels (hierarchical coverage level; a block row is one 8-lane span).
+pub const BLOCK: u32 = 8;
+
+/// A tile's pixel rectangle (exclusive ends), clipped to the viewport.
+#[derive(Clone, Copy, Debug)]
+pub struct TileRect {
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+}
+
+/// Counters of what the hierarchy did (for the skip report and tests).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RasterCounters {
+    pub blocks_rejected: u64,
+    pub blocks_full: u64,
+    pub blocks_partial: u64,
+}
+
+/// Mask of lanes (pixels x..x+8) inside [lo, hi).
+#[inline(always)]
+fn range_mask(x: u32, lo: u32, hi: u32) -> u32 {
+    let a = lo.saturating_sub(x).min(8);
+    let b = hi.saturating_sub(x).min(8);
+    if b <= a { 0 } else { ((1u32 << b) - 1) & !((1u32 << a) - 1) }
+}
+
+/// Rasterize `t` within `tile`. `span(y, x, mask, z)` receives absolute pixel row `y`, the
+/// first pixel `x` of an 8-aligned span, the covered lanes and the depth of each lane.
+#[inline]
+pub fn raster_tri(
+    t: &RasterTri,
+    tile: TileRect,
+    counters: &mut RasterCounters,
+    mut span: impl FnMut(u32, u32, u32, F8),
+) {
+    let x_lo = t.bbox[0].max(tile.x0);
+    let x_hi = t.bbox[1].min(tile.x1);
+    let y_lo = t.bbox[2].max(tile.y0);
+    let y_hi = t.bbox[3].min(tile.y1);
+    if x_lo >= x_hi || y_lo >= y_hi {
+        return;
+    }
+    let steps = EdgeSteps8::new(t.dx);
+    let zlane = splat(t.zx) * iota8();
+    let edge_at = |k: usize, x: u32, y: u32| t.e0[k] + t.dx[k] * x as i64 + t.dy[k] * y as i64;
+    let bx0 = x_lo & !(BLOCK - 1);
+    let by0 = y_lo & !(BLOCK - 1);
+    let last = (BLOCK - 1) as i64;
+    let mut by = by0;
+    while by < y_hi {
+        let mut bx = bx0;
+        while bx < x_hi {
+            let mut reject = false;
+            let mut full = true;
+            for k in 0..3 {
+                let e = edge_at(k, bx, by);
+                let (sx, sy) = (t.dx[k] * last, t.dy[k] * last);
+                let emax = e + sx.max(0) + sy.max(0);
+                let emin = e + sx.min(0) + sy.min(0);
+                reject |= emax <= 0;
+                full &= emin > 0;
+            }
+            if reject {
+                counters.blocks_rejected += 1;
+                bx += BLOCK;
+                continue;
+            }
+            if full {
+                counters.blocks_full += 1;
+            } else {
+                counters.blocks_partial += 1;
+            }
+            let xmask = range_mask(bx, x_lo, x_hi);
+            let ys = by.max(y_lo);
+            let ye = (by + BLOCK).min(y_hi);
+            for y in ys..ye {
+                let mask = if full { xmask } else { xmask & edge_mask8([edge_at(0, bx, y), edge_at(1, bx, y), edge_at(2, bx, y)], &steps) };
+                if mask != 0 {
+                    let zrow = t.z0 + t.zx * (bx as f32 - t.bbox[0] as f32) + t.zy * (y as f32 - t.bbox[2] as f32);
+                    span(y, bx, mask, splat(zrow) + zlane);
+                }
+            }
+            bx += BLOCK;
+        }
+        by += BLOCK;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn range_mask_bits() {
+        assert_eq!(range_mask(0, 0, 8), 0xFF);
+        assert_eq!(range_mask(8, 10, 12), 0b1100);
+        assert_eq!(range_mask(8, 0, 9), 0b1);
+        assert_eq!(range_mask(8, 20, 30), 0);
+    }
+}

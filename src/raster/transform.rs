@@ -1,0 +1,64 @@
+//! Vertex transform: object space → clip space, plus world-space positions and normals.
+//!
+//! Takes: the scene's meshes and the camera's view-projection. Produces: one [`Vertices`]
+//! per mesh (SoA-friendly `Vec`s), computed in parallel over vertex chunks with rayon.
+//! Meshes whose bounding box is entirely outside the view frustum are skipped before any
+//! vertex work ([`frustum_culls`]); their triangles are then never set up.
+
+use crate::scene::Mesh;
+use glam::{Mat4, Vec3, Vec4};
+use rayon::prelude::*;
+
+/// Transformed vertices of one mesh.
+#[derive(Default)]
+pub struct Vertices {
+    pub clip: Vec<Vec4>,
+    pub world: Vec<Vec3>,
+    pub normal: Vec<Vec3>,
+}
+
+const CHUNK: usize = 4096;
+
+/// Transform one mesh's vertices.
+pub fn transform_mesh(mesh: &Mesh, view_proj: Mat4) -> Vertices {
+    let model = mesh.transform;
+    let mvp = view_proj * model;
+    let nm = mesh.normal_matrix();
+    let n = mesh.positions.len();
+    let mut out = Vertices { clip: vec![Vec4::ZERO; n], world: vec![Vec3::ZERO; n], normal: vec![Vec3::ZERO; n] };
+    out.clip
+        .par_chunks_mut(CHUNK)
+        .zip(out.world.par_chunks_mut(CHUNK))
+        .zip(out.normal.par_chunks_mut(CHUNK))
+        .enumerate()
+        .for_each(|(c, ((clip, world), normal))| {
+            let base = c * CHUNK;
+            for i in 0..clip.len() {
+                let p = mesh.positions[base + i];
+                clip[i] = mvp * p.extend(1.0);
+                world[i] = model.transform_point3(p);
+                normal[i] = (nm * mesh.normals[base + i]).normalize_or_zero();
+            }
+        });
+    out
+}
+
+/// True when the mesh's world bounding box lies entirely outside one of the frustum's
+/// side or near planes (all 8 corners fail the same clip-space test).
+pub fn frustum_culls(mesh: &Mesh, view_proj: Mat4) -> bool {
+    let (lo, hi) = mesh.bounds();
+    if !(lo.is_finite() && hi.is_finite()) {
+        return false;
+    }
+    let mvp = view_proj * mesh.transform;
+    let corners: [Vec4; 8] = std::array::from_fn(|i| {
+        let p = Vec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        );
+        mvp * p.extend(1.0)
+    });
+    let out = |f: &dyn Fn(Vec4) -> bool| corners.iter().all(|c| f(*c));
+    out(&|c| c.x > c.w) || out(&|c| c.x < -c.w) || out(&|c| c.y > c.w) || out(&|c| c.y < -c.w) || out(&|c| c.z > c.w)
+}

@@ -1,0 +1,264 @@
+//! One frame, stage by stage: transform → clip/cull/setup/bin → per tile (in parallel)
+//! raster into a visibility buffer, then shade each visible pixel once → resolve.
+//!
+//! Takes: a [`Scene`] and, when the scene has one, its prepared image light. Produces: a
+//! [`Frame`] (linear radiance and the triangle id of every pixel) and [`Stats`] with the
+//! time of each stage and the counters of what was skipped.
+//!
+//! Why a visibility buffer: the tile first resolves, for each pixel, the nearest triangle
+//! (id + depth), and only then shades — so overdraw costs raster work only and every pixel
+//! is shaded exactly once. Tiles are 64×64 and independent, written tile-major so that
+//! rayon workers write disjoint memory with no locks.
+
+use crate::raster::bin::{self, Binned, FrontOptions, FrontStats, Grid};
+use crate::raster::tile::{self, RasterCounters, TILE};
+use crate::raster::transform;
+use crate::scene::Scene;
+use crate::shade::{ImageLight, MaterialTable, NO_TRIANGLE, ShadeCtx};
+use crate::simd::{F8, mask_from_bits, select};
+use glam::Vec3;
+use rayon::prelude::*;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+const TILE_PIXELS: usize = (TILE * TILE) as usize;
+
+/// A rendered frame: linear radiance and triangle ids, stored tile by tile (64×64 each,
+/// row stride 64; pixels past the image edge in border tiles are unused).
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    pub grid: Grid,
+    pub color: Vec<Vec3>,
+    pub ids: Vec<u32>,
+}
+
+impl Frame {
+    #[inline]
+    fn offset(&self, x: u32, y: u32) -> usize {
+        let t = (y / TILE * self.grid.tiles_x + x / TILE) as usize;
+        t * TILE_PIXELS + ((y % TILE) * TILE + x % TILE) as usize
+    }
+    /// Linear radiance of pixel (x, y), y = 0 at the top.
+    #[inline]
+    pub fn pixel(&self, x: u32, y: u32) -> Vec3 {
+        self.color[self.offset(x, y)]
+    }
+    /// Source triangle of pixel (x, y) (global, mesh-major index) or [`NO_TRIANGLE`].
+    #[inline]
+    pub fn id(&self, x: u32, y: u32) -> u32 {
+        self.ids[self.offset(x, y)]
+    }
+    /// Row-major linear radiance.
+    pub fn linear(&self) -> Vec<Vec3> {
+        (0..self.height).flat_map(|y| (0..self.width).map(move |x| (x, y))).map(|(x, y)| self.pixel(x, y)).collect()
+    }
+    /// Row-major triangle ids.
+    pub fn id_rows(&self) -> Vec<u32> {
+        (0..self.height).flat_map(|y| (0..self.width).map(move |x| (x, y))).map(|(x, y)| self.id(x, y)).collect()
+    }
+}
+
+/// Time and counters of one frame.
+#[derive(Clone, Debug, Default)]
+pub struct Stats {
+    pub transform: Duration,
+    pub front_end: Duration,
+    /// Wall time of the tile stage (raster + shade, in parallel).
+    pub tiles: Duration,
+    /// CPU time summed over threads, split between raster and shade.
+    pub raster_cpu: Duration,
+    pub shade_cpu: Duration,
+    pub front: FrontStats,
+    pub raster: RasterCounters,
+    /// Pixels covered by a triangle.
+    pub visible_pixels: u64,
+    /// 8-lane shader calls that had at least one covered pixel, × 8.
+    pub shaded_lanes: u64,
+    pub tiles_empty: u64,
+}
+
+impl Stats {
+    pub fn total(&self) -> Duration {
+        self.transform + self.front_end + self.tiles
+    }
+}
+
+/// Switches for the frame's work-skipping (all on by default; tests turn them off to prove
+/// they change no pixel).
+#[derive(Clone, Copy, Debug)]
+pub struct RenderOptions {
+    pub cull_backfaces: bool,
+    pub cull_meshes: bool,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self { cull_backfaces: true, cull_meshes: true }
+    }
+}
+
+/// Render `scene` at `width × height` with the given image light (None: the environment
+/// gives no light; a uniform colour background is still drawn).
+pub fn render(
+    scene: &Scene,
+    width: u32,
+    height: u32,
+    ibl: Option<&dyn ImageLight>,
+    opts: RenderOptions,
+) -> (Frame, Stats) {
+    let mut stats = Stats::default();
+    let cam = &scene.camera;
+    let aspect = width as f32 / height as f32;
+    let view_proj = cam.projection(aspect) * cam.view();
+
+    let t0 = Instant::now();
+    let verts: Vec<Option<transform::Vertices>> = scene
+        .meshes
+        .iter()
+        .map(|m| {
+            if opts.cull_meshes && transform::frustum_culls(m, view_proj) {
+                None
+            } else {
+                Some(transform::transform_mesh(m, view_proj))
+            }
+        })
+        .collect();
+    stats.transform = t0.elapsed();
+
+    let t1 = Instant::now();
+    let grid = Grid::new(width, height);
+    let binned = bin::front_end(&scene.meshes, &verts, grid, FrontOptions { cull_backfaces: opts.cull_backfaces });
+    stats.front_end = t1.elapsed();
+    stats.front = binned.stats;
+
+    let (right, up, back) = cam.basis();
+    let t = (cam.fov_y.to_radians() * 0.5).tan();
+    let env = &scene.environment;
+    let uniform_bg = match env.source {
+        crate::scene::EnvSource::Color(c) if env.background => c * env.intensity,
+        _ => Vec3::ZERO,
+    };
+    let ctx = ShadeCtx {
+        width,
+        height,
+        eye: cam.eye,
+        forward: -back,
+        right: right * (t * aspect),
+        up: up * t,
+        near: cam.near,
+        materials: MaterialTable::new(&scene.materials),
+        lights: &scene.lights,
+        environment: ibl,
+        background: uniform_bg,
+        env_background: env.background,
+        env_lighting: env.lighting,
+    };
+
+    let t2 = Instant::now();
+    let mut frame = Frame {
+        width,
+        height,
+        grid,
+        color: vec![Vec3::ZERO; grid.tiles() * TILE_PIXELS],
+        ids: vec![NO_TRIANGLE; grid.tiles() * TILE_PIXELS],
+    };
+    let totals = Mutex::new(TileTotals::default());
+    frame.color.par_chunks_mut(TILE_PIXELS).zip(frame.ids.par_chunks_mut(TILE_PIXELS)).enumerate().for_each(
+        |(ti, (color, ids))| {
+            let tt = render_tile(ti, &binned, &ctx, color, ids);
+            totals.lock().map(|mut t| t.add(&tt)).ok();
+        },
+    );
+    stats.tiles = t2.elapsed();
+    let tt = totals.into_inner().unwrap_or_default();
+    stats.raster_cpu = tt.raster;
+    stats.shade_cpu = tt.shade;
+    stats.raster = tt.counters;
+    stats.visible_pixels = tt.visible;
+    stats.shaded_lanes = tt.lanes;
+    stats.tiles_empty = tt.empty;
+    (frame, stats)
+}
+
+#[derive(Default)]
+struct TileTotals {
+    raster: Duration,
+    shade: Duration,
+    counters: RasterCounters,
+    visible: u64,
+    lanes: u64,
+    empty: u64,
+}
+
+impl TileTotals {
+    fn add(&mut self, o: &TileTotals) {
+        self.raster += o.raster;
+        self.shade += o.shade;
+        self.counters.blocks_full += o.counters.blocks_full;
+        self.counters.blocks_partial += o.counters.blocks_partial;
+        self.counters.blocks_rejected += o.counters.blocks_rejected;
+        self.visible += o.visible;
+        self.lanes += o.lanes;
+        self.empty += o.empty;
+    }
+}
+
+/// Raster then shade one tile into its slices of the frame.
+fn render_tile(ti: usize, binned: &Binned, ctx: &ShadeCtx, color: &mut [Vec3], ids: &mut [u32]) -> TileTotals {
+    let mut tt = TileTotals::default();
+    let rect = binned.grid.rect(ti);
+    let t0 = Instant::now();
+    let mut depth = [0.0f32; TILE_PIXELS];
+    let mut any = false;
+    for chunk in &binned.chunks {
+        for &i in chunk.tile_items(ti) {
+            any = true;
+            let tri = &chunk.tris[i as usize];
+            tile::raster_tri(tri, rect, &mut tt.counters, |y, x, mask, z| {
+                let off = ((y - rect.y0) * TILE + (x - rect.x0)) as usize;
+                let d: &mut [f32; 8] = (&mut depth[off..off + 8]).try_into().expect("span of 8");
+                let old = F8::from(*d);
+                let pass = mask_from_bits(mask) & z.simd_gt(old);
+                *d = select(pass, z, old).to_array();
+                let mut bits = pass.to_bitmask();
+                while bits != 0 {
+                    let lane = bits.trailing_zeros() as usize;
+                    ids[off + lane] = tri.id;
+                    bits &= bits - 1;
+                }
+            });
+        }
+    }
+    tt.raster = t0.elapsed();
+
+    let t1 = Instant::now();
+    if !any {
+        tt.empty = 1;
+    }
+    for y in rect.y0..rect.y1 {
+        let row = ((y - rect.y0) * TILE) as usize;
+        let mut x = rect.x0;
+        while x < rect.x1 {
+            let off = row + (x - rect.x0) as usize;
+            let lane_ids: [u32; 8] = ids[off..off + 8].try_into().expect("span of 8");
+            let covered = lane_ids.iter().filter(|&&i| i != NO_TRIANGLE).count() as u64;
+            let c = if covered == 0 {
+                ctx.background8(ctx.ray8(x, y))
+            } else {
+                tt.visible += covered;
+                tt.lanes += 8;
+                let d = F8::from(<[f32; 8]>::try_from(&depth[off..off + 8]).expect("span of 8"));
+                ctx.shade8(&binned.shade, lane_ids, d, x, y)
+            };
+            let n = ((rect.x1 - x) as usize).min(8);
+            let (r, g, b) = (c.x.to_array(), c.y.to_array(), c.z.to_array());
+            for (lane, px) in color[off..off + n].iter_mut().enumerate() {
+                *px = Vec3::new(r[lane], g[lane], b[lane]);
+            }
+            x += 8;
+        }
+    }
+    tt.shade = t1.elapsed();
+    tt
+}

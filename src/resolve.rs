@@ -1,0 +1,102 @@
+//! Resolve: linear radiance → display pixels.
+//!
+//! Takes: the frame's linear HDR radiance (tile-major, as the tiles wrote it). Produces:
+//! row-major 8-bit sRGB RGB: exposure (× 2^EV), tone map, sRGB transfer, quantise.
+//!
+//! The sRGB transfer function goes through a 64 Ki-entry table indexed by the tone-mapped
+//! value (in [0, 1]) quantised to 16 bits: the table's worst error is 0.05 of an 8-bit
+//! level (at the steepest, darkest end), and it replaces 3 `powf` per pixel.
+
+use crate::render::Frame;
+use crate::scene::Tonemap;
+use glam::Vec3;
+use rayon::prelude::*;
+use std::sync::OnceLock;
+
+/// Linear → sRGB (the IEC 61966-2-1 curve), for values in [0, 1].
+#[inline]
+pub fn srgb_encode(x: f32) -> f32 {
+    if x <= 0.003_130_8 { 12.92 * x } else { 1.055 * x.powf(1.0 / 2.4) - 0.055 }
+}
+
+/// sRGB → linear.
+#[inline]
+pub fn srgb_decode(x: f32) -> f32 {
+    if x <= 0.040_45 { x / 12.92 } else { ((x + 0.055) / 1.055).powf(2.4) }
+}
+
+fn lut() -> &'static [u8] {
+    static LUT: OnceLock<Vec<u8>> = OnceLock::new();
+    LUT.get_or_init(|| (0..=65535u32).map(|i| (srgb_encode(i as f32 / 65535.0) * 255.0).round() as u8).collect())
+}
+
+/// The tone curve, per channel, for exposed linear radiance `x` ≥ 0. Output in [0, 1].
+#[inline]
+pub fn tonemap(x: f32, op: Tonemap) -> f32 {
+    let x = if x.is_finite() { x.max(0.0) } else { 0.0 };
+    let y = match op {
+        Tonemap::None => x,
+        // Narkowicz 2015, the ACES filmic curve fitted for sRGB displays.
+        Tonemap::Aces => (x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14),
+        Tonemap::Reinhard => x / (1.0 + x),
+    };
+    y.clamp(0.0, 1.0)
+}
+
+/// One pixel to 8-bit sRGB.
+#[inline]
+pub fn encode_pixel(c: Vec3, scale: f32, op: Tonemap) -> [u8; 3] {
+    let t = lut();
+    let q = |x: f32| t[(tonemap(x * scale, op) * 65535.0 + 0.5) as usize];
+    [q(c.x), q(c.y), q(c.z)]
+}
+
+/// Resolve a frame to row-major RGB8.
+pub fn resolve(frame: &Frame, exposure: f32, op: Tonemap) -> Vec<u8> {
+    let (w, h) = (frame.width as usize, frame.height as usize);
+    let scale = exposure.exp2();
+    let mut out = vec![0u8; w * h * 3];
+    out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
+        for x in 0..w {
+            let px = encode_pixel(frame.pixel(x as u32, y as u32), scale, op);
+            row[x * 3..x * 3 + 3].copy_from_slice(&px);
+        }
+    });
+    let _ = h;
+    out
+}
+
+/// Resolve row-major linear radiance to RGB8 (for images that are not frames: references).
+pub fn resolve_linear(rgb: &[Vec3], exposure: f32, op: Tonemap) -> Vec<u8> {
+    let scale = exposure.exp2();
+    rgb.par_iter().flat_map_iter(|c| encode_pixel(*c, scale, op)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lut_matches_exact_encode_within_half_a_level() {
+        for i in 0..=1000 {
+            let x = i as f32 / 1000.0;
+            let exact = srgb_encode(x) * 255.0;
+            let got = encode_pixel(Vec3::splat(x), 1.0, Tonemap::None)[0] as f32;
+            assert!((exact - got).abs() <= 0.55, "x={x}: {exact} vs {got}");
+        }
+    }
+
+    #[test]
+    fn tonemaps_are_monotone_and_bounded() {
+        for op in [Tonemap::None, Tonemap::Aces, Tonemap::Reinhard] {
+            let mut prev = -1.0;
+            for i in 0..2000 {
+                let y = tonemap(i as f32 * 0.01, op);
+                assert!((0.0..=1.0).contains(&y) && y >= prev, "{op:?} at {i}");
+                prev = y;
+            }
+            assert_eq!(tonemap(f32::NAN, op), 0.0);
+            assert_eq!(tonemap(f32::INFINITY, op), 0.0);
+        }
+    }
+}
