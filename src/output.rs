@@ -17,16 +17,27 @@ pub enum Format {
 
 impl Format {
     pub fn from_path(path: &Path) -> Result<Self> {
-        match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .as_deref()
+        {
             Some("png") => Ok(Self::Png),
             Some("exr") => Ok(Self::Exr),
-            _ => Err(Error::file(path, "unsupported output extension (use .png or .exr)")),
+            _ => Err(Error::file(
+                path,
+                "unsupported output extension (use .png or .exr)",
+            )),
         }
     }
 }
 
 fn temp_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
 
@@ -35,10 +46,12 @@ fn atomic(path: &Path, write: impl FnOnce(&Path) -> std::result::Result<(), Stri
     if path.is_dir() {
         return Err(Error::file(path, "is a directory"));
     }
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        if !dir.is_dir() {
-            return Err(Error::file(path, format!("directory {} does not exist", dir.display())));
-        }
+    if let Some(dir) = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty() && !d.is_dir())
+    {
+        let msg = format!("directory {} does not exist", dir.display());
+        return Err(Error::file(path, msg));
     }
     let tmp = temp_path(path);
     if let Err(e) = write(&tmp) {
@@ -54,8 +67,15 @@ fn atomic(path: &Path, write: impl FnOnce(&Path) -> std::result::Result<(), Stri
 /// Write row-major RGB8 as PNG.
 pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
     atomic(path, |tmp| {
-        image::save_buffer_with_format(tmp, rgb, width, height, image::ColorType::Rgb8, image::ImageFormat::Png)
-            .map_err(|e| e.to_string())
+        image::save_buffer_with_format(
+            tmp,
+            rgb,
+            width,
+            height,
+            image::ColorType::Rgb8,
+            image::ImageFormat::Png,
+        )
+        .map_err(|e| e.to_string())
     })
 }
 

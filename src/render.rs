@@ -51,11 +51,17 @@ impl Frame {
     }
     /// Row-major linear radiance.
     pub fn linear(&self) -> Vec<Vec3> {
-        (0..self.height).flat_map(|y| (0..self.width).map(move |x| (x, y))).map(|(x, y)| self.pixel(x, y)).collect()
+        (0..self.height)
+            .flat_map(|y| (0..self.width).map(move |x| (x, y)))
+            .map(|(x, y)| self.pixel(x, y))
+            .collect()
     }
     /// Row-major triangle ids.
     pub fn id_rows(&self) -> Vec<u32> {
-        (0..self.height).flat_map(|y| (0..self.width).map(move |x| (x, y))).map(|(x, y)| self.id(x, y)).collect()
+        (0..self.height)
+            .flat_map(|y| (0..self.width).map(move |x| (x, y)))
+            .map(|(x, y)| self.id(x, y))
+            .collect()
     }
 }
 
@@ -94,7 +100,10 @@ pub struct RenderOptions {
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        Self { cull_backfaces: true, cull_meshes: true }
+        Self {
+            cull_backfaces: true,
+            cull_meshes: true,
+        }
     }
 }
 
@@ -128,7 +137,14 @@ pub fn render(
 
     let t1 = Instant::now();
     let grid = Grid::new(width, height);
-    let binned = bin::front_end(&scene.meshes, &verts, grid, FrontOptions { cull_backfaces: opts.cull_backfaces });
+    let binned = bin::front_end(
+        &scene.meshes,
+        &verts,
+        grid,
+        FrontOptions {
+            cull_backfaces: opts.cull_backfaces,
+        },
+    );
     stats.front_end = t1.elapsed();
     stats.front = binned.stats;
 
@@ -164,12 +180,15 @@ pub fn render(
         ids: vec![NO_TRIANGLE; grid.tiles() * TILE_PIXELS],
     };
     let totals = Mutex::new(TileTotals::default());
-    frame.color.par_chunks_mut(TILE_PIXELS).zip(frame.ids.par_chunks_mut(TILE_PIXELS)).enumerate().for_each(
-        |(ti, (color, ids))| {
+    frame
+        .color
+        .par_chunks_mut(TILE_PIXELS)
+        .zip(frame.ids.par_chunks_mut(TILE_PIXELS))
+        .enumerate()
+        .for_each(|(ti, (color, ids))| {
             let tt = render_tile(ti, &binned, &ctx, color, ids);
             totals.lock().map(|mut t| t.add(&tt)).ok();
-        },
-    );
+        });
     stats.tiles = t2.elapsed();
     let tt = totals.into_inner().unwrap_or_default();
     stats.raster_cpu = tt.raster;
@@ -205,7 +224,13 @@ impl TileTotals {
 }
 
 /// Raster then shade one tile into its slices of the frame.
-fn render_tile(ti: usize, binned: &Binned, ctx: &ShadeCtx, color: &mut [Vec3], ids: &mut [u32]) -> TileTotals {
+fn render_tile(
+    ti: usize,
+    binned: &Binned,
+    ctx: &ShadeCtx,
+    color: &mut [Vec3],
+    ids: &mut [u32],
+) -> TileTotals {
     let mut tt = TileTotals::default();
     let rect = binned.grid.rect(ti);
     let t0 = Instant::now();

@@ -16,18 +16,30 @@ use std::sync::OnceLock;
 /// Linear → sRGB (the IEC 61966-2-1 curve), for values in [0, 1].
 #[inline]
 pub fn srgb_encode(x: f32) -> f32 {
-    if x <= 0.003_130_8 { 12.92 * x } else { 1.055 * x.powf(1.0 / 2.4) - 0.055 }
+    if x <= 0.003_130_8 {
+        12.92 * x
+    } else {
+        1.055 * x.powf(1.0 / 2.4) - 0.055
+    }
 }
 
 /// sRGB → linear.
 #[inline]
 pub fn srgb_decode(x: f32) -> f32 {
-    if x <= 0.040_45 { x / 12.92 } else { ((x + 0.055) / 1.055).powf(2.4) }
+    if x <= 0.040_45 {
+        x / 12.92
+    } else {
+        ((x + 0.055) / 1.055).powf(2.4)
+    }
 }
 
 fn lut() -> &'static [u8] {
     static LUT: OnceLock<Vec<u8>> = OnceLock::new();
-    LUT.get_or_init(|| (0..=65535u32).map(|i| (srgb_encode(i as f32 / 65535.0) * 255.0).round() as u8).collect())
+    LUT.get_or_init(|| {
+        (0..=65535u32)
+            .map(|i| (srgb_encode(i as f32 / 65535.0) * 255.0).round() as u8)
+            .collect()
+    })
 }
 
 /// The tone curve, per channel, for exposed linear radiance `x` ≥ 0. Output in [0, 1].
@@ -69,7 +81,9 @@ pub fn resolve(frame: &Frame, exposure: f32, op: Tonemap) -> Vec<u8> {
 /// Resolve row-major linear radiance to RGB8 (for images that are not frames: references).
 pub fn resolve_linear(rgb: &[Vec3], exposure: f32, op: Tonemap) -> Vec<u8> {
     let scale = exposure.exp2();
-    rgb.par_iter().flat_map_iter(|c| encode_pixel(*c, scale, op)).collect()
+    rgb.par_iter()
+        .flat_map_iter(|c| encode_pixel(*c, scale, op))
+        .collect()
 }
 
 #[cfg(test)]

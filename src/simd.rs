@@ -38,8 +38,13 @@ pub fn select_i(mask: I8, a: I8, b: I8) -> I8 {
 /// A lane mask from 8 booleans.
 #[inline(always)]
 pub fn mask_from_bits(bits: u32) -> F8 {
-    let lanes: [f32; 8] =
-        std::array::from_fn(|i| if bits >> i & 1 == 1 { f32::from_bits(u32::MAX) } else { 0.0 });
+    let lanes: [f32; 8] = std::array::from_fn(|i| {
+        if bits >> i & 1 == 1 {
+            f32::from_bits(u32::MAX)
+        } else {
+            0.0
+        }
+    });
     F8::from(lanes)
 }
 
@@ -67,7 +72,11 @@ pub fn pow5_8(x: F8) -> F8 {
 #[inline(always)]
 pub fn gather8(table: &[f32], idx: [u32; 8]) -> F8 {
     let max = idx.iter().copied().max().unwrap_or(0) as usize;
-    assert!(max < table.len(), "gather8: index {max} out of {}", table.len());
+    assert!(
+        max < table.len(),
+        "gather8: index {max} out of {}",
+        table.len()
+    );
     // SAFETY: every index is <= max, and max < table.len() was asserted above.
     let lanes: [f32; 8] = std::array::from_fn(|i| unsafe { *table.get_unchecked(idx[i] as usize) });
     F8::from(lanes)
@@ -76,9 +85,17 @@ pub fn gather8(table: &[f32], idx: [u32; 8]) -> F8 {
 /// Gather one field of a struct per lane: `f(&items[idx[i]])`. Used to transpose
 /// per-triangle records (array of structs) into lanes (structure of arrays).
 #[inline(always)]
-pub fn gather_with<T, const N: usize>(items: &[T], idx: [u32; 8], f: impl Fn(&T) -> [f32; N]) -> [F8; N] {
+pub fn gather_with<T, const N: usize>(
+    items: &[T],
+    idx: [u32; 8],
+    f: impl Fn(&T) -> [f32; N],
+) -> [F8; N] {
     let max = idx.iter().copied().max().unwrap_or(0) as usize;
-    assert!(max < items.len(), "gather_with: index {max} out of {}", items.len());
+    assert!(
+        max < items.len(),
+        "gather_with: index {max} out of {}",
+        items.len()
+    );
     let mut out = [[0.0f32; 8]; N];
     for lane in 0..8 {
         // SAFETY: idx[lane] <= max < items.len(), asserted above.
@@ -101,8 +118,18 @@ pub struct EdgeSteps8 {
 impl EdgeSteps8 {
     #[inline(always)]
     pub fn new(step: [i64; 3]) -> Self {
-        let lane = |k: usize, base: i64| I64x4::from([base * step[k], (base + 1) * step[k], (base + 2) * step[k], (base + 3) * step[k]]);
-        Self { lo: [lane(0, 0), lane(1, 0), lane(2, 0)], hi: [lane(0, 4), lane(1, 4), lane(2, 4)] }
+        let lane = |k: usize, base: i64| {
+            I64x4::from([
+                base * step[k],
+                (base + 1) * step[k],
+                (base + 2) * step[k],
+                (base + 3) * step[k],
+            ])
+        };
+        Self {
+            lo: [lane(0, 0), lane(1, 0), lane(2, 0)],
+            hi: [lane(0, 4), lane(1, 4), lane(2, 4)],
+        }
     }
 }
 
@@ -113,17 +140,19 @@ pub fn edge_mask8(e: [i64; 3], steps: &EdgeSteps8) -> u32 {
     let z = I64x4::ZERO;
     let mut lo = I64x4::splat(-1);
     let mut hi = I64x4::splat(-1);
-    for k in 0..3 {
-        let ek = I64x4::splat(e[k]);
-        lo &= (ek + steps.lo[k]).simd_gt(z);
-        hi &= (ek + steps.hi[k]).simd_gt(z);
+    for ((&ek, &sl), &sh) in e.iter().zip(&steps.lo).zip(&steps.hi) {
+        let ek = I64x4::splat(ek);
+        lo &= (ek + sl).simd_gt(z);
+        hi &= (ek + sh).simd_gt(z);
     }
     lo.to_bitmask() | hi.to_bitmask() << 4
 }
 
 /// Scalar twin of [`edge_mask8`].
 pub fn edge_mask(e: [i64; 3], step: [i64; 3]) -> u32 {
-    (0..8).filter(|&i| (0..3).all(|k| e[k] + i as i64 * step[k] > 0)).fold(0, |m, i| m | 1 << i)
+    (0..8)
+        .filter(|&i| (0..3).all(|k| e[k] + i as i64 * step[k] > 0))
+        .fold(0, |m, i| m | 1 << i)
 }
 
 /// Lane index 0..7 as floats.
@@ -165,12 +194,25 @@ impl V3x8 {
     #[inline(always)]
     pub fn normalize_or_zero(self) -> Self {
         let len2 = self.length_squared();
-        let inv = select(len2.simd_gt(splat(1e-30)), len2.sqrt().recip(), F8::ZERO);
+        // A true division: `F8::recip` is the 12-bit hardware approximation.
+        let inv = select(len2.simd_gt(splat(1e-30)), F8::ONE / len2.sqrt(), F8::ZERO);
         self * inv
     }
     #[inline(always)]
+    pub fn cross(self, o: Self) -> Self {
+        Self::new(
+            self.y.mul_sub(o.z, self.z * o.y),
+            self.z.mul_sub(o.x, self.x * o.z),
+            self.x.mul_sub(o.y, self.y * o.x),
+        )
+    }
+    #[inline(always)]
     pub fn mul_add(self, s: F8, acc: Self) -> Self {
-        Self::new(self.x.mul_add(s, acc.x), self.y.mul_add(s, acc.y), self.z.mul_add(s, acc.z))
+        Self::new(
+            self.x.mul_add(s, acc.x),
+            self.y.mul_add(s, acc.y),
+            self.z.mul_add(s, acc.z),
+        )
     }
     #[inline(always)]
     pub fn hadamard(self, o: Self) -> Self {
@@ -178,12 +220,20 @@ impl V3x8 {
     }
     #[inline(always)]
     pub fn select(mask: F8, a: Self, b: Self) -> Self {
-        Self::new(select(mask, a.x, b.x), select(mask, a.y, b.y), select(mask, a.z, b.z))
+        Self::new(
+            select(mask, a.x, b.x),
+            select(mask, a.y, b.y),
+            select(mask, a.z, b.z),
+        )
     }
     /// Lane `i` as a scalar vector.
     #[inline(always)]
     pub fn lane(self, i: usize) -> glam::Vec3 {
-        glam::Vec3::new(self.x.to_array()[i], self.y.to_array()[i], self.z.to_array()[i])
+        glam::Vec3::new(
+            self.x.to_array()[i],
+            self.y.to_array()[i],
+            self.z.to_array()[i],
+        )
     }
     /// Build from 8 scalar vectors.
     pub fn from_lanes(v: [glam::Vec3; 8]) -> Self {
@@ -260,7 +310,11 @@ mod tests {
         for _ in 0..10_000 {
             let e = [next() << 20, next(), next() * 3];
             let s = [next() << 10, next(), -next()];
-            assert_eq!(edge_mask8(e, &EdgeSteps8::new(s)), edge_mask(e, s), "e={e:?} s={s:?}");
+            assert_eq!(
+                edge_mask8(e, &EdgeSteps8::new(s)),
+                edge_mask(e, s),
+                "e={e:?} s={s:?}"
+            );
         }
     }
 

@@ -1,1 +1,7 @@
+//! The one integration-test binary. Each module tests one stage or one promise.
 
+mod brdf;
+mod cli;
+mod common;
+mod raster;
+mod render;

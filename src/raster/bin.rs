@@ -76,7 +76,12 @@ pub struct Grid {
 
 impl Grid {
     pub fn new(width: u32, height: u32) -> Self {
-        Self { width, height, tiles_x: width.div_ceil(TILE), tiles_y: height.div_ceil(TILE) }
+        Self {
+            width,
+            height,
+            tiles_x: width.div_ceil(TILE),
+            tiles_y: height.div_ceil(TILE),
+        }
     }
     pub fn tiles(&self) -> usize {
         (self.tiles_x * self.tiles_y) as usize
@@ -107,7 +112,9 @@ pub struct FrontOptions {
 
 impl Default for FrontOptions {
     fn default() -> Self {
-        Self { cull_backfaces: true }
+        Self {
+            cull_backfaces: true,
+        }
     }
 }
 
@@ -119,7 +126,12 @@ struct Work {
 }
 
 /// Run the front end over all meshes. `verts[m]` is `None` for a mesh culled as a whole.
-pub fn front_end(meshes: &[Mesh], verts: &[Option<Vertices>], grid: Grid, opts: FrontOptions) -> Binned {
+pub fn front_end(
+    meshes: &[Mesh],
+    verts: &[Option<Vertices>],
+    grid: Grid,
+    opts: FrontOptions,
+) -> Binned {
     let total: usize = meshes.iter().map(|m| m.indices.len()).sum();
     let mut shade = vec![ShadeTri::default(); total];
     let mut work = Vec::new();
@@ -133,7 +145,11 @@ pub fn front_end(meshes: &[Mesh], verts: &[Option<Vertices>], grid: Grid, opts: 
         let mut s = 0;
         while s < m.indices.len() {
             let e = (s + CHUNK).min(m.indices.len());
-            work.push(Work { mesh: mi, start: s, end: e });
+            work.push(Work {
+                mesh: mi,
+                start: s,
+                end: e,
+            });
             s = e;
         }
     }
@@ -156,7 +172,13 @@ pub fn front_end(meshes: &[Mesh], verts: &[Option<Vertices>], grid: Grid, opts: 
         .map(|(w, out)| {
             let mesh = &meshes[w.mesh];
             match &verts[w.mesh] {
-                None => (Chunk { tile_start: vec![0; grid.tiles() + 1], ..Default::default() }, FrontStats::default()),
+                None => (
+                    Chunk {
+                        tile_start: vec![0; grid.tiles() + 1],
+                        ..Default::default()
+                    },
+                    FrontStats::default(),
+                ),
                 Some(v) => process_chunk(mesh, v, w, bases[w.mesh], out, grid, &planes, opts),
             }
         })
@@ -166,7 +188,12 @@ pub fn front_end(meshes: &[Mesh], verts: &[Option<Vertices>], grid: Grid, opts: 
         stats.add(&s);
         chunks.push(c);
     }
-    Binned { grid, chunks, shade, stats }
+    Binned {
+        grid,
+        chunks,
+        shade,
+        stats,
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -186,7 +213,9 @@ fn process_chunk(
     for (slot, t) in (w.start..w.end).enumerate() {
         let idx = mesh.indices[t];
         let c = idx.map(|i| v.clip[i as usize]);
-        let fcode = c.iter().fold(u32::MAX, |acc, p| acc & clip::frustum_outcode(*p));
+        let fcode = c
+            .iter()
+            .fold(u32::MAX, |acc, p| acc & clip::frustum_outcode(*p));
         let nonfinite = c.iter().any(|p| !p.is_finite());
         if fcode != 0 || nonfinite {
             st.culled_frustum += 1;
@@ -205,7 +234,10 @@ fn process_chunk(
         };
         if gcode == 0 {
             let s = c.map(|p| setup::snap(p, grid.width, grid.height));
-            push(setup::setup(s, grid.width, grid.height, id, opts.cull_backfaces), &mut tris);
+            push(
+                setup::setup(s, grid.width, grid.height, id, opts.cull_backfaces),
+                &mut tris,
+            );
         } else {
             st.clipped += 1;
             let n = clip::clip_triangle(c, gcode, planes, &mut poly);
@@ -214,7 +246,16 @@ fn process_chunk(
                 for k in 1..n - 1 {
                     let s1 = setup::snap(poly[k], grid.width, grid.height);
                     let s2 = setup::snap(poly[k + 1], grid.width, grid.height);
-                    push(setup::setup([s0, s1, s2], grid.width, grid.height, id, opts.cull_backfaces), &mut tris);
+                    push(
+                        setup::setup(
+                            [s0, s1, s2],
+                            grid.width,
+                            grid.height,
+                            id,
+                            opts.cull_backfaces,
+                        ),
+                        &mut tris,
+                    );
                 }
             }
         }
@@ -224,7 +265,11 @@ fn process_chunk(
                 st.culled_zero_area += 1;
                 continue;
             };
-            out[slot] = ShadeTri { m, n: idx.map(|i| v.normal[i as usize]), material: mesh.material };
+            out[slot] = ShadeTri {
+                m,
+                n: idx.map(|i| v.normal[i as usize]),
+                material: mesh.material,
+            };
         } else if back {
             st.culled_backface += 1;
         } else if zero {
@@ -267,7 +312,11 @@ fn bin(tris: Vec<RasterTri>, grid: Grid, st: &mut FrontStats) -> Chunk {
         });
     }
     st.bin_entries += items.len() as u64;
-    Chunk { tris, tile_start: count, items }
+    Chunk {
+        tris,
+        tile_start: count,
+        items,
+    }
 }
 
 /// False when one edge excludes the whole tile at (x, y) (its maximum over the tile's

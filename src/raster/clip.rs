@@ -48,7 +48,8 @@ pub fn outcode(v: Vec4, planes: &[Plane; 5]) -> u32 {
     let mut c = 0;
     for (i, p) in planes.iter().enumerate() {
         // NaN compares false: a NaN vertex is "outside" every plane and is rejected.
-        if !(p.dot(v) >= 0.0) {
+        let inside = p.dot(v) >= 0.0;
+        if !inside {
             c |= 1 << i;
         }
     }
@@ -59,7 +60,10 @@ pub fn outcode(v: Vec4, planes: &[Plane; 5]) -> u32 {
 /// entirely off screen before any setup.
 #[inline]
 pub fn frustum_outcode(v: Vec4) -> u32 {
-    ((v.x > v.w) as u32) | ((v.x < -v.w) as u32) << 1 | ((v.y > v.w) as u32) << 2 | ((v.y < -v.w) as u32) << 3
+    ((v.x > v.w) as u32)
+        | ((v.x < -v.w) as u32) << 1
+        | ((v.y > v.w) as u32) << 2
+        | ((v.y < -v.w) as u32) << 3
         | ((v.z > v.w) as u32) << 4
 }
 
@@ -68,7 +72,12 @@ pub const MAX_POLY: usize = 8;
 
 /// Clip a triangle against the planes named in `mask`. Returns the polygon's vertex count
 /// (0 when nothing is left); the vertices are written to `out`.
-pub fn clip_triangle(tri: [Vec4; 3], mask: u32, planes: &[Plane; 5], out: &mut [Vec4; MAX_POLY + 1]) -> usize {
+pub fn clip_triangle(
+    tri: [Vec4; 3],
+    mask: u32,
+    planes: &[Plane; 5],
+    out: &mut [Vec4; MAX_POLY + 1],
+) -> usize {
     let mut a = [Vec4::ZERO; MAX_POLY + 1];
     a[..3].copy_from_slice(&tri);
     let mut n = 3;
@@ -91,7 +100,11 @@ pub fn clip_triangle(tri: [Vec4; 3], mask: u32, planes: &[Plane; 5], out: &mut [
             }
             if cin != nin && m < MAX_POLY + 1 {
                 // Always interpolate from the inside vertex to the outside one.
-                let (vi, di, vo, d_o) = if cin { (cur, dc, nxt, dn) } else { (nxt, dn, cur, dc) };
+                let (vi, di, vo, d_o) = if cin {
+                    (cur, dc, nxt, dn)
+                } else {
+                    (nxt, dn, cur, dc)
+                };
                 let t = di / (di - d_o);
                 b[m] = vi + (vo - vi) * t;
                 m += 1;
@@ -115,7 +128,11 @@ mod tests {
     fn near_plane_cut_keeps_front_part() {
         let pl = planes(100, 100);
         // One vertex behind the camera (w < 0).
-        let tri = [Vec4::new(0.0, 0.0, 0.1, 1.0), Vec4::new(0.5, 0.0, 0.1, 1.0), Vec4::new(0.0, 0.0, 0.1, -1.0)];
+        let tri = [
+            Vec4::new(0.0, 0.0, 0.1, 1.0),
+            Vec4::new(0.5, 0.0, 0.1, 1.0),
+            Vec4::new(0.0, 0.0, 0.1, -1.0),
+        ];
         let code = tri.iter().fold(0, |c, v| c | outcode(*v, &pl));
         let mut out = [Vec4::ZERO; MAX_POLY + 1];
         let n = clip_triangle(tri, code, &pl, &mut out);
@@ -138,6 +155,9 @@ mod tests {
         let n2 = clip_triangle([b, a, c2], 1, &pl, &mut o2);
         let cut1: Vec<_> = o1[..n1].iter().filter(|v| **v != a && **v != c1).collect();
         let cut2: Vec<_> = o2[..n2].iter().filter(|v| **v != a && **v != c2).collect();
-        assert!(cut1.iter().any(|v| cut2.contains(v)), "{cut1:?} vs {cut2:?}");
+        assert!(
+            cut1.iter().any(|v| cut2.contains(v)),
+            "{cut1:?} vs {cut2:?}"
+        );
     }
 }

@@ -64,7 +64,11 @@ pub fn snap(v: Vec4, w: u32, h: u32) -> (i64, i64, f32) {
     let inv_w = 1.0 / v.w;
     let sx = (v.x * inv_w + 1.0) * 0.5 * w as f32;
     let sy = (1.0 - v.y * inv_w) * 0.5 * h as f32;
-    ((sx * ONE as f32).round() as i64, (sy * ONE as f32).round() as i64, v.z * inv_w)
+    (
+        (sx * ONE as f32).round() as i64,
+        (sy * ONE as f32).round() as i64,
+        v.z * inv_w,
+    )
 }
 
 /// Result of setting up one screen triangle.
@@ -157,7 +161,10 @@ pub fn barycentric_matrix(c: [Vec4; 3], width: u32, height: u32) -> Option<[Vec3
     let m = cm.inverse() * to_ndc;
     // The overall scale cancels in b = u / Σu: normalise it to keep f32 in range.
     let rows = [m.row(0), m.row(1), m.row(2)];
-    let s = rows.iter().map(|r| r.abs().max_element()).fold(0.0, f64::max);
+    let s = rows
+        .iter()
+        .map(|r| r.abs().max_element())
+        .fold(0.0, f64::max);
     if !(s.is_finite() && s > 0.0) {
         return None;
     }
@@ -170,12 +177,20 @@ mod tests {
 
     #[test]
     fn barycentrics_reproduce_vertices() {
-        let c = [Vec4::new(-0.5, -0.5, 0.1, 1.0), Vec4::new(0.5, -0.4, 0.1, 2.0), Vec4::new(0.0, 0.6, 0.1, 4.0)];
+        let c = [
+            Vec4::new(-0.5, -0.5, 0.1, 1.0),
+            Vec4::new(0.5, -0.4, 0.1, 2.0),
+            Vec4::new(0.0, 0.6, 0.1, 4.0),
+        ];
         let m = barycentric_matrix(c, 200, 100).unwrap();
         for (i, v) in c.iter().enumerate() {
             let sx = (v.x / v.w + 1.0) * 100.0;
             let sy = (1.0 - v.y / v.w) * 50.0;
-            let u = Vec3::new(m[0].dot(Vec3::new(sx, sy, 1.0)), m[1].dot(Vec3::new(sx, sy, 1.0)), m[2].dot(Vec3::new(sx, sy, 1.0)));
+            let u = Vec3::new(
+                m[0].dot(Vec3::new(sx, sy, 1.0)),
+                m[1].dot(Vec3::new(sx, sy, 1.0)),
+                m[2].dot(Vec3::new(sx, sy, 1.0)),
+            );
             let b = u / (u.x + u.y + u.z);
             assert!((b[i] - 1.0).abs() < 1e-5, "vertex {i}: {b:?}");
         }

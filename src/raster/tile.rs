@@ -40,7 +40,11 @@ pub struct RasterCounters {
 fn range_mask(x: u32, lo: u32, hi: u32) -> u32 {
     let a = lo.saturating_sub(x).min(8);
     let b = hi.saturating_sub(x).min(8);
-    if b <= a { 0 } else { ((1u32 << b) - 1) & !((1u32 << a) - 1) }
+    if b <= a {
+        0
+    } else {
+        ((1u32 << b) - 1) & !((1u32 << a) - 1)
+    }
 }
 
 /// Rasterize `t` within `tile`. `span(y, x, mask, z)` receives absolute pixel row `y`, the
@@ -93,9 +97,19 @@ pub fn raster_tri(
             let ys = by.max(y_lo);
             let ye = (by + BLOCK).min(y_hi);
             for y in ys..ye {
-                let mask = if full { xmask } else { xmask & edge_mask8([edge_at(0, bx, y), edge_at(1, bx, y), edge_at(2, bx, y)], &steps) };
+                let mask = if full {
+                    xmask
+                } else {
+                    xmask
+                        & edge_mask8(
+                            [edge_at(0, bx, y), edge_at(1, bx, y), edge_at(2, bx, y)],
+                            &steps,
+                        )
+                };
                 if mask != 0 {
-                    let zrow = t.z0 + t.zx * (bx as f32 - t.bbox[0] as f32) + t.zy * (y as f32 - t.bbox[2] as f32);
+                    let zrow = t.z0
+                        + t.zx * (bx as f32 - t.bbox[0] as f32)
+                        + t.zy * (y as f32 - t.bbox[2] as f32);
                     span(y, bx, mask, splat(zrow) + zlane);
                 }
             }

@@ -25,7 +25,11 @@ pub fn transform_mesh(mesh: &Mesh, view_proj: Mat4) -> Vertices {
     let mvp = view_proj * model;
     let nm = mesh.normal_matrix();
     let n = mesh.positions.len();
-    let mut out = Vertices { clip: vec![Vec4::ZERO; n], world: vec![Vec3::ZERO; n], normal: vec![Vec3::ZERO; n] };
+    let mut out = Vertices {
+        clip: vec![Vec4::ZERO; n],
+        world: vec![Vec3::ZERO; n],
+        normal: vec![Vec3::ZERO; n],
+    };
     out.clip
         .par_chunks_mut(CHUNK)
         .zip(out.world.par_chunks_mut(CHUNK))
@@ -60,5 +64,9 @@ pub fn frustum_culls(mesh: &Mesh, view_proj: Mat4) -> bool {
         mvp * p.extend(1.0)
     });
     let out = |f: &dyn Fn(Vec4) -> bool| corners.iter().all(|c| f(*c));
-    out(&|c| c.x > c.w) || out(&|c| c.x < -c.w) || out(&|c| c.y > c.w) || out(&|c| c.y < -c.w) || out(&|c| c.z > c.w)
+    out(&|c| c.x > c.w)
+        || out(&|c| c.x < -c.w)
+        || out(&|c| c.y > c.w)
+        || out(&|c| c.y < -c.w)
+        || out(&|c| c.z > c.w)
 }

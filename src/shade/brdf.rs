@@ -43,7 +43,11 @@ pub enum KMode {
 /// Perceptual roughness after the clamp.
 #[inline]
 pub fn clamp_roughness(r: f32) -> f32 {
-    if r.is_nan() { 1.0 } else { r.clamp(MIN_ROUGHNESS, 1.0) }
+    if r.is_nan() {
+        1.0
+    } else {
+        r.clamp(MIN_ROUGHNESS, 1.0)
+    }
 }
 
 /// Smith Schlick-GGX `k` for a clamped perceptual roughness.
@@ -85,11 +89,23 @@ impl BrdfParams {
 // ---------------------------------------------------------------------------------------
 // scalar f32
 
-/// GGX / Trowbridge-Reitz normal distribution.
+/// GGX / Trowbridge-Reitz normal distribution, D = α² / (π ((n·h)²(α² − 1) + 1)²).
+///
+/// Written as α² / (π (cos²·α² + sin²)²) with sin² = 1 − (n·h)² = (1 − n·h)(1 + n·h): the
+/// textbook form cancels catastrophically in f32 near the peak when α² ≈ 4·10⁻⁶ (the
+/// smallest roughness); this form does not (the f32 error at the peak drops from 0.6% to
+/// f32 rounding).
 #[inline]
 pub fn ggx_d(nh: f32, alpha: f32) -> f32 {
+    ggx_d_cs(nh * nh, (1.0 - nh) * (1.0 + nh), alpha)
+}
+
+/// [`ggx_d`] from cos²θh and sin²θh given separately; the shader passes sin²θh = |n × h|²,
+/// which stays accurate when h ≈ n.
+#[inline]
+pub fn ggx_d_cs(cos2: f32, sin2: f32, alpha: f32) -> f32 {
     let a2 = alpha * alpha;
-    let d = nh * nh * (a2 - 1.0) + 1.0;
+    let d = cos2.mul_add(a2, sin2);
     a2 / (PI * d * d)
 }
 
@@ -124,9 +140,13 @@ pub fn eval_cos(p: &BrdfParams, n: Vec3, v: Vec3, l: Vec3, mode: KMode) -> Vec3 
     let h = (l + v).normalize_or_zero();
     let nh = n.dot(h).clamp(0.0, 1.0);
     let lh = l.dot(h).clamp(0.0, 1.0);
-    let d = ggx_d(nh, p.alpha);
+    let d = ggx_d_cs(nh * nh, n.cross(h).length_squared().min(1.0), p.alpha);
     let vis = smith_vis(nv, nl, smith_k(p.roughness, mode));
-    let f = Vec3::new(schlick_f(p.f0.x, lh), schlick_f(p.f0.y, lh), schlick_f(p.f0.z, lh));
+    let f = Vec3::new(
+        schlick_f(p.f0.x, lh),
+        schlick_f(p.f0.y, lh),
+        schlick_f(p.f0.z, lh),
+    );
     let spec = f * (d * vis);
     let diff = p.diffuse * (Vec3::ONE - f) / PI;
     (spec + diff) * nl
@@ -138,8 +158,14 @@ pub fn eval_cos(p: &BrdfParams, n: Vec3, v: Vec3, l: Vec3, mode: KMode) -> Vec3 
 /// [`ggx_d`], 8 lanes.
 #[inline(always)]
 pub fn ggx_d8(nh: F8, alpha: F8) -> F8 {
+    ggx_d_cs8(nh * nh, (F8::ONE - nh) * (F8::ONE + nh), alpha)
+}
+
+/// [`ggx_d_cs`], 8 lanes.
+#[inline(always)]
+pub fn ggx_d_cs8(cos2: F8, sin2: F8, alpha: F8) -> F8 {
     let a2 = alpha * alpha;
-    let d = (nh * nh).mul_add(a2 - F8::ONE, F8::ONE);
+    let d = cos2.mul_add(a2, sin2);
     a2 / (splat(PI) * d * d)
 }
 
@@ -193,7 +219,12 @@ impl Surface8 {
     pub fn new(n: V3x8, v: V3x8, p: &BrdfParams8) -> Self {
         let nv = shading_nv8(n.dot(v));
         let r1 = p.roughness + F8::ONE;
-        Self { n, v, nv, k: r1 * r1 * splat(0.125) }
+        Self {
+            n,
+            v,
+            nv,
+            k: r1 * r1 * splat(0.125),
+        }
     }
 }
 
@@ -206,7 +237,8 @@ pub fn eval_cos8(p: &BrdfParams8, s: &Surface8, l: V3x8) -> V3x8 {
     let h = (l + s.v).normalize_or_zero();
     let nh = s.n.dot(h).max(F8::ZERO).min(F8::ONE);
     let lh = l.dot(h).max(F8::ZERO).min(F8::ONE);
-    let dv = ggx_d8(nh, p.alpha) * smith_vis8(s.nv, nl, s.k);
+    let sin2 = s.n.cross(h).length_squared().min(F8::ONE);
+    let dv = ggx_d_cs8(nh * nh, sin2, p.alpha) * smith_vis8(s.nv, nl, s.k);
     let w = schlick_w8(lh);
     let inv_pi = splat(1.0 / PI);
     let chan = |f0: F8, diff: F8| {
@@ -214,7 +246,11 @@ pub fn eval_cos8(p: &BrdfParams8, s: &Surface8, l: V3x8) -> V3x8 {
         let v = f.mul_add(dv, diff * (F8::ONE - f) * inv_pi) * nl;
         select(lit, v, F8::ZERO)
     };
-    V3x8::new(chan(p.f0.x, p.diffuse.x), chan(p.f0.y, p.diffuse.y), chan(p.f0.z, p.diffuse.z))
+    V3x8::new(
+        chan(p.f0.x, p.diffuse.x),
+        chan(p.f0.y, p.diffuse.y),
+        chan(p.f0.z, p.diffuse.z),
+    )
 }
 
 // ---------------------------------------------------------------------------------------
@@ -248,7 +284,11 @@ pub mod oracle {
     }
 
     pub fn k(roughness: f64, ibl: bool) -> f64 {
-        if ibl { roughness.powi(4) / 2.0 } else { (roughness + 1.0).powi(2) / 8.0 }
+        if ibl {
+            roughness.powi(4) / 2.0
+        } else {
+            (roughness + 1.0).powi(2) / 8.0
+        }
     }
 
     /// Material in f64: (f0, diffuse, clamped perceptual roughness).
@@ -264,7 +304,11 @@ pub mod oracle {
             let r = roughness.clamp(super::MIN_ROUGHNESS as f64, 1.0);
             let m = metallic.clamp(0.0, 1.0);
             let d0 = DVec3::splat(0.16 * reflectance * reflectance);
-            Self { f0: d0 + (base - d0) * m, diffuse: base * (1.0 - m), roughness: r }
+            Self {
+                f0: d0 + (base - d0) * m,
+                diffuse: base * (1.0 - m),
+                roughness: r,
+            }
         }
     }
 
@@ -277,13 +321,21 @@ pub mod oracle {
         let nl = nl.min(1.0);
         let nv = n.dot(v).abs().max(super::MIN_NV as f64);
         let hs = l + v;
-        let h = if hs.length() > 1e-12 { hs.normalize() } else { DVec3::ZERO };
+        let h = if hs.length() > 1e-12 {
+            hs.normalize()
+        } else {
+            DVec3::ZERO
+        };
         let nh = n.dot(h).clamp(0.0, 1.0);
         let lh = l.dot(h).clamp(0.0, 1.0);
         let alpha = p.roughness * p.roughness;
         let d = ggx_d(nh, alpha);
         let g = smith_g(nl, nv, k(p.roughness, ibl));
-        let f = DVec3::new(schlick_f(p.f0.x, lh), schlick_f(p.f0.y, lh), schlick_f(p.f0.z, lh));
+        let f = DVec3::new(
+            schlick_f(p.f0.x, lh),
+            schlick_f(p.f0.y, lh),
+            schlick_f(p.f0.z, lh),
+        );
         let spec = f * (d * g / (4.0 * nl * nv));
         let diff = p.diffuse * (DVec3::ONE - f) / PI;
         (spec + diff) * nl

@@ -52,9 +52,18 @@ pub fn incident(light: &Light, p: Vec3) -> (Vec3, Vec3) {
         LightKind::Point { position, range } => {
             let d = position - p;
             let d2 = d.length_squared();
-            (d.normalize_or_zero(), light.radiance * point_falloff(d2, range))
+            (
+                d.normalize_or_zero(),
+                light.radiance * point_falloff(d2, range),
+            )
         }
-        LightKind::Spot { position, direction, range, cos_inner, cos_outer } => {
+        LightKind::Spot {
+            position,
+            direction,
+            range,
+            cos_inner,
+            cos_outer,
+        } => {
             let d = position - p;
             let d2 = d.length_squared();
             let l = d.normalize_or_zero();
@@ -85,7 +94,9 @@ pub fn point_falloff8(d2: F8, range: f32) -> F8 {
 #[inline(always)]
 pub fn spot_cone8(cos_theta: F8, cos_inner: f32, cos_outer: f32) -> F8 {
     let inv = 1.0 / (cos_inner - cos_outer).max(1e-4);
-    let t = ((cos_theta - splat(cos_outer)) * splat(inv)).max(F8::ZERO).min(F8::ONE);
+    let t = ((cos_theta - splat(cos_outer)) * splat(inv))
+        .max(F8::ZERO)
+        .min(F8::ONE);
     t * t
 }
 
@@ -100,12 +111,21 @@ pub fn incident8(light: &Light, p: V3x8) -> (V3x8, F8) {
             let d2 = d.length_squared();
             (d.normalize_or_zero(), point_falloff8(d2, range))
         }
-        LightKind::Spot { position, direction, range, cos_inner, cos_outer } => {
+        LightKind::Spot {
+            position,
+            direction,
+            range,
+            cos_inner,
+            cos_outer,
+        } => {
             let d = V3x8::splat(position) - p;
             let d2 = d.length_squared();
             let l = d.normalize_or_zero();
             let cos_theta = -l.dot(V3x8::splat(direction));
-            (l, point_falloff8(d2, range) * spot_cone8(cos_theta, cos_inner, cos_outer))
+            (
+                l,
+                point_falloff8(d2, range) * spot_cone8(cos_theta, cos_inner, cos_outer),
+            )
         }
     }
 }

@@ -53,7 +53,13 @@ impl MaterialTable {
 
     #[inline(always)]
     fn gather(&self, idx: [u32; 8]) -> (BrdfParams8, V3x8) {
-        let v = |a: &[Vec<f32>; 3]| V3x8::new(gather8(&a[0], idx), gather8(&a[1], idx), gather8(&a[2], idx));
+        let v = |a: &[Vec<f32>; 3]| {
+            V3x8::new(
+                gather8(&a[0], idx),
+                gather8(&a[1], idx),
+                gather8(&a[2], idx),
+            )
+        };
         let p = BrdfParams8 {
             f0: v(&self.f0),
             diffuse: v(&self.diffuse),
@@ -121,7 +127,10 @@ impl<'a> ShadeCtx<'a> {
     #[inline]
     pub fn shade8(&self, tris: &[ShadeTri], ids: [u32; 8], depth: F8, x: u32, y: u32) -> V3x8 {
         let ray = self.ray8(x, y);
-        let bg_bits = ids.iter().enumerate().fold(0u32, |m, (i, &id)| m | ((id == NO_TRIANGLE) as u32) << i);
+        let bg_bits = ids
+            .iter()
+            .enumerate()
+            .fold(0u32, |m, (i, &id)| m | ((id == NO_TRIANGLE) as u32) << i);
         if bg_bits == 0xFF {
             return self.background8(ray);
         }
@@ -133,15 +142,21 @@ impl<'a> ShadeCtx<'a> {
         let sx = splat(x as f32 + 0.5) + iota8();
         let sy = splat(y as f32 + 0.5);
         let [m0x, m0y, m0z, m1x, m1y, m1z, m2x, m2y, m2z] = gather_with(tris, idx, |t| {
-            [t.m[0].x, t.m[0].y, t.m[0].z, t.m[1].x, t.m[1].y, t.m[1].z, t.m[2].x, t.m[2].y, t.m[2].z]
+            [
+                t.m[0].x, t.m[0].y, t.m[0].z, t.m[1].x, t.m[1].y, t.m[1].z, t.m[2].x, t.m[2].y,
+                t.m[2].z,
+            ]
         });
         let u0 = m0x.mul_add(sx, m0y.mul_add(sy, m0z));
         let u1 = m1x.mul_add(sx, m1y.mul_add(sy, m1z));
         let u2 = m2x.mul_add(sx, m2y.mul_add(sy, m2z));
-        let inv = (u0 + u1 + u2).recip();
+        let inv = F8::ONE / (u0 + u1 + u2);
         let (b0, b1, b2) = (u0 * inv, u1 * inv, u2 * inv);
         let [n0x, n0y, n0z, n1x, n1y, n1z, n2x, n2y, n2z] = gather_with(tris, idx, |t| {
-            [t.n[0].x, t.n[0].y, t.n[0].z, t.n[1].x, t.n[1].y, t.n[1].z, t.n[2].x, t.n[2].y, t.n[2].z]
+            [
+                t.n[0].x, t.n[0].y, t.n[0].z, t.n[1].x, t.n[1].y, t.n[1].z, t.n[2].x, t.n[2].y,
+                t.n[2].z,
+            ]
         });
         let n = V3x8::new(
             n0x.mul_add(b0, n1x.mul_add(b1, n2x * b2)),

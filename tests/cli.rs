@@ -1,0 +1,269 @@
+//! The command line as a user meets it: success output, and one clear error line with
+//! exit code 2 for each kind of bad input.
+
+use crate::common::temp_dir;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn specula(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_specula"))
+        .args(args)
+        .output()
+        .expect("run specula")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Exit code 2 and exactly one error line that contains every `needle`.
+fn assert_error(o: &Output, needles: &[&str]) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
+    assert_eq!(lines.len(), 1, "want one error line, got: {err}");
+    for n in needles {
+        assert!(
+            lines[0].contains(n),
+            "error line {:?} lacks {n:?}",
+            lines[0]
+        );
+    }
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+fn scene_with(dir: &Path, body: &str) -> String {
+    let p = dir.join("scene.toml");
+    std::fs::write(&p, body).expect("write scene");
+    p.to_string_lossy().into_owned()
+}
+
+const CAMERA: &str = "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n";
+
+#[test]
+fn renders_a_builtin_to_png_and_exr() {
+    let d = temp_dir("cli_render");
+    for ext in ["png", "exr"] {
+        let out = d.join(format!("lights.{ext}"));
+        let o = specula(&[
+            "render",
+            "lights",
+            "-o",
+            out.to_str().unwrap(),
+            "--width",
+            "64",
+            "--height",
+            "36",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            text.contains("rendered 'lights' 64x36") && text.contains("setup+bin"),
+            "{text}"
+        );
+        assert!(out.is_file());
+    }
+    let img = image::open(d.join("lights.png")).expect("png decodes");
+    assert_eq!((img.width(), img.height()), (64, 36));
+}
+
+#[test]
+fn repeat_prints_the_median() {
+    let d = temp_dir("cli_repeat");
+    let out = d.join("r.png");
+    let o = specula(&[
+        "render",
+        "lights",
+        "-o",
+        out.to_str().unwrap(),
+        "--width",
+        "32",
+        "--height",
+        "32",
+        "--repeat",
+        "3",
+        "--threads",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("median"));
+}
+
+#[test]
+fn help_lists_commands_and_flags() {
+    let o = specula(&["--help"]);
+    let t = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && t.contains("render") && t.contains("scenes"));
+    let o = specula(&["render", "--help"]);
+    let t = String::from_utf8_lossy(&o.stdout);
+    for flag in ["--output", "--width", "--height", "--threads", "--repeat"] {
+        assert!(t.contains(flag), "render --help lacks {flag}");
+    }
+    let o = specula(&["scenes"]);
+    let t = String::from_utf8_lossy(&o.stdout);
+    for b in specula::scene::builtin::NAMES {
+        assert!(t.contains(b), "scenes lacks {b}");
+    }
+}
+
+#[test]
+fn missing_scene_file() {
+    let d = temp_dir("cli_missing");
+    let p = d.join("nope.toml");
+    let o = specula(&[
+        "render",
+        p.to_str().unwrap(),
+        "-o",
+        d.join("o.png").to_str().unwrap(),
+    ]);
+    assert_error(&o, &["nope.toml", "not found"]);
+    assert!(!d.join("o.png").exists(), "nothing is written on error");
+}
+
+#[test]
+fn directory_instead_of_file() {
+    let d = temp_dir("cli_dir");
+    let o = specula(&["render", d.to_str().unwrap()]);
+    assert_error(&o, &["cli_dir", "directory"]);
+}
+
+#[test]
+fn unknown_key_is_named() {
+    let d = temp_dir("cli_unknown");
+    let s = scene_with(
+        &d,
+        &format!("{CAMERA}[[material]]\nname = \"m\"\nroughnes = 0.5\n"),
+    );
+    let o = specula(&["render", &s]);
+    assert_error(&o, &["scene.toml", "line 6", "roughnes"]);
+}
+
+#[test]
+fn wrong_type_and_missing_material() {
+    let d = temp_dir("cli_types");
+    let s = scene_with(&d, &format!("{CAMERA}[image]\nwidth = \"wide\"\n"));
+    assert_error(&specula(&["render", &s]), &["scene.toml", "line 5"]);
+    let s = scene_with(
+        &d,
+        &format!("{CAMERA}[[mesh]]\nsphere = {{ radius = 1.0 }}\nmaterial = \"gold\"\n"),
+    );
+    assert_error(
+        &specula(&["render", &s]),
+        &["scene.toml", "material 'gold' is not defined"],
+    );
+}
+
+#[test]
+fn malformed_obj_names_the_obj() {
+    let d = temp_dir("cli_obj");
+    std::fs::write(d.join("bad.obj"), "v 0 0 0\nv 1 0 0\nv zero 1 0\nf 1 2 3\n").unwrap();
+    let s = scene_with(&d, &format!("{CAMERA}[[mesh]]\nobj = \"bad.obj\"\n"));
+    assert_error(&specula(&["render", &s]), &["bad.obj", "malformed OBJ"]);
+    std::fs::write(d.join("idx.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n").unwrap();
+    let s = scene_with(&d, &format!("{CAMERA}[[mesh]]\nobj = \"idx.obj\"\n"));
+    assert_error(&specula(&["render", &s]), &["idx.obj"]);
+}
+
+#[test]
+fn nan_vertices_are_dropped_counted_and_never_drawn() {
+    let d = temp_dir("cli_nan");
+    std::fs::write(
+        d.join("nan.obj"),
+        "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nv nan 0 0\nf 1 2 3\nf 1 3 4\nf 1 2 5\nf 5 3 4\n",
+    )
+    .unwrap();
+    let s = scene_with(
+        &d,
+        &format!(
+            "{CAMERA}[[mesh]]\nobj = \"nan.obj\"\n[[light]]\ntype = \"directional\"\ndirection = [0.0, 0.0, -1.0]\n"
+        ),
+    );
+    let out = d.join("nan.exr");
+    let o = specula(&[
+        "render",
+        &s,
+        "-o",
+        out.to_str().unwrap(),
+        "--width",
+        "48",
+        "--height",
+        "32",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("nan.obj") && err.contains("dropped 2 triangles"),
+        "{err}"
+    );
+    let (w, h, px) = read_exr(&out);
+    assert_eq!((w, h), (48, 32));
+    assert!(px.iter().all(|c| c.is_finite()));
+    assert!(px.iter().any(|c| c.x > 0.0), "the valid quad is drawn");
+}
+
+#[test]
+fn zero_and_absurd_resolutions_are_refused() {
+    let d = temp_dir("cli_size");
+    let o = d.join("o.png");
+    assert_error(
+        &specula(&[
+            "render",
+            "lights",
+            "-o",
+            o.to_str().unwrap(),
+            "--width",
+            "0",
+        ]),
+        &["0x360", "at least 1"],
+    );
+    assert_error(
+        &specula(&[
+            "render",
+            "lights",
+            "-o",
+            o.to_str().unwrap(),
+            "--width",
+            "100000",
+            "--height",
+            "100000",
+        ]),
+        &["100000x100000", "too large"],
+    );
+    assert!(!o.exists());
+}
+
+#[test]
+fn bad_output_extension_and_unknown_builtin() {
+    assert_error(
+        &specula(&["render", "lights", "-o", "x.jpg"]),
+        &["x.jpg", ".png or .exr"],
+    );
+    assert_error(
+        &specula(&["render", "nosuchscene"]),
+        &["nosuchscene", "built-in"],
+    );
+}
+
+/// Read an RGB(A) f32 EXR (row-major).
+pub fn read_exr(path: &Path) -> (usize, usize, Vec<glam::Vec3>) {
+    use exr::prelude::*;
+    let img = read_first_rgba_layer_from_file(
+        path,
+        |res, _| {
+            (
+                res.width(),
+                vec![glam::Vec3::ZERO; res.width() * res.height()],
+            )
+        },
+        |(w, px), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+            px[pos.y() * *w + pos.x()] = glam::Vec3::new(r, g, b)
+        },
+    )
+    .expect("exr reads");
+    let size = img.layer_data.size;
+    (
+        size.width(),
+        size.height(),
+        img.layer_data.channel_data.pixels.1,
+    )
+}

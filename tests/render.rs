@@ -1,0 +1,98 @@
+//! Whole frames: determinism across thread counts, finiteness, and the visibility buffer.
+
+use crate::common::builtin;
+use specula::render::{self, Frame, RenderOptions};
+use specula::scene::Scene;
+
+fn render_with_threads(scene: &Scene, threads: usize) -> Frame {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("pool");
+    pool.install(|| {
+        render::render(
+            scene,
+            scene.image.width,
+            scene.image.height,
+            None,
+            RenderOptions::default(),
+        )
+        .0
+    })
+}
+
+#[test]
+fn image_is_bit_identical_with_one_and_two_threads() {
+    for name in ["spheres", "lights", "suzanne"] {
+        let s = builtin(name, 200, 120);
+        let a = render_with_threads(&s, 1);
+        let b = render_with_threads(&s, 2);
+        assert_eq!(a.ids, b.ids, "{name}: visibility differs");
+        let bits = |f: &Frame| {
+            f.color
+                .iter()
+                .flat_map(|c| c.to_array().map(f32::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert!(
+            bits(&a) == bits(&b),
+            "{name}: colours differ between 1 and 2 threads"
+        );
+    }
+}
+
+#[test]
+fn every_builtin_renders_finite_non_negative_pixels() {
+    for b in specula::scene::builtin::ALL {
+        let s = builtin(b.name, 96, 54);
+        let (f, stats) = render::render(&s, 96, 54, None, RenderOptions::default());
+        assert!(
+            f.linear()
+                .iter()
+                .all(|c| c.is_finite() && c.min_element() >= 0.0),
+            "{}",
+            b.name
+        );
+        assert!(stats.visible_pixels > 0, "{}: nothing visible", b.name);
+    }
+}
+
+#[test]
+fn each_pixel_is_shaded_once() {
+    // The sphere grid overlaps nothing, suzanne overlaps itself heavily: either way the
+    // shader runs once per visible pixel plus the helper lanes of partially covered spans.
+    for name in ["spheres", "suzanne"] {
+        let s = builtin(name, 320, 180);
+        let (f, stats) = render::render(&s, 320, 180, None, RenderOptions::default());
+        let visible = f
+            .id_rows()
+            .iter()
+            .filter(|&&i| i != specula::shade::NO_TRIANGLE)
+            .count() as u64;
+        assert_eq!(stats.visible_pixels, visible);
+        let lanes_per_pixel = stats.shaded_lanes as f64 / visible as f64;
+        assert!(
+            (1.0..1.5).contains(&lanes_per_pixel),
+            "{name}: {lanes_per_pixel} lanes per pixel"
+        );
+    }
+}
+
+#[test]
+fn culling_changes_no_pixel() {
+    let s = builtin("suzanne", 160, 90);
+    let on = render::render(&s, 160, 90, None, RenderOptions::default()).0;
+    let off = render::render(
+        &s,
+        160,
+        90,
+        None,
+        RenderOptions {
+            cull_backfaces: false,
+            cull_meshes: false,
+        },
+    )
+    .0;
+    assert_eq!(on.ids, off.ids);
+    assert_eq!(on.color, off.color);
+}
