@@ -49,6 +49,12 @@ impl Frame {
     pub fn id(&self, x: u32, y: u32) -> u32 {
         self.ids[self.offset(x, y)]
     }
+    /// The (up to) 64 pixels of row `y` inside tile column `tx`, contiguous.
+    #[inline]
+    pub fn tile_row(&self, tx: u32, y: u32) -> &[Vec3] {
+        let start = self.offset(tx * TILE, y);
+        &self.color[start..start + TILE as usize]
+    }
     /// Row-major linear radiance.
     pub fn linear(&self) -> Vec<Vec3> {
         (0..self.height)

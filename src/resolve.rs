@@ -7,8 +7,10 @@
 //! value (in [0, 1]) quantised to 16 bits: the table's worst error is 0.05 of an 8-bit
 //! level (at the steepest, darkest end), and it replaces 3 `powf` per pixel.
 
+use crate::raster::tile::TILE;
 use crate::render::Frame;
 use crate::scene::Tonemap;
+use crate::simd::{F8, select, splat};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::sync::OnceLock;
@@ -63,18 +65,58 @@ pub fn encode_pixel(c: Vec3, scale: f32, op: Tonemap) -> [u8; 3] {
     [q(c.x), q(c.y), q(c.z)]
 }
 
-/// Resolve a frame to row-major RGB8.
+/// [`tonemap`], 8 values at a time.
+#[inline(always)]
+pub fn tonemap8(x: F8, op: Tonemap) -> F8 {
+    let x = select(x.is_finite(), x.max(F8::ZERO), F8::ZERO);
+    let y = match op {
+        Tonemap::None => x,
+        Tonemap::Aces => {
+            let num = x * x.mul_add(splat(2.51), splat(0.03));
+            let den = x.mul_add(x.mul_add(splat(2.43), splat(0.59)), splat(0.14));
+            num / den
+        }
+        Tonemap::Reinhard => x / (F8::ONE + x),
+    };
+    y.max(F8::ZERO).min(F8::ONE)
+}
+
+/// Encode linear channel values (any channel order) to 8-bit sRGB: 8 at a time through
+/// [`tonemap8`], the rest one by one.
+fn encode_values(src: &[f32], dst: &mut [u8], scale: f32, op: Tonemap) {
+    let t = lut();
+    let mut i = 0;
+    while i + 8 <= src.len() {
+        let v = F8::from(<[f32; 8]>::try_from(&src[i..i + 8]).expect("8 values"));
+        let q = (tonemap8(v * splat(scale), op) * splat(65535.0))
+            .round_int()
+            .to_array();
+        for k in 0..8 {
+            dst[i + k] = t[q[k] as usize];
+        }
+        i += 8;
+    }
+    for k in i..src.len() {
+        dst[k] = t[(tonemap(src[k] * scale, op) * 65535.0 + 0.5) as usize];
+    }
+}
+
+/// Resolve a frame to row-major RGB8. Each image row is assembled from the 64-pixel tile
+/// rows it crosses (contiguous in the tile-major frame), so the layout change costs nothing
+/// beyond the one pass that tone maps.
 pub fn resolve(frame: &Frame, exposure: f32, op: Tonemap) -> Vec<u8> {
-    let (w, h) = (frame.width as usize, frame.height as usize);
+    let w = frame.width as usize;
     let scale = exposure.exp2();
-    let mut out = vec![0u8; w * h * 3];
+    let mut out = vec![0u8; w * frame.height as usize * 3];
     out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
-        for x in 0..w {
-            let px = encode_pixel(frame.pixel(x as u32, y as u32), scale, op);
-            row[x * 3..x * 3 + 3].copy_from_slice(&px);
+        for tx in 0..frame.grid.tiles_x {
+            let x0 = (tx * TILE) as usize;
+            let n = (w - x0).min(TILE as usize);
+            let src = frame.tile_row(tx, y as u32);
+            let vals: &[f32] = bytemuck::cast_slice(&src[..n]);
+            encode_values(vals, &mut row[x0 * 3..(x0 + n) * 3], scale, op);
         }
     });
-    let _ = h;
     out
 }
 
@@ -97,6 +139,18 @@ mod tests {
             let exact = srgb_encode(x) * 255.0;
             let got = encode_pixel(Vec3::splat(x), 1.0, Tonemap::None)[0] as f32;
             assert!((exact - got).abs() <= 0.55, "x={x}: {exact} vs {got}");
+        }
+    }
+
+    #[test]
+    fn tonemap_lanes_match_scalar() {
+        let xs = [0.0, 1e-6, 0.01, 0.18, 1.0, 4.0, 100.0, 3e4];
+        for op in [Tonemap::None, Tonemap::Aces, Tonemap::Reinhard] {
+            let y8 = tonemap8(F8::from(xs), op).to_array();
+            for (i, x) in xs.iter().enumerate() {
+                assert!((y8[i] - tonemap(*x, op)).abs() < 1e-6, "{op:?} {x}");
+            }
+            assert_eq!(tonemap8(F8::splat(f32::NAN), op).to_array(), [0.0; 8]);
         }
     }
 

@@ -5,3 +5,4 @@ mod cli;
 mod common;
 mod raster;
 mod render;
+mod stress;

@@ -240,7 +240,9 @@ fn process_chunk(
             );
         } else {
             st.clipped += 1;
-            let n = clip::clip_triangle(c, gcode, planes, &mut poly);
+            // Clip against every plane, not only those the input vertices violate: cutting
+            // by the near plane can create vertices outside the guard band.
+            let n = clip::clip_triangle(c, clip::ALL_PLANES, planes, &mut poly);
             if n >= 3 {
                 let s0 = setup::snap(poly[0], grid.width, grid.height);
                 for k in 1..n - 1 {

@@ -67,6 +67,9 @@ pub fn frustum_outcode(v: Vec4) -> u32 {
         | ((v.z > v.w) as u32) << 4
 }
 
+/// Mask naming all five planes.
+pub const ALL_PLANES: u32 = 0b11111;
+
 /// Maximum vertices after clipping a triangle by 5 planes.
 pub const MAX_POLY: usize = 8;
 

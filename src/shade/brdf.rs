@@ -140,7 +140,13 @@ pub fn eval_cos(p: &BrdfParams, n: Vec3, v: Vec3, l: Vec3, mode: KMode) -> Vec3 
     let h = (l + v).normalize_or_zero();
     let nh = n.dot(h).clamp(0.0, 1.0);
     let lh = l.dot(h).clamp(0.0, 1.0);
-    let d = ggx_d_cs(nh * nh, n.cross(h).length_squared().min(1.0), p.alpha);
+    // sin²θh from |n × h|²; h = 0 (l = −v) counts as perpendicular to n, as in the oracle.
+    let sin2 = if h == Vec3::ZERO {
+        1.0
+    } else {
+        n.cross(h).length_squared().min(1.0)
+    };
+    let d = ggx_d_cs(nh * nh, sin2, p.alpha);
     let vis = smith_vis(nv, nl, smith_k(p.roughness, mode));
     let f = Vec3::new(
         schlick_f(p.f0.x, lh),
@@ -237,7 +243,12 @@ pub fn eval_cos8(p: &BrdfParams8, s: &Surface8, l: V3x8) -> V3x8 {
     let h = (l + s.v).normalize_or_zero();
     let nh = s.n.dot(h).max(F8::ZERO).min(F8::ONE);
     let lh = l.dot(h).max(F8::ZERO).min(F8::ONE);
-    let sin2 = s.n.cross(h).length_squared().min(F8::ONE);
+    // h = 0 (l = −v) counts as perpendicular to n: sin² = 1 there.
+    let sin2 = select(
+        h.length_squared().simd_gt(splat(0.5)),
+        s.n.cross(h).length_squared().min(F8::ONE),
+        F8::ONE,
+    );
     let dv = ggx_d_cs8(nh * nh, sin2, p.alpha) * smith_vis8(s.nv, nl, s.k);
     let w = schlick_w8(lh);
     let inv_pi = splat(1.0 / PI);

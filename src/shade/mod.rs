@@ -192,9 +192,10 @@ impl<'a> ShadeCtx<'a> {
     }
 }
 
-/// Replace non-finite lanes (per channel) by 0, and clamp negatives to 0.
+/// Make radiance safe to store: NaN → 0, negative → 0, +Inf → f32::MAX (an overflowing
+/// light stays the brightest value, not black).
 #[inline(always)]
 pub fn finite_or_zero(c: V3x8) -> V3x8 {
-    let f = |x: F8| select(x.is_finite(), x.max(F8::ZERO), F8::ZERO);
+    let f = |x: F8| select(x.is_nan(), F8::ZERO, x.max(F8::ZERO).min(splat(f32::MAX)));
     V3x8::new(f(c.x), f(c.y), f(c.z))
 }
