@@ -15,8 +15,11 @@
 //! reports the time of each.
 
 pub mod assets;
+pub mod compare;
 pub mod env;
 pub mod error;
+pub mod output;
+pub mod pathtrace;
 pub mod scene;
 pub mod shade;
 pub mod simd;

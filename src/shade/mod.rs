@@ -1,3 +1,4 @@
 //! Shading: the BRDF and the 8-wide pixel shader.
 
 pub mod brdf;
+pub mod lights;

@@ -1,0 +1,166 @@
+//! Image files: linear f32 RGB EXR out, EXR/PNG/HDR in (for comparisons).
+//!
+//! Takes: row-major linear RGB pixels (top row first). Produces: files written atomically —
+//! to a temporary file in the same directory, then renamed over the target — so an old
+//! output is never left half-overwritten by a failed or interrupted write. Reading gives
+//! linear RGB back: EXR and Radiance HDR as stored, 8-bit PNG decoded from sRGB, with a flag
+//! saying whether the file was linear to begin with.
+
+use crate::error::{Error, Result};
+use glam::Vec3;
+use std::path::{Path, PathBuf};
+
+/// A temporary path beside `path` (same directory, so the rename stays on one file system).
+fn temp_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
+}
+
+/// Run `write` on a temporary file beside `path`, then rename it over `path`.
+fn atomically(
+    path: &Path,
+    write: impl FnOnce(&Path) -> std::result::Result<(), String>,
+) -> Result<()> {
+    if path.file_name().is_none() {
+        return Err(Error::file(path, "not a file name"));
+    }
+    let tmp = temp_path(path);
+    if let Err(e) = write(&tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::file(path, format!("cannot write: {e}")));
+    }
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        Error::file(path, format!("cannot write: {e}"))
+    })
+}
+
+/// Write bytes atomically (temporary file + rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    atomically(path, |tmp| {
+        std::fs::write(tmp, bytes).map_err(|e| e.to_string())
+    })
+}
+
+fn check_len(path: &Path, width: u32, height: u32, n: usize) -> Result<()> {
+    if width == 0 || height == 0 || (width as usize) * (height as usize) != n {
+        return Err(Error::file(
+            path,
+            format!("{n} pixels do not make a {width}x{height} image"),
+        ));
+    }
+    Ok(())
+}
+
+/// Write a linear f32 RGB EXR.
+pub fn write_exr(path: impl AsRef<Path>, width: u32, height: u32, rgb: &[Vec3]) -> Result<()> {
+    let path = path.as_ref();
+    check_len(path, width, height, rgb.len())?;
+    let w = width as usize;
+    atomically(path, |tmp| {
+        exr::prelude::write_rgb_file(tmp, w, height as usize, |x, y| {
+            let c = rgb[y * w + x];
+            (c.x, c.y, c.z)
+        })
+        .map_err(|e| e.to_string())
+    })
+}
+
+/// Write an 8-bit RGB PNG (already encoded values, row-major).
+pub fn write_png_rgb8(path: impl AsRef<Path>, width: u32, height: u32, rgb8: &[u8]) -> Result<()> {
+    let path = path.as_ref();
+    check_len(path, width, height, rgb8.len() / 3)?;
+    atomically(path, |tmp| {
+        image::save_buffer_with_format(
+            tmp,
+            rgb8,
+            width,
+            height,
+            image::ExtendedColorType::Rgb8,
+            image::ImageFormat::Png,
+        )
+        .map_err(|e| e.to_string())
+    })
+}
+
+/// sRGB transfer function, encoded [0, 1] → linear.
+#[inline]
+pub fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Linear [0, 1] → sRGB encoded.
+#[inline]
+pub fn linear_to_srgb(c: f32) -> f32 {
+    if c <= 0.003_130_8 {
+        c * 12.92
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// Read an image as linear RGB: (width, height, pixels, was_linear). EXR and .hdr are linear;
+/// PNG (8 or 16 bit) is sRGB and decoded to linear. The format comes from the extension.
+pub fn read_image(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<Vec3>, bool)> {
+    let path = path.as_ref();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    match ext.as_str() {
+        "exr" => {
+            if !path.is_file() {
+                return Err(Error::file(path, "no such file"));
+            }
+            let img = exr::prelude::read_first_rgba_layer_from_file(
+                path,
+                |res, _| (res.width(), vec![Vec3::ZERO; res.width() * res.height()]),
+                |(w, px): &mut (usize, Vec<Vec3>), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+                    px[pos.y() * *w + pos.x()] = Vec3::new(r, g, b);
+                },
+            )
+            .map_err(|e| Error::file(path, format!("cannot read EXR: {e}")))?;
+            let size = img.layer_data.size;
+            let (_, px) = img.layer_data.channel_data.pixels;
+            Ok((size.width() as u32, size.height() as u32, px, true))
+        }
+        "png" | "hdr" => {
+            let img = image::open(path)
+                .map_err(|e| Error::file(path, format!("cannot read image: {e}")))?;
+            let (w, h) = (img.width(), img.height());
+            if ext == "hdr" {
+                let px = img
+                    .into_rgb32f()
+                    .pixels()
+                    .map(|p| Vec3::new(p[0], p[1], p[2]))
+                    .collect();
+                Ok((w, h, px, true))
+            } else {
+                let px = img
+                    .into_rgb32f()
+                    .pixels()
+                    .map(|p| {
+                        Vec3::new(
+                            srgb_to_linear(p[0]),
+                            srgb_to_linear(p[1]),
+                            srgb_to_linear(p[2]),
+                        )
+                    })
+                    .collect();
+                Ok((w, h, px, false))
+            }
+        }
+        _ => Err(Error::file(
+            path,
+            "unknown image format (expected .exr, .png or .hdr)",
+        )),
+    }
+}

@@ -1,0 +1,226 @@
+//! The one-bounce estimator: radiance along one camera ray.
+//!
+//! Takes: a [`Prepared`] scene (world triangles in a [`Bvh`], per-vertex world normals,
+//! material constants, lights, the environment and its sampling distribution) and a ray.
+//! Produces: one unbiased sample of
+//!
+//! ```text
+//! L(x → eye) = Le(x) + Σ_lights f(l_i, v) (n·l_i) E_i V(x, l_i)
+//!            + ∫ f(l, v) (n·l) L_env(l) V(x, l) dl          (one bounce, no recursion)
+//! ```
+//!
+//! at the first surface x the ray hits, or the background where it misses. Punctual lights
+//! are deltas: evaluated exactly, with a shadow ray when visibility is on. The environment
+//! integral takes two samples combined by multiple importance sampling (power heuristic,
+//! β = 2, Veach 1995): one from the environment distribution, one from the BRDF lobe mixture
+//! (GGX visible normals + cosine). The Schlick-GGX k is the punctual one for lights and the
+//! image-light one (α/2) for the environment, as in the rasterizer.
+//!
+//! The shading normal is the barycentric interpolation of the vertex normals, normalised,
+//! as in the rasterizer; v = −ray direction. Back faces are not culled.
+
+use super::bvh::Bvh;
+use super::sampling::{BrdfLobes, EnvDistribution, Frame, Rng, pdf_brdf, sample_brdf};
+use crate::env::EnvMap;
+use crate::scene::{Light, Scene};
+use crate::shade::brdf::{BrdfParams, KMode, eval_cos};
+use crate::shade::lights;
+use glam::{Mat3, Vec3};
+
+/// Everything the estimator reads, built once per render.
+pub struct Prepared<'a> {
+    pub bvh: Bvh,
+    /// World-space vertex positions per triangle (the BVH's input order).
+    tris: Vec<[Vec3; 3]>,
+    /// World-space vertex normals per triangle (unit, or zero where the mesh has none).
+    normals: Vec<[Vec3; 3]>,
+    material: Vec<u32>,
+    brdf: Vec<BrdfParams>,
+    emissive: Vec<Vec3>,
+    lights: Vec<Light>,
+    env: &'a EnvMap,
+    env_dist: Option<EnvDistribution>,
+    background: bool,
+    pub visibility: bool,
+    /// Camera: eye, forward (unit), near distance.
+    eye: Vec3,
+    forward: Vec3,
+    near: f32,
+}
+
+impl<'a> Prepared<'a> {
+    /// Transform every mesh to world space, build the BVH and the environment distribution.
+    pub fn new(scene: &Scene, env: &'a EnvMap, visibility: bool) -> Self {
+        let n_tris = scene.triangle_count();
+        let mut tris = Vec::with_capacity(n_tris);
+        let mut normals = Vec::with_capacity(n_tris);
+        let mut material = Vec::with_capacity(n_tris);
+        for mesh in &scene.meshes {
+            let m = mesh.transform;
+            let nm: Mat3 = mesh.normal_matrix();
+            let has_normals = mesh.normals.len() == mesh.positions.len();
+            let world: Vec<Vec3> = mesh
+                .positions
+                .iter()
+                .map(|&p| m.transform_point3(p))
+                .collect();
+            let wn: Vec<Vec3> = if has_normals {
+                mesh.normals
+                    .iter()
+                    .map(|&n| (nm * n).normalize_or_zero())
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            for idx in &mesh.indices {
+                let [a, b, c] = idx.map(|i| i as usize);
+                if a >= world.len() || b >= world.len() || c >= world.len() {
+                    continue;
+                }
+                tris.push([world[a], world[b], world[c]]);
+                normals.push(if has_normals {
+                    [wn[a], wn[b], wn[c]]
+                } else {
+                    [Vec3::ZERO; 3]
+                });
+                material.push(mesh.material);
+            }
+        }
+        let bvh = Bvh::build(&tris);
+        let (brdf, emissive) = scene
+            .materials
+            .iter()
+            .map(|m| (m.brdf(), m.emissive.max(Vec3::ZERO)))
+            .unzip();
+        let env_dist = if scene.environment.lighting {
+            EnvDistribution::new(env)
+        } else {
+            None
+        };
+        let (_, _, back) = scene.camera.basis();
+        Self {
+            bvh,
+            tris,
+            normals,
+            material,
+            brdf,
+            emissive,
+            lights: scene.lights.clone(),
+            env,
+            env_dist,
+            background: scene.environment.background,
+            visibility,
+            eye: scene.camera.eye,
+            forward: -back,
+            near: scene.camera.near,
+        }
+    }
+
+    /// One sample of the radiance arriving at the eye along unit direction `dir`.
+    pub fn radiance(&self, dir: Vec3, rng: &mut Rng) -> Vec3 {
+        // The rasterizer clips at the near plane (view depth = near): start there.
+        let t_min = self.near / dir.dot(self.forward).max(1e-6);
+        let Some(hit) = self.bvh.intersect(self.eye, dir, t_min, f32::INFINITY) else {
+            return if self.background {
+                self.env.radiance(dir)
+            } else {
+                Vec3::ZERO
+            };
+        };
+        let prim = hit.prim as usize;
+        let [p0, p1, p2] = self.tris[prim];
+        let (b0, b1, b2) = (1.0 - hit.b1 - hit.b2, hit.b1, hit.b2);
+        let p = p0 * b0 + p1 * b1 + p2 * b2;
+        let ng = (p1 - p0).cross(p2 - p0).normalize_or_zero();
+        let [n0, n1, n2] = self.normals[prim];
+        let mut n = (n0 * b0 + n1 * b1 + n2 * b2).normalize_or_zero();
+        if n == Vec3::ZERO {
+            // No (or cancelling) vertex normals: the geometric normal, facing the viewer.
+            n = if ng.dot(dir) > 0.0 { -ng } else { ng };
+        }
+        let v = -dir;
+        let mat = self.material[prim] as usize;
+        let Some(params) = self.brdf.get(mat) else {
+            return Vec3::ZERO;
+        };
+        let mut l_out = self.emissive[mat];
+        // Shadow-ray origin: off the surface along the geometric normal, on the side of l.
+        let eps = 1e-4 * (1.0 + p.abs().max_element());
+        let origin = |l: Vec3| {
+            if ng.dot(l) >= 0.0 {
+                p + ng * eps
+            } else {
+                p - ng * eps
+            }
+        };
+
+        for light in &self.lights {
+            let Some(inc) = lights::incident(light, p) else {
+                continue;
+            };
+            let f = eval_cos(params, n, v, inc.l, KMode::Punctual);
+            if f == Vec3::ZERO {
+                continue;
+            }
+            if self.visibility {
+                let t_max = if inc.distance.is_finite() {
+                    inc.distance * (1.0 - 1e-4) - eps
+                } else {
+                    f32::INFINITY
+                };
+                if self.bvh.occluded(origin(inc.l), inc.l, 0.0, t_max) {
+                    continue;
+                }
+            }
+            l_out += f * inc.irradiance;
+        }
+
+        if let Some(dist) = &self.env_dist {
+            let frame = Frame::new(n);
+            let lobes = BrdfLobes::new(frame.to_local(v), params.alpha, params.f0, params.diffuse);
+            let visible =
+                |l: Vec3| !self.visibility || !self.bvh.occluded(origin(l), l, 0.0, f32::INFINITY);
+            // Environment sample.
+            if let Some((l, pdf_env)) = dist.sample((rng.next_f64(), rng.next_f64())) {
+                let f = eval_cos(params, n, v, l, KMode::Ibl);
+                if f != Vec3::ZERO && visible(l) {
+                    let pdf_b = pdf_brdf(&lobes, frame.to_local(l));
+                    let w = power_heuristic(pdf_env, pdf_b);
+                    l_out += f * self.env.radiance(l) * (w / pdf_env);
+                }
+            }
+            // BRDF sample.
+            let u_lobe = rng.next_f32();
+            let l_local = sample_brdf(&lobes, u_lobe, rng.next_2d());
+            let pdf_b = pdf_brdf(&lobes, l_local);
+            if pdf_b > 0.0 {
+                let l = frame.to_world(l_local).normalize_or_zero();
+                let f = eval_cos(params, n, v, l, KMode::Ibl);
+                if f != Vec3::ZERO && visible(l) {
+                    let pdf_env = dist.pdf(l);
+                    let w = power_heuristic(pdf_b, pdf_env);
+                    l_out += f * self.env.radiance(l) * (w / pdf_b);
+                }
+            }
+        } else {
+            // Unused random numbers keep the sequence per sample fixed.
+            let _ = (
+                rng.next_f64(),
+                rng.next_f64(),
+                rng.next_f32(),
+                rng.next_2d(),
+            );
+        }
+        l_out
+    }
+}
+
+/// Veach's power heuristic (β = 2) weight of strategy `a` against `b` (one sample each).
+#[inline]
+pub fn power_heuristic(a: f32, b: f32) -> f32 {
+    let (a2, b2) = (a * a, b * b);
+    if a2.is_infinite() {
+        return 1.0;
+    }
+    if a2 + b2 > 0.0 { a2 / (a2 + b2) } else { 0.0 }
+}
