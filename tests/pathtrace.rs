@@ -101,12 +101,20 @@ const SIGNIFICANCE: f64 = 1e-3;
 /// integrate `pdf` over each cell (SUB×SUB midpoint rule in (cos θ, φ), where dω = dcos dφ),
 /// pool cells with expectation < 5 (pbrt), and return (chi², degrees of freedom, p-value).
 /// Panics if a cell with zero expectation receives samples.
-fn chi2(name: &str, n: usize, mut sample: impl FnMut(&mut Rng) -> Option<Vec3>, pdf: impl Fn(Vec3) -> f32) -> f64 {
+fn chi2(
+    name: &str,
+    n: usize,
+    mut sample: impl FnMut(&mut Rng) -> Option<Vec3>,
+    pdf: impl Fn(Vec3) -> f32,
+) -> f64 {
     let mut rng = Rng::new(0x5eed, name.len() as u64);
     let mut obs = vec![0f64; THETA_BINS * PHI_BINS];
     for _ in 0..n {
         let Some(d) = sample(&mut rng) else { continue };
-        assert!(d.is_finite() && (d.length() - 1.0).abs() < 1e-3, "{name}: sample {d} is not a unit vector");
+        assert!(
+            d.is_finite() && (d.length() - 1.0).abs() < 1e-3,
+            "{name}: sample {d} is not a unit vector"
+        );
         let ct = d.z.clamp(-1.0, 1.0) as f64;
         let phi = (d.y as f64).atan2(d.x as f64).rem_euclid(2.0 * PI);
         let i = (((ct + 1.0) / 2.0 * THETA_BINS as f64) as usize).min(THETA_BINS - 1);
@@ -132,7 +140,10 @@ fn chi2(name: &str, n: usize, mut sample: impl FnMut(&mut Rng) -> Option<Vec3>, 
     }
     let mut cells: Vec<(f64, f64)> = obs.iter().copied().zip(exp.iter().copied()).collect();
     for (k, &(o, e)) in cells.iter().enumerate() {
-        assert!(!(e == 0.0 && o > 0.0), "{name}: {o} samples in cell {k} where the pdf is 0");
+        assert!(
+            !(e == 0.0 && o > 0.0),
+            "{name}: {o} samples in cell {k} where the pdf is 0"
+        );
     }
     cells.sort_by(|a, b| a.1.total_cmp(&b.1));
     let (mut pooled_o, mut pooled_e, mut stat, mut bins) = (0.0, 0.0, 0.0, 0usize);
@@ -155,7 +166,10 @@ fn chi2(name: &str, n: usize, mut sample: impl FnMut(&mut Rng) -> Option<Vec3>, 
     let df = bins - 1;
     let p = gamma_q(df as f64 / 2.0, stat / 2.0);
     println!("chi2 {name}: chi2 = {stat:.1}, df = {df}, p = {p:.4}");
-    assert!(p > SIGNIFICANCE, "{name}: chi2 = {stat:.1} with {df} dof, p = {p:.2e} < {SIGNIFICANCE}");
+    assert!(
+        p > SIGNIFICANCE,
+        "{name}: chi2 = {stat:.1} with {df} dof, p = {p:.2e} < {SIGNIFICANCE}"
+    );
     p
 }
 
@@ -169,12 +183,22 @@ fn chi2_gamma_q_matches_known_values() {
 
 #[test]
 fn chi2_pathtrace_uniform_sphere() {
-    chi2("uniform sphere", 200_000, |r| Some(sample_uniform_sphere(r.next_2d())), |_| pdf_uniform_sphere());
+    chi2(
+        "uniform sphere",
+        200_000,
+        |r| Some(sample_uniform_sphere(r.next_2d())),
+        |_| pdf_uniform_sphere(),
+    );
 }
 
 #[test]
 fn chi2_pathtrace_cosine_hemisphere() {
-    chi2("cosine", 200_000, |r| Some(sample_cosine_hemisphere(r.next_2d())), |d| pdf_cosine_hemisphere(d.z));
+    chi2(
+        "cosine",
+        200_000,
+        |r| Some(sample_cosine_hemisphere(r.next_2d())),
+        |d| pdf_cosine_hemisphere(d.z),
+    );
 }
 
 #[test]
@@ -185,7 +209,13 @@ fn chi2_pathtrace_rejects_a_wrong_pdf() {
             "cosine vs uniform",
             100_000,
             |r| Some(sample_cosine_hemisphere(r.next_2d())),
-            |d| if d.z > 0.0 { 1.0 / (2.0 * std::f32::consts::PI) } else { 0.0 },
+            |d| {
+                if d.z > 0.0 {
+                    1.0 / (2.0 * std::f32::consts::PI)
+                } else {
+                    0.0
+                }
+            },
         )
     });
     assert!(r.is_err(), "chi-square accepted a wrong density");
@@ -228,9 +258,10 @@ fn chi2_pathtrace_ggx_vndf_normals() {
 
 #[test]
 fn chi2_pathtrace_brdf_mixture() {
-    for (f0, diffuse, roughness, theta) in
-        [(Vec3::splat(0.04), Vec3::new(0.8, 0.5, 0.2), 0.4f32, 60.0f32), (Vec3::splat(0.9), Vec3::ZERO, 0.7, 20.0)]
-    {
+    for (f0, diffuse, roughness, theta) in [
+        (Vec3::splat(0.04), Vec3::new(0.8, 0.5, 0.2), 0.4f32, 60.0f32),
+        (Vec3::splat(0.9), Vec3::ZERO, 0.7, 20.0),
+    ] {
         let lobes = BrdfLobes::new(view_at(theta), roughness * roughness, f0, diffuse);
         chi2(
             &format!("brdf mixture p_spec={:.2}", lobes.p_spec),
@@ -252,13 +283,22 @@ fn hot_spot_env() -> EnvMap {
     for j in 0..h {
         for i in 0..w {
             let g = 0.2 + 0.8 * (i as f32 / w as f32);
-            texels[j * w + i] = if j == 12 { Vec3::ZERO } else { Vec3::new(g, 0.5 * g, 0.3) };
+            texels[j * w + i] = if j == 12 {
+                Vec3::ZERO
+            } else {
+                Vec3::new(g, 0.5 * g, 0.3)
+            };
         }
     }
     for (i, j) in [(20, 4), (21, 4), (20, 5), (21, 5)] {
         texels[j * w + i] = Vec3::new(1000.0, 900.0, 800.0);
     }
-    EnvMap { width: w, height: h, texels, rotation_y: 0.7 }
+    EnvMap {
+        width: w,
+        height: h,
+        texels,
+        rotation_y: 0.7,
+    }
 }
 
 #[test]
@@ -270,7 +310,10 @@ fn chi2_pathtrace_env_distribution() {
     chi2(
         "env map",
         400_000,
-        |r| dist.sample((r.next_f64(), r.next_f64())).map(|(d, _)| to_bins(d)),
+        |r| {
+            dist.sample((r.next_f64(), r.next_f64()))
+                .map(|(d, _)| to_bins(d))
+        },
         |b| dist.pdf(Vec3::new(b.x, b.z, b.y)),
     );
     // The density sample() returns is the one pdf() gives for the same direction.
@@ -278,7 +321,10 @@ fn chi2_pathtrace_env_distribution() {
     for _ in 0..1000 {
         let (d, p) = dist.sample((r.next_f64(), r.next_f64())).unwrap();
         let q = dist.pdf(d);
-        assert!((p - q).abs() <= 1e-3 * p.max(q), "sample pdf {p} vs pdf() {q} at {d}");
+        assert!(
+            (p - q).abs() <= 1e-3 * p.max(q),
+            "sample pdf {p} vs pdf() {q} at {d}"
+        );
     }
 }
 
@@ -292,7 +338,11 @@ fn env_distribution_covers_every_lit_direction() {
     for _ in 0..20_000 {
         let d = sample_uniform_sphere(r.next_2d());
         if luminance(env.radiance(d)) > 0.0 && d.y.abs() < 0.999 {
-            assert!(dist.pdf(d) > 0.0, "pdf 0 at {d} where radiance is {}", env.radiance(d));
+            assert!(
+                dist.pdf(d) > 0.0,
+                "pdf 0 at {d} where radiance is {}",
+                env.radiance(d)
+            );
         }
     }
     assert!(EnvDistribution::new(&EnvMap::uniform(Vec3::ZERO)).is_none());
@@ -330,7 +380,11 @@ fn bvh_pathtrace_matches_brute_force_on_a_triangle_soup() {
     let tris: Vec<[Vec3; 3]> = (0..3000)
         .map(|_| {
             let c = v3(&mut r) * 4.0 - 2.0;
-            [c, c + (v3(&mut r) - 0.5) * 0.4, c + (v3(&mut r) - 0.5) * 0.4]
+            [
+                c,
+                c + (v3(&mut r) - 0.5) * 0.4,
+                c + (v3(&mut r) - 0.5) * 0.4,
+            ]
         })
         .collect();
     let bvh = Bvh::build(&tris);
@@ -348,27 +402,40 @@ fn bvh_pathtrace_matches_brute_force_on_a_triangle_soup() {
         match (got, want) {
             (Some(g), Some((t, _, i))) => {
                 hits += 1;
-                assert!((g.t as f64 - t).abs() < 1e-4 * t.max(1.0), "t {} vs {t}", g.t);
+                assert!(
+                    (g.t as f64 - t).abs() < 1e-4 * t.max(1.0),
+                    "t {} vs {t}",
+                    g.t
+                );
                 if g.prim as usize != i {
                     // Only acceptable if the two hits are at the same distance.
-                    let other = brute_hit(&tris[g.prim as usize], o, d).expect("BVH hit must be a real hit");
+                    let other = brute_hit(&tris[g.prim as usize], o, d)
+                        .expect("BVH hit must be a real hit");
                     assert!((other.0 - t).abs() < 1e-4, "prim {} vs {i}", g.prim);
                 }
                 let tri = tris[g.prim as usize];
                 let p = tri[0] * (1.0 - g.b1 - g.b2) + tri[1] * g.b1 + tri[2] * g.b2;
-                assert!((p - (o + d * g.t)).length() < 1e-4, "barycentrics do not give the hit point");
+                assert!(
+                    (p - (o + d * g.t)).length() < 1e-4,
+                    "barycentrics do not give the hit point"
+                );
             }
             (None, None) => {}
             (g, Some((_, margin, _))) if g.is_none() && margin < 1e-5 => near_edge += 1,
             (Some(g), None) => {
                 let (t, m) = brute_hit(&tris[g.prim as usize], o, d).unwrap_or((-1.0, -1.0));
-                assert!(m > -1e-5 && t > 0.0, "BVH hit that brute force misses: {g:?}");
+                assert!(
+                    m > -1e-5 && t > 0.0,
+                    "BVH hit that brute force misses: {g:?}"
+                );
                 near_edge += 1;
             }
             (g, w) => panic!("BVH {g:?} vs brute force {w:?}"),
         }
         let tmax = 1.5f32;
-        let want_occ = tris.iter().any(|t| brute_hit(t, o, d).is_some_and(|(t, m)| t < tmax as f64 && m > 1e-5));
+        let want_occ = tris
+            .iter()
+            .any(|t| brute_hit(t, o, d).is_some_and(|(t, m)| t < tmax as f64 && m > 1e-5));
         if want_occ {
             assert!(bvh.occluded(o, d, 0.0, tmax), "occluded() missed a blocker");
         }
@@ -380,7 +447,11 @@ fn bvh_pathtrace_matches_brute_force_on_a_triangle_soup() {
 #[test]
 fn bvh_pathtrace_is_watertight_from_inside_a_closed_mesh() {
     let m = uv_sphere(1.0, 64, 32);
-    let tris: Vec<[Vec3; 3]> = m.indices.iter().map(|t| t.map(|i| m.positions[i as usize])).collect();
+    let tris: Vec<[Vec3; 3]> = m
+        .indices
+        .iter()
+        .map(|t| t.map(|i| m.positions[i as usize]))
+        .collect();
     let bvh = Bvh::build(&tris);
     let mut r = Rng::new(7, 7);
     let mut misses = 0;
@@ -403,17 +474,28 @@ fn bvh_pathtrace_is_watertight_from_inside_a_closed_mesh() {
 #[test]
 fn bvh_pathtrace_builds_200k_triangles_quickly() {
     let m = uv_sphere(1.0, 400, 250);
-    let tris: Vec<[Vec3; 3]> = m.indices.iter().map(|t| t.map(|i| m.positions[i as usize])).collect();
+    let tris: Vec<[Vec3; 3]> = m
+        .indices
+        .iter()
+        .map(|t| t.map(|i| m.positions[i as usize]))
+        .collect();
     assert!(tris.len() > 190_000);
     let t0 = std::time::Instant::now();
     let bvh = Bvh::build(&tris);
     let secs = t0.elapsed().as_secs_f64();
-    println!("BVH: {} triangles, {} nodes, built in {:.3} s", tris.len(), bvh.node_count(), secs);
+    println!(
+        "BVH: {} triangles, {} nodes, built in {:.3} s",
+        tris.len(),
+        bvh.node_count(),
+        secs
+    );
     // No assertion on time (machines are shared); correctness of a few rays instead.
     let mut r = Rng::new(3, 3);
     for _ in 0..1000 {
         let d = sample_uniform_sphere(r.next_2d());
-        let h = bvh.intersect(d * 3.0, -d, 0.0, f32::INFINITY).expect("ray at the sphere misses");
+        let h = bvh
+            .intersect(d * 3.0, -d, 0.0, f32::INFINITY)
+            .expect("ray at the sphere misses");
         assert!((h.t - 2.0).abs() < 1e-3, "t = {}", h.t);
     }
 }
@@ -422,15 +504,34 @@ fn bvh_pathtrace_builds_200k_triangles_quickly() {
 // renders
 
 fn material(base: Vec3, metallic: f32, roughness: f32, reflectance: f32) -> Material {
-    Material { name: "m".into(), base_color: base, metallic, roughness, reflectance, emissive: Vec3::ZERO }
+    Material {
+        name: "m".into(),
+        base_color: base,
+        metallic,
+        roughness,
+        reflectance,
+        emissive: Vec3::ZERO,
+    }
 }
 
-fn scene(camera: Camera, w: u32, h: u32, env: Vec3, materials: Vec<Material>, meshes: Vec<Mesh>) -> Scene {
+fn scene(
+    camera: Camera,
+    w: u32,
+    h: u32,
+    env: Vec3,
+    materials: Vec<Material>,
+    meshes: Vec<Mesh>,
+) -> Scene {
     Scene {
         name: "test".into(),
         base_dir: ".".into(),
         camera,
-        image: ImageSettings { width: w, height: h, exposure: 0.0, tonemap: Tonemap::None },
+        image: ImageSettings {
+            width: w,
+            height: h,
+            exposure: 0.0,
+            tonemap: Tonemap::None,
+        },
         environment: Environment {
             source: EnvSource::Color(env),
             intensity: 1.0,
@@ -446,11 +547,24 @@ fn scene(camera: Camera, w: u32, h: u32, env: Vec3, materials: Vec<Material>, me
 }
 
 fn cam(eye: Vec3, target: Vec3, fov_y: f32) -> Camera {
-    Camera { eye, target, up: Vec3::Y, fov_y, near: 0.01 }
+    Camera {
+        eye,
+        target,
+        up: Vec3::Y,
+        fov_y,
+        near: 0.01,
+    }
 }
 
 fn settings(w: u32, h: u32, spp: u32, visibility: bool) -> ReferenceSettings {
-    ReferenceSettings { spp, visibility, seed: 1234, threads: None, width: w, height: h }
+    ReferenceSettings {
+        spp,
+        visibility,
+        seed: 1234,
+        threads: None,
+        width: w,
+        height: h,
+    }
 }
 
 /// ∫ f(l, v)(n·l) dl over the hemisphere by the midpoint rule in (θ, φ), n = +z, f64
@@ -473,12 +587,24 @@ fn albedo(p: &oracle::Params, v: DVec3, ibl: bool) -> DVec3 {
 }
 
 fn oracle_params(m: &Material) -> oracle::Params {
-    oracle::Params::new(m.base_color.as_dvec3(), m.metallic as f64, m.roughness as f64, m.reflectance as f64)
+    oracle::Params::new(
+        m.base_color.as_dvec3(),
+        m.metallic as f64,
+        m.roughness as f64,
+        m.reflectance as f64,
+    )
 }
 
 /// A sphere (radius 1, finely tessellated) in a uniform environment, seen from z = 3.5.
 fn furnace(env_l: Vec3, mat: Material) -> Scene {
-    let mut s = scene(cam(Vec3::new(0.0, 0.0, 3.5), Vec3::ZERO, 40.0), 48, 32, env_l, vec![mat], vec![uv_sphere(1.0, 128, 64)]);
+    let mut s = scene(
+        cam(Vec3::new(0.0, 0.0, 3.5), Vec3::ZERO, 40.0),
+        48,
+        32,
+        env_l,
+        vec![mat],
+        vec![uv_sphere(1.0, 128, 64)],
+    );
     s.meshes[0].transform = Mat4::IDENTITY;
     s
 }
@@ -489,7 +615,10 @@ fn interior_pixels(s: &Scene, step: usize) -> Vec<(usize, DVec3, DVec3)> {
     let (w, h) = (s.image.width as usize, s.image.height as usize);
     let aspect = w as f32 / h as f32;
     let hit = |x: f32, y: f32| -> Option<(DVec3, DVec3)> {
-        let d = s.camera.ray_dir(aspect, 2.0 * x / w as f32 - 1.0, 1.0 - 2.0 * y / h as f32).as_dvec3();
+        let d = s
+            .camera
+            .ray_dir(aspect, 2.0 * x / w as f32 - 1.0, 1.0 - 2.0 * y / h as f32)
+            .as_dvec3();
         let o = s.camera.eye.as_dvec3();
         let b = o.dot(d);
         let disc = b * b - (o.length_squared() - 1.0);
@@ -504,7 +633,10 @@ fn interior_pixels(s: &Scene, step: usize) -> Vec<(usize, DVec3, DVec3)> {
     for py in (0..h).step_by(step) {
         for px in (0..w).step_by(step) {
             let (x, y) = (px as f32, py as f32);
-            if [(x, y), (x + 1.0, y), (x, y + 1.0), (x + 1.0, y + 1.0)].iter().all(|&(a, b)| hit(a, b).is_some()) {
+            if [(x, y), (x + 1.0, y), (x, y + 1.0), (x + 1.0, y + 1.0)]
+                .iter()
+                .all(|&(a, b)| hit(a, b).is_some())
+            {
                 let (n, v) = hit(x + 0.5, y + 0.5).unwrap();
                 if n.dot(v) > 0.2 {
                     out.push((py * w + px, n, v));
@@ -546,7 +678,11 @@ fn check_against(img: &ReferenceImage, expected: &[(usize, DVec3)], rel: f64, wh
     for c in 0..3 {
         let mean_want = expected.iter().map(|e| e.1[c]).sum::<f64>() / k;
         let tol = 4.0 * var_sum[c].sqrt() / k + rel * mean_want;
-        assert!((diff_sum[c] / k).abs() <= tol, "{what}: mean bias {} > {tol} in channel {c}", diff_sum[c] / k);
+        assert!(
+            (diff_sum[c] / k).abs() <= tol,
+            "{what}: mean bias {} > {tol} in channel {c}",
+            diff_sum[c] / k
+        );
     }
 }
 
@@ -559,16 +695,26 @@ fn furnace_pathtrace_lambert_sphere_visibility_off_and_on() {
     let s = furnace(l, mat.clone());
     let pix = interior_pixels(&s, 3);
     assert!(pix.len() > 40, "{} pixels", pix.len());
-    let expected: Vec<(usize, DVec3)> = pix.iter().map(|&(i, n, v)| (i, furnace_expected(&mat, l, n, v))).collect();
+    let expected: Vec<(usize, DVec3)> = pix
+        .iter()
+        .map(|&(i, n, v)| (i, furnace_expected(&mat, l, n, v)))
+        .collect();
     // The pixel value is an area average of a smooth function evaluated at the centre:
     // 0.3% covers the curvature across a pixel and the facets of the tessellated sphere.
-    let off = render_reference(&s, &EnvMap::uniform(l), &settings(48, 32, 256, false), false).unwrap();
+    let off = render_reference(
+        &s,
+        &EnvMap::uniform(l),
+        &settings(48, 32, 256, false),
+        false,
+    )
+    .unwrap();
     check_against(&off, &expected, 3e-3, "furnace, visibility off");
     assert_eq!(off.rejected_samples, 0);
     // A lone convex sphere never occludes its own upper hemisphere, except for the
     // shading-normal terminator of a faceted mesh (directions above the interpolated normal
     // but below the facet): 1% more allowance for that.
-    let on = render_reference(&s, &EnvMap::uniform(l), &settings(48, 32, 256, true), false).unwrap();
+    let on =
+        render_reference(&s, &EnvMap::uniform(l), &settings(48, 32, 256, true), false).unwrap();
     check_against(&on, &expected, 1e-2, "furnace, visibility on");
     // Background where the sphere is missed: the environment itself.
     assert!((on.radiance[0] - l).length() < 1e-6);
@@ -580,10 +726,18 @@ fn furnace_pathtrace_metal_through_the_map_distribution() {
     // piecewise-constant distribution (sin θ weighting, CDF inversion, rotation).
     let mat = material(Vec3::new(0.95, 0.64, 0.54), 1.0, 0.35, 0.5);
     let l = Vec3::splat(0.8);
-    let env = EnvMap { width: 16, height: 8, texels: vec![l; 128], rotation_y: 1.1 };
+    let env = EnvMap {
+        width: 16,
+        height: 8,
+        texels: vec![l; 128],
+        rotation_y: 1.1,
+    };
     let s = furnace(l, mat.clone());
     let pix = interior_pixels(&s, 4);
-    let expected: Vec<(usize, DVec3)> = pix.iter().map(|&(i, n, v)| (i, furnace_expected(&mat, l, n, v))).collect();
+    let expected: Vec<(usize, DVec3)> = pix
+        .iter()
+        .map(|&(i, n, v)| (i, furnace_expected(&mat, l, n, v)))
+        .collect();
     let img = render_reference(&s, &env, &settings(48, 32, 128, false), false).unwrap();
     // The GGX lobe at roughness 0.35 changes faster across a pixel than Lambert: 0.5%.
     check_against(&img, &expected, 5e-3, "metal furnace");
@@ -598,7 +752,14 @@ fn env_pathtrace_hot_spot_on_a_plane_matches_quadrature() {
     let env = hot_spot_env();
     let mat = material(Vec3::new(0.6, 0.6, 0.6), 0.0, 0.5, 0.5);
     let eye = Vec3::new(0.0, 2.0, 2.0);
-    let mut s = scene(cam(eye, Vec3::ZERO, 1.0), 16, 16, Vec3::ONE, vec![mat.clone()], vec![plane(4.0, 4.0)]);
+    let mut s = scene(
+        cam(eye, Vec3::ZERO, 1.0),
+        16,
+        16,
+        Vec3::ONE,
+        vec![mat.clone()],
+        vec![plane(4.0, 4.0)],
+    );
     s.environment.background = false;
     let img = render_reference(&s, &env, &settings(16, 16, 64, false), false).unwrap();
     let p = oracle_params(&mat);
@@ -620,11 +781,23 @@ fn env_pathtrace_hot_spot_on_a_plane_matches_quadrature() {
     want *= 2.0 * PI * PI / (nu * nv) as f64;
     let n = img.radiance.len() as f64;
     let mean: DVec3 = img.radiance.iter().map(|c| c.as_dvec3()).sum::<DVec3>() / n;
-    let se: DVec3 = img.std_error.iter().map(|c| (c * c).as_dvec3()).sum::<DVec3>().map(f64::sqrt) / n;
+    let se: DVec3 = img
+        .std_error
+        .iter()
+        .map(|c| (c * c).as_dvec3())
+        .sum::<DVec3>()
+        .map(f64::sqrt)
+        / n;
     for c in 0..3 {
         // 0.5% for the quadrature of a 2×2-texel sun and the view changing across 1°.
         let tol = 4.0 * se[c] + 5e-3 * want[c];
-        assert!((mean[c] - want[c]).abs() <= tol, "channel {c}: {} vs {} (SE {})", mean[c], want[c], se[c]);
+        assert!(
+            (mean[c] - want[c]).abs() <= tol,
+            "channel {c}: {} vs {} (SE {})",
+            mean[c],
+            want[c],
+            se[c]
+        );
     }
     assert!(want.x > 1.0, "the hot spot should dominate: {want}");
 }
@@ -638,7 +811,10 @@ fn closed_form_lights(p: DVec3) -> Vec<(DVec3, DVec3)> {
     let to = DVec3::new(0.5, 1.5, 0.3) - p;
     let d2 = to.length_squared();
     let win = sat(1.0 - (d2.sqrt() / 6.0).powi(4)).powi(2);
-    out.push((to.normalize(), DVec3::new(4.0, 3.0, 2.0) * win / d2.max(1e-4)));
+    out.push((
+        to.normalize(),
+        DVec3::new(4.0, 3.0, 2.0) * win / d2.max(1e-4),
+    ));
     // spot at (−1, 2, 0) along (0.2, −1, 0.1), inner 20°, outer 35°, no range, intensity 10
     let to = DVec3::new(-1.0, 2.0, 0.0) - p;
     let l = to.normalize();
@@ -653,12 +829,25 @@ fn closed_form_lights(p: DVec3) -> Vec<(DVec3, DVec3)> {
 
 fn lit_plane_scene() -> Scene {
     let mat = material(Vec3::new(0.7, 0.5, 0.3), 0.3, 0.4, 0.5);
-    let mut s = scene(cam(Vec3::new(0.0, 3.0, 3.0), Vec3::ZERO, 50.0), 48, 32, Vec3::ZERO, vec![mat], vec![plane(10.0, 10.0)]);
+    let mut s = scene(
+        cam(Vec3::new(0.0, 3.0, 3.0), Vec3::ZERO, 50.0),
+        48,
+        32,
+        Vec3::ZERO,
+        vec![mat],
+        vec![plane(10.0, 10.0)],
+    );
     s.environment.lighting = false;
     s.environment.background = false;
     let cos = |deg: f32| deg.to_radians().cos();
     s.lights = vec![
-        Light { kind: LightKind::Point { position: Vec3::new(0.5, 1.5, 0.3), range: 6.0 }, radiance: Vec3::new(4.0, 3.0, 2.0) },
+        Light {
+            kind: LightKind::Point {
+                position: Vec3::new(0.5, 1.5, 0.3),
+                range: 6.0,
+            },
+            radiance: Vec3::new(4.0, 3.0, 2.0),
+        },
         Light {
             kind: LightKind::Spot {
                 position: Vec3::new(-1.0, 2.0, 0.0),
@@ -669,7 +858,12 @@ fn lit_plane_scene() -> Scene {
             },
             radiance: Vec3::splat(10.0),
         },
-        Light { kind: LightKind::Directional { direction: Vec3::new(-0.3, -1.0, -0.2).normalize() }, radiance: Vec3::splat(0.5) },
+        Light {
+            kind: LightKind::Directional {
+                direction: Vec3::new(-0.3, -1.0, -0.2).normalize(),
+            },
+            radiance: Vec3::splat(0.5),
+        },
     ];
     s
 }
@@ -678,7 +872,13 @@ fn lit_plane_scene() -> Scene {
 fn lights_pathtrace_point_spot_directional_over_a_plane_match_the_closed_form() {
     let s = lit_plane_scene();
     let p = oracle_params(&s.materials[0]);
-    let img = render_reference(&s, &EnvMap::uniform(Vec3::ZERO), &settings(48, 32, 64, true), false).unwrap();
+    let img = render_reference(
+        &s,
+        &EnvMap::uniform(Vec3::ZERO),
+        &settings(48, 32, 64, true),
+        false,
+    )
+    .unwrap();
     let (w, h) = (48usize, 32usize);
     let aspect = w as f32 / h as f32;
     let eye = s.camera.eye.as_dvec3();
@@ -691,7 +891,10 @@ fn lights_pathtrace_point_spot_directional_over_a_plane_match_the_closed_form() 
                 for b in 0..8 {
                     let x = px as f32 + (a as f32 + 0.5) / 8.0;
                     let y = py as f32 + (b as f32 + 0.5) / 8.0;
-                    let d = s.camera.ray_dir(aspect, 2.0 * x / w as f32 - 1.0, 1.0 - 2.0 * y / h as f32).as_dvec3();
+                    let d = s
+                        .camera
+                        .ray_dir(aspect, 2.0 * x / w as f32 - 1.0, 1.0 - 2.0 * y / h as f32)
+                        .as_dvec3();
                     assert!(d.y < 0.0);
                     let q = eye + d * (-eye.y / d.y);
                     for (l, e) in closed_form_lights(q) {
@@ -706,7 +909,12 @@ fn lights_pathtrace_point_spot_directional_over_a_plane_match_the_closed_form() 
             for c in 0..3 {
                 // 0.1%: f32 against f64 and 8×8 midpoints against 64 jittered samples.
                 let tol = 4.0 * se[c] + 1e-3 * want[c] + 1e-6;
-                assert!((got[c] - want[c]).abs() <= tol, "pixel ({px},{py}) c{c}: {} vs {}", got[c], want[c]);
+                assert!(
+                    (got[c] - want[c]).abs() <= tol,
+                    "pixel ({px},{py}) c{c}: {} vs {}",
+                    got[c],
+                    want[c]
+                );
             }
             checked += 1;
         }
@@ -717,7 +925,13 @@ fn lights_pathtrace_point_spot_directional_over_a_plane_match_the_closed_form() 
 #[test]
 fn shadow_pathtrace_blocker_darkens_only_with_visibility() {
     let mut s = lit_plane_scene();
-    s.lights = vec![Light { kind: LightKind::Point { position: Vec3::new(0.0, 2.0, 0.0), range: 0.0 }, radiance: Vec3::splat(5.0) }];
+    s.lights = vec![Light {
+        kind: LightKind::Point {
+            position: Vec3::new(0.0, 2.0, 0.0),
+            range: 0.0,
+        },
+        radiance: Vec3::splat(5.0),
+    }];
     s.camera = cam(Vec3::new(0.0, 4.0, 2.0), Vec3::ZERO, 30.0);
     let mut blocker = uv_sphere(0.3, 32, 16);
     blocker.transform = Mat4::from_translation(Vec3::new(0.0, 1.0, 0.0));
@@ -726,8 +940,16 @@ fn shadow_pathtrace_blocker_darkens_only_with_visibility() {
     let centre = 16 * 48 + 24;
     let on = render_reference(&s, &env, &settings(48, 32, 4, true), false).unwrap();
     let off = render_reference(&s, &env, &settings(48, 32, 4, false), false).unwrap();
-    assert_eq!(on.radiance[centre], Vec3::ZERO, "the centre of the plane is in the blocker's shadow");
-    assert!(off.radiance[centre].x > 0.1, "without visibility the light reaches it: {}", off.radiance[centre]);
+    assert_eq!(
+        on.radiance[centre],
+        Vec3::ZERO,
+        "the centre of the plane is in the blocker's shadow"
+    );
+    assert!(
+        off.radiance[centre].x > 0.1,
+        "without visibility the light reaches it: {}",
+        off.radiance[centre]
+    );
     // Outside the shadow both agree exactly (same samples, no occluder in the way).
     assert_eq!(on.radiance[2 * 48 + 2], off.radiance[2 * 48 + 2]);
 }
@@ -745,13 +967,25 @@ fn determinism_pathtrace_one_and_two_threads_agree() {
     let env = hot_spot_env();
     let set = settings(40, 24, 8, true);
     let render = |n: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap();
         pool.install(|| render_reference(&s, &env, &set, false).unwrap())
     };
     let (a, b) = (render(1), render(2));
     assert_eq!(a.radiance, b.radiance);
     assert_eq!(a.std_error, b.std_error);
-    let c = render_reference(&s, &env, &ReferenceSettings { threads: Some(2), ..set.clone() }, false).unwrap();
+    let c = render_reference(
+        &s,
+        &env,
+        &ReferenceSettings {
+            threads: Some(2),
+            ..set.clone()
+        },
+        false,
+    )
+    .unwrap();
     assert_eq!(a.radiance, c.radiance);
     let d = render_reference(&s, &env, &ReferenceSettings { seed: 99, ..set }, false).unwrap();
     assert_ne!(a.radiance, d.radiance, "the seed must matter");
@@ -767,18 +1001,47 @@ fn robustness_pathtrace_degenerate_input_stays_finite() {
     m.normals.push(Vec3::ZERO);
     m.indices.push([4, 4, 4]);
     let mat = material(Vec3::ONE, 1.0, 0.0, 1.0);
-    let mut s = scene(cam(Vec3::new(0.0, 1.0, 1.0), Vec3::ZERO, 60.0), 24, 16, Vec3::ONE, vec![mat], vec![m]);
-    s.lights = vec![Light { kind: LightKind::Point { position: Vec3::ZERO, range: 0.0 }, radiance: Vec3::splat(1e3) }];
+    let mut s = scene(
+        cam(Vec3::new(0.0, 1.0, 1.0), Vec3::ZERO, 60.0),
+        24,
+        16,
+        Vec3::ONE,
+        vec![mat],
+        vec![m],
+    );
+    s.lights = vec![Light {
+        kind: LightKind::Point {
+            position: Vec3::ZERO,
+            range: 0.0,
+        },
+        radiance: Vec3::splat(1e3),
+    }];
     let mut env = hot_spot_env();
     env.texels[5] = Vec3::splat(1e30);
     let img = render_reference(&s, &env, &settings(24, 16, 16, true), false).unwrap();
-    assert!(img.radiance.iter().all(|c| c.is_finite() && c.min_element() >= 0.0));
-    assert!(img.std_error.iter().all(|c| c.is_finite() && c.min_element() >= 0.0));
+    assert!(
+        img.radiance
+            .iter()
+            .all(|c| c.is_finite() && c.min_element() >= 0.0)
+    );
+    assert!(
+        img.std_error
+            .iter()
+            .all(|c| c.is_finite() && c.min_element() >= 0.0)
+    );
     assert!(render_reference(&s, &env, &settings(0, 16, 16, true), false).is_err());
     assert!(render_reference(&s, &env, &settings(24, 16, 0, true), false).is_err());
-    let e = render_reference(&s, &env, &ReferenceSettings { threads: Some(0), ..settings(4, 4, 1, true) }, false)
-        .unwrap_err()
-        .to_string();
+    let e = render_reference(
+        &s,
+        &env,
+        &ReferenceSettings {
+            threads: Some(0),
+            ..settings(4, 4, 1, true)
+        },
+        false,
+    )
+    .unwrap_err()
+    .to_string();
     assert!(!e.contains('\n') && e.contains("threads"), "{e}");
 }
 
@@ -788,16 +1051,39 @@ fn output_pathtrace_run_reference_writes_exr_and_noise() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("ref.exr");
     let s = lit_plane_scene();
-    let img = run_reference(&s, &EnvMap::uniform(Vec3::ZERO), &settings(20, 12, 4, true), &out, false).unwrap();
+    let img = run_reference(
+        &s,
+        &EnvMap::uniform(Vec3::ZERO),
+        &settings(20, 12, 4, true),
+        &out,
+        false,
+    )
+    .unwrap();
     let (w, h, px, linear) = specula::output::read_image(&out).unwrap();
     assert_eq!((w, h, linear), (20, 12, true));
     assert_eq!(px, img.radiance);
     let noise = std::fs::read_to_string(dir.join("ref.noise.json")).unwrap();
-    assert!(noise.contains("\"spp\": 4") && noise.contains("\"visibility\": true") && noise.contains("mean_rel_std_error"));
-    assert!(img.mean_rel_std_error > 0.0 && img.mean_rel_std_error < 1.0, "{}", img.mean_rel_std_error);
+    assert!(
+        noise.contains("\"spp\": 4")
+            && noise.contains("\"visibility\": true")
+            && noise.contains("mean_rel_std_error")
+    );
+    assert!(
+        img.mean_rel_std_error > 0.0 && img.mean_rel_std_error < 1.0,
+        "{}",
+        img.mean_rel_std_error
+    );
     // A bad output path is one line naming the file.
     let bad = dir.join("no-such-dir").join("x.exr");
-    let e = run_reference(&s, &EnvMap::uniform(Vec3::ZERO), &settings(4, 4, 1, true), &bad, false).unwrap_err().to_string();
+    let e = run_reference(
+        &s,
+        &EnvMap::uniform(Vec3::ZERO),
+        &settings(4, 4, 1, true),
+        &bad,
+        false,
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("x.exr") && !e.contains('\n'), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -808,7 +1094,14 @@ fn speed_pathtrace_spheres_scene_samples_per_second() {
     // the numbers the report quotes; asserts only that the image is sane.
     let s = specula::scene::load("spheres").unwrap();
     let env = hot_spot_env();
-    let set = ReferenceSettings { spp: 4, visibility: true, seed: 0, threads: None, width: 96, height: 54 };
+    let set = ReferenceSettings {
+        spp: 4,
+        visibility: true,
+        seed: 0,
+        threads: None,
+        width: 96,
+        height: 54,
+    };
     let img = render_reference(&s, &env, &set, false).unwrap();
     println!(
         "spheres: {} triangles, BVH {:.3} s, {:.0} samples/s, mean rel SE {:.3}",
@@ -820,4 +1113,3 @@ fn speed_pathtrace_spheres_scene_samples_per_second() {
     assert!(img.radiance.iter().all(|c| c.is_finite()));
     assert!(img.radiance.iter().any(|c| c.x > 0.0));
 }
-

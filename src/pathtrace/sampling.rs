@@ -304,7 +304,8 @@ impl EnvDistribution {
     pub fn new(env: &EnvMap) -> Option<Self> {
         if env.is_uniform() {
             let c = env.texels[0];
-            if !(luminance(c) > 0.0) {
+            let y = luminance(c);
+            if y.is_nan() || y <= 0.0 {
                 return None;
             }
             return Some(Self {
@@ -339,7 +340,7 @@ impl EnvDistribution {
             }
         }
         let total: f64 = weight.iter().sum();
-        if !(total > 0.0) || !total.is_finite() {
+        if total.is_nan() || total <= 0.0 || total.is_infinite() {
             return None;
         }
         let mut marginal = Vec::with_capacity(h + 1);
