@@ -137,7 +137,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
             let t = Instant::now();
             let rgb = pool.install(|| resolve::resolve(&frame, exposure, scene.image.tonemap));
             resolve_t = t.elapsed();
-            output::write_png(&a.output, w, h, &rgb)?;
+            output::write_png_rgb8(&a.output, w, h, &rgb)?;
         }
         output::Format::Exr => {
             let t = Instant::now();

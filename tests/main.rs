@@ -3,6 +3,8 @@
 mod brdf;
 mod cli;
 mod common;
+mod compare;
+mod pathtrace;
 mod raster;
 mod render;
 mod stress;

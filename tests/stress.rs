@@ -205,7 +205,10 @@ fn lights_lanes_equal_scalar_and_stay_finite_for_extreme_intensities() {
         let (l8, fall8) = lights::incident8(&light, V3x8::from_lanes(pts));
         let fall8 = fall8.to_array();
         for i in 0..8 {
-            let (l, e) = lights::incident(&light, pts[i]);
+            let (l, e) = match lights::incident(&light, pts[i]) {
+                Some(inc) => (inc.l, inc.irradiance),
+                None => (l8.lane(i), Vec3::ZERO),
+            };
             assert!(
                 l.is_finite() && e.is_finite() && e.min_element() >= 0.0,
                 "{light:?} at {:?}",
@@ -214,7 +217,9 @@ fn lights_lanes_equal_scalar_and_stay_finite_for_extreme_intensities() {
             let e8 = radiance * fall8[i];
             assert!(
                 ((e8 - e).abs() / e.max(Vec3::splat(1e-30))).max_element() < 1e-4
-                    || (e8 - e).abs().max_element() < 1e-30
+                    || (e8 - e).abs().max_element() < 1e-30,
+                "{light:?} at {:?}: lanes {e8:?} scalar {e:?}",
+                pts[i]
             );
             assert!((l8.lane(i) - l).length() < 1e-5, "direction lane {i}");
         }
