@@ -17,10 +17,7 @@ pub enum Error {
 
 impl Error {
     pub fn file(path: impl AsRef<Path>, msg: impl std::fmt::Display) -> Self {
-        Error::File {
-            path: path.as_ref().to_path_buf(),
-            msg: one_line(&msg.to_string()),
-        }
+        Error::File { path: path.as_ref().to_path_buf(), msg: one_line(&msg.to_string()) }
     }
     pub fn invalid(msg: impl std::fmt::Display) -> Self {
         Error::Invalid(one_line(&msg.to_string()))
@@ -29,11 +26,7 @@ impl Error {
 
 /// Fold a possibly multi-line message (toml, exr) into one line.
 pub fn one_line(s: &str) -> String {
-    s.split('\n')
-        .map(str::trim)
-        .filter(|l| !l.is_empty())
-        .collect::<Vec<_>>()
-        .join("; ")
+    s.split('\n').map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join("; ")
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

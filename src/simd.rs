@@ -38,13 +38,8 @@ pub fn select_i(mask: I8, a: I8, b: I8) -> I8 {
 /// A lane mask from 8 booleans.
 #[inline(always)]
 pub fn mask_from_bits(bits: u32) -> F8 {
-    let lanes: [f32; 8] = std::array::from_fn(|i| {
-        if bits >> i & 1 == 1 {
-            f32::from_bits(u32::MAX)
-        } else {
-            0.0
-        }
-    });
+    let lanes: [f32; 8] =
+        std::array::from_fn(|i| if bits >> i & 1 == 1 { f32::from_bits(u32::MAX) } else { 0.0 });
     F8::from(lanes)
 }
 
@@ -72,11 +67,7 @@ pub fn pow5_8(x: F8) -> F8 {
 #[inline(always)]
 pub fn gather8(table: &[f32], idx: [u32; 8]) -> F8 {
     let max = idx.iter().copied().max().unwrap_or(0) as usize;
-    assert!(
-        max < table.len(),
-        "gather8: index {max} out of {}",
-        table.len()
-    );
+    assert!(max < table.len(), "gather8: index {max} out of {}", table.len());
     // SAFETY: every index is <= max, and max < table.len() was asserted above.
     let lanes: [f32; 8] = std::array::from_fn(|i| unsafe { *table.get_unchecked(idx[i] as usize) });
     F8::from(lanes)
@@ -85,17 +76,9 @@ pub fn gather8(table: &[f32], idx: [u32; 8]) -> F8 {
 /// Gather one field of a struct per lane: `f(&items[idx[i]])`. Used to transpose
 /// per-triangle records (array of structs) into lanes (structure of arrays).
 #[inline(always)]
-pub fn gather_with<T, const N: usize>(
-    items: &[T],
-    idx: [u32; 8],
-    f: impl Fn(&T) -> [f32; N],
-) -> [F8; N] {
+pub fn gather_with<T, const N: usize>(items: &[T], idx: [u32; 8], f: impl Fn(&T) -> [f32; N]) -> [F8; N] {
     let max = idx.iter().copied().max().unwrap_or(0) as usize;
-    assert!(
-        max < items.len(),
-        "gather_with: index {max} out of {}",
-        items.len()
-    );
+    assert!(max < items.len(), "gather_with: index {max} out of {}", items.len());
     let mut out = [[0.0f32; 8]; N];
     for lane in 0..8 {
         // SAFETY: idx[lane] <= max < items.len(), asserted above.
@@ -170,11 +153,7 @@ impl V3x8 {
     }
     #[inline(always)]
     pub fn mul_add(self, s: F8, acc: Self) -> Self {
-        Self::new(
-            self.x.mul_add(s, acc.x),
-            self.y.mul_add(s, acc.y),
-            self.z.mul_add(s, acc.z),
-        )
+        Self::new(self.x.mul_add(s, acc.x), self.y.mul_add(s, acc.y), self.z.mul_add(s, acc.z))
     }
     #[inline(always)]
     pub fn hadamard(self, o: Self) -> Self {
@@ -182,20 +161,12 @@ impl V3x8 {
     }
     #[inline(always)]
     pub fn select(mask: F8, a: Self, b: Self) -> Self {
-        Self::new(
-            select(mask, a.x, b.x),
-            select(mask, a.y, b.y),
-            select(mask, a.z, b.z),
-        )
+        Self::new(select(mask, a.x, b.x), select(mask, a.y, b.y), select(mask, a.z, b.z))
     }
     /// Lane `i` as a scalar vector.
     #[inline(always)]
     pub fn lane(self, i: usize) -> glam::Vec3 {
-        glam::Vec3::new(
-            self.x.to_array()[i],
-            self.y.to_array()[i],
-            self.z.to_array()[i],
-        )
+        glam::Vec3::new(self.x.to_array()[i], self.y.to_array()[i], self.z.to_array()[i])
     }
     /// Build from 8 scalar vectors.
     pub fn from_lanes(v: [glam::Vec3; 8]) -> Self {

@@ -13,43 +13,21 @@ pub struct Builtin {
 impl Builtin {
     /// The scene's TOML file (served from the binary when not on disk).
     pub fn path(&self) -> PathBuf {
-        crate::assets::root()
-            .join("scenes")
-            .join(format!("{}.toml", self.name))
+        crate::assets::root().join("scenes").join(format!("{}.toml", self.name))
     }
 }
 
 pub const ALL: &[Builtin] = &[
-    Builtin {
-        name: "spheres",
-        about: "7x7 UV spheres (64x32 segments, ~194k triangles): metallic down the rows, roughness across; IBL + 3 lights",
-    },
-    Builtin {
-        name: "suzanne",
-        about: "Suzanne (14.8k triangles) in gold, on a plane; IBL + key and rim lights",
-    },
-    Builtin {
-        name: "bunny",
-        about: "Stanford bunny (5.6k triangles), rough dielectric; sun environment + spot light",
-    },
-    Builtin {
-        name: "lights",
-        about: "punctual lights only (directional, point, spot), no environment: the closed-form case",
-    },
-    Builtin {
-        name: "furnace",
-        about: "white Lambert and metal spheres in a uniform white environment (energy test)",
-    },
-    Builtin {
-        name: "example",
-        about: "the example scene from the format documentation",
-    },
+    Builtin { name: "spheres", about: "7x7 UV spheres (64x32 segments, ~194k triangles): metallic down the rows, roughness across; IBL + 3 lights" },
+    Builtin { name: "suzanne", about: "Suzanne (14.8k triangles) in gold, on a plane; IBL + key and rim lights" },
+    Builtin { name: "bunny", about: "Stanford bunny (5.6k triangles), rough dielectric; sun environment + spot light" },
+    Builtin { name: "lights", about: "punctual lights only (directional, point, spot), no environment: the closed-form case" },
+    Builtin { name: "furnace", about: "white Lambert and metal spheres in a uniform white environment (energy test)" },
+    Builtin { name: "example", about: "the example scene from the format documentation" },
 ];
 
 /// Names of all built-ins.
-pub const NAMES: [&str; 6] = [
-    "spheres", "suzanne", "bunny", "lights", "furnace", "example",
-];
+pub const NAMES: [&str; 6] = ["spheres", "suzanne", "bunny", "lights", "furnace", "example"];
 
 pub fn find(name: &str) -> Option<&'static Builtin> {
     ALL.iter().find(|b| b.name == name)

@@ -77,12 +77,7 @@ fn default_tonemap() -> String {
 }
 impl Default for FileImage {
     fn default() -> Self {
-        Self {
-            width: default_w(),
-            height: default_h(),
-            exposure: 0.0,
-            tonemap: default_tonemap(),
-        }
+        Self { width: default_w(), height: default_h(), exposure: 0.0, tonemap: default_tonemap() }
     }
 }
 
@@ -205,29 +200,19 @@ fn white() -> [f32; 3] {
 pub fn parse_file(path: &Path) -> Result<Scene> {
     let text = crate::assets::read_text(path)?;
     let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    let name = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "scene".into());
+    let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into());
     parse_str(&text, path, &base, &name)
 }
 
 /// 1-based line of a byte offset.
 fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())]
-        .bytes()
-        .filter(|b| *b == b'\n')
-        .count()
-        + 1
+    text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
 }
 
 /// Parse scene text; `path` is used in error messages, `base` for relative paths.
 pub fn parse_str(text: &str, path: &Path, base: &Path, name: &str) -> Result<Scene> {
     let fs: FileScene = toml::from_str(text).map_err(|e| {
-        let at = e
-            .span()
-            .map(|s| format!("line {}: ", line_of(text, s.start)))
-            .unwrap_or_default();
+        let at = e.span().map(|s| format!("line {}: ", line_of(text, s.start))).unwrap_or_default();
         Error::file(path, format!("{at}{}", e.message()))
     })?;
     build(fs, path, base, name)
@@ -256,24 +241,12 @@ fn non_negative(path: &Path, what: &str, vals: &[f32]) -> Result<()> {
 
 fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
     let c = &fs.camera;
-    let camera = Camera {
-        eye: v3(c.eye),
-        target: v3(c.target),
-        up: v3(c.up),
-        fov_y: c.fov_y,
-        near: c.near,
-    };
+    let camera =
+        Camera { eye: v3(c.eye), target: v3(c.target), up: v3(c.up), fov_y: c.fov_y, near: c.near };
     camera.validate().map_err(|m| Error::file(path, m))?;
 
     let tonemap = Tonemap::parse(&fs.image.tonemap).ok_or_else(|| {
-        Error::file(
-            path,
-            format!(
-                "unknown tonemap '{}' (one of: {})",
-                fs.image.tonemap,
-                Tonemap::NAMES
-            ),
-        )
+        Error::file(path, format!("unknown tonemap '{}' (one of: {})", fs.image.tonemap, Tonemap::NAMES))
     })?;
     let image = ImageSettings {
         width: fs.image.width,
@@ -294,10 +267,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         Some(e) => {
             let source = match (e.color, e.map) {
                 (Some(_), Some(_)) => {
-                    return Err(Error::file(
-                        path,
-                        "environment: give either `color` or `map`, not both",
-                    ));
+                    return Err(Error::file(path, "environment: give either `color` or `map`, not both"));
                 }
                 (Some(col), None) => {
                     non_negative(path, "environment color", &col)?;
@@ -325,16 +295,10 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         non_negative(path, &what, &m.emissive)?;
         non_negative(path, &what, &[m.metallic, m.roughness, m.reflectance])?;
         if materials.iter().any(|x: &Material| x.name == m.name) {
-            return Err(Error::file(
-                path,
-                format!("material '{}' is defined twice", m.name),
-            ));
+            return Err(Error::file(path, format!("material '{}' is defined twice", m.name)));
         }
         if m.metallic > 1.0 || m.roughness > 1.0 || m.reflectance > 1.0 {
-            return Err(Error::file(
-                path,
-                format!("{what}: metallic, roughness and reflectance must be in [0, 1]"),
-            ));
+            return Err(Error::file(path, format!("{what}: metallic, roughness and reflectance must be in [0, 1]")));
         }
         materials.push(Material {
             name: m.name.clone(),
@@ -354,16 +318,10 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
                 if materials.iter().all(|x| x.name != "default") {
                     materials.push(Material::default());
                 }
-                materials
-                    .iter()
-                    .position(|x| x.name == "default")
-                    .unwrap_or(0)
+                materials.iter().position(|x| x.name == "default").unwrap_or(0)
             }
             Some(n) => materials.iter().position(|x| &x.name == n).ok_or_else(|| {
-                Error::file(
-                    path,
-                    format!("mesh {}: material '{n}' is not defined", i + 1),
-                )
+                Error::file(path, format!("mesh {}: material '{n}' is not defined", i + 1))
             })?,
         } as u32;
         let mut mesh = match (&m.obj, &m.sphere, &m.plane) {
@@ -375,56 +333,37 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
             }
             (None, Some(s), None) => {
                 if !(s.radius.is_finite() && s.radius > 0.0) {
-                    return Err(Error::file(
-                        path,
-                        format!("mesh {}: sphere radius must be > 0", i + 1),
-                    ));
+                    return Err(Error::file(path, format!("mesh {}: sphere radius must be > 0", i + 1)));
                 }
                 if !(3..=4096).contains(&s.segments) || !(2..=4096).contains(&s.rings) {
                     return Err(Error::file(
                         path,
-                        format!(
-                            "mesh {}: sphere needs 3..=4096 segments and 2..=4096 rings",
-                            i + 1
-                        ),
+                        format!("mesh {}: sphere needs 3..=4096 segments and 2..=4096 rings", i + 1),
                     ));
                 }
                 primitives::uv_sphere(s.radius, s.segments, s.rings)
             }
             (None, None, Some(pl)) => {
                 if pl.size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-                    return Err(Error::file(
-                        path,
-                        format!("mesh {}: plane size must be > 0", i + 1),
-                    ));
+                    return Err(Error::file(path, format!("mesh {}: plane size must be > 0", i + 1)));
                 }
                 primitives::plane(pl.size[0], pl.size[1])
             }
             _ => {
                 return Err(Error::file(
                     path,
-                    format!(
-                        "mesh {}: give exactly one of `obj`, `sphere` or `plane`",
-                        i + 1
-                    ),
+                    format!("mesh {}: give exactly one of `obj`, `sphere` or `plane`", i + 1),
                 ));
             }
         };
-        finite(
-            path,
-            &format!("mesh {} translate/rotate", i + 1),
-            &[m.translate, m.rotate].concat(),
-        )?;
+        finite(path, &format!("mesh {} translate/rotate", i + 1), &[m.translate, m.rotate].concat())?;
         let scale = match m.scale {
             None => Vec3::ONE,
             Some(Scale::Uniform(s)) => Vec3::splat(s),
             Some(Scale::PerAxis(s)) => v3(s),
         };
         if !scale.is_finite() || scale.cmpeq(Vec3::ZERO).any() {
-            return Err(Error::file(
-                path,
-                format!("mesh {}: scale must be finite and non-zero", i + 1),
-            ));
+            return Err(Error::file(path, format!("mesh {}: scale must be finite and non-zero", i + 1)));
         }
         let r = Vec3::from_array(m.rotate) * (std::f32::consts::PI / 180.0);
         mesh.transform = Mat4::from_scale_rotation_translation(
@@ -454,47 +393,26 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
             Ok(d.normalize())
         };
         let deny = |v: bool, key: &str| -> Result<()> {
-            if v {
-                Err(Error::file(
-                    path,
-                    format!("{what}: `{key}` does not apply to this type"),
-                ))
-            } else {
-                Ok(())
-            }
+            if v { Err(Error::file(path, format!("{what}: `{key}` does not apply to this type"))) } else { Ok(()) }
         };
         let kind = match l.kind.as_str() {
             "directional" => {
                 deny(l.position.is_some(), "position")?;
                 deny(l.range != 0.0, "range")?;
-                deny(
-                    l.inner_angle.is_some() || l.outer_angle.is_some(),
-                    "inner_angle/outer_angle",
-                )?;
-                LightKind::Directional {
-                    direction: dir(l.direction)?,
-                }
+                deny(l.inner_angle.is_some() || l.outer_angle.is_some(), "inner_angle/outer_angle")?;
+                LightKind::Directional { direction: dir(l.direction)? }
             }
             "point" => {
                 deny(l.direction.is_some(), "direction")?;
-                deny(
-                    l.inner_angle.is_some() || l.outer_angle.is_some(),
-                    "inner_angle/outer_angle",
-                )?;
-                LightKind::Point {
-                    position: need(l.position, "position")?,
-                    range: l.range,
-                }
+                deny(l.inner_angle.is_some() || l.outer_angle.is_some(), "inner_angle/outer_angle")?;
+                LightKind::Point { position: need(l.position, "position")?, range: l.range }
             }
             "spot" => {
                 let outer = l.outer_angle.unwrap_or(45.0);
                 let inner = l.inner_angle.unwrap_or(0.0);
                 finite(path, &what, &[inner, outer])?;
                 if !(0.0..=90.0).contains(&outer) || !(0.0..=outer).contains(&inner) {
-                    return Err(Error::file(
-                        path,
-                        format!("{what}: need 0 <= inner_angle <= outer_angle <= 90"),
-                    ));
+                    return Err(Error::file(path, format!("{what}: need 0 <= inner_angle <= outer_angle <= 90")));
                 }
                 LightKind::Spot {
                     position: need(l.position, "position")?,
@@ -507,17 +425,11 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
             other => {
                 return Err(Error::file(
                     path,
-                    format!(
-                        "light {}: unknown type '{other}' (one of: directional, point, spot)",
-                        i + 1
-                    ),
+                    format!("light {}: unknown type '{other}' (one of: directional, point, spot)", i + 1),
                 ));
             }
         };
-        lights.push(Light {
-            kind,
-            radiance: v3(l.color) * l.intensity,
-        });
+        lights.push(Light { kind, radiance: v3(l.color) * l.intensity });
     }
 
     Ok(Scene {

@@ -53,10 +53,7 @@ impl Camera {
             return Err("camera up vector is parallel to the view direction".into());
         }
         if !(self.fov_y > 0.0 && self.fov_y < 180.0) {
-            return Err(format!(
-                "camera fov_y = {} must be in (0, 180) degrees",
-                self.fov_y
-            ));
+            return Err(format!("camera fov_y = {} must be in (0, 180) degrees", self.fov_y));
         }
         if self.near <= 0.0 {
             return Err(format!("camera near = {} must be > 0", self.near));
@@ -154,9 +151,7 @@ impl ImageSettings {
 /// Refuse a zero or absurd resolution before anything is allocated.
 pub fn validate_size(w: u32, h: u32) -> std::result::Result<(), String> {
     if w == 0 || h == 0 {
-        return Err(format!(
-            "image size {w}x{h}: width and height must be at least 1"
-        ));
+        return Err(format!("image size {w}x{h}: width and height must be at least 1"));
     }
     if w > MAX_DIM || h > MAX_DIM || (w as u64) * (h as u64) > MAX_PIXELS {
         return Err(format!(
@@ -207,12 +202,7 @@ pub struct Material {
 
 impl Material {
     pub fn brdf(&self) -> BrdfParams {
-        BrdfParams::new(
-            self.base_color,
-            self.metallic,
-            self.roughness,
-            self.reflectance,
-        )
+        BrdfParams::new(self.base_color, self.metallic, self.roughness, self.reflectance)
     }
 }
 
@@ -249,11 +239,7 @@ impl Mesh {
 
     /// Object-space bounding box (min, max).
     pub fn bounds(&self) -> (Vec3, Vec3) {
-        self.positions
-            .iter()
-            .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
-                (lo.min(*p), hi.max(*p))
-            })
+        self.positions.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)))
     }
 }
 
@@ -266,13 +252,7 @@ pub enum LightKind {
     Point { position: Vec3, range: f32 },
     /// A point light restricted to a cone with a smooth edge between the inner and outer
     /// half-angles (cosines stored).
-    Spot {
-        position: Vec3,
-        direction: Vec3,
-        range: f32,
-        cos_inner: f32,
-        cos_outer: f32,
-    },
+    Spot { position: Vec3, direction: Vec3, range: f32, cos_inner: f32, cos_outer: f32 },
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -18,15 +18,10 @@ pub fn load(path: &Path) -> Result<(Mesh, Vec<String>)> {
 
 /// Parse OBJ text (`path` names it in messages).
 pub fn parse(bytes: &[u8], path: &Path) -> Result<(Mesh, Vec<String>)> {
-    let opts = tobj::LoadOptions {
-        triangulate: true,
-        single_index: true,
-        ..Default::default()
-    };
+    let opts = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
     let mut reader = std::io::BufReader::new(bytes);
-    let (models, _) =
-        tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
-            .map_err(|e| Error::file(path, format!("malformed OBJ: {e}")))?;
+    let (models, _) = tobj::load_obj_buf(&mut reader, &opts, |_| Err(tobj::LoadError::OpenFileFailed))
+        .map_err(|e| Error::file(path, format!("malformed OBJ: {e}")))?;
     let mut positions = Vec::new();
     let mut normals = Vec::new();
     let mut indices = Vec::new();
@@ -35,30 +30,16 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<(Mesh, Vec<String>)> {
         let mesh = &m.mesh;
         let base = positions.len() as u32;
         let nv = mesh.positions.len() / 3;
-        positions.extend(
-            mesh.positions
-                .chunks_exact(3)
-                .map(|p| Vec3::new(p[0], p[1], p[2])),
-        );
+        positions.extend(mesh.positions.chunks_exact(3).map(|p| Vec3::new(p[0], p[1], p[2])));
         if mesh.normals.len() == mesh.positions.len() {
-            normals.extend(
-                mesh.normals
-                    .chunks_exact(3)
-                    .map(|n| Vec3::new(n[0], n[1], n[2])),
-            );
+            normals.extend(mesh.normals.chunks_exact(3).map(|n| Vec3::new(n[0], n[1], n[2])));
         } else {
             have_normals = false;
             normals.extend(std::iter::repeat_n(Vec3::ZERO, nv));
         }
         for t in mesh.indices.chunks_exact(3) {
             if t.iter().any(|&i| i as usize >= nv) {
-                return Err(Error::file(
-                    path,
-                    format!(
-                        "face index {} out of bounds",
-                        t.iter().max().unwrap_or(&0) + 1
-                    ),
-                ));
+                return Err(Error::file(path, format!("face index {} out of bounds", t.iter().max().unwrap_or(&0) + 1)));
             }
             indices.push([base + t[0], base + t[1], base + t[2]]);
         }
@@ -69,18 +50,12 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<(Mesh, Vec<String>)> {
     let mut warnings = Vec::new();
     let (indices, dropped) = drop_non_finite(&positions, indices);
     if dropped > 0 {
-        warnings.push(format!(
-            "{}: dropped {dropped} triangles with NaN/Inf vertices",
-            path.display()
-        ));
+        warnings.push(format!("{}: dropped {dropped} triangles with NaN/Inf vertices", path.display()));
     }
     if indices.is_empty() {
         return Err(Error::file(path, "no triangle with finite vertices"));
     }
-    let bad_normals = normals
-        .iter()
-        .filter(|n| !n.is_finite() || n.length_squared() < 1e-12)
-        .count();
+    let bad_normals = normals.iter().filter(|n| !n.is_finite() || n.length_squared() < 1e-12).count();
     if !have_normals || bad_normals > 0 {
         let generated = generate_normals(&positions, &indices);
         for (n, g) in normals.iter_mut().zip(&generated) {
@@ -89,38 +64,20 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<(Mesh, Vec<String>)> {
             }
         }
         if have_normals {
-            warnings.push(format!(
-                "{}: regenerated {bad_normals} unusable vertex normals",
-                path.display()
-            ));
+            warnings.push(format!("{}: regenerated {bad_normals} unusable vertex normals", path.display()));
         }
     }
     for n in &mut normals {
         *n = n.try_normalize().unwrap_or(Vec3::Y);
     }
-    let name = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    Ok((
-        Mesh {
-            name,
-            positions,
-            normals,
-            indices,
-            ..Default::default()
-        },
-        warnings,
-    ))
+    let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    Ok((Mesh { name, positions, normals, indices, ..Default::default() }, warnings))
 }
 
 /// Remove triangles that reference a non-finite vertex; returns the rest and the count.
 pub fn drop_non_finite(positions: &[Vec3], indices: Vec<[u32; 3]>) -> (Vec<[u32; 3]>, usize) {
     let before = indices.len();
-    let kept: Vec<_> = indices
-        .into_iter()
-        .filter(|t| t.iter().all(|&i| positions[i as usize].is_finite()))
-        .collect();
+    let kept: Vec<_> = indices.into_iter().filter(|t| t.iter().all(|&i| positions[i as usize].is_finite())).collect();
     let dropped = before - kept.len();
     (kept, dropped)
 }
@@ -137,7 +94,5 @@ pub fn generate_normals(positions: &[Vec3], indices: &[[u32; 3]]) -> Vec<Vec3> {
             }
         }
     }
-    acc.into_iter()
-        .map(|n| n.try_normalize().unwrap_or(Vec3::Y))
-        .collect()
+    acc.into_iter().map(|n| n.try_normalize().unwrap_or(Vec3::Y)).collect()
 }

@@ -31,12 +31,7 @@ pub fn uv_sphere(radius: f32, segments: u32, rings: u32) -> Mesh {
     }
     for r in 1..rings - 1 {
         for s in 0..segments {
-            let (a, b, c, d) = (
-                ring(r, s),
-                ring(r + 1, s),
-                ring(r + 1, s + 1),
-                ring(r, s + 1),
-            );
+            let (a, b, c, d) = (ring(r, s), ring(r + 1, s), ring(r + 1, s + 1), ring(r, s + 1));
             indices.push([a, b, c]);
             indices.push([a, c, d]);
         }
@@ -44,13 +39,7 @@ pub fn uv_sphere(radius: f32, segments: u32, rings: u32) -> Mesh {
     for s in 0..segments {
         indices.push([ring(rings - 1, s), bottom, ring(rings - 1, s + 1)]);
     }
-    Mesh {
-        name: "sphere".into(),
-        positions,
-        normals,
-        indices,
-        ..Default::default()
-    }
+    Mesh { name: "sphere".into(), positions, normals, indices, ..Default::default() }
 }
 
 /// A plane in XZ facing +Y, centred on the origin, `sx` by `sz`.

@@ -43,11 +43,7 @@ pub enum KMode {
 /// Perceptual roughness after the clamp.
 #[inline]
 pub fn clamp_roughness(r: f32) -> f32 {
-    if r.is_nan() {
-        1.0
-    } else {
-        r.clamp(MIN_ROUGHNESS, 1.0)
-    }
+    if r.is_nan() { 1.0 } else { r.clamp(MIN_ROUGHNESS, 1.0) }
 }
 
 /// Smith Schlick-GGX `k` for a clamped perceptual roughness.
@@ -130,11 +126,7 @@ pub fn eval_cos(p: &BrdfParams, n: Vec3, v: Vec3, l: Vec3, mode: KMode) -> Vec3 
     let lh = l.dot(h).clamp(0.0, 1.0);
     let d = ggx_d(nh, p.alpha);
     let vis = smith_vis(nv, nl, smith_k(p.roughness, mode));
-    let f = Vec3::new(
-        schlick_f(p.f0.x, lh),
-        schlick_f(p.f0.y, lh),
-        schlick_f(p.f0.z, lh),
-    );
+    let f = Vec3::new(schlick_f(p.f0.x, lh), schlick_f(p.f0.y, lh), schlick_f(p.f0.z, lh));
     let spec = f * (d * vis);
     let diff = p.diffuse * (Vec3::ONE - f) / PI;
     (spec + diff) * nl
@@ -201,12 +193,7 @@ impl Surface8 {
     pub fn new(n: V3x8, v: V3x8, p: &BrdfParams8) -> Self {
         let nv = shading_nv8(n.dot(v));
         let r1 = p.roughness + F8::ONE;
-        Self {
-            n,
-            v,
-            nv,
-            k: r1 * r1 * splat(0.125),
-        }
+        Self { n, v, nv, k: r1 * r1 * splat(0.125) }
     }
 }
 
@@ -227,11 +214,7 @@ pub fn eval_cos8(p: &BrdfParams8, s: &Surface8, l: V3x8) -> V3x8 {
         let v = f.mul_add(dv, diff * (F8::ONE - f) * inv_pi) * nl;
         select(lit, v, F8::ZERO)
     };
-    V3x8::new(
-        chan(p.f0.x, p.diffuse.x),
-        chan(p.f0.y, p.diffuse.y),
-        chan(p.f0.z, p.diffuse.z),
-    )
+    V3x8::new(chan(p.f0.x, p.diffuse.x), chan(p.f0.y, p.diffuse.y), chan(p.f0.z, p.diffuse.z))
 }
 
 // ---------------------------------------------------------------------------------------
@@ -265,11 +248,7 @@ pub mod oracle {
     }
 
     pub fn k(roughness: f64, ibl: bool) -> f64 {
-        if ibl {
-            roughness.powi(4) / 2.0
-        } else {
-            (roughness + 1.0).powi(2) / 8.0
-        }
+        if ibl { roughness.powi(4) / 2.0 } else { (roughness + 1.0).powi(2) / 8.0 }
     }
 
     /// Material in f64: (f0, diffuse, clamped perceptual roughness).
@@ -285,11 +264,7 @@ pub mod oracle {
             let r = roughness.clamp(super::MIN_ROUGHNESS as f64, 1.0);
             let m = metallic.clamp(0.0, 1.0);
             let d0 = DVec3::splat(0.16 * reflectance * reflectance);
-            Self {
-                f0: d0 + (base - d0) * m,
-                diffuse: base * (1.0 - m),
-                roughness: r,
-            }
+            Self { f0: d0 + (base - d0) * m, diffuse: base * (1.0 - m), roughness: r }
         }
     }
 
@@ -302,21 +277,13 @@ pub mod oracle {
         let nl = nl.min(1.0);
         let nv = n.dot(v).abs().max(super::MIN_NV as f64);
         let hs = l + v;
-        let h = if hs.length() > 1e-12 {
-            hs.normalize()
-        } else {
-            DVec3::ZERO
-        };
+        let h = if hs.length() > 1e-12 { hs.normalize() } else { DVec3::ZERO };
         let nh = n.dot(h).clamp(0.0, 1.0);
         let lh = l.dot(h).clamp(0.0, 1.0);
         let alpha = p.roughness * p.roughness;
         let d = ggx_d(nh, alpha);
         let g = smith_g(nl, nv, k(p.roughness, ibl));
-        let f = DVec3::new(
-            schlick_f(p.f0.x, lh),
-            schlick_f(p.f0.y, lh),
-            schlick_f(p.f0.z, lh),
-        );
+        let f = DVec3::new(schlick_f(p.f0.x, lh), schlick_f(p.f0.y, lh), schlick_f(p.f0.z, lh));
         let spec = f * (d * g / (4.0 * nl * nv));
         let diff = p.diffuse * (DVec3::ONE - f) / PI;
         (spec + diff) * nl
