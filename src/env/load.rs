@@ -21,6 +21,7 @@ use crate::error::{Error, Result};
 use crate::scene::{EnvSource, Environment};
 use exr::prelude::traits::{ReadChannels as _, ReadLayers as _};
 use glam::Vec3;
+use std::borrow::Cow;
 use std::io::Cursor;
 use std::path::Path;
 
@@ -30,6 +31,14 @@ pub const MAX_TEXELS: usize = 16384 * 8192;
 
 /// Load the scene's environment: a map file or a uniform colour, intensity applied.
 pub fn load_environment(env: &Environment) -> Result<(EnvMap, Vec<String>)> {
+    load_with_bytes(env).map(|(m, w, _)| (m, w))
+}
+
+/// [`load_environment`], also returning the file's bytes (the cache key hashes them);
+/// `None` for a uniform colour.
+pub fn load_with_bytes(
+    env: &Environment,
+) -> Result<(EnvMap, Vec<String>, Option<Cow<'static, [u8]>>)> {
     if !env.intensity.is_finite() || env.intensity < 0.0 {
         return Err(Error::invalid(format!(
             "environment intensity = {} must be finite and >= 0",
@@ -44,13 +53,13 @@ pub fn load_environment(env: &Environment) -> Result<(EnvMap, Vec<String>)> {
             let c = clean_color(*c * env.intensity);
             let mut map = EnvMap::uniform(c);
             map.rotation_y = env.rotation_y.to_radians();
-            Ok((map, Vec::new()))
+            Ok((map, Vec::new(), None))
         }
         EnvSource::Map(path) => {
             let bytes = crate::assets::read(path)?;
             let (mut map, warnings) = decode_map(path, &bytes, env.intensity)?;
             map.rotation_y = env.rotation_y.to_radians();
-            Ok((map, warnings))
+            Ok((map, warnings, Some(bytes)))
         }
     }
 }

@@ -15,9 +15,15 @@
 //! `rotation_y` turns the environment about +Y by that many degrees (counter-clockwise seen
 //! from above): the radiance arriving from direction d is the map's at R(−rotation_y)·d.
 
+pub mod cache;
 pub mod cubemap;
+pub mod dfg;
+pub mod ibl;
 pub mod load;
+pub mod prefilter;
+pub mod sh;
 
+pub use ibl::{DiffuseMode, Ibl, IblSettings, PrepareReport};
 pub use load::load_environment;
 
 use glam::Vec3;
@@ -54,7 +60,12 @@ pub fn uv_to_dir(u: f32, v: f32) -> Vec3 {
 impl EnvMap {
     /// A map of one constant radiance (a uniform environment), 1×1 texel.
     pub fn uniform(radiance: Vec3) -> Self {
-        Self { width: 1, height: 1, texels: vec![radiance], rotation_y: 0.0 }
+        Self {
+            width: 1,
+            height: 1,
+            texels: vec![radiance],
+            rotation_y: 0.0,
+        }
     }
 
     /// True for a map with a single texel (uniform radiance).
@@ -118,15 +129,26 @@ mod tests {
         assert!((uv_to_dir(0.3, 0.0) - Vec3::Y).length() < 1e-6);
         for (u, v) in [(0.1, 0.2), (0.6, 0.9), (0.99, 0.5)] {
             let (u2, v2) = dir_to_uv(uv_to_dir(u, v));
-            assert!((u - u2).abs() < 1e-5 && (v - v2).abs() < 1e-5, "{u},{v} -> {u2},{v2}");
+            assert!(
+                (u - u2).abs() < 1e-5 && (v - v2).abs() < 1e-5,
+                "{u},{v} -> {u2},{v2}"
+            );
         }
     }
 
     #[test]
     fn rotation_turns_counter_clockwise_from_above() {
-        let m = EnvMap { width: 1, height: 1, texels: vec![Vec3::ONE], rotation_y: PI / 2.0 };
+        let m = EnvMap {
+            width: 1,
+            height: 1,
+            texels: vec![Vec3::ONE],
+            rotation_y: PI / 2.0,
+        };
         // Rotating the environment by +90° about +Y carries what was at −Z to −X.
         assert!((m.to_world(Vec3::NEG_Z) - Vec3::NEG_X).length() < 1e-6);
-        assert!((m.to_map(m.to_world(Vec3::new(0.3, 0.2, 0.9))) - Vec3::new(0.3, 0.2, 0.9)).length() < 1e-6);
+        assert!(
+            (m.to_map(m.to_world(Vec3::new(0.3, 0.2, 0.9))) - Vec3::new(0.3, 0.2, 0.9)).length()
+                < 1e-6
+        );
     }
 }

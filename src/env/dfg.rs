@@ -1,0 +1,187 @@
+//! The split-sum DFG table: scale A and bias B on F0 over (n·v, roughness), and the
+//! multiple-scattering energy compensation derived from it.
+//!
+//! Takes: a table size S (S×S texels) and a sample count. Produces: [`DfgLut`], where texel
+//! (i, j) holds, for n·v = (i+½)/S and perceptual roughness r = (j+½)/S (α = r²),
+//!
+//! ```text
+//! A = ∫ (1 − Fc) · f_spec/F · (n·l) dl,   B = ∫ Fc · f_spec/F · (n·l) dl,   Fc = (1 − v·h)⁵
+//! ```
+//! so the specular directional albedo is F0·A + B (Karis 2013). The geometry term is Smith
+//! Schlick-GGX with k = α/2, the image-light `k` of the BRDF ([`crate::shade::brdf::KMode::Ibl`]),
+//! so the table is the exact directional albedo of the BRDF the path tracer uses for
+//! environment light. Each texel is estimated in f64 with `samples` GGX-importance-sampled
+//! half vectors on a Hammersley set (weight G·(v·h)/((n·h)(n·v)), no noise from random seeds).
+//! Lookups are bilinear between texel centres, clamped at the edges.
+//!
+//! Multiple scattering (Fdez-Agüera 2019 in Filament's form, documented in Filament's
+//! "Energy loss in specular reflectance"): the single-scattering albedo of a white (F0 = 1)
+//! surface is E_ss = A + B; the missing energy 1 − E_ss is added back by scaling the specular
+//! by `1 + F0·(1/E_ss − 1)`. For F0 = 1 this restores exactly 1 (the white furnace); for
+//! coloured metals it is Filament's approximation of Fdez-Agüera's F_avg·E_ms/(1 − F_avg·E_ms)
+//! series (within about 1% of it for F0 ≥ 0.5 per Filament's notes); we take Filament's form
+//! because it needs only A and B, already in the table.
+
+use crate::simd::{F8, gather_with, splat, to_u32_lanes};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::f64::consts::PI;
+
+/// Radical inverse in base 2 (the Hammersley set's second coordinate).
+#[inline]
+pub fn radical_inverse(i: u32) -> f64 {
+    i.reverse_bits() as f64 / 4_294_967_296.0
+}
+
+/// The i-th of n Hammersley points in [0, 1)².
+#[inline]
+pub fn hammersley(i: u32, n: u32) -> (f64, f64) {
+    ((i as f64 + 0.5) / n as f64, radical_inverse(i))
+}
+
+/// GGX-distributed half vector around +Z for (ξ1, ξ2): pdf(h) = D(h)·(n·h).
+#[inline]
+pub fn sample_ggx_h(xi: (f64, f64), alpha: f64) -> DVec3 {
+    let phi = 2.0 * PI * xi.0;
+    let a2 = alpha * alpha;
+    let cos_t = ((1.0 - xi.1) / (1.0 + (a2 - 1.0) * xi.1)).max(0.0).sqrt();
+    let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
+    DVec3::new(sin_t * phi.cos(), sin_t * phi.sin(), cos_t)
+}
+
+/// (A, B) at one (n·v, roughness) by importance sampling, f64.
+pub fn integrate_dfg(nv: f64, roughness: f64, samples: u32) -> (f64, f64) {
+    let nv = nv.clamp(crate::shade::brdf::MIN_NV as f64, 1.0);
+    let alpha = roughness * roughness;
+    let k = alpha / 2.0;
+    let v = DVec3::new((1.0 - nv * nv).max(0.0).sqrt(), 0.0, nv);
+    let g1 = |x: f64| x / (x * (1.0 - k) + k);
+    let (mut a, mut b) = (0.0, 0.0);
+    for i in 0..samples {
+        let h = sample_ggx_h(hammersley(i, samples), alpha);
+        let vh = v.dot(h);
+        let l = h * (2.0 * vh) - v;
+        let (nl, nh) = (l.z, h.z);
+        if nl > 0.0 && vh > 0.0 {
+            let g_vis = g1(nl) * g1(nv) * vh / (nh * nv);
+            let fc = (1.0 - vh).powi(5);
+            a += (1.0 - fc) * g_vis;
+            b += fc * g_vis;
+        }
+    }
+    (a / samples as f64, b / samples as f64)
+}
+
+/// The S×S table of (A, B).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DfgLut {
+    pub size: usize,
+    /// (A, B) per texel, index j·S + i (i over n·v, j over roughness).
+    pub ab: Vec<[f32; 2]>,
+}
+
+impl DfgLut {
+    pub fn new(size: usize, samples: u32) -> Self {
+        let size = size.max(1);
+        let ab = (0..size * size)
+            .into_par_iter()
+            .map(|k| {
+                let (i, j) = (k % size, k / size);
+                let (a, b) = integrate_dfg(
+                    (i as f64 + 0.5) / size as f64,
+                    (j as f64 + 0.5) / size as f64,
+                    samples,
+                );
+                [a as f32, b as f32]
+            })
+            .collect();
+        Self { size, ab }
+    }
+
+    #[inline]
+    fn coords(&self, x: f32) -> (usize, usize, f32) {
+        let s = self.size as f32;
+        let p = if x.is_nan() {
+            0.0
+        } else {
+            (x * s - 0.5).clamp(0.0, s - 1.0)
+        };
+        let p0 = p.floor();
+        let i0 = p0 as usize;
+        (i0, (i0 + 1).min(self.size - 1), p - p0)
+    }
+
+    /// (A, B) at (n·v, roughness), bilinear.
+    pub fn lookup(&self, nv: f32, roughness: f32) -> (f32, f32) {
+        let (i0, i1, fx) = self.coords(nv);
+        let (j0, j1, fy) = self.coords(roughness);
+        let t = |i: usize, j: usize| self.ab[j * self.size + i];
+        let lerp =
+            |p: [f32; 2], q: [f32; 2], w: f32| [p[0] + (q[0] - p[0]) * w, p[1] + (q[1] - p[1]) * w];
+        let r = lerp(
+            lerp(t(i0, j0), t(i1, j0), fx),
+            lerp(t(i0, j1), t(i1, j1), fx),
+            fy,
+        );
+        (r[0], r[1])
+    }
+
+    /// [`Self::lookup`] in f64 (the oracle).
+    pub fn lookup_f64(&self, nv: f64, roughness: f64) -> (f64, f64) {
+        let s = self.size as f64;
+        let c = |x: f64| {
+            let p = (x * s - 0.5).clamp(0.0, s - 1.0);
+            let p0 = p.floor();
+            (p0 as usize, (p0 as usize + 1).min(self.size - 1), p - p0)
+        };
+        let ((i0, i1, fx), (j0, j1, fy)) = (c(nv), c(roughness));
+        let t = |i: usize, j: usize| {
+            let v = self.ab[j * self.size + i];
+            (v[0] as f64, v[1] as f64)
+        };
+        let lerp =
+            |p: (f64, f64), q: (f64, f64), w: f64| (p.0 + (q.0 - p.0) * w, p.1 + (q.1 - p.1) * w);
+        lerp(
+            lerp(t(i0, j0), t(i1, j0), fx),
+            lerp(t(i0, j1), t(i1, j1), fx),
+            fy,
+        )
+    }
+
+    /// [`Self::lookup`], 8 lanes: (A, B).
+    #[inline]
+    pub fn lookup8(&self, nv: F8, roughness: F8) -> (F8, F8) {
+        let s = splat(self.size as f32);
+        let top = splat(self.size as f32 - 1.0);
+        let c = |x: F8| {
+            let p = crate::simd::nan_to8(x.mul_add(s, splat(-0.5)), F8::ZERO)
+                .max(F8::ZERO)
+                .min(top);
+            let p0 = p.floor();
+            (p0, (p0 + F8::ONE).min(top), p - p0)
+        };
+        let ((x0, x1, fx), (y0, y1, fy)) = (c(nv), c(roughness));
+        let row = |y: F8, x: F8| to_u32_lanes(y.mul_add(s, x));
+        let [a00, b00] = gather_with(&self.ab, row(y0, x0), |t| *t);
+        let [a10, b10] = gather_with(&self.ab, row(y0, x1), |t| *t);
+        let [a01, b01] = gather_with(&self.ab, row(y1, x0), |t| *t);
+        let [a11, b11] = gather_with(&self.ab, row(y1, x1), |t| *t);
+        let lerp = |p: F8, q: F8, w: F8| (q - p).mul_add(w, p);
+        (
+            lerp(lerp(a00, a10, fx), lerp(a01, a11, fx), fy),
+            lerp(lerp(b00, b10, fx), lerp(b01, b11, fx), fy),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn smooth_normal_incidence_reflects_almost_everything() {
+        // Roughness → 0 at n·v = 1: a mirror, G = 1, Fc = 0 → A = 1, B = 0.
+        let (a, b) = integrate_dfg(1.0, 0.01, 256);
+        assert!((a - 1.0).abs() < 1e-3 && b.abs() < 1e-3, "{a} {b}");
+    }
+}
