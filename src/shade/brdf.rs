@@ -51,7 +51,8 @@ pub fn clamp_roughness(r: f32) -> f32 {
 pub fn smith_k(roughness: f32, mode: KMode) -> f32 {
     match mode {
         KMode::Punctual => (roughness + 1.0) * (roughness + 1.0) / 8.0,
-        KMode::Ibl => roughness * roughness * roughness * roughness / 2.0,
+        // k = α/2 with α = roughness² (Karis 2013), i.e. roughness²/2.
+        KMode::Ibl => roughness * roughness / 2.0,
     }
 }
 
@@ -248,7 +249,8 @@ pub mod oracle {
     }
 
     pub fn k(roughness: f64, ibl: bool) -> f64 {
-        if ibl { roughness.powi(4) / 2.0 } else { (roughness + 1.0).powi(2) / 8.0 }
+        // k = α/2 with α = roughness²: roughness²/2.
+        if ibl { roughness * roughness / 2.0 } else { (roughness + 1.0).powi(2) / 8.0 }
     }
 
     /// Material in f64: (f0, diffuse, clamped perceptual roughness).
