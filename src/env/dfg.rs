@@ -53,7 +53,8 @@ pub fn sample_ggx_h(xi: (f64, f64), alpha: f64) -> DVec3 {
 pub fn integrate_dfg(nv: f64, roughness: f64, samples: u32) -> (f64, f64) {
     let nv = nv.clamp(crate::shade::brdf::MIN_NV as f64, 1.0);
     let alpha = roughness * roughness;
-    let k = alpha / 2.0;
+    // The BRDF's own image-light k (α/2), so table and path tracer share one model.
+    let k = crate::shade::brdf::oracle::k(roughness, true);
     let v = DVec3::new((1.0 - nv * nv).max(0.0).sqrt(), 0.0, nv);
     let g1 = |x: f64| x / (x * (1.0 - k) + k);
     let (mut a, mut b) = (0.0, 0.0);

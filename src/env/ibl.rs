@@ -95,7 +95,7 @@ impl Default for IblSettings {
         Self {
             face_size: 128,
             specular_mips: 6,
-            prefilter_samples: 256,
+            prefilter_samples: 1024,
             diffuse: DiffuseMode::Sh9,
             irradiance_face_size: 32,
             lut_size: 64,
