@@ -244,8 +244,9 @@ fn furnace_loss_without_multiscatter_matches_monte_carlo() {
             let (mc, se) = mc_albedo(&po, nv, 20000, 7);
             let err = (got - mc).abs();
             worst = worst.max(err);
-            // 0.01 absolute: 4σ of the 20000-sample estimate (σ ≤ 0.002 here) plus the
-            // table's bilinear error between 32-texel rows (measured ≤ 0.004, at r = 1, n·v = 0.1).
+            // 0.01 absolute + 4σ of the 20000-sample estimate: the table's bilinear error
+            // between texel centres of the 64² default table plus its 1024-sample
+            // quadrature; measured worst 0.0126 (σ ≈ 0.001 there).
             assert!(
                 err < 0.01 + 4.0 * se,
                 "r={r} nv={nv}: split sum {got:.4} vs MC {mc:.4} ± {se:.4}"
@@ -338,8 +339,8 @@ fn shade_irradiance_dfg_lanes_match_f64_oracle() {
         for c in dirs.chunks_exact(8) {
             let n8 = lanes8(c);
             let e8 = ibl.irradiance8(n8);
-            for i in 0..8 {
-                let want = ibl.irradiance_f64(c[i].as_vec3().as_dvec3());
+            for (i, d) in c.iter().enumerate() {
+                let want = ibl.irradiance_f64(d.as_vec3().as_dvec3());
                 // 2e-4 relative: f32 evaluation of 9 SH terms / bilinear weights (measured < 2e-5).
                 assert!(
                     rel(e8.lane(i).as_dvec3(), want) < 2e-4,
@@ -501,9 +502,10 @@ fn sh9_matches_brute_force_irradiance() {
         );
         worst_sh = worst_sh.max(es);
         worst_cube = worst_cube.max(ec);
-        // for typical maps; studio's small bright lights ring: measured 0.072 of the peak here
-        // (27% locally at +X, where the cube is within 0.2%).
-        // for typical maps; studio's small bright windows give up to MEASURED_SH here.
+        // SH9 truncates at band 2: Ramamoorthi & Hanrahan report ~3% average error for
+        // natural maps; studio's small bright lights ring: measured worst 0.093 of the peak
+        // over these (fixed-seed) normals, 27% locally at +X where the cube is within 0.2%.
+        // The pipeline has no randomness, so 0.1 is a regression bound, not a noise margin.
         assert!(es < 0.1, "SH9 at {n}: {got} vs {want}");
         // The irradiance cube is an exact convolution of a 32² radiance level: only the
         // source's discretisation and bilinear interpolation remain (measured 0.0011 of the peak).
@@ -537,7 +539,7 @@ fn dfg_table_matches_monte_carlo() {
         let e = ((a + b) as f64 - ess).abs().max((b as f64 - bb).abs());
         worst = worst.max(e);
         // 0.01 absolute: 4σ of the MC estimate plus bilinear interpolation between texel
-        // centres of the 32² test table (measured up to MEASURED_DFG at n·v = 0.05).
+        // centres of the 32² test table (measured worst 0.010 over these points).
         assert!(
             e < 0.01 + 4.0 * se1.max(se2),
             "nv={nv} r={r}: A+B={} vs {ess}, B={b} vs {bb}",
@@ -731,7 +733,7 @@ fn sun_lights_the_side_that_faces_it_and_rotation_moves_it() {
         let ibl = Ibl::from_env_map(map.clone(), &settings).unwrap();
         let up = ibl.irradiance(sun).x;
         let down = ibl.irradiance(-sun).x;
-        // The sun dominates esplanade's energy: measured ratio ≈ MEASURED_RATIO.
+        // The sun dominates esplanade's energy: measured ratio 6.2 (sky and ground light the far side).
         assert!(
             up > 5.0 * down,
             "irradiance facing the sun {up} vs away {down}"
@@ -771,7 +773,7 @@ fn sun_lights_the_side_that_faces_it_and_rotation_moves_it() {
             })
             .sum();
         // 10%: the cone's boundary cuts texels differently in the two parametrisations
-        // (measured MEASURED_POWER).
+        // (measured cube/map = 0.92).
         assert!(
             (cube_power / map_power - 1.0).abs() < 0.1,
             "sun power: cube {cube_power} vs map {map_power}"

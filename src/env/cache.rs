@@ -272,7 +272,7 @@ pub fn decode(bytes: &[u8], key: u64, s: &IblSettings) -> Option<IblData> {
             .as_ref()
             .is_none_or(|i| i.levels[0].size == s.irradiance_face_size)
         && r.b.is_empty();
-    layout_ok.then(|| IblData {
+    layout_ok.then_some(IblData {
         cubes: Some(IblCubes {
             radiance,
             specular,

@@ -39,11 +39,16 @@
 //!
 //! ```text
 //! format             bytes  time / lookup   max rel. error vs f32 (texel values)
-//! Rgba32f [f32; 4]     16   MEASURED_F32    0 (reference)
-//! Rgb9e5  u32           4   MEASURED_9E5    MEASURED_9E5_ERR
+//! Rgba32f [f32; 4]     16   17.4 / 22.7 ns  0 (reference)          2146 KiB (128², all mips)
+//! Rgb9e5  u32           4   14.5 / 16.1 ns  1.95e-3 of max channel  536 KiB
 //! ```
 //!
-//! CHOICE_TEXT
+//! (two runs on the shared machine; trilinear = 8 texel loads per lane.) RGB9E5 is 15–30%
+//! faster (a quarter of the cache footprint outweighs the decode) but clamps at 65408: the
+//! `esplanade` sun (29856) saturates at intensity ≥ 2.2, which silently removes energy
+//! from the brightest, most important texels. We store [`Rgba32f`] ([`super::ibl::CubeTexel`]);
+//! switching is that one type alias (the cache key includes the format name). A scaled
+//! RGB9E5 (per-cube exponent bias) would remove the ceiling; not done yet.
 
 use super::EnvMap;
 use crate::simd::{

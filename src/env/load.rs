@@ -34,11 +34,12 @@ pub fn load_environment(env: &Environment) -> Result<(EnvMap, Vec<String>)> {
     load_with_bytes(env).map(|(m, w, _)| (m, w))
 }
 
+/// A cleaned map, its warnings and the file's bytes (`None` for a colour).
+pub type Loaded = (EnvMap, Vec<String>, Option<Cow<'static, [u8]>>);
+
 /// [`load_environment`], also returning the file's bytes (the cache key hashes them);
 /// `None` for a uniform colour.
-pub fn load_with_bytes(
-    env: &Environment,
-) -> Result<(EnvMap, Vec<String>, Option<Cow<'static, [u8]>>)> {
+pub fn load_with_bytes(env: &Environment) -> Result<Loaded> {
     if !env.intensity.is_finite() || env.intensity < 0.0 {
         return Err(Error::invalid(format!(
             "environment intensity = {} must be finite and >= 0",

@@ -127,20 +127,22 @@ impl Sh9 {
     /// Irradiance at unit normal n (clamped at 0).
     pub fn irradiance(&self, n: Vec3) -> Vec3 {
         let b = basis_poly(n.as_dvec3()).map(|x| x as f32);
-        let mut e = Vec3::ZERO;
-        for k in 0..9 {
-            e += self.c[k] * b[k];
-        }
+        let e = self
+            .c
+            .iter()
+            .zip(b)
+            .fold(Vec3::ZERO, |e, (c, b)| e + *c * b);
         e.max(Vec3::ZERO)
     }
 
     /// [`Self::irradiance`] in f64 (the oracle).
     pub fn irradiance_f64(&self, n: DVec3) -> DVec3 {
         let b = basis_poly(n);
-        let mut e = DVec3::ZERO;
-        for k in 0..9 {
-            e += self.c[k].as_dvec3() * b[k];
-        }
+        let e = self
+            .c
+            .iter()
+            .zip(b)
+            .fold(DVec3::ZERO, |e, (c, b)| e + c.as_dvec3() * b);
         e.max(DVec3::ZERO)
     }
 
@@ -159,10 +161,11 @@ impl Sh9 {
             x * z,
             x * x - y * y,
         ];
-        let mut e = V3x8::zero();
-        for k in 0..9 {
-            e = V3x8::splat(self.c[k]).mul_add(b[k], e);
-        }
+        let e = self
+            .c
+            .iter()
+            .zip(b)
+            .fold(V3x8::zero(), |e, (c, b)| V3x8::splat(*c).mul_add(b, e));
         V3x8::new(e.x.max(F8::ZERO), e.y.max(F8::ZERO), e.z.max(F8::ZERO))
     }
 }
