@@ -85,8 +85,9 @@ pub struct IblSettings {
 impl Default for IblSettings {
     /// 128² faces: 512 texels around the horizon, the shared maps' own resolution (a larger
     /// cube only interpolates). 6 specular levels: roughness steps of 0.2, level sizes
-    /// 128..4. 256 samples with filtered importance sampling: no visible noise on
-    /// `esplanade`'s sun (64 leaves blotches at roughness 0.2, see the prefilter test).
+    /// 128..4. 1024 samples with filtered importance sampling: FIS's over-blur bias shrinks
+    /// with the count (measured vs brute force on studio: worst 0.3 at 256, 0.16 at 1024,
+    /// 0.06 at 8192); the result is cached, so the extra build time is paid once.
     /// SH9: 27 floats, smooth, errors of a few per cent only near very bright small sources;
     /// 32² irradiance faces when the cube is chosen. 64² DFG: the table is smooth, bilinear
     /// error ≪ 1% away from grazing n·v. Multiscatter on: rough metals otherwise lose up to
