@@ -88,7 +88,7 @@ impl Default for IblSettings {
     /// 128..4. 1024 samples with filtered importance sampling: FIS's over-blur bias shrinks
     /// with the count (measured vs brute force on studio: worst 0.3 at 256, 0.16 at 1024,
     /// 0.06 at 8192); the result is cached, so the extra build time is paid once.
-    /// SH9: 27 floats, smooth, errors of a few per cent only near very bright small sources;
+    /// SH9: 27 floats, smooth, but rings near small bright lights (up to 9% of the peak on studio);
     /// 32² irradiance faces when the cube is chosen. 64² DFG: the table is smooth, bilinear
     /// error ≪ 1% away from grazing n·v. Multiscatter on: rough metals otherwise lose up to
     /// ~40% of their energy (F0 = 1, roughness 1, grazing).
