@@ -161,6 +161,31 @@ pub fn iota8() -> F8 {
     F8::from([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0])
 }
 
+/// Reinterpret integer lanes as float bits.
+#[inline(always)]
+pub fn i8_bits_to_f8(v: I8) -> F8 {
+    wide::bytemuck::cast(v)
+}
+
+/// Reinterpret float lanes as integer bits.
+#[inline(always)]
+pub fn f8_bits_to_i8(v: F8) -> I8 {
+    wide::bytemuck::cast(v)
+}
+
+/// Lanes of a non-negative float, truncated, as `u32` indices (negative and NaN lanes give 0).
+#[inline(always)]
+pub fn to_u32_lanes(v: F8) -> [u32; 8] {
+    let v = select(v.simd_ge(F8::ZERO), v, F8::ZERO);
+    v.trunc_int().to_array().map(|i| i.max(0) as u32)
+}
+
+/// Replace NaN lanes by `fallback`.
+#[inline(always)]
+pub fn nan_to8(v: F8, fallback: F8) -> F8 {
+    select(v.simd_eq(v), v, fallback)
+}
+
 /// Three lanes-of-floats: 8 vectors at once (structure of arrays).
 #[derive(Clone, Copy, Debug)]
 pub struct V3x8 {

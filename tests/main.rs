@@ -4,6 +4,7 @@ mod brdf;
 mod cli;
 mod common;
 mod compare;
+mod env;
 mod pathtrace;
 mod raster;
 mod render;

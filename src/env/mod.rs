@@ -15,6 +15,17 @@
 //! `rotation_y` turns the environment about +Y by that many degrees (counter-clockwise seen
 //! from above): the radiance arriving from direction d is the map's at R(−rotation_y)·d.
 
+pub mod cache;
+pub mod cubemap;
+pub mod dfg;
+pub mod ibl;
+pub mod load;
+pub mod prefilter;
+pub mod sh;
+
+pub use ibl::{DiffuseMode, Ibl, IblSettings, PrepareReport};
+pub use load::load_environment;
+
 use glam::Vec3;
 use std::f32::consts::PI;
 
