@@ -2,9 +2,11 @@
 //! stderr and exit code 2.
 
 use clap::{Parser, Subcommand};
+use specula::env::ibl::{DiffuseMode, Ibl, IblSettings};
 use specula::error::{Error, Result};
 use specula::render::{RenderOptions, Stats};
 use specula::scene::{self, Scene};
+use specula::shade::ImageLight;
 use specula::{output, render, resolve};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -21,8 +23,100 @@ struct Cli {
 enum Command {
     /// Render a scene (a TOML file or a built-in name) to PNG or EXR.
     Render(RenderArgs),
+    /// Render the path-traced one-bounce reference of a scene (linear EXR + noise JSON).
+    Reference(ReferenceArgs),
+    /// Compare an image against a reference: RMSE, PSNR, relMSE, FLIP; heat map.
+    Compare(CompareArgs),
     /// List the built-in scenes.
     Scenes,
+}
+
+#[derive(clap::Args)]
+struct ReferenceArgs {
+    /// Scene file (.toml) or built-in scene name.
+    scene: String,
+    /// Output EXR (linear radiance); the noise estimate goes next to it as .noise.json.
+    #[arg(short, long, default_value = "reference.exr")]
+    output: PathBuf,
+    /// Samples per pixel.
+    #[arg(long, default_value_t = 256)]
+    spp: u32,
+    /// Shadow rays for light and environment (`on`: the true one-bounce image) or none
+    /// (`off`: exactly the integral the rasterizer approximates).
+    #[arg(long, default_value = "on", value_parser = ["on", "off"])]
+    visibility: String,
+    /// Random seed (the image is the same for a seed whatever the thread count).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long)]
+    width: Option<u32>,
+    #[arg(long)]
+    height: Option<u32>,
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bar.
+    #[arg(short, long)]
+    quiet: bool,
+}
+
+#[derive(clap::Args)]
+struct CompareArgs {
+    /// Reference image (.exr linear, or .png sRGB).
+    reference: PathBuf,
+    /// Image to test, same size.
+    test: PathBuf,
+    /// Write the FLIP error map as a PNG heat map.
+    #[arg(long)]
+    heatmap: Option<PathBuf>,
+    /// Print the figures as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Image-lighting quality knobs (defaults: `IblSettings::default()`).
+#[derive(clap::Args, Clone)]
+struct IblArgs {
+    /// Radiance cubemap face size (power of two).
+    #[arg(long)]
+    ibl_face: Option<u32>,
+    /// GGX samples per prefiltered texel.
+    #[arg(long)]
+    ibl_samples: Option<u32>,
+    /// Roughness levels of the prefiltered chain.
+    #[arg(long)]
+    ibl_mips: Option<u32>,
+    /// Diffuse irradiance representation.
+    #[arg(long, value_parser = ["sh9", "cubemap"])]
+    ibl_diffuse: Option<String>,
+    /// Multiple-scattering energy compensation.
+    #[arg(long, value_parser = ["on", "off"])]
+    ibl_multiscatter: Option<String>,
+}
+
+impl IblArgs {
+    fn settings(&self) -> IblSettings {
+        let mut s = IblSettings::default();
+        if let Some(v) = self.ibl_face {
+            s.face_size = v;
+        }
+        if let Some(v) = self.ibl_samples {
+            s.prefilter_samples = v;
+        }
+        if let Some(v) = self.ibl_mips {
+            s.specular_mips = v;
+        }
+        if let Some(v) = &self.ibl_diffuse {
+            s.diffuse = if v == "cubemap" {
+                DiffuseMode::Cubemap
+            } else {
+                DiffuseMode::Sh9
+            };
+        }
+        if let Some(v) = &self.ibl_multiscatter {
+            s.multiscatter = v == "on";
+        }
+        s
+    }
 }
 
 #[derive(clap::Args)]
@@ -50,6 +144,8 @@ struct RenderArgs {
     /// Do not print the stage report.
     #[arg(short, long)]
     quiet: bool,
+    #[command(flatten)]
+    ibl: IblArgs,
 }
 
 fn main() -> ExitCode {
@@ -72,6 +168,8 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Render(args) => render_cmd(args),
+        Command::Reference(args) => reference_cmd(args),
+        Command::Compare(args) => compare_cmd(args),
     }
 }
 
@@ -104,6 +202,99 @@ fn load_scene(name: &str, width: Option<u32>, height: Option<u32>) -> Result<Sce
     Ok(scene)
 }
 
+/// Prepare the scene's image light (from the disk cache when possible). Returns it and a
+/// line for the report; `None` when the environment gives no light and no background.
+fn prepare_ibl(scene: &Scene, settings: &IblSettings) -> Result<(Option<Ibl>, String)> {
+    if !specula::env::needs_preparing(&scene.environment) {
+        return Ok((None, "skipped (no environment light or background)".into()));
+    }
+    let (ibl, report) = Ibl::prepare(&scene.environment, settings)?;
+    for w in &report.warnings {
+        eprintln!("specula: warning: {w}");
+    }
+    let line = format!(
+        "{} (image light, {:?}; cubemap {}², {} roughness levels, {} samples, {:?} diffuse, multiscatter {})",
+        ms(Duration::from_secs_f64(report.seconds)),
+        report.cache,
+        settings.face_size,
+        settings.specular_mips,
+        settings.prefilter_samples,
+        settings.diffuse,
+        if settings.multiscatter { "on" } else { "off" }
+    );
+    Ok((Some(ibl), line))
+}
+
+fn reference_cmd(a: ReferenceArgs) -> Result<()> {
+    if a.spp == 0 {
+        return Err(Error::invalid("--spp must be at least 1"));
+    }
+    output::Format::from_path(&a.output).and_then(|f| {
+        if f == output::Format::Exr {
+            Ok(())
+        } else {
+            Err(Error::file(
+                &a.output,
+                "the reference is written as .exr (linear radiance)",
+            ))
+        }
+    })?;
+    let pool = thread_pool(a.threads)?;
+    let scene = load_scene(&a.scene, a.width, a.height)?;
+    let (env, warnings) = specula::env::load::load_environment(&scene.environment)?;
+    for w in &warnings {
+        eprintln!("specula: warning: {w}");
+    }
+    let mut settings = specula::pathtrace::ReferenceSettings::for_scene(&scene, a.spp);
+    settings.visibility = a.visibility == "on";
+    settings.seed = a.seed;
+    let img = pool.install(|| {
+        specula::pathtrace::run_reference(&scene, &env, &settings, &a.output, !a.quiet)
+    })?;
+    println!(
+        "reference '{}' {}x{}, {} spp, visibility {}: {:.2} s ({:.2} M samples/s, BVH {:.0} ms), mean relative standard error {:.4} -> {} (+ {})",
+        scene.name,
+        img.width,
+        img.height,
+        img.spp,
+        a.visibility,
+        img.seconds,
+        img.samples_per_sec / 1e6,
+        img.bvh_seconds * 1e3,
+        img.mean_rel_std_error,
+        a.output.display(),
+        specula::pathtrace::noise_path(&a.output).display()
+    );
+    if img.rejected_samples > 0 {
+        eprintln!(
+            "specula: warning: {} non-finite or negative samples were replaced by 0",
+            img.rejected_samples
+        );
+    }
+    Ok(())
+}
+
+fn compare_cmd(a: CompareArgs) -> Result<()> {
+    let (m, map, w, h) = specula::compare::compare_files(&a.reference, &a.test)?;
+    if let Some(p) = &a.heatmap {
+        specula::compare::heatmap_png(p, &map, w, h)?;
+    }
+    if a.json {
+        println!("{}", m.to_json());
+    } else {
+        println!(
+            "{} vs {} ({w}x{h})",
+            a.test.display(),
+            a.reference.display()
+        );
+        println!("{}", m.report());
+        if let Some(p) = &a.heatmap {
+            println!("heat map -> {}", p.display());
+        }
+    }
+    Ok(())
+}
+
 fn render_cmd(a: RenderArgs) -> Result<()> {
     let format = output::Format::from_path(&a.output)?;
     if a.repeat == 0 {
@@ -113,6 +304,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     let t_load = Instant::now();
     let scene = load_scene(&a.scene, a.width, a.height)?;
     let load_time = t_load.elapsed();
+    let (ibl, prep) = prepare_ibl(&scene, &a.ibl.settings())?;
     let (w, h) = (scene.image.width, scene.image.height);
     let exposure = a.exposure.unwrap_or(scene.image.exposure);
     if !exposure.is_finite() {
@@ -122,7 +314,14 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     let mut frames: Vec<(render::Frame, Stats)> = Vec::new();
     pool.install(|| {
         for _ in 0..a.repeat {
-            frames.push(render::render(&scene, w, h, None, RenderOptions::default()));
+            let light = ibl.as_ref().map(|i| i as &dyn ImageLight);
+            frames.push(render::render(
+                &scene,
+                w,
+                h,
+                light,
+                RenderOptions::default(),
+            ));
         }
     });
     let mut totals: Vec<Duration> = frames.iter().map(|(_, s)| s.total()).collect();
@@ -160,6 +359,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
             a.output.display()
         );
         println!("  load       {}", ms(load_time));
+        println!("  prepare    {prep}");
         println!("  transform  {}", ms(stats.transform));
         println!(
             "  setup+bin  {}  ({} set up, {} culled: {} frustum, {} back-face, {} zero-area; {} clipped)",

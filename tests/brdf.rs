@@ -62,15 +62,22 @@ fn smith_vis_matches_oracle_g_over_denominator() {
 
 #[test]
 fn schlick_f_matches_oracle_including_endpoints() {
-    for &f0 in &[0.0f32, 0.04, 0.5, 1.0] {
+    for &f0 in &[0.0f32, 0.001, 0.04, 0.5, 1.0] {
+        let f90 = brdf::f90_of(3.0 * f0);
+        assert!((f90 as f64 - oracle::f90(glam::DVec3::splat(f0 as f64))).abs() < 1e-7);
         let lh8 = F8::from([0.0, 1e-4, 0.1, 0.3, 0.5, 0.7, 0.99, 1.0]);
-        let f8 = brdf::schlick_f8(F8::splat(f0), lh8).to_array();
+        let f8 = brdf::schlick_f8(F8::splat(f0), F8::splat(f90), lh8).to_array();
         for (i, &lh) in lh8.to_array().iter().enumerate() {
-            let want = oracle::schlick_f(f0 as f64, lh as f64);
-            assert!((brdf::schlick_f(f0, lh) as f64 - want).abs() < 1e-6);
+            let want = oracle::schlick_f(f0 as f64, f90 as f64, lh as f64);
+            assert!((brdf::schlick_f(f0, f90, lh) as f64 - want).abs() < 1e-6);
             assert!((f8[i] as f64 - want).abs() < 1e-6, "lane {i}");
         }
     }
+    // F0 = 0 is no specular at all (pure Lambert); every grey F0 ≥ 1/49.5 ≈ 0.0202 (all
+    // real materials) has f90 = 1, the seed's Schlick exactly.
+    assert_eq!(brdf::f90_of(0.0), 0.0);
+    assert_eq!(brdf::f90_of(3.0 * 0.0203), 1.0);
+    assert!(brdf::f90_of(3.0 * 0.0200) < 1.0);
 }
 
 /// Unit vector at polar angle acos(c) from +Z, azimuth phi.
@@ -108,23 +115,9 @@ fn full_brdf_scalar_and_every_lane_match_oracle() {
         while b.len() < 8 {
             b.push(b[0]);
         }
-        let params: Vec<BrdfParams> = b
-            .iter()
-            .map(|c| BrdfParams::new(c.0, c.1, c.2, c.3))
-            .collect();
-        let lanes = |f: &dyn Fn(&BrdfParams) -> f32| {
-            F8::from(std::array::from_fn::<f32, 8, _>(|i| f(&params[i])))
-        };
-        let p8 = BrdfParams8 {
-            f0: V3x8::new(lanes(&|p| p.f0.x), lanes(&|p| p.f0.y), lanes(&|p| p.f0.z)),
-            diffuse: V3x8::new(
-                lanes(&|p| p.diffuse.x),
-                lanes(&|p| p.diffuse.y),
-                lanes(&|p| p.diffuse.z),
-            ),
-            roughness: lanes(&|p| p.roughness),
-            alpha: lanes(&|p| p.alpha),
-        };
+        let params: [BrdfParams; 8] =
+            std::array::from_fn(|i| BrdfParams::new(b[i].0, b[i].1, b[i].2, b[i].3));
+        let p8 = BrdfParams8::from_lanes(&params);
         let v8 = V3x8::from_lanes(std::array::from_fn(|i| b[i].4));
         let l8 = V3x8::from_lanes(std::array::from_fn(|i| b[i].5));
         let s8 = Surface8::new(V3x8::splat(n), v8, &p8);

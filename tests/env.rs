@@ -182,7 +182,7 @@ fn white_furnace_lambert_and_metal() {
             let n = lanes8(&c.iter().map(|p| p.0).collect::<Vec<_>>());
             let v = lanes8(&c.iter().map(|p| p.1).collect::<Vec<_>>());
             for p in [lambert, metal] {
-                let p8 = params8(&p);
+                let p8 = BrdfParams8::splat(&p);
                 let o = ibl.shade8(&p8, n, v, shading_nv8(n.dot(v)));
                 for i in 0..8 {
                     assert!(
@@ -193,15 +193,6 @@ fn white_furnace_lambert_and_metal() {
                 }
             }
         }
-    }
-}
-
-fn params8(p: &BrdfParams) -> BrdfParams8 {
-    BrdfParams8 {
-        f0: V3x8::splat(p.f0),
-        diffuse: V3x8::splat(p.diffuse),
-        roughness: F8::splat(p.roughness),
-        alpha: F8::splat(p.alpha),
     }
 }
 
@@ -367,12 +358,7 @@ fn shade_irradiance_dfg_lanes_match_f64_oracle() {
                 let base = Vec3::new(rng.f64() as f32, rng.f64() as f32, rng.f64() as f32);
                 BrdfParams::new(base, rng.f64().round() as f32, rng.f64() as f32, 0.5)
             });
-            let p8 = BrdfParams8 {
-                f0: V3x8::from_lanes(mats.map(|m| m.f0)),
-                diffuse: V3x8::from_lanes(mats.map(|m| m.diffuse)),
-                roughness: F8::from(mats.map(|m| m.roughness)),
-                alpha: F8::from(mats.map(|m| m.alpha)),
-            };
+            let p8 = BrdfParams8::from_lanes(&mats);
             let o8 = ibl.shade8(&p8, n8, v8, shading_nv8(n8.dot(v8)));
             for i in 0..8 {
                 let want = ibl.shade_f64(
@@ -531,6 +517,7 @@ fn dfg_table_matches_monte_carlo() {
         let white = oracle::Params::new(DVec3::ONE, 1.0, r, 0.5);
         let zero = oracle::Params {
             f0: DVec3::ZERO,
+            f90: 1.0,
             diffuse: DVec3::ZERO,
             roughness: r.max(0.045),
         };

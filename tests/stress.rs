@@ -9,7 +9,7 @@ use specula::render::{self, RenderOptions};
 use specula::scene::{Camera, Light, LightKind, Material, Mesh, Scene, primitives};
 use specula::shade::brdf::{self, BrdfParams, BrdfParams8, KMode, Surface8, oracle};
 use specula::shade::lights;
-use specula::simd::{F8, V3x8};
+use specula::simd::V3x8;
 
 /// A random unit vector; one in 8 is an axis or a nearly-opposite pair's partner so exact
 /// zeros and ±1 dot products occur.
@@ -38,21 +38,6 @@ fn roughness(rng: &mut Rng) -> f32 {
     }
 }
 
-fn params8(p: &[BrdfParams; 8]) -> BrdfParams8 {
-    let l =
-        |f: &dyn Fn(&BrdfParams) -> f32| F8::from(std::array::from_fn::<f32, 8, _>(|i| f(&p[i])));
-    BrdfParams8 {
-        f0: V3x8::new(l(&|p| p.f0.x), l(&|p| p.f0.y), l(&|p| p.f0.z)),
-        diffuse: V3x8::new(
-            l(&|p| p.diffuse.x),
-            l(&|p| p.diffuse.y),
-            l(&|p| p.diffuse.z),
-        ),
-        roughness: l(&|p| p.roughness),
-        alpha: l(&|p| p.alpha),
-    }
-}
-
 #[test]
 fn brdf_is_finite_reciprocal_and_lanes_equal_scalar_over_a_million_cases() {
     let mut rng = Rng(0x5eed_0001);
@@ -74,7 +59,7 @@ fn brdf_is_finite_reciprocal_and_lanes_equal_scalar_over_a_million_cases() {
                 _ => unit(&mut rng),
             };
         }
-        let p8 = params8(&p);
+        let p8 = BrdfParams8::from_lanes(&p);
         let s8 = Surface8::new(V3x8::from_lanes(n), V3x8::from_lanes(v), &p8);
         let out = brdf::eval_cos8(&p8, &s8, V3x8::from_lanes(l));
         for i in 0..8 {

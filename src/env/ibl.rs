@@ -11,7 +11,7 @@
 //! Shading (split sum, per colour channel, r = reflect(−v, n) = 2(n·v)n − v):
 //!
 //! ```text
-//! (A, B)   = DFG(n·v, roughness)            E = F0·A + B     (specular directional albedo)
+//! (A, B)   = DFG(n·v, roughness)            E = F0·A + f90·B (specular directional albedo)
 //! comp     = 1 + F0·(1/(A+B) − 1)  if multiscatter, else 1
 //! specular = prefiltered(r, lod = roughness·(N−1)) · E · comp
 //! diffuse  = c_diff · irradiance(n)/π · (1 − E·comp)
@@ -461,8 +461,9 @@ impl Ibl {
             F8::ZERO
         };
         let inv_pi = splat(std::f32::consts::FRAC_1_PI);
+        let fb = p.f90 * b;
         let chan = |f0: F8, c: F8, l: F8, e_irr: F8| {
-            let e = f0.mul_add(a, b);
+            let e = f0.mul_add(a, fb);
             let comp = f0.mul_add(inv_ess, F8::ONE);
             let ec = e * comp;
             let wd = (F8::ONE - ec).max(F8::ZERO);
@@ -490,8 +491,9 @@ impl Ibl {
         } else {
             0.0
         };
+        let fb = p.f90 * b;
         let chan = |f0: f32, c: f32, l: f32, e_irr: f32| {
-            let ec = (f0 * a + b) * (1.0 + f0 * inv_ess);
+            let ec = (f0 * a + fb) * (1.0 + f0 * inv_ess);
             let out = l * ec + c * e_irr * std::f32::consts::FRAC_1_PI * (1.0 - ec).max(0.0);
             if out.is_nan() { 0.0 } else { out }
         };
@@ -516,8 +518,9 @@ impl Ibl {
         } else {
             0.0
         };
+        let fb = p.f90 as f64 * b;
         let chan = |f0: f64, c: f64, l: f64, e_irr: f64| {
-            let ec = (f0 * a + b) * (1.0 + f0 * inv_ess);
+            let ec = (f0 * a + fb) * (1.0 + f0 * inv_ess);
             l * ec + c * e_irr / std::f64::consts::PI * (1.0 - ec).max(0.0)
         };
         let (f0, c) = (p.f0.as_dvec3(), p.diffuse.as_dvec3());
@@ -537,5 +540,16 @@ pub fn environment(source: EnvSource, intensity: f32, rotation_y: f32) -> Enviro
         rotation_y,
         background: true,
         lighting: true,
+    }
+}
+
+impl crate::shade::ImageLight for Ibl {
+    #[inline]
+    fn shade8(&self, p: &BrdfParams8, n: V3x8, v: V3x8, nv: F8) -> V3x8 {
+        Ibl::shade8(self, p, n, v, nv)
+    }
+    #[inline]
+    fn background8(&self, d: V3x8) -> V3x8 {
+        Ibl::background8(self, d)
     }
 }

@@ -117,6 +117,13 @@ impl EnvMap {
     }
 }
 
+/// Whether a scene needs its environment prepared at all: not when it gives no light and
+/// no background (black, zero intensity, or both uses switched off). Skipping it skips the
+/// whole image-lighting code path in the shader.
+pub fn needs_preparing(env: &crate::scene::Environment) -> bool {
+    (env.lighting || env.background) && !env.is_black()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

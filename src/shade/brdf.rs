@@ -6,10 +6,16 @@
 //! ```text
 //! f = c_diff/π · (1 − F)  +  D · F · Vis          (Vis = G / (4 (n·l)(n·v)))
 //! D   = α² / (π ((n·h)² (α² − 1) + 1)²)            α = r², r = max(roughness, 0.045)
-//! F   = F0 + (1 − F0) (1 − l·h)⁵                   F0 = mix(0.16·reflectance², base, metallic)
+//! F   = F0 + (f90 − F0) (1 − l·h)⁵                 F0 = mix(0.16·reflectance², base, metallic)
+//!                                                  f90 = saturate(16.5 · (F0.r + F0.g + F0.b))
 //! G1  = n·x / ((n·x)(1 − k) + k)                   k = (r+1)²/8 punctual, α/2 image light
 //! c_diff = base · (1 − metallic)
 //! ```
+//!
+//! f90 is Filament's: 1 for every grey F0 ≥ 0.0203 (reflectance ≥ 0.36: all real materials; there this is exactly the
+//! seed's Schlick, F0 + (1 − F0)(1 − l·h)⁵), and 0 at F0 = 0, so that `reflectance = 0`
+//! really is the pure Lambert surface DESIGN.md promises (with f90 = 1 a "zero" F0 still
+//! reflects (1 − l·h)⁵ at grazing angles and the white furnace is not 1).
 //!
 //! The split between diffuse and specular: the diffuse lobe is weighted by (1 − F) per
 //! channel, with F evaluated at the half vector of the same (l, v) pair, so a white
@@ -40,6 +46,12 @@ pub enum KMode {
     Ibl,
 }
 
+/// Grazing reflectance from the sum of F0's channels (Filament's `saturate(50·0.33·ΣF0)`).
+#[inline]
+pub fn f90_of(f0_sum: f32) -> f32 {
+    (16.5 * f0_sum).clamp(0.0, 1.0)
+}
+
 /// Perceptual roughness after the clamp.
 #[inline]
 pub fn clamp_roughness(r: f32) -> f32 {
@@ -65,6 +77,8 @@ pub fn smith_k(roughness: f32, mode: KMode) -> f32 {
 pub struct BrdfParams {
     /// Specular reflectance at normal incidence.
     pub f0: Vec3,
+    /// Specular reflectance at grazing incidence (1 unless F0 ≈ 0).
+    pub f90: f32,
     /// Lambert albedo, base · (1 − metallic).
     pub diffuse: Vec3,
     /// Clamped perceptual roughness.
@@ -78,8 +92,10 @@ impl BrdfParams {
         let metallic = metallic.clamp(0.0, 1.0);
         let r = clamp_roughness(roughness);
         let dielectric_f0 = Vec3::splat(0.16 * reflectance * reflectance);
+        let f0 = dielectric_f0.lerp(base_color, metallic);
         Self {
-            f0: dielectric_f0.lerp(base_color, metallic),
+            f0,
+            f90: f90_of(f0.x + f0.y + f0.z),
             diffuse: base_color * (1.0 - metallic),
             roughness: r,
             alpha: r * r,
@@ -116,11 +132,11 @@ pub fn smith_vis(nv: f32, nl: f32, k: f32) -> f32 {
     0.25 / ((nl * (1.0 - k) + k) * (nv * (1.0 - k) + k))
 }
 
-/// Schlick's Fresnel, one channel.
+/// Schlick's Fresnel, one channel: F0 + (f90 − F0)(1 − l·h)⁵.
 #[inline]
-pub fn schlick_f(f0: f32, lh: f32) -> f32 {
+pub fn schlick_f(f0: f32, f90: f32, lh: f32) -> f32 {
     let w = (1.0 - lh).clamp(0.0, 1.0).powi(5);
-    f0 + (1.0 - f0) * w
+    f0 + (f90 - f0) * w
 }
 
 /// Clamped n·v as the shader uses it.
@@ -150,9 +166,9 @@ pub fn eval_cos(p: &BrdfParams, n: Vec3, v: Vec3, l: Vec3, mode: KMode) -> Vec3 
     let d = ggx_d_cs(nh * nh, sin2, p.alpha);
     let vis = smith_vis(nv, nl, smith_k(p.roughness, mode));
     let f = Vec3::new(
-        schlick_f(p.f0.x, lh),
-        schlick_f(p.f0.y, lh),
-        schlick_f(p.f0.z, lh),
+        schlick_f(p.f0.x, p.f90, lh),
+        schlick_f(p.f0.y, p.f90, lh),
+        schlick_f(p.f0.z, p.f90, lh),
     );
     let spec = f * (d * vis);
     let diff = p.diffuse * (Vec3::ONE - f) / PI;
@@ -191,8 +207,8 @@ pub fn schlick_w8(lh: F8) -> F8 {
 
 /// [`schlick_f`], 8 lanes.
 #[inline(always)]
-pub fn schlick_f8(f0: F8, lh: F8) -> F8 {
-    (F8::ONE - f0).mul_add(schlick_w8(lh), f0)
+pub fn schlick_f8(f0: F8, f90: F8, lh: F8) -> F8 {
+    (f90 - f0).mul_add(schlick_w8(lh), f0)
 }
 
 /// [`shading_nv`], 8 lanes.
@@ -205,9 +221,33 @@ pub fn shading_nv8(nv: F8) -> F8 {
 #[derive(Clone, Copy, Debug)]
 pub struct BrdfParams8 {
     pub f0: V3x8,
+    pub f90: F8,
     pub diffuse: V3x8,
     pub roughness: F8,
     pub alpha: F8,
+}
+
+impl BrdfParams8 {
+    /// The same material in all lanes.
+    pub fn splat(p: &BrdfParams) -> Self {
+        Self {
+            f0: V3x8::splat(p.f0),
+            f90: splat(p.f90),
+            diffuse: V3x8::splat(p.diffuse),
+            roughness: splat(p.roughness),
+            alpha: splat(p.alpha),
+        }
+    }
+    /// One material per lane.
+    pub fn from_lanes(p: &[BrdfParams; 8]) -> Self {
+        Self {
+            f0: V3x8::from_lanes(p.map(|m| m.f0)),
+            f90: F8::from(p.map(|m| m.f90)),
+            diffuse: V3x8::from_lanes(p.map(|m| m.diffuse)),
+            roughness: F8::from(p.map(|m| m.roughness)),
+            alpha: F8::from(p.map(|m| m.alpha)),
+        }
+    }
 }
 
 /// Terms of the BRDF that depend only on n and v, computed once per pixel and reused for
@@ -254,7 +294,7 @@ pub fn eval_cos8(p: &BrdfParams8, s: &Surface8, l: V3x8) -> V3x8 {
     let w = schlick_w8(lh);
     let inv_pi = splat(1.0 / PI);
     let chan = |f0: F8, diff: F8| {
-        let f = (F8::ONE - f0).mul_add(w, f0);
+        let f = (p.f90 - f0).mul_add(w, f0);
         let v = f.mul_add(dv, diff * (F8::ONE - f) * inv_pi) * nl;
         select(lit, v, F8::ZERO)
     };
@@ -291,8 +331,13 @@ pub mod oracle {
         smith_g1(nl, k) * smith_g1(nv, k)
     }
 
-    pub fn schlick_f(f0: f64, lh: f64) -> f64 {
-        f0 + (1.0 - f0) * (1.0 - lh).powf(5.0)
+    pub fn schlick_f(f0: f64, f90: f64, lh: f64) -> f64 {
+        f0 + (f90 - f0) * (1.0 - lh).powf(5.0)
+    }
+
+    /// f90 = saturate(16.5 · ΣF0).
+    pub fn f90(f0: DVec3) -> f64 {
+        (16.5 * (f0.x + f0.y + f0.z)).clamp(0.0, 1.0)
     }
 
     pub fn k(roughness: f64, ibl: bool) -> f64 {
@@ -308,6 +353,7 @@ pub mod oracle {
     #[derive(Clone, Copy, Debug)]
     pub struct Params {
         pub f0: DVec3,
+        pub f90: f64,
         pub diffuse: DVec3,
         pub roughness: f64,
     }
@@ -317,8 +363,10 @@ pub mod oracle {
             let r = roughness.clamp(super::MIN_ROUGHNESS as f64, 1.0);
             let m = metallic.clamp(0.0, 1.0);
             let d0 = DVec3::splat(0.16 * reflectance * reflectance);
+            let f0 = d0 + (base - d0) * m;
             Self {
-                f0: d0 + (base - d0) * m,
+                f0,
+                f90: f90(f0),
                 diffuse: base * (1.0 - m),
                 roughness: r,
             }
@@ -345,9 +393,9 @@ pub mod oracle {
         let d = ggx_d(nh, alpha);
         let g = smith_g(nl, nv, k(p.roughness, ibl));
         let f = DVec3::new(
-            schlick_f(p.f0.x, lh),
-            schlick_f(p.f0.y, lh),
-            schlick_f(p.f0.z, lh),
+            schlick_f(p.f0.x, p.f90, lh),
+            schlick_f(p.f0.y, p.f90, lh),
+            schlick_f(p.f0.z, p.f90, lh),
         );
         let spec = f * (d * g / (4.0 * nl * nv));
         let diff = p.diffuse * (DVec3::ONE - f) / PI;

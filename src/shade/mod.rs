@@ -29,6 +29,7 @@ pub const NO_TRIANGLE: u32 = u32::MAX;
 #[derive(Clone, Debug, Default)]
 pub struct MaterialTable {
     pub f0: [Vec<f32>; 3],
+    pub f90: Vec<f32>,
     pub diffuse: [Vec<f32>; 3],
     pub emissive: [Vec<f32>; 3],
     pub roughness: Vec<f32>,
@@ -45,6 +46,7 @@ impl MaterialTable {
                 t.diffuse[c].push(p.diffuse[c]);
                 t.emissive[c].push(m.emissive[c]);
             }
+            t.f90.push(p.f90);
             t.roughness.push(p.roughness);
             t.alpha.push(p.alpha);
         }
@@ -62,6 +64,7 @@ impl MaterialTable {
         };
         let p = BrdfParams8 {
             f0: v(&self.f0),
+            f90: gather8(&self.f90, idx),
             diffuse: v(&self.diffuse),
             roughness: gather8(&self.roughness, idx),
             alpha: gather8(&self.alpha, idx),
