@@ -6,7 +6,7 @@ use specula::env::ibl::{DiffuseMode, Ibl, IblSettings};
 use specula::error::{Error, Result};
 use specula::render::{RenderOptions, Stats};
 use specula::scene::{self, Scene};
-use specula::shade::ImageLight;
+use specula::shade::{DebugView, ImageLight};
 use specula::{output, render, resolve};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -144,6 +144,9 @@ struct RenderArgs {
     /// Do not print the stage report.
     #[arg(short, long)]
     quiet: bool,
+    /// Debug view: normals, base-color, roughness, metallic, depth, overdraw, tiles.
+    #[arg(long, value_parser = ["off", "normals", "base-color", "roughness", "metallic", "depth", "overdraw", "tiles"], default_value = "off")]
+    debug: String,
     #[command(flatten)]
     ibl: IblArgs,
 }
@@ -311,17 +314,22 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         return Err(Error::invalid("--exposure must be finite"));
     }
 
+    let debug = DebugView::parse(&a.debug).unwrap_or_default();
+    // False-colour debug views are shown as they are: no exposure, no tone curve.
+    let (exposure, tonemap) = if debug.is_false_colour() {
+        (0.0, scene::Tonemap::None)
+    } else {
+        (exposure, scene.image.tonemap)
+    };
     let mut frames: Vec<(render::Frame, Stats)> = Vec::new();
     pool.install(|| {
         for _ in 0..a.repeat {
             let light = ibl.as_ref().map(|i| i as &dyn ImageLight);
-            frames.push(render::render(
-                &scene,
-                w,
-                h,
-                light,
-                RenderOptions::default(),
-            ));
+            let opts = RenderOptions {
+                debug,
+                ..Default::default()
+            };
+            frames.push(render::render(&scene, w, h, light, opts));
         }
     });
     let mut totals: Vec<Duration> = frames.iter().map(|(_, s)| s.total()).collect();
@@ -334,7 +342,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     match format {
         output::Format::Png => {
             let t = Instant::now();
-            let rgb = pool.install(|| resolve::resolve(&frame, exposure, scene.image.tonemap));
+            let rgb = pool.install(|| resolve::resolve(&frame, exposure, tonemap));
             resolve_t = t.elapsed();
             output::write_png_rgb8(&a.output, w, h, &rgb)?;
         }

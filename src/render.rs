@@ -14,7 +14,7 @@ use crate::raster::bin::{self, Binned, FrontOptions, FrontStats, Grid};
 use crate::raster::tile::{self, RasterCounters, TILE};
 use crate::raster::transform;
 use crate::scene::Scene;
-use crate::shade::{ImageLight, MaterialTable, NO_TRIANGLE, ShadeCtx};
+use crate::shade::{DebugView, ImageLight, MaterialTable, NO_TRIANGLE, ShadeCtx};
 use crate::simd::{F8, mask_from_bits, select};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -102,6 +102,8 @@ impl Stats {
 pub struct RenderOptions {
     pub cull_backfaces: bool,
     pub cull_meshes: bool,
+    /// Debug view instead of the lit image.
+    pub debug: DebugView,
 }
 
 impl Default for RenderOptions {
@@ -109,6 +111,7 @@ impl Default for RenderOptions {
         Self {
             cull_backfaces: true,
             cull_meshes: true,
+            debug: DebugView::Off,
         }
     }
 }
@@ -175,6 +178,7 @@ pub fn render(
         background: uniform_bg,
         env_background: env.background,
         env_lighting: env.lighting,
+        debug: opts.debug,
     };
 
     let t2 = Instant::now();
@@ -241,6 +245,12 @@ fn render_tile(
     let rect = binned.grid.rect(ti);
     let t0 = Instant::now();
     let mut depth = [0.0f32; TILE_PIXELS];
+    let count_overdraw = ctx.debug == DebugView::Overdraw;
+    let mut overdraw = if count_overdraw {
+        vec![0u32; TILE_PIXELS]
+    } else {
+        Vec::new()
+    };
     let mut any = false;
     for chunk in &binned.chunks {
         for &i in chunk.tile_items(ti) {
@@ -248,6 +258,11 @@ fn render_tile(
             let tri = &chunk.tris[i as usize];
             tile::raster_tri(tri, rect, &mut tt.counters, |y, x, mask, z| {
                 let off = ((y - rect.y0) * TILE + (x - rect.x0)) as usize;
+                if count_overdraw {
+                    for lane in 0..8 {
+                        overdraw[off + lane] += mask >> lane & 1;
+                    }
+                }
                 let d: &mut [f32; 8] = (&mut depth[off..off + 8]).try_into().expect("span of 8");
                 let old = F8::from(*d);
                 let pass = mask_from_bits(mask) & z.simd_gt(old);
@@ -289,6 +304,31 @@ fn render_tile(
             }
             x += 8;
         }
+    }
+    match ctx.debug {
+        DebugView::Overdraw => {
+            for (px, n) in color.iter_mut().zip(&overdraw) {
+                *px = DebugView::overdraw_colour(*n);
+            }
+        }
+        DebugView::Tiles => {
+            let tint = if any {
+                Vec3::ONE
+            } else {
+                Vec3::new(0.6, 0.6, 1.0)
+            };
+            for y in 0..(rect.y1 - rect.y0) {
+                for x in 0..(rect.x1 - rect.x0) {
+                    let px = &mut color[(y * TILE + x) as usize];
+                    *px = if x == 0 || y == 0 {
+                        Vec3::new(1.0, 0.0, 1.0)
+                    } else {
+                        *px * tint
+                    };
+                }
+            }
+        }
+        _ => {}
     }
     tt.shade = t1.elapsed();
     tt

@@ -90,9 +90,48 @@ fn culling_changes_no_pixel() {
         RenderOptions {
             cull_backfaces: false,
             cull_meshes: false,
+            ..Default::default()
         },
     )
     .0;
     assert_eq!(on.ids, off.ids);
     assert_eq!(on.color, off.color);
+}
+
+#[test]
+fn debug_views_show_what_they_name() {
+    use specula::shade::DebugView;
+    let s = builtin("furnace", 96, 48);
+    let opts = |debug| RenderOptions {
+        debug,
+        ..Default::default()
+    };
+    // Normals: the pixel nearest the left sphere's centre faces the camera (+Z).
+    let (f, _) = render::render(&s, 96, 48, None, opts(DebugView::Normals));
+    let c = f.pixel(28, 24);
+    assert!(
+        (c - glam::Vec3::new(0.5, 0.5, 1.0)).length() < 0.1,
+        "normal colour {c:?}"
+    );
+    // Metallic: the left sphere is dielectric (0), the right metal (1); background 0.
+    let (f, _) = render::render(&s, 96, 48, None, opts(DebugView::Metallic));
+    assert_eq!(f.pixel(28, 24).x, 0.0);
+    assert_eq!(f.pixel(68, 24).x, 1.0);
+    // Overdraw without back-face culling: a closed sphere is hit twice inside its outline.
+    let (f, _) = render::render(
+        &s,
+        96,
+        48,
+        None,
+        RenderOptions {
+            debug: DebugView::Overdraw,
+            cull_backfaces: false,
+            ..Default::default()
+        },
+    );
+    assert_eq!(f.pixel(28, 24), DebugView::overdraw_colour(2));
+    assert_eq!(f.pixel(1, 1), DebugView::overdraw_colour(0));
+    // Tiles: the grid line at x = 64.
+    let (f, _) = render::render(&s, 96, 48, None, opts(DebugView::Tiles));
+    assert_eq!(f.pixel(64, 10), glam::Vec3::new(1.0, 0.0, 1.0));
 }

@@ -317,6 +317,7 @@ fn camera_inside_a_mesh() {
         RenderOptions {
             cull_backfaces: false,
             cull_meshes: true,
+            ..Default::default()
         },
     );
     assert_eq!(covered(&ids), 32 * 24);

@@ -25,9 +25,75 @@ use glam::Vec3;
 /// Marks a pixel no triangle covers.
 pub const NO_TRIANGLE: u32 = u32::MAX;
 
+/// What the shader writes: the lit image, or one of the debug views (false colours in
+/// [0, 1], to be resolved without exposure or tone mapping).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DebugView {
+    #[default]
+    Off,
+    /// World normal × ½ + ½.
+    Normals,
+    BaseColor,
+    Roughness,
+    Metallic,
+    /// 1 / (1 + distance / 4): near is bright.
+    Depth,
+    /// Fragments rasterized per pixel (before the depth test): 0 black, 1 blue, 2 green,
+    /// 3 yellow, 4 and more red.
+    Overdraw,
+    /// The lit image with the 64×64 tile grid drawn over it; tiles no triangle touches
+    /// are tinted.
+    Tiles,
+}
+
+impl DebugView {
+    pub const ALL: [DebugView; 8] = [
+        DebugView::Off,
+        DebugView::Normals,
+        DebugView::BaseColor,
+        DebugView::Roughness,
+        DebugView::Metallic,
+        DebugView::Depth,
+        DebugView::Overdraw,
+        DebugView::Tiles,
+    ];
+    pub fn name(self) -> &'static str {
+        match self {
+            DebugView::Off => "off",
+            DebugView::Normals => "normals",
+            DebugView::BaseColor => "base-color",
+            DebugView::Roughness => "roughness",
+            DebugView::Metallic => "metallic",
+            DebugView::Depth => "depth",
+            DebugView::Overdraw => "overdraw",
+            DebugView::Tiles => "tiles",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|d| d.name() == s)
+    }
+    /// True for the false-colour views (resolved without exposure and tone mapping).
+    pub fn is_false_colour(self) -> bool {
+        !matches!(self, DebugView::Off | DebugView::Tiles)
+    }
+    /// Colour of an overdraw count.
+    pub fn overdraw_colour(count: u32) -> Vec3 {
+        match count {
+            0 => Vec3::ZERO,
+            1 => Vec3::new(0.1, 0.2, 1.0),
+            2 => Vec3::new(0.1, 0.9, 0.2),
+            3 => Vec3::new(1.0, 0.9, 0.1),
+            _ => Vec3::new(1.0, 0.1, 0.1),
+        }
+    }
+}
+
 /// Materials as structure-of-arrays, for per-lane gathers.
 #[derive(Clone, Debug, Default)]
 pub struct MaterialTable {
+    /// Base colour and metallic as authored (debug views only).
+    pub base: [Vec<f32>; 3],
+    pub metallic: Vec<f32>,
     pub f0: [Vec<f32>; 3],
     pub f90: Vec<f32>,
     pub diffuse: [Vec<f32>; 3],
@@ -41,7 +107,9 @@ impl MaterialTable {
         let mut t = Self::default();
         for m in materials {
             let p = m.brdf();
+            t.metallic.push(m.metallic);
             for c in 0..3 {
+                t.base[c].push(m.base_color[c]);
                 t.f0[c].push(p.f0[c]);
                 t.diffuse[c].push(p.diffuse[c]);
                 t.emissive[c].push(m.emissive[c]);
@@ -102,6 +170,8 @@ pub struct ShadeCtx<'a> {
     pub env_background: bool,
     /// Add image light (when `environment` is set).
     pub env_lighting: bool,
+    /// Debug output instead of (or over) the lit image.
+    pub debug: DebugView,
 }
 
 impl<'a> ShadeCtx<'a> {
@@ -175,6 +245,10 @@ impl<'a> ShadeCtx<'a> {
         let p = V3x8::splat(self.eye) + ray * dist;
         let v = (-ray).normalize_or_zero();
 
+        if self.debug.is_false_colour() && self.debug != DebugView::Overdraw {
+            let c = self.debug_colour(n, mat_idx, dist);
+            return V3x8::select(crate::simd::mask_from_bits(bg_bits), V3x8::zero(), c);
+        }
         let (params, emissive) = self.materials.gather(mat_idx);
         let surf = Surface8::new(n, v, &params);
         let mut c = emissive;
@@ -192,6 +266,38 @@ impl<'a> ShadeCtx<'a> {
             return V3x8::select(bg_mask, self.background8(ray), c);
         }
         c
+    }
+}
+
+impl ShadeCtx<'_> {
+    /// The false colour of a debug view for 8 lanes.
+    fn debug_colour(&self, n: V3x8, mat: [u32; 8], dist: F8) -> V3x8 {
+        let m = &self.materials;
+        let half = splat(0.5);
+        match self.debug {
+            DebugView::Normals => V3x8::new(
+                n.x.mul_add(half, half),
+                n.y.mul_add(half, half),
+                n.z.mul_add(half, half),
+            ),
+            DebugView::BaseColor => V3x8::new(
+                gather8(&m.base[0], mat),
+                gather8(&m.base[1], mat),
+                gather8(&m.base[2], mat),
+            ),
+            DebugView::Roughness => {
+                let r = gather8(&m.roughness, mat);
+                V3x8::new(r, r, r)
+            }
+            DebugView::Metallic => {
+                let r = gather8(&m.metallic, mat);
+                V3x8::new(r, r, r)
+            }
+            _ => {
+                let d = F8::ONE / dist.mul_add(splat(0.25), F8::ONE);
+                V3x8::new(d, d, d)
+            }
+        }
     }
 }
 
