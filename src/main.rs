@@ -45,6 +45,10 @@ struct ReferenceArgs {
     /// (`off`: exactly the integral the rasterizer approximates).
     #[arg(long, default_value = "on", value_parser = ["on", "off"])]
     visibility: String,
+    /// Sample each pixel at its centre only (the rasterizer's sample point) instead of
+    /// integrating its area: isolates shading error from edge aliasing.
+    #[arg(long)]
+    pixel_centres: bool,
     /// Random seed (the image is the same for a seed whatever the thread count).
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -251,6 +255,7 @@ fn reference_cmd(a: ReferenceArgs) -> Result<()> {
     let mut settings = specula::pathtrace::ReferenceSettings::for_scene(&scene, a.spp);
     settings.visibility = a.visibility == "on";
     settings.seed = a.seed;
+    settings.pixel_centres = a.pixel_centres;
     let img = pool.install(|| {
         specula::pathtrace::run_reference(&scene, &env, &settings, &a.output, !a.quiet)
     })?;

@@ -267,3 +267,80 @@ pub fn read_exr(path: &Path) -> (usize, usize, Vec<glam::Vec3>) {
         img.layer_data.channel_data.pixels.1,
     )
 }
+
+#[test]
+fn reference_and_compare_round_trip() {
+    let d = temp_dir("cli_reference");
+    let r = d.join("ref.exr");
+    let t = d.join("test.exr");
+    let size = ["--width", "48", "--height", "27"];
+    let o = specula(
+        &[
+            &[
+                "reference",
+                "lights",
+                "--spp",
+                "4",
+                "-q",
+                "-o",
+                r.to_str().unwrap(),
+            ],
+            &size[..],
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("4 spp"));
+    let noise = std::fs::read_to_string(d.join("ref.noise.json")).expect("noise estimate written");
+    assert!(noise.contains("mean_rel_std_error"), "{noise}");
+    let o = specula(
+        &[
+            &["render", "lights", "-q", "-o", t.to_str().unwrap()],
+            &size[..],
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let heat = d.join("heat.png");
+    let o = specula(&[
+        "compare",
+        r.to_str().unwrap(),
+        t.to_str().unwrap(),
+        "--json",
+        "--heatmap",
+        heat.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        json.contains("\"flip_mean\"") && json.contains("\"rmse\""),
+        "{json}"
+    );
+    assert!(heat.is_file());
+    // Same image against itself: zero error.
+    let o = specula(&["compare", t.to_str().unwrap(), t.to_str().unwrap()]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("RMSE 0"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    // Different sizes: one clear error.
+    let small = d.join("small.exr");
+    let o = specula(&[
+        "render",
+        "lights",
+        "-q",
+        "-o",
+        small.to_str().unwrap(),
+        "--width",
+        "20",
+        "--height",
+        "10",
+    ]);
+    assert!(o.status.success());
+    assert_error(
+        &specula(&["compare", r.to_str().unwrap(), small.to_str().unwrap()]),
+        &["small.exr", "20x10", "48x27"],
+    );
+    assert_error(&specula(&["reference", "lights", "--spp", "0"]), &["--spp"]);
+}

@@ -1,5 +1,6 @@
 //! The one integration-test binary. Each module tests one stage or one promise.
 
+mod agreement;
 mod brdf;
 mod cli;
 mod common;

@@ -564,6 +564,7 @@ fn settings(w: u32, h: u32, spp: u32, visibility: bool) -> ReferenceSettings {
         threads: None,
         width: w,
         height: h,
+        pixel_centres: false,
     }
 }
 
@@ -1101,6 +1102,7 @@ fn speed_pathtrace_spheres_scene_samples_per_second() {
         threads: None,
         width: 96,
         height: 54,
+        pixel_centres: false,
     };
     let img = render_reference(&s, &env, &set, false).unwrap();
     println!(

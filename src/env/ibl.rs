@@ -90,8 +90,8 @@ impl Default for IblSettings {
     /// 0.06 at 8192); the result is cached, so the extra build time is paid once.
     /// SH9: 27 floats, smooth, but rings near small bright lights (up to 9% of the peak on studio);
     /// 32² irradiance faces when the cube is chosen. 64² DFG: the table is smooth, bilinear
-    /// error ≪ 1% away from grazing n·v. Multiscatter on: rough metals otherwise lose up to
-    /// ~40% of their energy (F0 = 1, roughness 1, grazing).
+    /// error ≪ 1% away from grazing n·v. Multiscatter off (see below); with it on, rough
+    /// metals keep the ~40–70% of their energy single scattering loses (F0 = 1, roughness 1).
     fn default() -> Self {
         Self {
             face_size: 128,
@@ -100,7 +100,12 @@ impl Default for IblSettings {
             diffuse: DiffuseMode::Sh9,
             irradiance_face_size: 32,
             lut_size: 64,
-            multiscatter: true,
+            // Off by default: the compensation adds the energy of multiple microfacet
+            // bounces, which the single-scattering BRDF of the path-traced reference does
+            // not have. Measured on `spheres` (IBL only, 384×216): with it, rough metals
+            // render up to 3× brighter than the reference (E_ss = 0.31 at roughness 1,
+            // n·v = 1, k = α/2) and relMSE rises from 0.10 to 0.25. On: the furnace-exact look.
+            multiscatter: false,
         }
     }
 }

@@ -52,6 +52,9 @@ pub struct ReferenceSettings {
     pub threads: Option<usize>,
     pub width: u32,
     pub height: u32,
+    /// Sample every pixel at its centre only (the rasterizer's sample position) instead of
+    /// integrating its area: isolates shading differences from anti-aliasing ones.
+    pub pixel_centres: bool,
 }
 
 impl ReferenceSettings {
@@ -64,6 +67,7 @@ impl ReferenceSettings {
             threads: None,
             width: scene.image.width,
             height: scene.image.height,
+            pixel_centres: false,
         }
     }
 }
@@ -184,7 +188,9 @@ fn render_in_pool(
             for (px, st) in row.iter_mut().enumerate() {
                 let mut rng = Rng::new(s.seed, (py * w + px) as u64);
                 for k in 0..spp {
-                    let j = if k < strata * strata {
+                    let j = if s.pixel_centres {
+                        Vec2::splat(0.5)
+                    } else if k < strata * strata {
                         let (sx, sy) = ((k % strata) as f32, (k / strata) as f32);
                         (Vec2::new(sx, sy) + rng.next_2d()) / strata as f32
                     } else {
