@@ -135,3 +135,44 @@ fn debug_views_show_what_they_name() {
     let (f, _) = render::render(&s, 96, 48, None, opts(DebugView::Tiles));
     assert_eq!(f.pixel(64, 10), glam::Vec3::new(1.0, 0.0, 1.0));
 }
+
+#[test]
+fn white_furnace_renders_one() {
+    use specula::env::ibl::{Ibl, IblSettings};
+    // Uniform environment of radiance 1, no other light: the white Lambert sphere
+    // (reflectance 0, so no specular lobe at all) must render exactly 1, and the F0 = 1
+    // metal with multiscatter compensation 1 within 1%.
+    let s = builtin("furnace", 120, 60);
+    let settings = IblSettings {
+        multiscatter: true,
+        ..IblSettings::default()
+    };
+    let ibl = Ibl::uncached(&s.environment, &settings).unwrap();
+    let (f, _) = render::render(&s, 120, 60, Some(&ibl), RenderOptions::default());
+    let ids = f.id_rows();
+    let first_metal = s.meshes[0].indices.len() as u32;
+    let (mut lambert, mut metal) = (0, 0);
+    for y in 0..60 {
+        for x in 0..120 {
+            let id = ids[y * 120 + x];
+            if id == specula::shade::NO_TRIANGLE {
+                continue;
+            }
+            let c = f.pixel(x as u32, y as u32);
+            if id < first_metal {
+                assert!(
+                    (c - glam::Vec3::ONE).abs().max_element() < 1e-3,
+                    "Lambert pixel ({x},{y}) = {c:?}"
+                );
+                lambert += 1;
+            } else {
+                assert!(
+                    (c - glam::Vec3::ONE).abs().max_element() < 1e-2,
+                    "metal pixel ({x},{y}) = {c:?}"
+                );
+                metal += 1;
+            }
+        }
+    }
+    assert!(lambert > 500 && metal > 500, "{lambert} {metal}");
+}
