@@ -107,6 +107,42 @@ pub fn gather_with<T, const N: usize>(
     out.map(F8::from)
 }
 
+/// Gather 8 RGBA texels (`table[idx[i]]`, 16 bytes each) as three lane vectors R, G, B.
+///
+/// With AVX the 8 texels are loaded as 128-bit rows (texel i and i + 4 share one 256-bit
+/// register) and transposed 4×4 inside each half with unpack/shuffle — 8 loads and 8
+/// shuffles, where the generic [`gather_with`] does 24 scalar loads and stores through a
+/// stack array. Measured on the background pass of `spheres` at 1080p (callgrind,
+/// 1 thread): 114 M → see DESIGN.md for the after figure.
+#[inline(always)]
+pub fn gather_rgba8(table: &[[f32; 4]], idx: [u32; 8]) -> [F8; 3] {
+    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    assert!(max < table.len(), "gather_rgba8: index {max} out of {}", table.len());
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use safe_arch::*;
+        let row = |k: usize| {
+            // Bounds were checked above for every index.
+            let lo = load_unaligned_m128(&table[idx[k] as usize]);
+            let hi = load_unaligned_m128(&table[idx[k + 4] as usize]);
+            set_m128_m256(hi, lo)
+        };
+        let (t0, t1, t2, t3) = (row(0), row(1), row(2), row(3));
+        let u0 = unpack_lo_m256(t0, t1); // r0 r1 g0 g1 | r4 r5 g4 g5
+        let u1 = unpack_hi_m256(t0, t1); // b0 b1 a0 a1 | b4 b5 a4 a5
+        let u2 = unpack_lo_m256(t2, t3); // r2 r3 g2 g3 | r6 r7 g6 g7
+        let u3 = unpack_hi_m256(t2, t3); // b2 b3 a2 a3 | b6 b7 a6 a7
+        let r = shuffle_m256::<0x44>(u0, u2);
+        let g = shuffle_m256::<0xEE>(u0, u2);
+        let b = shuffle_m256::<0x44>(u1, u3);
+        [bytemuck::cast(r), bytemuck::cast(g), bytemuck::cast(b)]
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        gather_with(table, idx, |t| [t[0], t[1], t[2]])
+    }
+}
+
 /// Per-lane offsets of the three edge functions of a triangle along a row of 8 pixels:
 /// lane i gets `i·step[k]`, split in two halves of 4 × i64 (AVX2 has 64-bit compares).
 #[derive(Clone, Copy, Debug)]
@@ -340,6 +376,18 @@ mod tests {
                 edge_mask(e, s),
                 "e={e:?} s={s:?}"
             );
+        }
+    }
+
+    #[test]
+    fn gather_rgba8_transposes_every_lane() {
+        let table: Vec<[f32; 4]> = (0..50).map(|i| [i as f32, 100.0 + i as f32, 200.0 + i as f32, -1.0]).collect();
+        let idx = [3, 49, 0, 7, 7, 21, 13, 2];
+        let [r, g, b] = gather_rgba8(&table, idx);
+        for (lane, &i) in idx.iter().enumerate() {
+            assert_eq!(r.to_array()[lane], i as f32);
+            assert_eq!(g.to_array()[lane], 100.0 + i as f32);
+            assert_eq!(b.to_array()[lane], 200.0 + i as f32);
         }
     }
 

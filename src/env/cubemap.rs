@@ -264,7 +264,7 @@ pub trait Texel: Copy + Send + Sync + Default + PartialEq + std::fmt::Debug + 's
 }
 
 /// RGBA32F: RGB in f32 plus one pad lane (16 bytes, aligned loads, exact).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C, align(16))]
 pub struct Rgba32f(pub [f32; 4]);
 
@@ -281,7 +281,8 @@ impl Texel for Rgba32f {
     }
     #[inline(always)]
     fn gather8(table: &[Self], idx: [u32; 8]) -> V3x8 {
-        let [x, y, z] = gather_with(table, idx, |t| [t.0[0], t.0[1], t.0[2]]);
+        let rows: &[[f32; 4]] = bytemuck::cast_slice(table);
+        let [x, y, z] = crate::simd::gather_rgba8(rows, idx);
         V3x8::new(x, y, z)
     }
     fn words(self) -> [u32; 4] {
