@@ -26,6 +26,7 @@ static EMBEDDED: &[(&str, &[u8])] = embed![
     "scenes/bunny.toml",
     "scenes/furnace.toml",
     "scenes/lights.toml",
+    "scenes/many_lights.toml",
     "models/suzi.obj",
     "models/bunny.obj",
     "env/studio.exr",

@@ -148,6 +148,10 @@ struct RenderArgs {
     /// Do not print the stage report.
     #[arg(short, long)]
     quiet: bool,
+    /// Switch off every work-skipping optimisation (mesh culling, hierarchical depth, light
+    /// culling, shader specialisation, background skip) — same image, more work.
+    #[arg(long)]
+    no_skips: bool,
     /// Debug view: normals, base-color, roughness, metallic, depth, overdraw, tiles.
     #[arg(long, value_parser = ["off", "normals", "base-color", "roughness", "metallic", "depth", "overdraw", "tiles"], default_value = "off")]
     debug: String,
@@ -330,10 +334,12 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     pool.install(|| {
         for _ in 0..a.repeat {
             let light = ibl.as_ref().map(|i| i as &dyn ImageLight);
-            let opts = RenderOptions {
-                debug,
-                ..Default::default()
+            let base = if a.no_skips {
+                RenderOptions::NO_SKIPS
+            } else {
+                RenderOptions::ALL_SKIPS
             };
+            let opts = RenderOptions { debug, ..base };
             frames.push(render::render(&scene, w, h, light, opts));
         }
     });
@@ -395,6 +401,17 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         println!(
             "  shading    {} visible pixels, {:.3} shader lanes per visible pixel (1 + helper lanes)",
             stats.visible_pixels, lanes_per_px
+        );
+        println!(
+            "  skips      shader variant '{}'; {:.2} lights evaluated per visible pixel (of {}); 8x8 blocks: {} full, {} partial, {} rejected by edges, {} by hierarchical depth; {} black background spans not written",
+            stats.variant.map(|v| v.name()).unwrap_or("-"),
+            stats.lights_per_pixel(),
+            scene.lights.len(),
+            stats.raster.blocks_full,
+            stats.raster.blocks_partial,
+            stats.raster.blocks_rejected,
+            stats.raster.blocks_hiz_rejected,
+            stats.background_spans_skipped
         );
         println!("  resolve    {}", ms(resolve_t));
         println!("  write      {}", ms(out_time.saturating_sub(resolve_t)));

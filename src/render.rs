@@ -12,9 +12,12 @@
 
 use crate::raster::bin::{self, Binned, FrontOptions, FrontStats, Grid};
 use crate::raster::tile::{self, RasterCounters, TILE};
+use crate::raster::tile::{HiZ, TileRect};
 use crate::raster::transform;
 use crate::scene::Scene;
-use crate::shade::{DebugView, ImageLight, MaterialTable, NO_TRIANGLE, ShadeCtx};
+use crate::shade::{
+    DebugView, ImageLight, MaterialTable, NO_TRIANGLE, ShadeCtx, Variant, tile_lights,
+};
 use crate::simd::{F8, mask_from_bits, select};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -88,6 +91,19 @@ pub struct Stats {
     /// 8-lane shader calls that had at least one covered pixel, × 8.
     pub shaded_lanes: u64,
     pub tiles_empty: u64,
+    /// Punctual-light evaluations (8 lanes each).
+    pub light_evals: u64,
+    /// Spans of black background not written.
+    pub background_spans_skipped: u64,
+    /// The shader variant the frame ran.
+    pub variant: Option<Variant>,
+}
+
+impl Stats {
+    /// Punctual lights evaluated per visible pixel.
+    pub fn lights_per_pixel(&self) -> f64 {
+        self.light_evals as f64 * 8.0 / self.visible_pixels.max(1) as f64
+    }
 }
 
 impl Stats {
@@ -100,20 +116,52 @@ impl Stats {
 /// they change no pixel).
 #[derive(Clone, Copy, Debug)]
 pub struct RenderOptions {
+    /// Drop back faces and zero-area triangles before setup.
     pub cull_backfaces: bool,
+    /// Skip the vertices of meshes whose bounding box is outside the view frustum.
     pub cull_meshes: bool,
+    /// Hierarchical depth: reject a triangle's 8×8 block when it lies behind everything
+    /// already drawn there.
+    pub hiz: bool,
+    /// Per-tile light lists: a light whose range cannot reach a tile is not evaluated there.
+    pub light_culling: bool,
+    /// Run the leanest compiled shader variant (no light loop without lights, no image
+    /// light without an environment) instead of the all-features one.
+    pub specialise: bool,
+    /// Do not write background pixels that are black (the frame starts black).
+    pub skip_black_background: bool,
     /// Debug view instead of the lit image.
     pub debug: DebugView,
 }
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        Self {
-            cull_backfaces: true,
-            cull_meshes: true,
-            debug: DebugView::Off,
-        }
+        Self::ALL_SKIPS
     }
+}
+
+impl RenderOptions {
+    /// Every skip on (the default).
+    pub const ALL_SKIPS: RenderOptions = RenderOptions {
+        cull_backfaces: true,
+        cull_meshes: true,
+        hiz: true,
+        light_culling: true,
+        specialise: true,
+        skip_black_background: true,
+        debug: DebugView::Off,
+    };
+    /// Every skip off except back-face culling, which decides what is visible: the
+    /// reference point for "skips change no pixel".
+    pub const NO_SKIPS: RenderOptions = RenderOptions {
+        cull_backfaces: true,
+        cull_meshes: false,
+        hiz: false,
+        light_culling: false,
+        specialise: false,
+        skip_black_background: false,
+        debug: DebugView::Off,
+    };
 }
 
 /// Render `scene` at `width × height` with the given image light (None: the environment
@@ -179,7 +227,13 @@ pub fn render(
         env_background: env.background,
         env_lighting: env.lighting,
         debug: opts.debug,
+        variant: if opts.specialise {
+            Variant::for_frame(&scene.lights, ibl, env.lighting)
+        } else {
+            Variant::ALL_ON
+        },
     };
+    stats.variant = Some(ctx.variant);
 
     let t2 = Instant::now();
     let mut frame = Frame {
@@ -196,7 +250,7 @@ pub fn render(
         .zip(frame.ids.par_chunks_mut(TILE_PIXELS))
         .enumerate()
         .for_each(|(ti, (color, ids))| {
-            let tt = render_tile(ti, &binned, &ctx, color, ids);
+            let tt = render_tile(ti, &binned, &ctx, &opts, color, ids);
             totals.lock().map(|mut t| t.add(&tt)).ok();
         });
     stats.tiles = t2.elapsed();
@@ -207,6 +261,8 @@ pub fn render(
     stats.visible_pixels = tt.visible;
     stats.shaded_lanes = tt.lanes;
     stats.tiles_empty = tt.empty;
+    stats.light_evals = tt.light_evals;
+    stats.background_spans_skipped = tt.bg_skipped;
     (frame, stats)
 }
 
@@ -218,19 +274,70 @@ struct TileTotals {
     visible: u64,
     lanes: u64,
     empty: u64,
+    light_evals: u64,
+    bg_skipped: u64,
 }
 
 impl TileTotals {
     fn add(&mut self, o: &TileTotals) {
         self.raster += o.raster;
         self.shade += o.shade;
-        self.counters.blocks_full += o.counters.blocks_full;
-        self.counters.blocks_partial += o.counters.blocks_partial;
-        self.counters.blocks_rejected += o.counters.blocks_rejected;
+        self.counters.add(&o.counters);
+        self.light_evals += o.light_evals;
+        self.bg_skipped += o.bg_skipped;
         self.visible += o.visible;
         self.lanes += o.lanes;
         self.empty += o.empty;
     }
+}
+
+/// World-space box around every visible point of a tile: the tile's pixel rectangle
+/// swept over the depth range its visibility buffer holds (`None`: nothing visible).
+fn visible_bounds(
+    ctx: &ShadeCtx,
+    rect: TileRect,
+    ids: &[u32],
+    depth: &[f32],
+) -> Option<(Vec3, Vec3)> {
+    let (mut zmin, mut zmax) = (f32::INFINITY, 0.0f32);
+    for y in 0..(rect.y1 - rect.y0) {
+        for x in 0..(rect.x1 - rect.x0) {
+            let o = (y * TILE + x) as usize;
+            if ids[o] != NO_TRIANGLE {
+                zmin = zmin.min(depth[o]);
+                zmax = zmax.max(depth[o]);
+            }
+        }
+    }
+    if zmax <= 0.0 {
+        return None;
+    }
+    // Reversed depth: distance = near / z.
+    let (d_near, d_far) = (ctx.near / zmax, ctx.near / zmin.max(1e-30));
+    let ndc = |px: u32, py: u32| {
+        (
+            2.0 * px as f32 / ctx.width as f32 - 1.0,
+            1.0 - 2.0 * py as f32 / ctx.height as f32,
+        )
+    };
+    let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+    for (px, py) in [
+        (rect.x0, rect.y0),
+        (rect.x1, rect.y0),
+        (rect.x0, rect.y1),
+        (rect.x1, rect.y1),
+    ] {
+        let (nx, ny) = ndc(px, py);
+        let dir = ctx.forward + ctx.right * nx + ctx.up * ny;
+        for d in [d_near, d_far] {
+            let p = ctx.eye + dir * d;
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+    }
+    // Pad by more than the rounding of positions rebuilt from depth.
+    let pad = (hi - lo).max_element() * 1e-4 + (lo.abs().max(hi.abs())).max_element() * 1e-5;
+    Some((lo - Vec3::splat(pad), hi + Vec3::splat(pad)))
 }
 
 /// Raster then shade one tile into its slices of the frame.
@@ -238,6 +345,7 @@ fn render_tile(
     ti: usize,
     binned: &Binned,
     ctx: &ShadeCtx,
+    opts: &RenderOptions,
     color: &mut [Vec3],
     ids: &mut [u32],
 ) -> TileTotals {
@@ -252,11 +360,13 @@ fn render_tile(
         Vec::new()
     };
     let mut any = false;
+    let mut hiz = HiZ::default();
     for chunk in &binned.chunks {
         for &i in chunk.tile_items(ti) {
             any = true;
             let tri = &chunk.tris[i as usize];
-            tile::raster_tri(tri, rect, &mut tt.counters, |y, x, mask, z| {
+            let h = opts.hiz.then_some(&mut hiz);
+            tile::raster_tri(tri, rect, &mut tt.counters, h, |y, x, mask, z| {
                 let off = ((y - rect.y0) * TILE + (x - rect.x0)) as usize;
                 if count_overdraw {
                     for lane in 0..8 {
@@ -282,6 +392,15 @@ fn render_tile(
     if !any {
         tt.empty = 1;
     }
+    let mut lights: Vec<u16> = Vec::new();
+    if ctx.variant.lights && any {
+        match (opts.light_culling, visible_bounds(ctx, rect, ids, &depth)) {
+            (true, Some((lo, hi))) => tile_lights::cull(ctx.lights, lo, hi, &mut lights),
+            (true, None) => {}
+            (false, _) => tile_lights::all(ctx.lights, &mut lights),
+        }
+    }
+    let skip_bg = opts.skip_black_background && ctx.background_is_black();
     for y in rect.y0..rect.y1 {
         let row = ((y - rect.y0) * TILE) as usize;
         let mut x = rect.x0;
@@ -290,12 +409,19 @@ fn render_tile(
             let lane_ids: [u32; 8] = ids[off..off + 8].try_into().expect("span of 8");
             let covered = lane_ids.iter().filter(|&&i| i != NO_TRIANGLE).count() as u64;
             let c = if covered == 0 {
+                if skip_bg {
+                    // The frame starts black: nothing to write.
+                    tt.bg_skipped += 1;
+                    x += 8;
+                    continue;
+                }
                 ctx.background8(ctx.ray8(x, y))
             } else {
                 tt.visible += covered;
                 tt.lanes += 8;
+                tt.light_evals += lights.len() as u64;
                 let d = F8::from(<[f32; 8]>::try_from(&depth[off..off + 8]).expect("span of 8"));
-                ctx.shade8(&binned.shade, lane_ids, d, x, y)
+                ctx.shade8(&binned.shade, lane_ids, d, x, y, &lights)
             };
             let n = ((rect.x1 - x) as usize).min(8);
             let (r, g, b) = (c.x.to_array(), c.y.to_array(), c.z.to_array());

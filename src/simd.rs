@@ -117,7 +117,11 @@ pub fn gather_with<T, const N: usize>(
 #[inline(always)]
 pub fn gather_rgba8(table: &[[f32; 4]], idx: [u32; 8]) -> [F8; 3] {
     let max = idx.iter().copied().max().unwrap_or(0) as usize;
-    assert!(max < table.len(), "gather_rgba8: index {max} out of {}", table.len());
+    assert!(
+        max < table.len(),
+        "gather_rgba8: index {max} out of {}",
+        table.len()
+    );
     #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
     {
         use safe_arch::*;
@@ -381,7 +385,9 @@ mod tests {
 
     #[test]
     fn gather_rgba8_transposes_every_lane() {
-        let table: Vec<[f32; 4]> = (0..50).map(|i| [i as f32, 100.0 + i as f32, 200.0 + i as f32, -1.0]).collect();
+        let table: Vec<[f32; 4]> = (0..50)
+            .map(|i| [i as f32, 100.0 + i as f32, 200.0 + i as f32, -1.0])
+            .collect();
         let idx = [3, 49, 0, 7, 7, 21, 13, 2];
         let [r, g, b] = gather_rgba8(&table, idx);
         for (lane, &i) in idx.iter().enumerate() {

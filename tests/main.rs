@@ -9,4 +9,5 @@ mod env;
 mod pathtrace;
 mod raster;
 mod render;
+mod skips;
 mod stress;

@@ -26,13 +26,19 @@ pub fn coverage_counts(
         let rect = grid.rect(t);
         for chunk in &binned.chunks {
             for &i in chunk.tile_items(t) {
-                tile::raster_tri(&chunk.tris[i as usize], rect, &mut ctr, |y, x, mask, _| {
-                    for lane in 0..8 {
-                        if mask >> lane & 1 == 1 {
-                            counts[(y * grid.width + x + lane) as usize] += 1;
+                tile::raster_tri(
+                    &chunk.tris[i as usize],
+                    rect,
+                    &mut ctr,
+                    None,
+                    |y, x, mask, _| {
+                        for lane in 0..8 {
+                            if mask >> lane & 1 == 1 {
+                                counts[(y * grid.width + x + lane) as usize] += 1;
+                            }
                         }
-                    }
-                });
+                    },
+                );
             }
         }
     }

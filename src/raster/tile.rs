@@ -33,7 +33,41 @@ pub struct RasterCounters {
     pub blocks_rejected: u64,
     pub blocks_full: u64,
     pub blocks_partial: u64,
+    /// Blocks skipped because the triangle lies behind everything already drawn there.
+    pub blocks_hiz_rejected: u64,
 }
+
+impl RasterCounters {
+    pub fn add(&mut self, o: &RasterCounters) {
+        self.blocks_rejected += o.blocks_rejected;
+        self.blocks_full += o.blocks_full;
+        self.blocks_partial += o.blocks_partial;
+        self.blocks_hiz_rejected += o.blocks_hiz_rejected;
+    }
+}
+
+/// Blocks per tile (8×8 blocks of 8×8 pixels).
+pub const TILE_BLOCKS: usize = ((TILE / BLOCK) * (TILE / BLOCK)) as usize;
+
+/// Hierarchical depth of a tile: per 8×8 block, a lower bound of the depths stored there
+/// (reversed Z: the farthest point). A triangle whose nearest point over a block is not in
+/// front of that bound cannot pass the depth test anywhere in the block.
+pub struct HiZ {
+    pub zfar: [f32; TILE_BLOCKS],
+}
+
+impl Default for HiZ {
+    fn default() -> Self {
+        Self {
+            zfar: [0.0; TILE_BLOCKS],
+        }
+    }
+}
+
+/// Relative margin on HiZ decisions: plane values at block corners and the rasterizer's
+/// per-lane values are computed in different orders and may differ by a few ulps, so HiZ
+/// only rejects when the triangle is behind by more than that — it never changes a pixel.
+const HIZ_MARGIN: f32 = 1e-5;
 
 /// Mask of lanes (pixels x..x+8) inside [lo, hi).
 #[inline(always)]
@@ -54,6 +88,7 @@ pub fn raster_tri(
     t: &RasterTri,
     tile: TileRect,
     counters: &mut RasterCounters,
+    mut hiz: Option<&mut HiZ>,
     mut span: impl FnMut(u32, u32, u32, F8),
 ) {
     let x_lo = t.bbox[0].max(tile.x0);
@@ -88,14 +123,34 @@ pub fn raster_tri(
                 bx += BLOCK;
                 continue;
             }
+            let xmask = range_mask(bx, x_lo, x_hi);
+            let ys = by.max(y_lo);
+            let ye = (by + BLOCK).min(y_hi);
+            if let Some(h) = hiz.as_deref_mut() {
+                // The plane's extremes over the block's pixel centres are at its corners.
+                let zc = t.z0
+                    + t.zx * (bx as f32 - t.bbox[0] as f32)
+                    + t.zy * (by as f32 - t.bbox[2] as f32);
+                let (ex, ey) = (t.zx * last as f32, t.zy * last as f32);
+                let znear = zc + ex.max(0.0) + ey.max(0.0);
+                let zfar = zc + ex.min(0.0) + ey.min(0.0);
+                let b =
+                    (((by - tile.y0) / BLOCK) * (TILE / BLOCK) + (bx - tile.x0) / BLOCK) as usize;
+                if znear + znear.abs() * HIZ_MARGIN < h.zfar[b] {
+                    counters.blocks_hiz_rejected += 1;
+                    bx += BLOCK;
+                    continue;
+                }
+                // A block this triangle covers completely now holds depths ≥ its farthest.
+                if full && xmask == 0xFF && ys == by && ye == by + BLOCK {
+                    h.zfar[b] = h.zfar[b].max(zfar - zfar.abs() * HIZ_MARGIN);
+                }
+            }
             if full {
                 counters.blocks_full += 1;
             } else {
                 counters.blocks_partial += 1;
             }
-            let xmask = range_mask(bx, x_lo, x_hi);
-            let ys = by.max(y_lo);
-            let ye = (by + BLOCK).min(y_hi);
             for y in ys..ye {
                 let mask = if full {
                     xmask

@@ -37,6 +37,10 @@ pub const ALL: &[Builtin] = &[
         about: "punctual lights only (directional, point, spot), no environment: the closed-form case",
     },
     Builtin {
+        name: "many_lights",
+        about: "1 024 small point lights over a floor with 25 spheres, no environment (tiled light culling)",
+    },
+    Builtin {
         name: "furnace",
         about: "white Lambert and metal spheres in a uniform white environment (energy test)",
     },
@@ -47,8 +51,14 @@ pub const ALL: &[Builtin] = &[
 ];
 
 /// Names of all built-ins.
-pub const NAMES: [&str; 6] = [
-    "spheres", "suzanne", "bunny", "lights", "furnace", "example",
+pub const NAMES: [&str; 7] = [
+    "spheres",
+    "suzanne",
+    "bunny",
+    "lights",
+    "many_lights",
+    "furnace",
+    "example",
 ];
 
 pub fn find(name: &str) -> Option<&'static Builtin> {

@@ -436,6 +436,16 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         meshes.push(mesh);
     }
 
+    if fs.lights.len() > u16::MAX as usize {
+        return Err(Error::file(
+            path,
+            format!(
+                "{} lights: at most {} are supported",
+                fs.lights.len(),
+                u16::MAX
+            ),
+        ));
+    }
     let mut lights = Vec::with_capacity(fs.lights.len());
     for (i, l) in fs.lights.iter().enumerate() {
         let what = format!("light {} ({})", i + 1, l.kind);

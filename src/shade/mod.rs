@@ -15,6 +15,7 @@
 
 pub mod brdf;
 pub mod lights;
+pub mod tile_lights;
 
 use crate::raster::setup::ShadeTri;
 use crate::scene::{Light, Material};
@@ -172,6 +173,40 @@ pub struct ShadeCtx<'a> {
     pub env_lighting: bool,
     /// Debug output instead of (or over) the lit image.
     pub debug: DebugView,
+    /// The compiled shader variant this frame runs.
+    pub variant: Variant,
+}
+
+/// The shader variants compiled (const generics): each drops the code a scene does not
+/// need. `Variant::ALL_ON` is what runs when specialisation is switched off.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Variant {
+    /// Punctual-light loop.
+    pub lights: bool,
+    /// Image-light call.
+    pub ibl: bool,
+}
+
+impl Variant {
+    pub const ALL_ON: Variant = Variant {
+        lights: true,
+        ibl: true,
+    };
+    /// The leanest variant that renders this frame exactly.
+    pub fn for_frame(lights: &[Light], ibl: Option<&dyn ImageLight>, env_lighting: bool) -> Self {
+        Variant {
+            lights: !lights.is_empty(),
+            ibl: ibl.is_some() && env_lighting,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match (self.lights, self.ibl) {
+            (true, true) => "lights+ibl",
+            (true, false) => "lights",
+            (false, true) => "ibl",
+            (false, false) => "emission",
+        }
+    }
 }
 
 impl<'a> ShadeCtx<'a> {
@@ -185,6 +220,11 @@ impl<'a> ShadeCtx<'a> {
         V3x8::splat(self.forward) + V3x8::splat(self.right) * ndc_x + V3x8::splat(self.up) * ndc_y
     }
 
+    /// True when the background is black everywhere (no environment drawn, black colour).
+    pub fn background_is_black(&self) -> bool {
+        !(self.environment.is_some() && self.env_background) && self.background == Vec3::ZERO
+    }
+
     /// Radiance of the background along 8 rays.
     #[inline(always)]
     pub fn background8(&self, ray: V3x8) -> V3x8 {
@@ -195,10 +235,40 @@ impl<'a> ShadeCtx<'a> {
     }
 
     /// Shade the 8 pixels (x..x+8, y). `ids[i]` is the triangle of lane i or
-    /// [`NO_TRIANGLE`]; `depth` is the visibility buffer's z/w. Returns radiance per lane;
-    /// background lanes get the background.
+    /// [`NO_TRIANGLE`]; `depth` is the visibility buffer's z/w; `lights` indexes the
+    /// punctual lights that can reach this tile (see `render`'s light culling). Returns
+    /// radiance per lane; background lanes get the background.
+    ///
+    /// Dispatches to the compiled variant for this frame ([`Variant`]): a variant without
+    /// lights has no light loop, one without image light no IBL call at all.
     #[inline]
-    pub fn shade8(&self, tris: &[ShadeTri], ids: [u32; 8], depth: F8, x: u32, y: u32) -> V3x8 {
+    pub fn shade8(
+        &self,
+        tris: &[ShadeTri],
+        ids: [u32; 8],
+        depth: F8,
+        x: u32,
+        y: u32,
+        lights: &[u16],
+    ) -> V3x8 {
+        match (self.variant.lights, self.variant.ibl) {
+            (true, true) => self.shade8_v::<true, true>(tris, ids, depth, x, y, lights),
+            (true, false) => self.shade8_v::<true, false>(tris, ids, depth, x, y, lights),
+            (false, true) => self.shade8_v::<false, true>(tris, ids, depth, x, y, lights),
+            (false, false) => self.shade8_v::<false, false>(tris, ids, depth, x, y, lights),
+        }
+    }
+
+    #[inline(always)]
+    fn shade8_v<const LIGHTS: bool, const IBL: bool>(
+        &self,
+        tris: &[ShadeTri],
+        ids: [u32; 8],
+        depth: F8,
+        x: u32,
+        y: u32,
+        lights: &[u16],
+    ) -> V3x8 {
         let ray = self.ray8(x, y);
         let bg_bits = ids
             .iter()
@@ -252,12 +322,15 @@ impl<'a> ShadeCtx<'a> {
         let (params, emissive) = self.materials.gather(mat_idx);
         let surf = Surface8::new(n, v, &params);
         let mut c = emissive;
-        for light in self.lights {
-            let (l, falloff) = lights::incident8(light, p);
-            let f = brdf::eval_cos8(&params, &surf, l);
-            c += f.hadamard(V3x8::splat(light.radiance)) * falloff;
+        if LIGHTS {
+            for &li in lights {
+                let light = &self.lights[li as usize];
+                let (l, falloff) = lights::incident8(light, p);
+                let f = brdf::eval_cos8(&params, &surf, l);
+                c += f.hadamard(V3x8::splat(light.radiance)) * falloff;
+            }
         }
-        if let (Some(ibl), true) = (self.environment, self.env_lighting) {
+        if let (true, Some(ibl), true) = (IBL, self.environment, self.env_lighting) {
             c += ibl.shade8(&params, n, v, surf.nv);
         }
         let c = finite_or_zero(c);
