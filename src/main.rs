@@ -148,6 +148,9 @@ struct RenderArgs {
     /// Do not print the stage report.
     #[arg(short, long)]
     quiet: bool,
+    /// Supersampling: S×S shaded samples per pixel, box filtered (1, 2, 3 or 4).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=4))]
+    ssaa: u32,
     /// Switch off every work-skipping optimisation (mesh culling, hierarchical depth, light
     /// culling, shader specialisation, background skip) — same image, more work.
     #[arg(long)]
@@ -339,7 +342,11 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
             } else {
                 RenderOptions::ALL_SKIPS
             };
-            let opts = RenderOptions { debug, ..base };
+            let opts = RenderOptions {
+                debug,
+                ssaa: a.ssaa,
+                ..base
+            };
             frames.push(render::render(&scene, w, h, light, opts));
         }
     });

@@ -58,6 +58,41 @@ impl Frame {
         let start = self.offset(tx * TILE, y);
         &self.color[start..start + TILE as usize]
     }
+    /// Box-filter an `s`× supersampled frame down to `width × height`; each pixel's id is
+    /// its first (top-left) sample's.
+    pub fn downsample(&self, s: u32, width: u32, height: u32) -> Frame {
+        let grid = Grid::new(width, height);
+        let mut out = Frame {
+            width,
+            height,
+            grid,
+            color: vec![Vec3::ZERO; grid.tiles() * TILE_PIXELS],
+            ids: vec![NO_TRIANGLE; grid.tiles() * TILE_PIXELS],
+        };
+        let inv = 1.0 / (s * s) as f32;
+        out.color
+            .par_chunks_mut(TILE_PIXELS)
+            .zip(out.ids.par_chunks_mut(TILE_PIXELS))
+            .enumerate()
+            .for_each(|(t, (color, ids))| {
+                let r = grid.rect(t);
+                for y in r.y0..r.y1 {
+                    for x in r.x0..r.x1 {
+                        let mut sum = Vec3::ZERO;
+                        for j in 0..s {
+                            for i in 0..s {
+                                sum += self.pixel(x * s + i, y * s + j);
+                            }
+                        }
+                        let o = ((y - r.y0) * TILE + (x - r.x0)) as usize;
+                        color[o] = sum * inv;
+                        ids[o] = self.id(x * s, y * s);
+                    }
+                }
+            });
+        out
+    }
+
     /// Row-major linear radiance.
     pub fn linear(&self) -> Vec<Vec3> {
         (0..self.height)
@@ -97,6 +132,8 @@ pub struct Stats {
     pub background_spans_skipped: u64,
     /// The shader variant the frame ran.
     pub variant: Option<Variant>,
+    /// Box filter of a supersampled frame.
+    pub downsample: Duration,
 }
 
 impl Stats {
@@ -108,7 +145,7 @@ impl Stats {
 
 impl Stats {
     pub fn total(&self) -> Duration {
-        self.transform + self.front_end + self.tiles
+        self.transform + self.front_end + self.tiles + self.downsample
     }
 }
 
@@ -132,6 +169,8 @@ pub struct RenderOptions {
     pub skip_black_background: bool,
     /// Debug view instead of the lit image.
     pub debug: DebugView,
+    /// Supersampling: s×s shaded samples per pixel (1: one sample at the pixel centre).
+    pub ssaa: u32,
 }
 
 impl Default for RenderOptions {
@@ -150,6 +189,7 @@ impl RenderOptions {
         specialise: true,
         skip_black_background: true,
         debug: DebugView::Off,
+        ssaa: 1,
     };
     /// Every skip off except back-face culling, which decides what is visible: the
     /// reference point for "skips change no pixel".
@@ -161,12 +201,33 @@ impl RenderOptions {
         specialise: false,
         skip_black_background: false,
         debug: DebugView::Off,
+        ssaa: 1,
     };
 }
 
 /// Render `scene` at `width × height` with the given image light (None: the environment
 /// gives no light; a uniform colour background is still drawn).
 pub fn render(
+    scene: &Scene,
+    width: u32,
+    height: u32,
+    ibl: Option<&dyn ImageLight>,
+    opts: RenderOptions,
+) -> (Frame, Stats) {
+    let s = opts.ssaa.max(1);
+    if s == 1 {
+        return render_once(scene, width, height, ibl, opts);
+    }
+    // Supersampling: an s×s ordered grid of samples per pixel, i.e. the frame at s times
+    // the resolution, box-filtered down. Every sample is shaded (s² shader runs per pixel).
+    let (big, mut stats) = render_once(scene, width * s, height * s, ibl, opts);
+    let t = Instant::now();
+    let frame = big.downsample(s, width, height);
+    stats.downsample = t.elapsed();
+    (frame, stats)
+}
+
+fn render_once(
     scene: &Scene,
     width: u32,
     height: u32,
