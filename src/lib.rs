@@ -9,6 +9,7 @@
 //!           rasterize 8-pixel blocks (coverage mask, depth) ─► visibility buffer
 //!           ─► shade visible pixels 8 at a time (PBR: lights + IBL)                 shade/
 //!     ─► resolve (exposure, tone map, sRGB) ─► PNG / EXR                            resolve.rs, output.rs
+//!                                           └─► live window (feature `window`)     view/
 //! ```
 //!
 //! Every stage is a module named after it; [`render::render`] runs them in order and
@@ -26,5 +27,7 @@ pub mod resolve;
 pub mod scene;
 pub mod shade;
 pub mod simd;
+#[cfg(feature = "window")]
+pub mod view;
 
 pub use error::{Error, Result};

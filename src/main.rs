@@ -29,6 +29,30 @@ enum Command {
     Compare(CompareArgs),
     /// List the built-in scenes.
     Scenes,
+    /// Open a live window on a scene: orbit, zoom, pan, switch maps and debug views
+    /// (needs the `window` feature and an X display).
+    View(ViewArgs),
+}
+
+#[derive(clap::Args)]
+struct ViewArgs {
+    /// Scene file (.toml) or built-in scene name.
+    scene: String,
+    /// Window width (default: the scene's image width).
+    #[arg(long)]
+    width: Option<u32>,
+    /// Window height (default: the scene's image height).
+    #[arg(long)]
+    height: Option<u32>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Render N frames (the last at full quality), then exit.
+    #[arg(long)]
+    frames: Option<u32>,
+    /// PNG for the last frame of a --frames run (and for the P key).
+    #[arg(long)]
+    screenshot: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -173,7 +197,27 @@ fn run(cli: Cli) -> Result<()> {
         Command::Render(args) => render_cmd(args),
         Command::Reference(args) => reference_cmd(args),
         Command::Compare(args) => compare_cmd(args),
+        Command::View(args) => view_cmd(args),
     }
+}
+
+#[cfg(feature = "window")]
+fn view_cmd(a: ViewArgs) -> Result<()> {
+    specula::view::run(&specula::view::ViewConfig {
+        scene: a.scene,
+        width: a.width,
+        height: a.height,
+        threads: a.threads,
+        frames: a.frames,
+        screenshot: a.screenshot,
+    })
+}
+
+#[cfg(not(feature = "window"))]
+fn view_cmd(_: ViewArgs) -> Result<()> {
+    Err(Error::invalid(
+        "this specula was built without the `window` feature; build it with `cargo build --release --features window` (needs libX11 and libXcursor at run time)",
+    ))
 }
 
 fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {

@@ -1,0 +1,236 @@
+//! The viewer's key bindings, as tables: one row per key, one row per render toggle.
+//!
+//! Takes: the keys minifb reports as pressed this frame. Produces: [`Action`]s for the
+//! viewer loop, and the help text (printed at start and on `H`), both from the same tables
+//! so that the help can never disagree with the bindings.
+//!
+//! Adding a work-skipping switch of [`RenderOptions`] is one row in [`TOGGLES`]: its key,
+//! its name and the field it flips.
+
+use crate::render::RenderOptions;
+use crate::shade::DebugView;
+use minifb::Key;
+
+/// A boolean of [`RenderOptions`] that a key flips.
+pub struct Toggle {
+    pub key: Key,
+    pub key_name: &'static str,
+    pub name: &'static str,
+    pub field: fn(&mut RenderOptions) -> &mut bool,
+}
+
+/// The render switches the viewer can flip, one per row.
+pub const TOGGLES: &[Toggle] = &[
+    Toggle {
+        key: Key::B,
+        key_name: "B",
+        name: "back-face culling",
+        field: |o| &mut o.cull_backfaces,
+    },
+    Toggle {
+        key: Key::F,
+        key_name: "F",
+        name: "mesh frustum culling",
+        field: |o| &mut o.cull_meshes,
+    },
+];
+
+/// What a key asks the viewer to do.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Action {
+    Quit,
+    Help,
+    Screenshot,
+    ResetCamera,
+    /// Next (+1) or previous (-1) environment map.
+    CycleEnv(i32),
+    /// Exposure change in EV.
+    Exposure(f32),
+    /// Next (+1) or previous (-1) debug view.
+    CycleDebug(i32),
+    /// Debug view `DebugView::ALL[i]`.
+    Debug(usize),
+    /// Flip `TOGGLES[i]`.
+    Toggle(usize),
+}
+
+/// Exposure step of one key press, EV.
+pub const EXPOSURE_STEP: f32 = 0.5;
+
+/// A key (with or without Shift) and what it does.
+struct Binding {
+    keys: &'static [Key],
+    shift: Option<bool>,
+    action: Action,
+}
+
+const BINDINGS: &[Binding] = &[
+    Binding {
+        keys: &[Key::Escape, Key::Q],
+        shift: None,
+        action: Action::Quit,
+    },
+    Binding {
+        keys: &[Key::H],
+        shift: None,
+        action: Action::Help,
+    },
+    Binding {
+        keys: &[Key::P],
+        shift: None,
+        action: Action::Screenshot,
+    },
+    Binding {
+        keys: &[Key::R],
+        shift: None,
+        action: Action::ResetCamera,
+    },
+    Binding {
+        keys: &[Key::E],
+        shift: Some(false),
+        action: Action::CycleEnv(1),
+    },
+    Binding {
+        keys: &[Key::E],
+        shift: Some(true),
+        action: Action::CycleEnv(-1),
+    },
+    Binding {
+        keys: &[Key::Equal, Key::NumPadPlus],
+        shift: None,
+        action: Action::Exposure(EXPOSURE_STEP),
+    },
+    Binding {
+        keys: &[Key::Minus, Key::NumPadMinus],
+        shift: None,
+        action: Action::Exposure(-EXPOSURE_STEP),
+    },
+    Binding {
+        keys: &[Key::D],
+        shift: Some(false),
+        action: Action::CycleDebug(1),
+    },
+    Binding {
+        keys: &[Key::D],
+        shift: Some(true),
+        action: Action::CycleDebug(-1),
+    },
+];
+
+/// Number keys select `DebugView::ALL[i]` directly.
+const NUMBER_KEYS: [Key; 10] = [
+    Key::Key0,
+    Key::Key1,
+    Key::Key2,
+    Key::Key3,
+    Key::Key4,
+    Key::Key5,
+    Key::Key6,
+    Key::Key7,
+    Key::Key8,
+    Key::Key9,
+];
+
+/// The actions of the keys pressed this frame, in order.
+pub fn actions(pressed: &[Key], shift: bool) -> Vec<Action> {
+    let mut out = Vec::new();
+    for &k in pressed {
+        for b in BINDINGS {
+            if b.keys.contains(&k) && b.shift.is_none_or(|s| s == shift) {
+                out.push(b.action);
+            }
+        }
+        if let Some(i) = NUMBER_KEYS.iter().position(|&n| n == k)
+            && i < DebugView::ALL.len()
+        {
+            out.push(Action::Debug(i));
+        }
+        if let Some(i) = TOGGLES.iter().position(|t| t.key == k) {
+            out.push(Action::Toggle(i));
+        }
+    }
+    out
+}
+
+/// The key list, one binding per line.
+pub fn help_text() -> String {
+    let n_debug = DebugView::ALL.len().min(NUMBER_KEYS.len());
+    let views: Vec<String> = DebugView::ALL[..n_debug]
+        .iter()
+        .enumerate()
+        .map(|(i, d)| format!("{i} {}", d.name()))
+        .collect();
+    let mut lines = vec![
+        "mouse        left drag: orbit, right or middle drag: pan, wheel: zoom".to_string(),
+        "Esc, Q       quit".into(),
+        "H            this help".into(),
+        "P            save a screenshot (PNG of what is shown)".into(),
+        "R            reset the camera to the scene's".into(),
+        "E, Shift+E   next / previous environment map (assets/env)".into(),
+        format!("+, -         exposure up / down by {EXPOSURE_STEP} EV"),
+        "D, Shift+D   next / previous debug view".into(),
+        format!(
+            "0-{}          debug view: {}",
+            n_debug - 1,
+            views.join(", ")
+        ),
+    ];
+    for t in TOGGLES {
+        lines.push(format!("{:<12} toggle {}", t.key_name, t.name));
+    }
+    lines.join("\n")
+}
+
+/// The one-line key summary for the title bar.
+pub fn help_line() -> String {
+    let toggles: Vec<&str> = TOGGLES.iter().map(|t| t.key_name).collect();
+    format!(
+        "drag orbit/pan, wheel zoom, E env, +/- exposure, D debug, {} skips, P shot, H help, Q quit",
+        toggles.join("/")
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_toggle_flips_a_distinct_option() {
+        let base = RenderOptions::default();
+        let mut seen = Vec::new();
+        for t in TOGGLES {
+            let mut o = base;
+            let f = (t.field)(&mut o);
+            *f = !*f;
+            let flipped = format!("{o:?}");
+            assert_ne!(flipped, format!("{base:?}"), "{} changes nothing", t.name);
+            assert!(
+                !seen.contains(&flipped),
+                "{} repeats another toggle",
+                t.name
+            );
+            seen.push(flipped);
+        }
+    }
+
+    #[test]
+    fn keys_map_to_their_actions_and_the_help_names_them() {
+        assert_eq!(actions(&[Key::Q], false), vec![Action::Quit]);
+        assert_eq!(actions(&[Key::E], false), vec![Action::CycleEnv(1)]);
+        assert_eq!(actions(&[Key::E], true), vec![Action::CycleEnv(-1)]);
+        assert_eq!(actions(&[Key::Key3], false), vec![Action::Debug(3)]);
+        assert_eq!(actions(&[Key::B], false), vec![Action::Toggle(0)]);
+        let keys: Vec<Key> = TOGGLES.iter().map(|t| t.key).collect();
+        for (i, k) in keys.iter().enumerate() {
+            // A toggle key must not also be bound to something else.
+            assert_eq!(actions(&[*k], false), vec![Action::Toggle(i)]);
+        }
+        let help = help_text();
+        for t in TOGGLES {
+            assert!(help.contains(t.name));
+        }
+        for d in DebugView::ALL {
+            assert!(help.contains(d.name()));
+        }
+    }
+}
