@@ -9,3 +9,5 @@ mod pathtrace;
 mod raster;
 mod render;
 mod stress;
+#[cfg(feature = "window")]
+mod view;

@@ -125,7 +125,12 @@ pub fn run(cfg: &ViewConfig) -> Result<()> {
         },
     )
     .map_err(|e| window_error(&display, &e.to_string()))?;
-    window.set_target_fps(60);
+    if cfg.frames.is_some() {
+        // Scripted runs go as fast as they render; interactive ones poll input at 60 Hz.
+        window.set_target_fps(0);
+    } else {
+        window.set_target_fps(60);
+    }
 
     let mut v = Viewer {
         home: Orbit::from_camera(&scene.camera),
@@ -657,6 +662,44 @@ impl EnvCycle {
                 let (label, env) = self.choices[i].clone();
                 Some(Ok((label, env, ibl)))
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn upscale_replicates_pixels_and_keeps_same_size_images() {
+        // 2×2 source, one colour per pixel.
+        let rgb = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12];
+        let same = upscale(&rgb, 2, 2, 2, 2);
+        assert_eq!(to_rgb8(&same), rgb.to_vec());
+        // ×2: each source pixel becomes a 2×2 block.
+        let up = upscale(&rgb, 2, 2, 4, 4);
+        let px = |x: usize, y: usize| up[y * 4 + x];
+        assert_eq!(px(0, 0), 0x010203);
+        assert_eq!(px(1, 1), 0x010203);
+        assert_eq!(px(2, 0), 0x040506);
+        assert_eq!(px(3, 3), 0x0a0b0c);
+        assert_eq!(px(0, 2), 0x070809);
+        // An odd window (a reduced frame is rounded up): the last column and row come
+        // from the last source pixel.
+        let odd = upscale(&rgb, 2, 2, 3, 3);
+        assert_eq!(odd.len(), 9);
+        assert_eq!(odd[8], 0x0a0b0c);
+    }
+
+    #[test]
+    fn reduced_sizes_cover_the_window() {
+        for (w, h) in [(960, 540), (161, 91), (1, 1)] {
+            for d in [2, 4, 8] {
+                let (rw, rh) = quality_size(Quality::Reduced(d), w, h);
+                assert!(rw * d >= w && (rw - 1) * d < w, "{w}/{d} -> {rw}");
+                assert!(rh * d >= h && (rh - 1) * d < h, "{h}/{d} -> {rh}");
+            }
+            assert_eq!(quality_size(Quality::Full, w, h), (w, h));
         }
     }
 }
