@@ -1,15 +1,59 @@
 //! The viewer's key bindings, as tables: one row per key, one row per render toggle.
 //!
-//! Takes: the keys minifb reports as pressed this frame. Produces: [`Action`]s for the
-//! viewer loop, and the help text (printed at start and on `H`), both from the same tables
-//! so that the help can never disagree with the bindings.
+//! Takes: key events from minifb, as they arrive ([`KeyQueue`]). Produces: [`Action`]s for
+//! the viewer loop, and the help text (printed at start and on `H`), both from the same
+//! tables so that the help can never disagree with the bindings.
+//!
+//! Why a queue of events rather than minifb's per-frame "pressed" set: that set only holds
+//! keys that are still down when the frame polls, so a short tap whose press and release
+//! both arrive during one slow frame would be lost.
 //!
 //! Adding a work-skipping switch of [`RenderOptions`] is one row in [`TOGGLES`]: its key,
 //! its name and the field it flips.
 
 use crate::render::RenderOptions;
 use crate::shade::DebugView;
-use minifb::Key;
+use minifb::{InputCallback, Key};
+use std::cell::RefCell;
+use std::rc::Rc;
+
+/// Key presses (key, Shift held) in arrival order, filled by minifb's input callback.
+#[derive(Clone, Default)]
+pub struct KeyQueue {
+    inner: Rc<RefCell<QueueState>>,
+}
+
+#[derive(Default)]
+struct QueueState {
+    presses: Vec<(Key, bool)>,
+    down: Vec<Key>,
+}
+
+impl KeyQueue {
+    /// The presses since the last call.
+    pub fn take(&self) -> Vec<(Key, bool)> {
+        std::mem::take(&mut self.inner.borrow_mut().presses)
+    }
+}
+
+impl InputCallback for KeyQueue {
+    fn add_char(&mut self, _: u32) {}
+    /// Records a press on the up → down edge only (auto-repeat is ignored).
+    fn set_key_state(&mut self, key: Key, down: bool) {
+        let mut q = self.inner.borrow_mut();
+        let was_down = q.down.contains(&key);
+        if down && !was_down {
+            let shift = q
+                .down
+                .iter()
+                .any(|k| matches!(k, Key::LeftShift | Key::RightShift));
+            q.presses.push((key, shift));
+            q.down.push(key);
+        } else if !down {
+            q.down.retain(|&k| k != key);
+        }
+    }
+}
 
 /// A boolean of [`RenderOptions`] that a key flips.
 pub struct Toggle {
@@ -131,10 +175,10 @@ const NUMBER_KEYS: [Key; 10] = [
     Key::Key9,
 ];
 
-/// The actions of the keys pressed this frame, in order.
-pub fn actions(pressed: &[Key], shift: bool) -> Vec<Action> {
+/// The actions of the key presses (key, Shift held), in order.
+pub fn actions(pressed: &[(Key, bool)]) -> Vec<Action> {
     let mut out = Vec::new();
-    for &k in pressed {
+    for &(k, shift) in pressed {
         for b in BINDINGS {
             if b.keys.contains(&k) && b.shift.is_none_or(|s| s == shift) {
                 out.push(b.action);
@@ -195,6 +239,30 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_queue_keeps_taps_and_shift_and_drops_auto_repeat() {
+        let q = KeyQueue::default();
+        let mut cb = q.clone();
+        // A tap: press and release before anyone looks.
+        cb.set_key_state(Key::P, true);
+        cb.set_key_state(Key::P, false);
+        // Shift+E, with an auto-repeated E.
+        cb.set_key_state(Key::LeftShift, true);
+        cb.set_key_state(Key::E, true);
+        cb.set_key_state(Key::E, true);
+        cb.set_key_state(Key::E, false);
+        cb.set_key_state(Key::LeftShift, false);
+        assert_eq!(
+            q.take(),
+            vec![(Key::P, false), (Key::LeftShift, false), (Key::E, true)]
+        );
+        assert!(q.take().is_empty());
+        assert_eq!(
+            actions(&[(Key::P, false), (Key::LeftShift, false), (Key::E, true)]),
+            vec![Action::Screenshot, Action::CycleEnv(-1)]
+        );
+    }
+
+    #[test]
     fn every_toggle_flips_a_distinct_option() {
         let base = RenderOptions::default();
         let mut seen = Vec::new();
@@ -215,15 +283,15 @@ mod tests {
 
     #[test]
     fn keys_map_to_their_actions_and_the_help_names_them() {
-        assert_eq!(actions(&[Key::Q], false), vec![Action::Quit]);
-        assert_eq!(actions(&[Key::E], false), vec![Action::CycleEnv(1)]);
-        assert_eq!(actions(&[Key::E], true), vec![Action::CycleEnv(-1)]);
-        assert_eq!(actions(&[Key::Key3], false), vec![Action::Debug(3)]);
-        assert_eq!(actions(&[Key::B], false), vec![Action::Toggle(0)]);
+        assert_eq!(actions(&[(Key::Q, false)]), vec![Action::Quit]);
+        assert_eq!(actions(&[(Key::E, false)]), vec![Action::CycleEnv(1)]);
+        assert_eq!(actions(&[(Key::E, true)]), vec![Action::CycleEnv(-1)]);
+        assert_eq!(actions(&[(Key::Key3, false)]), vec![Action::Debug(3)]);
+        assert_eq!(actions(&[(Key::B, false)]), vec![Action::Toggle(0)]);
         let keys: Vec<Key> = TOGGLES.iter().map(|t| t.key).collect();
         for (i, k) in keys.iter().enumerate() {
             // A toggle key must not also be bound to something else.
-            assert_eq!(actions(&[*k], false), vec![Action::Toggle(i)]);
+            assert_eq!(actions(&[(*k, false)]), vec![Action::Toggle(i)]);
         }
         let help = help_text();
         for t in TOGGLES {

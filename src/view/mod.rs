@@ -26,7 +26,7 @@ use crate::shade::{DebugView, ImageLight};
 use crate::{output, resolve};
 use camera::Orbit;
 use input::{Action, TOGGLES};
-use minifb::{Key, KeyRepeat, MouseButton, MouseMode, ScaleMode, Window, WindowOptions};
+use minifb::{MouseButton, MouseMode, ScaleMode, Window, WindowOptions};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::mpsc::{self, Receiver, TryRecvError};
@@ -132,6 +132,9 @@ pub fn run(cfg: &ViewConfig) -> Result<()> {
         window.set_target_fps(60);
     }
 
+    let keys = input::KeyQueue::default();
+    window.set_input_callback(Box::new(keys.clone()));
+
     let mut v = Viewer {
         home: Orbit::from_camera(&scene.camera),
         orbit: Orbit::from_camera(&scene.camera),
@@ -147,7 +150,7 @@ pub fn run(cfg: &ViewConfig) -> Result<()> {
         screenshots: 0,
     };
     v.exposure = v.scene.image.exposure;
-    v.run_loop(&mut window, &mut envs, cfg)
+    v.run_loop(&mut window, &keys, &mut envs, cfg)
 }
 
 /// Prepare the image light of `env` (disk cache), or `None` when it gives no light and no
@@ -218,6 +221,7 @@ impl Viewer {
     fn run_loop(
         &mut self,
         window: &mut Window,
+        keys: &input::KeyQueue,
         envs: &mut EnvCycle,
         cfg: &ViewConfig,
     ) -> Result<()> {
@@ -238,9 +242,7 @@ impl Viewer {
             let mut resolve_only = false;
 
             // Keys.
-            let shift = window.is_key_down(Key::LeftShift) || window.is_key_down(Key::RightShift);
-            let pressed = window.get_keys_pressed(KeyRepeat::Yes);
-            for action in input::actions(&pressed, shift) {
+            for action in input::actions(&keys.take()) {
                 match action {
                     Action::Quit => return Ok(()),
                     Action::Help => println!("{}", input::help_text()),
