@@ -29,6 +29,30 @@ enum Command {
     Compare(CompareArgs),
     /// List the built-in scenes.
     Scenes,
+    /// Open a live window on a scene: orbit, zoom, pan, switch maps and debug views
+    /// (needs the `window` feature and an X display).
+    View(ViewArgs),
+}
+
+#[derive(clap::Args)]
+struct ViewArgs {
+    /// Scene file (.toml) or built-in scene name.
+    scene: String,
+    /// Window width (default: the scene's image width).
+    #[arg(long)]
+    width: Option<u32>,
+    /// Window height (default: the scene's image height).
+    #[arg(long)]
+    height: Option<u32>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Render N frames (the last at full quality), then exit.
+    #[arg(long)]
+    frames: Option<u32>,
+    /// PNG for the last frame of a --frames run (and for the P key).
+    #[arg(long)]
+    screenshot: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -151,6 +175,10 @@ struct RenderArgs {
     /// Supersampling: S×S shaded samples per pixel, box filtered (1, 2, 3 or 4).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=4))]
     ssaa: u32,
+    /// Image light by per-pixel importance sampling with N samples (GGX + cosine, MIS)
+    /// instead of the split sum: slow, converges to the path-traced reference.
+    #[arg(long, default_value_t = 0)]
+    ibl_mc: u32,
     /// Switch off every work-skipping optimisation (mesh culling, hierarchical depth, light
     /// culling, shader specialisation, background skip) — same image, more work.
     #[arg(long)]
@@ -184,7 +212,27 @@ fn run(cli: Cli) -> Result<()> {
         Command::Render(args) => render_cmd(args),
         Command::Reference(args) => reference_cmd(args),
         Command::Compare(args) => compare_cmd(args),
+        Command::View(args) => view_cmd(args),
     }
+}
+
+#[cfg(feature = "window")]
+fn view_cmd(a: ViewArgs) -> Result<()> {
+    specula::view::run(&specula::view::ViewConfig {
+        scene: a.scene,
+        width: a.width,
+        height: a.height,
+        threads: a.threads,
+        frames: a.frames,
+        screenshot: a.screenshot,
+    })
+}
+
+#[cfg(not(feature = "window"))]
+fn view_cmd(_: ViewArgs) -> Result<()> {
+    Err(Error::invalid(
+        "this specula was built without the `window` feature; build it with `cargo build --release --features window` (needs libX11 and libXcursor at run time)",
+    ))
 }
 
 fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
@@ -345,6 +393,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
             let opts = RenderOptions {
                 debug,
                 ssaa: a.ssaa,
+                ibl_mc_samples: a.ibl_mc,
                 ..base
             };
             frames.push(render::render(&scene, w, h, light, opts));

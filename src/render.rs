@@ -171,6 +171,9 @@ pub struct RenderOptions {
     pub debug: DebugView,
     /// Supersampling: s×s shaded samples per pixel (1: one sample at the pixel centre).
     pub ssaa: u32,
+    /// Image light by per-pixel importance sampling with this many samples instead of the
+    /// split sum (0: split sum).
+    pub ibl_mc_samples: u32,
 }
 
 impl Default for RenderOptions {
@@ -190,6 +193,7 @@ impl RenderOptions {
         skip_black_background: true,
         debug: DebugView::Off,
         ssaa: 1,
+        ibl_mc_samples: 0,
     };
     /// Every skip off except back-face culling, which decides what is visible: the
     /// reference point for "skips change no pixel".
@@ -202,6 +206,7 @@ impl RenderOptions {
         skip_black_background: false,
         debug: DebugView::Off,
         ssaa: 1,
+        ibl_mc_samples: 0,
     };
 }
 
@@ -292,6 +297,15 @@ fn render_once(
             Variant::for_frame(&scene.lights, ibl, env.lighting)
         } else {
             Variant::ALL_ON
+        },
+        mc: match (opts.ibl_mc_samples, ibl) {
+            (0, _) | (_, None) => None,
+            (n, Some(l)) => Some(crate::shade::ibl_mc::McIbl {
+                env: l.env_map(),
+                dist: crate::pathtrace::sampling::EnvDistribution::new(l.env_map()),
+                samples: n,
+                seed: 0,
+            }),
         },
     };
     stats.variant = Some(ctx.variant);

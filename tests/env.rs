@@ -782,11 +782,12 @@ fn sun_lights_the_side_that_faces_it_and_rotation_moves_it() {
                 }
             }
         }
-        // A 64² face texel spans 2/64 of the face: 0.031 rad at its centre.
+        // The background is the equirect itself (texels of 2π/512 = 0.012 rad); 0.035 rad
+        // also held when it was a 64² cube face (texels 0.031 rad at the centre).
+        let off = best.1.dot(sun).clamp(-1.0, 1.0).acos();
         assert!(
-            best.1.dot(sun).acos() < 0.035,
-            "brightest background {:.3} rad from the sun",
-            best.1.dot(sun).acos()
+            off < 0.035,
+            "brightest background {off:.3} rad from the sun"
         );
         eprintln!(
             "sun rot {rot}: peak {peak}, up/down irradiance {:.1}, background {bg:.0}, power cube/map {:.4}",

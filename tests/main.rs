@@ -6,8 +6,11 @@ mod cli;
 mod common;
 mod compare;
 mod env;
+mod ibl_mc;
 mod pathtrace;
 mod raster;
 mod render;
 mod skips;
 mod stress;
+#[cfg(feature = "window")]
+mod view;

@@ -26,8 +26,10 @@
 //! gives a white Lambert albedo below 1 by up to a few per cent at grazing angles; the
 //! split-sum form is the one that conserves energy by construction.)
 //!
-//! Background: the radiance cube's mip 0, bilinear (one code path with the lighting, seamless;
-//! a 128² cube has 512 texels around the horizon, the equirect's own resolution).
+//! Background: the equirectangular map itself, bilinear — exactly what the path tracer
+//! sees. (It was the cube's mip 0 at first; the cube's area-averaged conversion blurs a
+//! sharp bright window, which made the background the largest error against the reference:
+//! on `spheres` IBL-only, 384×216, RMSE 1.47 came mostly from background pixels.)
 //!
 //! A uniform environment (`EnvSource::Color`) builds no cube: prefiltered radiance is the
 //! constant, irradiance is exactly π·L, and only the DFG table is computed.
@@ -359,18 +361,15 @@ impl Ibl {
 
     /// Radiance seen along `d` (radiance cube mip 0, bilinear).
     pub fn background(&self, d: Vec3) -> Vec3 {
-        self.sample_cube(d, 0.0)
+        self.env.radiance(d)
     }
     /// [`Self::background`], 8 lanes.
     pub fn background8(&self, d: V3x8) -> V3x8 {
-        match (&self.data.cubes, self.uniform) {
-            (Some(c), _) => c.radiance.sample_level8(d, 0),
-            (None, u) => V3x8::splat(u.unwrap_or(Vec3::ZERO)),
-        }
+        self.env.radiance8(d)
     }
     /// [`Self::background`], f64 oracle.
     pub fn background_f64(&self, d: DVec3) -> DVec3 {
-        self.sample_cube_f64(d, 0.0)
+        self.env.radiance_f64(d)
     }
 
     // ---- prefiltered specular
@@ -556,5 +555,8 @@ impl crate::shade::ImageLight for Ibl {
     #[inline]
     fn background8(&self, d: V3x8) -> V3x8 {
         Ibl::background8(self, d)
+    }
+    fn env_map(&self) -> &EnvMap {
+        Ibl::env_map(self)
     }
 }

@@ -26,8 +26,9 @@ pub mod sh;
 pub use ibl::{DiffuseMode, Ibl, IblSettings, PrepareReport};
 pub use load::load_environment;
 
+use crate::simd::{F8, V3x8, gather_with, splat};
 use glam::Vec3;
-use std::f32::consts::PI;
+use std::f32::consts::{PI, TAU};
 
 /// An equirectangular radiance map, `width × height` texels, row-major from the zenith row.
 /// Texel (i, j) covers u ∈ [i/w, (i+1)/w), v ∈ [j/h, (j+1)/h); its value is at the centre.
@@ -114,6 +115,76 @@ impl EnvMap {
         let top = self.texel(i0, j0).lerp(self.texel(i1, j0), fx);
         let bot = self.texel(i0, j1).lerp(self.texel(i1, j1), fx);
         top.lerp(bot, fy)
+    }
+
+    /// [`EnvMap::radiance`] in f64 (the test oracle of both).
+    pub fn radiance_f64(&self, d: glam::DVec3) -> glam::DVec3 {
+        if self.is_uniform() {
+            return self.texels[0].as_dvec3();
+        }
+        let (s, c) = (-(self.rotation_y as f64)).sin_cos();
+        let m = glam::DVec3::new(c * d.x + s * d.z, d.y, -s * d.x + c * d.z).normalize();
+        let u = (0.5 + m.x.atan2(-m.z) / std::f64::consts::TAU).rem_euclid(1.0);
+        let v = m.y.clamp(-1.0, 1.0).acos() / std::f64::consts::PI;
+        let x = u * self.width as f64 - 0.5;
+        let y = (v * self.height as f64 - 0.5).clamp(0.0, (self.height - 1) as f64);
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let w = self.width as i64;
+        let i0 = (x0 as i64).rem_euclid(w) as usize;
+        let i1 = (x0 as i64 + 1).rem_euclid(w) as usize;
+        let j0 = y0 as usize;
+        let j1 = (j0 + 1).min(self.height - 1);
+        let t = |i, j| self.texel(i, j).as_dvec3();
+        let top = t(i0, j0) * (1.0 - fx) + t(i1, j0) * fx;
+        let bot = t(i0, j1) * (1.0 - fx) + t(i1, j1) * fx;
+        top * (1.0 - fy) + bot * fy
+    }
+
+    /// [`EnvMap::radiance`], 8 lanes: bilinear between texel centres, wrapping in u.
+    pub fn radiance8(&self, d: V3x8) -> V3x8 {
+        let m = self;
+        if m.is_uniform() {
+            return V3x8::splat(m.texels[0]);
+        }
+        let (s, c) = (-m.rotation_y).sin_cos();
+        let d = if m.rotation_y == 0.0 {
+            d
+        } else {
+            V3x8::new(
+                splat(c) * d.x + splat(s) * d.z,
+                d.y,
+                splat(-s) * d.x + splat(c) * d.z,
+            )
+        };
+        let (w, h) = (m.width as f32, m.height as f32);
+        let u = splat(0.5) + d.x.atan2(-d.z) * splat(1.0 / TAU);
+        let u = u - u.floor();
+        let v = d.y.max(-F8::ONE).min(F8::ONE).acos() * splat(1.0 / PI);
+        let x = u * splat(w) - splat(0.5);
+        let y = (v * splat(h) - splat(0.5))
+            .max(F8::ZERO)
+            .min(splat(h - 1.0));
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let xi = x0.to_array().map(|v| v as i64);
+        let yi = y0.to_array().map(|v| v as usize);
+        let (wi, hi) = (m.width as i64, m.height);
+        let idx = |dx: i64, dy: usize| -> [u32; 8] {
+            std::array::from_fn(|k| {
+                let col = (xi[k] + dx).rem_euclid(wi) as usize;
+                let row = (yi[k] + dy).min(hi - 1);
+                (row * m.width + col) as u32
+            })
+        };
+        let g = |i: [u32; 8]| {
+            let [r, gg, bb] = gather_with(&m.texels, i, |t| [t.x, t.y, t.z]);
+            V3x8::new(r, gg, bb)
+        };
+        let lerp = |a: V3x8, b: V3x8, t: F8| (b - a).mul_add(t, a);
+        let top = lerp(g(idx(0, 0)), g(idx(1, 0)), fx);
+        let bot = lerp(g(idx(0, 1)), g(idx(1, 1)), fx);
+        lerp(top, bot, fy)
     }
 }
 

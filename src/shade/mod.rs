@@ -14,6 +14,7 @@
 //! (and counted by the stress tests, which expect the count to stay 0).
 
 pub mod brdf;
+pub mod ibl_mc;
 pub mod lights;
 pub mod tile_lights;
 
@@ -148,6 +149,8 @@ pub trait ImageLight: Sync {
     fn shade8(&self, p: &BrdfParams8, n: V3x8, v: V3x8, nv: F8) -> V3x8;
     /// Radiance seen along the unit directions `d` (the background).
     fn background8(&self, d: V3x8) -> V3x8;
+    /// The cleaned equirectangular map (what the importance-sampled mode integrates).
+    fn env_map(&self) -> &crate::env::EnvMap;
 }
 
 /// What the shader needs for a frame.
@@ -175,6 +178,8 @@ pub struct ShadeCtx<'a> {
     pub debug: DebugView,
     /// The compiled shader variant this frame runs.
     pub variant: Variant,
+    /// Importance-sampled image light instead of the split sum (when set).
+    pub mc: Option<ibl_mc::McIbl<'a>>,
 }
 
 /// The shader variants compiled (const generics): each drops the code a scene does not
@@ -331,7 +336,13 @@ impl<'a> ShadeCtx<'a> {
             }
         }
         if let (true, Some(ibl), true) = (IBL, self.environment, self.env_lighting) {
-            c += ibl.shade8(&params, n, v, surf.nv);
+            c += match &self.mc {
+                Some(mc) => {
+                    let row = y * self.width + x;
+                    mc.shade8(&params, n, v, std::array::from_fn(|i| row + i as u32))
+                }
+                None => ibl.shade8(&params, n, v, surf.nv),
+            };
         }
         let c = finite_or_zero(c);
         if bg_bits != 0 {
