@@ -18,6 +18,8 @@ pub mod assets;
 pub mod compare;
 pub mod env;
 pub mod error;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 pub mod output;
 pub mod pathtrace;
 pub mod raster;

@@ -1,0 +1,417 @@
+// pbr.wgsl — the wgpu renderer's shaders: the same BRDF, lights and split-sum image light as
+// the CPU rasterizer (src/shade/brdf.rs, src/shade/lights.rs, src/env/ibl.rs), term by term,
+// in the same order and with the same clamps, so that the two renderers differ only by f32
+// rounding, texture filtering and rasterization.
+//
+// Entry points:
+//   vs_main / fs_main   geometry: object-space positions × the mesh's MVP, world normals,
+//                       flat triangle id and material; outputs radiance and the triangle id
+//   vs_background /     full-screen triangle at depth 0 drawn after the geometry with depth
+//   fs_background       compare Equal, so it fills exactly the pixels no triangle covered
+//   cs_brdf             eval_cos over a buffer of inputs (the BRDF test against Rust)
+
+const PI: f32 = 3.14159265358979323846;
+const INV_PI: f32 = 0.31830988618379067154;
+// brdf::MIN_NV
+const MIN_NV: f32 = 1e-4;
+// lights::MIN_DIST2
+const MIN_DIST2: f32 = 1e-4;
+const NO_TRIANGLE: u32 = 0xffffffffu;
+const F32_MAX: f32 = 3.40282347e38;
+
+const LIGHT_DIRECTIONAL: u32 = 0u;
+const LIGHT_POINT: u32 = 1u;
+const LIGHT_SPOT: u32 = 2u;
+
+// Per-frame constants (Rust: gpu::FrameUniform).
+struct FrameU {
+    // xyz eye, w near
+    eye: vec4<f32>,
+    // xyz forward (unit), w = 2 / width
+    forward: vec4<f32>,
+    // xyz right · tan(fov/2) · aspect, w = height
+    right: vec4<f32>,
+    // xyz up · tan(fov/2), w = specular lod scale (levels − 1)
+    up: vec4<f32>,
+    // uniform background (× intensity; black when hidden)
+    background: vec4<f32>,
+    // x light count, y env background on, z env lighting on, w diffuse (0 SH9, 1 cube)
+    flags: vec4<u32>,
+    // x multiscatter, y DFG table size
+    flags2: vec4<u32>,
+    // premultiplied SH9 irradiance coefficients (env::sh::Sh9::c), rgb
+    sh: array<vec4<f32>, 9>,
+}
+
+// Material constants (shade::brdf::BrdfParams + emission).
+struct Material {
+    f0_f90: vec4<f32>,
+    diffuse_roughness: vec4<f32>,
+    emissive_alpha: vec4<f32>,
+}
+
+struct Light {
+    kind: u32,
+    range: f32,
+    cos_inner: f32,
+    cos_outer: f32,
+    position: vec4<f32>,
+    // directional: the direction light travels; spot: the cone axis (normalised on upload)
+    direction: vec4<f32>,
+    radiance: vec4<f32>,
+}
+
+@group(0) @binding(0) var<uniform> frame: FrameU;
+@group(0) @binding(1) var<storage, read> mvps: array<mat4x4<f32>>;
+@group(0) @binding(2) var<storage, read> materials: array<Material>;
+@group(0) @binding(3) var<storage, read> lights: array<Light>;
+@group(0) @binding(4) var specular_cube: texture_cube<f32>;
+@group(0) @binding(5) var radiance_cube: texture_cube<f32>;
+@group(0) @binding(6) var irradiance_cube: texture_cube<f32>;
+@group(0) @binding(7) var dfg_lut: texture_2d<f32>;
+@group(0) @binding(8) var cube_sampler: sampler;
+
+// ---------------------------------------------------------------------------------------
+// helpers
+
+// glam / simd normalize_or_zero: 0 for a (near) zero vector instead of NaN.
+fn normalize_or_zero(v: vec3<f32>) -> vec3<f32> {
+    let len2 = dot(v, v);
+    if len2 > 1e-30 {
+        return v * (1.0 / sqrt(len2));
+    }
+    return vec3<f32>(0.0);
+}
+
+fn is_nan(x: f32) -> bool {
+    return (bitcast<u32>(x) & 0x7fffffffu) > 0x7f800000u;
+}
+
+// shade::finite_or_zero: NaN → 0, negative → 0, +Inf → f32::MAX.
+fn finite_or_zero(c: vec3<f32>) -> vec3<f32> {
+    var o = vec3<f32>(0.0);
+    for (var i = 0; i < 3; i++) {
+        let x = c[i];
+        if !is_nan(x) {
+            o[i] = min(max(x, 0.0), F32_MAX);
+        }
+    }
+    return o;
+}
+
+// ---------------------------------------------------------------------------------------
+// BRDF (shade/brdf.rs)
+
+struct Brdf {
+    f0: vec3<f32>,
+    f90: f32,
+    diffuse: vec3<f32>,
+    roughness: f32,
+    alpha: f32,
+}
+
+fn material_brdf(m: Material) -> Brdf {
+    return Brdf(m.f0_f90.xyz, m.f0_f90.w, m.diffuse_roughness.xyz, m.diffuse_roughness.w,
+        m.emissive_alpha.w);
+}
+
+// brdf::smith_k, KMode::Punctual.
+fn smith_k_punctual(roughness: f32) -> f32 {
+    let r1 = roughness + 1.0;
+    return r1 * r1 * 0.125;
+}
+
+
+// brdf::shading_nv.
+fn shading_nv(nv: f32) -> f32 {
+    return max(abs(nv), MIN_NV);
+}
+
+// brdf::ggx_d_cs: α² / (π (cos²·α² + sin²)²).
+fn ggx_d_cs(cos2: f32, sin2: f32, alpha: f32) -> f32 {
+    let a2 = alpha * alpha;
+    let d = fma(cos2, a2, sin2);
+    return a2 / (PI * d * d);
+}
+
+// brdf::smith_vis: G / (4 (n·l)(n·v)) with the n·x cancelled.
+fn smith_vis(nv: f32, nl: f32, k: f32) -> f32 {
+    let omk = 1.0 - k;
+    return 0.25 / (fma(nl, omk, k) * fma(nv, omk, k));
+}
+
+// (1 − l·h)⁵ as simd::pow5_8: x²·x²·x.
+fn schlick_w(lh: f32) -> f32 {
+    let x = clamp(1.0 - lh, 0.0, 1.0);
+    let x2 = x * x;
+    return x2 * x2 * x;
+}
+
+// brdf::eval_cos / eval_cos8: the BRDF times n·l, RGB; zero where n·l ≤ 0 (or NaN).
+// `k` is the Smith-Schlick k (smith_k_punctual for lights).
+fn eval_cos(p: Brdf, n: vec3<f32>, v: vec3<f32>, l: vec3<f32>, k: f32) -> vec3<f32> {
+    let nl_raw = dot(n, l);
+    if !(nl_raw > 0.0) {
+        return vec3<f32>(0.0);
+    }
+    let nl = min(nl_raw, 1.0);
+    let nv = shading_nv(dot(n, v));
+    let h = normalize_or_zero(l + v);
+    let nh = clamp(dot(n, h), 0.0, 1.0);
+    let lh = clamp(dot(l, h), 0.0, 1.0);
+    // sin²θh = |n × h|²; h = 0 (l = −v) counts as perpendicular to n.
+    var sin2 = 1.0;
+    if dot(h, h) > 0.5 {
+        let c = cross(n, h);
+        sin2 = min(dot(c, c), 1.0);
+    }
+    let dv = ggx_d_cs(nh * nh, sin2, p.alpha) * smith_vis(nv, nl, k);
+    let w = schlick_w(lh);
+    let f = fma(vec3<f32>(p.f90) - p.f0, vec3<f32>(w), p.f0);
+    return fma(f, vec3<f32>(dv), p.diffuse * (vec3<f32>(1.0) - f) * INV_PI) * nl;
+}
+
+// ---------------------------------------------------------------------------------------
+// punctual lights (shade/lights.rs, incident8)
+
+fn point_falloff(d2: f32, range: f32) -> f32 {
+    let inv = 1.0 / max(d2, MIN_DIST2);
+    if range > 0.0 {
+        let r = d2 * (1.0 / (range * range));
+        let w = clamp(1.0 - r * r, 0.0, 1.0);
+        return inv * w * w;
+    }
+    return inv;
+}
+
+fn spot_cone(cos_theta: f32, cos_inner: f32, cos_outer: f32) -> f32 {
+    let span = cos_inner - cos_outer;
+    if span <= 1e-6 {
+        return select(0.0, 1.0, cos_theta >= cos_outer);
+    }
+    let t = clamp((cos_theta - cos_outer) / span, 0.0, 1.0);
+    return t * t;
+}
+
+// Returns (l, attenuation): unit direction to the light and the factor on its radiance.
+struct Incident {
+    l: vec3<f32>,
+    atten: f32,
+}
+
+fn incident(li: Light, p: vec3<f32>) -> Incident {
+    if li.kind == LIGHT_DIRECTIONAL {
+        return Incident(-li.direction.xyz, 1.0);
+    }
+    let to = li.position.xyz - p;
+    let d2 = dot(to, to);
+    let l = normalize_or_zero(to);
+    var atten = point_falloff(d2, li.range);
+    if li.kind == LIGHT_SPOT {
+        atten *= spot_cone(-dot(l, li.direction.xyz), li.cos_inner, li.cos_outer);
+    }
+    // A light exactly at the point delivers nothing (no direction).
+    return Incident(l, select(0.0, atten, d2 > 0.0));
+}
+
+// ---------------------------------------------------------------------------------------
+// image light (env/ibl.rs, Ibl::shade8)
+
+// DFG (A, B) at (n·v, roughness): bilinear between texel centres, clamped at the edges,
+// exactly DfgLut::lookup8 (manual, so Rg32Float needs no filtering support).
+fn dfg(nv: f32, roughness: f32) -> vec2<f32> {
+    let s = f32(frame.flags2.y);
+    let top = s - 1.0;
+    var px = fma(nv, s, -0.5);
+    var py = fma(roughness, s, -0.5);
+    if is_nan(px) { px = 0.0; }
+    if is_nan(py) { py = 0.0; }
+    px = clamp(px, 0.0, top);
+    py = clamp(py, 0.0, top);
+    let x0 = floor(px);
+    let y0 = floor(py);
+    let x1 = min(x0 + 1.0, top);
+    let y1 = min(y0 + 1.0, top);
+    let fx = px - x0;
+    let fy = py - y0;
+    let t00 = textureLoad(dfg_lut, vec2<i32>(i32(x0), i32(y0)), 0).xy;
+    let t10 = textureLoad(dfg_lut, vec2<i32>(i32(x1), i32(y0)), 0).xy;
+    let t01 = textureLoad(dfg_lut, vec2<i32>(i32(x0), i32(y1)), 0).xy;
+    let t11 = textureLoad(dfg_lut, vec2<i32>(i32(x1), i32(y1)), 0).xy;
+    let a = fma(t10 - t00, vec2<f32>(fx), t00);
+    let b = fma(t11 - t01, vec2<f32>(fx), t01);
+    return fma(b - a, vec2<f32>(fy), a);
+}
+
+// Sh9::irradiance8: Σ c_k b_k(n), b = (1, y, z, x, xy, yz, 3z²−1, xz, x²−y²), clamped at 0.
+fn sh9_irradiance(n: vec3<f32>) -> vec3<f32> {
+    let x = n.x;
+    let y = n.y;
+    let z = n.z;
+    var b = array<f32, 9>(1.0, y, z, x, x * y, y * z, 3.0 * z * z - 1.0, x * z, x * x - y * y);
+    var e = vec3<f32>(0.0);
+    for (var k = 0; k < 9; k++) {
+        e = fma(frame.sh[k].xyz, vec3<f32>(b[k]), e);
+    }
+    return max(e, vec3<f32>(0.0));
+}
+
+fn irradiance(n: vec3<f32>) -> vec3<f32> {
+    if frame.flags.w == 1u {
+        return textureSampleLevel(irradiance_cube, cube_sampler, n, 0.0).rgb;
+    }
+    return sh9_irradiance(n);
+}
+
+// Ibl::shade8: split-sum specular and the (1 − E·comp)-weighted diffuse.
+fn ibl_shade(p: Brdf, n: vec3<f32>, v: vec3<f32>, nv: f32) -> vec3<f32> {
+    let r = n * (2.0 * dot(n, v)) - v;
+    let ab = dfg(nv, p.roughness);
+    let a = ab.x;
+    let b = ab.y;
+    let spec = textureSampleLevel(specular_cube, cube_sampler, r, p.roughness * frame.up.w).rgb;
+    let irr = irradiance(n);
+    var inv_ess = 0.0;
+    if frame.flags2.x != 0u {
+        inv_ess = 1.0 / max(a + b, 1e-4) - 1.0;
+    }
+    let fb = p.f90 * b;
+    let e = fma(p.f0, vec3<f32>(a), vec3<f32>(fb));
+    let comp = fma(p.f0, vec3<f32>(inv_ess), vec3<f32>(1.0));
+    let ec = e * comp;
+    let wd = max(vec3<f32>(1.0) - ec, vec3<f32>(0.0));
+    let out = fma(spec, ec, p.diffuse * irr * INV_PI * wd);
+    var o = vec3<f32>(0.0);
+    for (var i = 0; i < 3; i++) {
+        if !is_nan(out[i]) {
+            o[i] = out[i];
+        }
+    }
+    return o;
+}
+
+// ---------------------------------------------------------------------------------------
+// camera rays (ShadeCtx::ray8)
+
+// The unnormalised ray through framebuffer position `xy` (pixel centres at +½), with unit
+// forward component.
+fn camera_ray(xy: vec2<f32>) -> vec3<f32> {
+    let ndc_x = xy.x * frame.forward.w - 1.0;
+    let ndc_y = 1.0 - 2.0 * xy.y / frame.right.w;
+    return frame.forward.xyz + frame.right.xyz * ndc_x + frame.up.xyz * ndc_y;
+}
+
+fn background(ray: vec3<f32>) -> vec3<f32> {
+    if frame.flags.y != 0u {
+        return textureSampleLevel(radiance_cube, cube_sampler, normalize_or_zero(ray), 0.0).rgb;
+    }
+    return frame.background.xyz;
+}
+
+// ---------------------------------------------------------------------------------------
+// geometry pass
+
+struct VertexIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) triangle: u32,
+    // x mesh (its MVP), y material
+    @location(3) mesh_material: vec2<u32>,
+}
+
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) normal: vec3<f32>,
+    @location(1) @interpolate(flat) triangle: u32,
+    @location(2) @interpolate(flat) material: u32,
+}
+
+struct FragmentOut {
+    @location(0) radiance: vec4<f32>,
+    @location(1) id: u32,
+}
+
+@vertex
+fn vs_main(in: VertexIn) -> VertexOut {
+    var out: VertexOut;
+    out.clip = mvps[in.mesh_material.x] * vec4<f32>(in.position, 1.0);
+    out.normal = in.normal;
+    out.triangle = in.triangle;
+    out.material = in.mesh_material.y;
+    return out;
+}
+
+@fragment
+fn fs_main(in: VertexOut) -> FragmentOut {
+    let ray = camera_ray(in.clip.xy);
+    // World position from depth: distance along forward = near / (z/w).
+    let dist = frame.eye.w / max(in.clip.z, 1e-30);
+    let p = frame.eye.xyz + ray * dist;
+    let v = normalize_or_zero(-ray);
+    let n = normalize_or_zero(in.normal);
+    let m = materials[in.material];
+    let brdf = material_brdf(m);
+    let nv = shading_nv(dot(n, v));
+    let k = smith_k_punctual(brdf.roughness);
+    var c = m.emissive_alpha.xyz;
+    for (var i = 0u; i < frame.flags.x; i++) {
+        let li = lights[i];
+        let inc = incident(li, p);
+        let f = eval_cos(brdf, n, v, inc.l, k);
+        c += f * li.radiance.xyz * inc.atten;
+    }
+    if frame.flags.z != 0u {
+        c += ibl_shade(brdf, n, v, nv);
+    }
+    var out: FragmentOut;
+    out.radiance = vec4<f32>(finite_or_zero(c), 1.0);
+    out.id = in.triangle;
+    return out;
+}
+
+// ---------------------------------------------------------------------------------------
+// background pass
+
+@vertex
+fn vs_background(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
+    // One triangle covering the viewport, at depth 0 (the cleared, "nothing here" depth).
+    let x = f32(i32(i & 1u) * 4 - 1);
+    let y = f32(i32(i >> 1u) * 4 - 1);
+    return vec4<f32>(x, y, 0.0, 1.0);
+}
+
+@fragment
+fn fs_background(@builtin(position) pos: vec4<f32>) -> FragmentOut {
+    var out: FragmentOut;
+    out.radiance = vec4<f32>(finite_or_zero(background(camera_ray(pos.xy))), 1.0);
+    out.id = NO_TRIANGLE;
+    return out;
+}
+
+// ---------------------------------------------------------------------------------------
+// BRDF test kernel
+
+struct BrdfCase {
+    n: vec4<f32>,
+    v: vec4<f32>,
+    l: vec4<f32>,
+    f0_f90: vec4<f32>,
+    diffuse_roughness: vec4<f32>,
+    // x α, y Smith k
+    alpha_k: vec4<f32>,
+}
+
+@group(0) @binding(20) var<storage, read> brdf_cases: array<BrdfCase>;
+@group(0) @binding(21) var<storage, read_write> brdf_out: array<vec4<f32>>;
+
+@compute @workgroup_size(64)
+fn cs_brdf(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if i >= arrayLength(&brdf_cases) {
+        return;
+    }
+    let c = brdf_cases[i];
+    let p = Brdf(c.f0_f90.xyz, c.f0_f90.w, c.diffuse_roughness.xyz, c.diffuse_roughness.w,
+        c.alpha_k.x);
+    brdf_out[i] = vec4<f32>(eval_cos(p, c.n.xyz, c.v.xyz, c.l.xyz, c.alpha_k.y), 0.0);
+}
