@@ -144,6 +144,9 @@ struct RenderArgs {
     /// Do not print the stage report.
     #[arg(short, long)]
     quiet: bool,
+    /// Renderer: the CPU rasterizer, or wgpu on a Vulkan driver (needs `--features gpu`).
+    #[arg(long, default_value = "cpu", value_parser = ["cpu", "wgpu"])]
+    backend: String,
     #[command(flatten)]
     ibl: IblArgs,
 }
@@ -310,6 +313,14 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     if !exposure.is_finite() {
         return Err(Error::invalid("--exposure must be finite"));
     }
+    if a.backend == "wgpu" {
+        #[cfg(feature = "gpu")]
+        return render_with_wgpu(&scene, ibl.as_ref(), &a, format, exposure);
+        #[cfg(not(feature = "gpu"))]
+        return Err(Error::invalid(
+            "--backend wgpu: built without the `gpu` feature: cargo build --features gpu",
+        ));
+    }
 
     let mut frames: Vec<(render::Frame, Stats)> = Vec::new();
     pool.install(|| {
@@ -396,6 +407,59 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         } else {
             println!("  frame      {}", ms(median));
         }
+    }
+    Ok(())
+}
+
+/// `render --backend wgpu`: upload once, render `--repeat` times on the Vulkan adapter,
+/// write the last frame; prints the adapter and the median render and readback times.
+#[cfg(feature = "gpu")]
+fn render_with_wgpu(
+    scene: &Scene,
+    ibl: Option<&Ibl>,
+    a: &RenderArgs,
+    format: output::Format,
+    exposure: f32,
+) -> Result<()> {
+    let (w, h) = (scene.image.width, scene.image.height);
+    let t_up = Instant::now();
+    let renderer = specula::gpu::GpuRenderer::new(scene, ibl, w, h)?;
+    let upload = t_up.elapsed();
+    let mut frames = Vec::new();
+    for _ in 0..a.repeat {
+        frames.push(renderer.render()?);
+    }
+    let median = |f: fn(&specula::gpu::GpuFrame) -> f64| {
+        let mut v: Vec<f64> = frames.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (render_ms, readback_ms) = (median(|f| f.render_ms), median(|f| f.readback_ms));
+    let frame = frames.pop().expect("at least one frame");
+    match format {
+        output::Format::Png => {
+            let rgb = resolve::resolve_linear(&frame.radiance, exposure, scene.image.tonemap);
+            output::write_png_rgb8(&a.output, w, h, &rgb)?;
+        }
+        output::Format::Exr => output::write_exr(&a.output, w, h, &frame.radiance)?,
+    }
+    println!("adapter: {}", renderer.adapter());
+    if !a.quiet {
+        println!(
+            "rendered '{}' {}x{} with wgpu: {} triangles, {} lights -> {}",
+            scene.name,
+            w,
+            h,
+            scene.triangle_count(),
+            scene.lights.len(),
+            a.output.display()
+        );
+        println!("  device+upload {}", ms(upload));
+        println!(
+            "  render     {:.2} ms (submit + wait; median of {} runs)",
+            render_ms, a.repeat
+        );
+        println!("  readback   {readback_ms:.2} ms (copy + map)");
     }
     Ok(())
 }

@@ -5,6 +5,8 @@ mod cli;
 mod common;
 mod compare;
 mod env;
+#[cfg(feature = "gpu")]
+mod gpu;
 mod pathtrace;
 mod raster;
 mod render;
