@@ -315,7 +315,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     }
     if a.backend == "wgpu" {
         #[cfg(feature = "gpu")]
-        return render_with_wgpu(&scene, ibl.as_ref(), &a, format, exposure);
+        return render_with_wgpu(&scene, ibl.as_ref(), &prep, &a, format, exposure);
         #[cfg(not(feature = "gpu"))]
         return Err(Error::invalid(
             "--backend wgpu: built without the `gpu` feature: cargo build --features gpu",
@@ -417,6 +417,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
 fn render_with_wgpu(
     scene: &Scene,
     ibl: Option<&Ibl>,
+    prep: &str,
     a: &RenderArgs,
     format: output::Format,
     exposure: f32,
@@ -454,7 +455,11 @@ fn render_with_wgpu(
             scene.lights.len(),
             a.output.display()
         );
-        println!("  device+upload {}", ms(upload));
+        println!("  prepare    {prep}");
+        println!(
+            "  upload     {} (device, pipelines, buffers, textures)",
+            ms(upload)
+        );
         println!(
             "  render     {:.2} ms (submit + wait; median of {} runs)",
             render_ms, a.repeat

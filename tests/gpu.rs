@@ -215,10 +215,10 @@ fn gpu_wgsl_brdf_matches_rust() {
     );
     assert!(nonzero > cases.len(), "the grid should be mostly lit");
     // Both sides are f32 with the same operations in the same order; what differs is the
-    // driver's division, sqrt and fma (Vulkan allows 2.5 ulp for x/y and inverseSqrt). The
-    // largest difference measured on lavapipe is stated in docs/gpu.md; 1e-4 is about 800 ulp
-    // of headroom and still catches any wrong term (a wrong clamp or k changes results by
-    // 1e-2 or more).
+    // driver's division, sqrt and fma (Vulkan allows 2.5 ulp for x/y). Measured on lavapipe
+    // (Mesa 22.3.6): worst 4.4e-7 relative, a few ulp. 1e-4 leaves room for other drivers'
+    // precision and still catches a wrong term: f90 = 1 instead of saturate(16.5·ΣF0) fails
+    // at 5.6.
     assert!(
         worst <= 1e-4,
         "WGSL eval_cos differs from brdf::eval_cos by {worst:.3e} (relative) at case {worst_at}: {:?}",
