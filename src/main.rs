@@ -186,6 +186,9 @@ struct RenderArgs {
     /// Debug view: normals, base-color, roughness, metallic, depth, overdraw, tiles.
     #[arg(long, value_parser = ["off", "normals", "base-color", "roughness", "metallic", "depth", "overdraw", "tiles"], default_value = "off")]
     debug: String,
+    /// Renderer: the CPU rasterizer, or wgpu on a Vulkan driver (needs `--features gpu`).
+    #[arg(long, default_value = "cpu", value_parser = ["cpu", "wgpu"])]
+    backend: String,
     #[command(flatten)]
     ibl: IblArgs,
 }
@@ -373,6 +376,14 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     if !exposure.is_finite() {
         return Err(Error::invalid("--exposure must be finite"));
     }
+    if a.backend == "wgpu" {
+        #[cfg(feature = "gpu")]
+        return render_with_wgpu(&scene, ibl.as_ref(), &prep, &a, format, exposure);
+        #[cfg(not(feature = "gpu"))]
+        return Err(Error::invalid(
+            "--backend wgpu: built without the `gpu` feature: cargo build --features gpu",
+        ));
+    }
 
     let debug = DebugView::parse(&a.debug).unwrap_or_default();
     // False-colour debug views are shown as they are: no exposure, no tone curve.
@@ -482,6 +493,64 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         } else {
             println!("  frame      {}", ms(median));
         }
+    }
+    Ok(())
+}
+
+/// `render --backend wgpu`: upload once, render `--repeat` times on the Vulkan adapter,
+/// write the last frame; prints the adapter and the median render and readback times.
+#[cfg(feature = "gpu")]
+fn render_with_wgpu(
+    scene: &Scene,
+    ibl: Option<&Ibl>,
+    prep: &str,
+    a: &RenderArgs,
+    format: output::Format,
+    exposure: f32,
+) -> Result<()> {
+    let (w, h) = (scene.image.width, scene.image.height);
+    let t_up = Instant::now();
+    let renderer = specula::gpu::GpuRenderer::new(scene, ibl, w, h)?;
+    let upload = t_up.elapsed();
+    let mut frames = Vec::new();
+    for _ in 0..a.repeat {
+        frames.push(renderer.render()?);
+    }
+    let median = |f: fn(&specula::gpu::GpuFrame) -> f64| {
+        let mut v: Vec<f64> = frames.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (render_ms, readback_ms) = (median(|f| f.render_ms), median(|f| f.readback_ms));
+    let frame = frames.pop().expect("at least one frame");
+    match format {
+        output::Format::Png => {
+            let rgb = resolve::resolve_linear(&frame.radiance, exposure, scene.image.tonemap);
+            output::write_png_rgb8(&a.output, w, h, &rgb)?;
+        }
+        output::Format::Exr => output::write_exr(&a.output, w, h, &frame.radiance)?,
+    }
+    println!("adapter: {}", renderer.adapter());
+    if !a.quiet {
+        println!(
+            "rendered '{}' {}x{} with wgpu: {} triangles, {} lights -> {}",
+            scene.name,
+            w,
+            h,
+            scene.triangle_count(),
+            scene.lights.len(),
+            a.output.display()
+        );
+        println!("  prepare    {prep}");
+        println!(
+            "  upload     {} (device, pipelines, buffers, textures)",
+            ms(upload)
+        );
+        println!(
+            "  render     {:.2} ms (submit + wait; median of {} runs)",
+            render_ms, a.repeat
+        );
+        println!("  readback   {readback_ms:.2} ms (copy + map)");
     }
     Ok(())
 }

@@ -6,6 +6,8 @@ mod cli;
 mod common;
 mod compare;
 mod env;
+#[cfg(feature = "gpu")]
+mod gpu;
 mod ibl_mc;
 mod pathtrace;
 mod raster;
