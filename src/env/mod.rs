@@ -26,7 +26,7 @@ pub mod sh;
 pub use ibl::{DiffuseMode, Ibl, IblSettings, PrepareReport};
 pub use load::load_environment;
 
-use crate::simd::{F8, V3x8, gather_with, splat};
+use crate::simd::{F8, I8, V3x8, gather_with, splat};
 use glam::Vec3;
 use std::f32::consts::{PI, TAU};
 
@@ -167,23 +167,32 @@ impl EnvMap {
             .min(splat(h - 1.0));
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
-        let xi = x0.to_array().map(|v| v as i64);
-        let yi = y0.to_array().map(|v| v as usize);
-        let (wi, hi) = (m.width as i64, m.height);
-        let idx = |dx: i64, dy: usize| -> [u32; 8] {
-            std::array::from_fn(|k| {
-                let col = (xi[k] + dx).rem_euclid(wi) as usize;
-                let row = (yi[k] + dy).min(hi - 1);
-                (row * m.width + col) as u32
-            })
+        // Texel indices in integer lanes: x0 ∈ [−1, w − 1] wraps, y0 + 1 clamps.
+        let (wi, hi) = (I8::splat(m.width as i32), I8::splat(m.height as i32 - 1));
+        let x0i = x0.round_int();
+        let i0 = x0i.simd_lt(I8::ZERO).select(x0i + wi, x0i);
+        let i1 = x0i + I8::ONE;
+        let i1 = i1.simd_ge(wi).select(i1 - wi, i1);
+        let j0 = y0.round_int();
+        let j1 = (j0 + I8::ONE).min(hi);
+        // Clamped again so that a NaN direction (round_int → i32::MIN) still reads a texel.
+        let wmax = wi - I8::ONE;
+        let idx = |i: I8, j: I8| -> [u32; 8] {
+            let (i, j) = (i.max(I8::ZERO).min(wmax), j.max(I8::ZERO).min(hi));
+            (j * wi + i).to_array().map(|v| v as u32)
         };
         let g = |i: [u32; 8]| {
             let [r, gg, bb] = gather_with(&m.texels, i, |t| [t.x, t.y, t.z]);
             V3x8::new(r, gg, bb)
         };
+        let (r0, r1) = (j0, j1);
+        let top_l = g(idx(i0, r0));
+        let top_r = g(idx(i1, r0));
+        let bot_l = g(idx(i0, r1));
+        let bot_r = g(idx(i1, r1));
         let lerp = |a: V3x8, b: V3x8, t: F8| (b - a).mul_add(t, a);
-        let top = lerp(g(idx(0, 0)), g(idx(1, 0)), fx);
-        let bot = lerp(g(idx(0, 1)), g(idx(1, 1)), fx);
+        let top = lerp(top_l, top_r, fx);
+        let bot = lerp(bot_l, bot_r, fx);
         lerp(top, bot, fy)
     }
 }
