@@ -118,6 +118,35 @@ impl Default for FrontOptions {
     }
 }
 
+/// What the front end needs of a vertex, computed once per vertex.
+#[derive(Clone, Copy)]
+struct Pre {
+    /// Outside the view frustum's planes (bit per plane).
+    fcode: u8,
+    /// Outside the near plane or the guard band (bit per plane).
+    gcode: u8,
+    nonfinite: bool,
+    /// Fixed-point screen position and depth (valid when `gcode` is 0).
+    snapped: (i64, i64, f32),
+}
+
+impl Pre {
+    #[inline]
+    fn new(c: Vec4, planes: &[Vec4; 5], grid: Grid) -> Self {
+        let gcode = clip::outcode(c, planes) as u8;
+        Pre {
+            fcode: clip::frustum_outcode(c) as u8,
+            gcode,
+            nonfinite: !c.is_finite(),
+            snapped: if gcode == 0 {
+                setup::snap(c, grid.width, grid.height)
+            } else {
+                (0, 0, 0.0)
+            },
+        }
+    }
+}
+
 /// A contiguous range of one mesh's triangles.
 struct Work {
     mesh: usize,
@@ -166,6 +195,21 @@ pub fn front_end(
         bases[i] = bases[i - 1] + meshes[i - 1].indices.len();
     }
     let planes = clip::planes(grid.width, grid.height);
+    // Per vertex, once: outcodes and (when inside the guard band) the snapped screen
+    // position. A vertex is shared by ~6 triangles; doing this per triangle corner cost
+    // 3× the divisions and plane tests (measured: front end 153 M → see DESIGN.md).
+    let pre: Vec<Option<Vec<Pre>>> = verts
+        .iter()
+        .map(|v| {
+            v.as_ref().map(|v| {
+                v.clip
+                    .par_iter()
+                    .with_min_len(4096)
+                    .map(|c| Pre::new(*c, &planes, grid))
+                    .collect()
+            })
+        })
+        .collect();
     let results: Vec<(Chunk, FrontStats)> = work
         .par_iter()
         .zip(slices.into_par_iter())
@@ -179,7 +223,10 @@ pub fn front_end(
                     },
                     FrontStats::default(),
                 ),
-                Some(v) => process_chunk(mesh, v, w, bases[w.mesh], out, grid, &planes, opts),
+                Some(v) => {
+                    let p = pre[w.mesh].as_deref().unwrap_or(&[]);
+                    process_chunk(mesh, v, p, w, bases[w.mesh], out, grid, &planes, opts)
+                }
             }
         })
         .collect();
@@ -200,6 +247,7 @@ pub fn front_end(
 fn process_chunk(
     mesh: &Mesh,
     v: &Vertices,
+    pre: &[Pre],
     w: &Work,
     base: usize,
     out: &mut [ShadeTri],
@@ -212,17 +260,16 @@ fn process_chunk(
     let mut poly = [Vec4::ZERO; MAX_POLY + 1];
     for (slot, t) in (w.start..w.end).enumerate() {
         let idx = mesh.indices[t];
-        let c = idx.map(|i| v.clip[i as usize]);
-        let fcode = c
-            .iter()
-            .fold(u32::MAX, |acc, p| acc & clip::frustum_outcode(*p));
-        let nonfinite = c.iter().any(|p| !p.is_finite());
+        let p = idx.map(|i| &pre[i as usize]);
+        let fcode = p[0].fcode & p[1].fcode & p[2].fcode;
+        let nonfinite = p[0].nonfinite | p[1].nonfinite | p[2].nonfinite;
         if fcode != 0 || nonfinite {
             st.culled_frustum += 1;
             continue;
         }
+        let c = idx.map(|i| v.clip[i as usize]);
         let id = (base + t) as u32;
-        let gcode = c.iter().fold(0, |acc, p| acc | clip::outcode(*p, planes));
+        let gcode = p[0].gcode | p[1].gcode | p[2].gcode;
         let before = tris.len();
         let mut zero = false;
         let mut back = false;
@@ -233,7 +280,7 @@ fn process_chunk(
             Setup::Empty => {}
         };
         if gcode == 0 {
-            let s = c.map(|p| setup::snap(p, grid.width, grid.height));
+            let s = p.map(|p| p.snapped);
             push(
                 setup::setup(s, grid.width, grid.height, id, opts.cull_backfaces),
                 &mut tris,
