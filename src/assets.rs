@@ -27,6 +27,7 @@ static EMBEDDED: &[(&str, &[u8])] = embed![
     "scenes/furnace.toml",
     "scenes/lights.toml",
     "scenes/many_lights.toml",
+    "scenes/stress.toml",
     "models/suzi.obj",
     "models/bunny.obj",
     "env/studio.exr",

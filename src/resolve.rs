@@ -47,7 +47,9 @@ fn lut() -> &'static [u8] {
 /// The tone curve, per channel, for exposed linear radiance `x` ≥ 0. Output in [0, 1].
 #[inline]
 pub fn tonemap(x: f32, op: Tonemap) -> f32 {
-    let x = if x.is_finite() { x.max(0.0) } else { 0.0 };
+    // Clamped above as well: the ACES rational overflows to Inf/Inf = NaN near f32::MAX
+    // (a 1e30 light made pure-white pixels black); every curve is 1 long before 1e6.
+    let x = if x.is_finite() { x.clamp(0.0, 1e6) } else { 0.0 };
     let y = match op {
         Tonemap::None => x,
         // Narkowicz 2015, the ACES filmic curve fitted for sRGB displays.
@@ -68,7 +70,7 @@ pub fn encode_pixel(c: Vec3, scale: f32, op: Tonemap) -> [u8; 3] {
 /// [`tonemap`], 8 values at a time.
 #[inline(always)]
 pub fn tonemap8(x: F8, op: Tonemap) -> F8 {
-    let x = select(x.is_finite(), x.max(F8::ZERO), F8::ZERO);
+    let x = select(x.is_finite(), x.max(F8::ZERO).min(splat(1e6)), F8::ZERO);
     let y = match op {
         Tonemap::None => x,
         Tonemap::Aces => {
@@ -144,7 +146,7 @@ mod tests {
 
     #[test]
     fn tonemap_lanes_match_scalar() {
-        let xs = [0.0, 1e-6, 0.01, 0.18, 1.0, 4.0, 100.0, 3e4];
+        let xs = [0.0, 1e-6, 0.01, 0.18, 1.0, 4.0, 100.0, 3e38];
         for op in [Tonemap::None, Tonemap::Aces, Tonemap::Reinhard] {
             let y8 = tonemap8(F8::from(xs), op).to_array();
             for (i, x) in xs.iter().enumerate() {
@@ -165,6 +167,9 @@ mod tests {
             }
             assert_eq!(tonemap(f32::NAN, op), 0.0);
             assert_eq!(tonemap(f32::INFINITY, op), 0.0);
+            // The brightest finite radiance is white, not black.
+            assert!(tonemap(f32::MAX, op) > 0.999);
+            assert!(tonemap8(F8::splat(f32::MAX), op).to_array().iter().all(|y| *y > 0.999));
         }
     }
 }

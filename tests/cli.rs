@@ -344,3 +344,142 @@ fn reference_and_compare_round_trip() {
     );
     assert_error(&specula(&["reference", "lights", "--spp", "0"]), &["--spp"]);
 }
+
+#[test]
+fn empty_and_truncated_files() {
+    let d = temp_dir("cli_truncated");
+    // Empty scene: the missing table is named.
+    let s = scene_with(&d, "");
+    assert_error(&specula(&["render", &s]), &["scene.toml", "camera"]);
+    // A truncated HDR and EXR environment map.
+    let exr = std::fs::read(specula::assets::root().join("env/studio.exr")).unwrap();
+    std::fs::write(d.join("cut.exr"), &exr[..exr.len() / 3]).unwrap();
+    std::fs::write(
+        d.join("cut.hdr"),
+        b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 16 +X 32\n\x02\x02",
+    )
+    .unwrap();
+    for map in ["cut.exr", "cut.hdr"] {
+        let s = scene_with(&d, &format!("{CAMERA}[environment]\nmap = \"{map}\"\n"));
+        assert_error(
+            &specula(&["render", &s, "-o", d.join("o.png").to_str().unwrap()]),
+            &[map],
+        );
+    }
+    // A truncated PNG given to compare.
+    let good = d.join("good.png");
+    let o = specula(&[
+        "render",
+        "lights",
+        "-q",
+        "-o",
+        good.to_str().unwrap(),
+        "--width",
+        "16",
+        "--height",
+        "8",
+    ]);
+    assert!(o.status.success());
+    let png = std::fs::read(&good).unwrap();
+    std::fs::write(d.join("cut.png"), &png[..png.len() / 2]).unwrap();
+    assert_error(
+        &specula(&[
+            "compare",
+            good.to_str().unwrap(),
+            d.join("cut.png").to_str().unwrap(),
+        ]),
+        &["cut.png"],
+    );
+    assert!(!d.join("o.png").exists());
+}
+
+#[test]
+fn obj_polygons_are_triangulated_and_missing_normals_generated() {
+    let d = temp_dir("cli_obj_quads");
+    // A quad and a pentagon, no normals.
+    std::fs::write(
+        d.join("poly.obj"),
+        "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nv 0 2 0\nf 1 2 3 4\nf 4 3 5\n",
+    )
+    .unwrap();
+    let (mesh, warnings) = specula::scene::obj::load(&d.join("poly.obj")).unwrap();
+    assert_eq!(mesh.indices.len(), 3, "quad → 2 triangles, triangle → 1");
+    assert!(warnings.is_empty(), "{warnings:?}");
+    for n in &mesh.normals {
+        assert!(
+            (*n - glam::Vec3::Z).length() < 1e-6,
+            "generated normal {n:?}"
+        );
+    }
+}
+
+#[test]
+fn negative_sizes_and_bad_cameras_are_refused() {
+    let d = temp_dir("cli_negative");
+    let cases = [
+        ("[[mesh]]\nsphere = { radius = -1.0 }\n", "radius"),
+        ("[[mesh]]\nplane = { size = [2.0, -1.0] }\n", "plane size"),
+        (
+            "[[mesh]]\nsphere = { radius = 1.0 }\nscale = 0.0\n",
+            "scale",
+        ),
+        ("[image]\nwidth = -5\n", "line 5"),
+        (
+            "[[light]]\ntype = \"spot\"\nposition = [0.0, 1.0, 0.0]\ndirection = [0.0, -1.0, 0.0]\nouter_angle = 120.0\n",
+            "outer_angle",
+        ),
+        ("[[light]]\ntype = \"laser\"\n", "unknown type 'laser'"),
+        ("[[material]]\nname = \"m\"\nroughness = 1.5\n", "[0, 1]"),
+    ];
+    for (body, needle) in cases {
+        let s = scene_with(&d, &format!("{CAMERA}{body}"));
+        assert_error(&specula(&["render", &s]), &["scene.toml", needle]);
+    }
+    let s = scene_with(
+        &d,
+        "[camera]\neye = [0.0, 3.0, 0.0]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 1.0, 0.0]\n",
+    );
+    assert_error(&specula(&["render", &s]), &["scene.toml", "parallel"]);
+    let s = scene_with(
+        &d,
+        "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\nfov_y = 180.0\n",
+    );
+    assert_error(&specula(&["render", &s]), &["scene.toml", "fov_y"]);
+}
+
+#[test]
+fn the_stress_scene_renders_clean() {
+    let d = temp_dir("cli_stress");
+    let out = d.join("stress.exr");
+    let o = specula(&[
+        "render",
+        "stress",
+        "-o",
+        out.to_str().unwrap(),
+        "--width",
+        "96",
+        "--height",
+        "54",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (_, _, px) = read_exr(&out);
+    assert!(px.iter().all(|c| c.is_finite() && c.min_element() >= 0.0));
+    // The reference renderer under the same stress.
+    let r = d.join("stress-ref.exr");
+    let o = specula(&[
+        "reference",
+        "stress",
+        "-q",
+        "--spp",
+        "4",
+        "-o",
+        r.to_str().unwrap(),
+        "--width",
+        "48",
+        "--height",
+        "27",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (_, _, px) = read_exr(&r);
+    assert!(px.iter().all(|c| c.is_finite() && c.min_element() >= 0.0));
+}

@@ -41,6 +41,10 @@ pub const ALL: &[Builtin] = &[
         about: "1 024 small point lights over a floor with 25 spheres, no environment (tiled light culling)",
     },
     Builtin {
+        name: "stress",
+        about: "the nasty cases at once (sun HDRI, grazing near-plane floor, roughness 0 and 1, f16-max emitter, 1e30 light, zero-width spot, slivers); must render clean",
+    },
+    Builtin {
         name: "furnace",
         about: "white Lambert and metal spheres in a uniform white environment (energy test)",
     },
@@ -51,12 +55,13 @@ pub const ALL: &[Builtin] = &[
 ];
 
 /// Names of all built-ins.
-pub const NAMES: [&str; 7] = [
+pub const NAMES: [&str; 8] = [
     "spheres",
     "suzanne",
     "bunny",
     "lights",
     "many_lights",
+    "stress",
     "furnace",
     "example",
 ];
