@@ -49,7 +49,11 @@ fn lut() -> &'static [u8] {
 pub fn tonemap(x: f32, op: Tonemap) -> f32 {
     // Clamped above as well: the ACES rational overflows to Inf/Inf = NaN near f32::MAX
     // (a 1e30 light made pure-white pixels black); every curve is 1 long before 1e6.
-    let x = if x.is_finite() { x.clamp(0.0, 1e6) } else { 0.0 };
+    let x = if x.is_finite() {
+        x.clamp(0.0, 1e6)
+    } else {
+        0.0
+    };
     let y = match op {
         Tonemap::None => x,
         // Narkowicz 2015, the ACES filmic curve fitted for sRGB displays.
@@ -169,7 +173,12 @@ mod tests {
             assert_eq!(tonemap(f32::INFINITY, op), 0.0);
             // The brightest finite radiance is white, not black.
             assert!(tonemap(f32::MAX, op) > 0.999);
-            assert!(tonemap8(F8::splat(f32::MAX), op).to_array().iter().all(|y| *y > 0.999));
+            assert!(
+                tonemap8(F8::splat(f32::MAX), op)
+                    .to_array()
+                    .iter()
+                    .all(|y| *y > 0.999)
+            );
         }
     }
 }

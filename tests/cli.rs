@@ -343,6 +343,14 @@ fn reference_and_compare_round_trip() {
         &["small.exr", "20x10", "48x27"],
     );
     assert_error(&specula(&["reference", "lights", "--spp", "0"]), &["--spp"]);
+    assert_error(
+        &specula(&["render", "lights", "--threads", "0"]),
+        &["--threads"],
+    );
+    assert_error(
+        &specula(&["render", "lights", "--repeat", "0"]),
+        &["--repeat"],
+    );
 }
 
 #[test]
@@ -430,6 +438,14 @@ fn negative_sizes_and_bad_cameras_are_refused() {
         ),
         ("[[light]]\ntype = \"laser\"\n", "unknown type 'laser'"),
         ("[[material]]\nname = \"m\"\nroughness = 1.5\n", "[0, 1]"),
+        (
+            "[[material]]\nname = \"m\"\nbase_color = [-1.0, 0.0, 0.0]\n",
+            "negative",
+        ),
+        (
+            "[[light]]\ntype = \"directional\"\ndirection = [0.0, -1.0, 0.0]\nposition = [0.0, 1.0, 0.0]\n",
+            "does not apply",
+        ),
     ];
     for (body, needle) in cases {
         let s = scene_with(&d, &format!("{CAMERA}{body}"));
@@ -445,6 +461,11 @@ fn negative_sizes_and_bad_cameras_are_refused() {
         "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\nfov_y = 180.0\n",
     );
     assert_error(&specula(&["render", &s]), &["scene.toml", "fov_y"]);
+    let s = scene_with(
+        &d,
+        "[camera]\neye = [1.0, 2.0, 3.0]\ntarget = [1.0, 2.0, 3.0]\n",
+    );
+    assert_error(&specula(&["render", &s]), &["scene.toml", "same point"]);
 }
 
 #[test]
