@@ -123,8 +123,23 @@ impl MaterialTable {
         t
     }
 
+    /// Per-lane material constants. When all 8 lanes share one material (most spans: a
+    /// material covers whole objects) the constants are broadcast instead of gathered —
+    /// 11 broadcasts instead of 11 × 8 loads.
     #[inline(always)]
     fn gather(&self, idx: [u32; 8]) -> (BrdfParams8, V3x8) {
+        if idx.iter().all(|&i| i == idx[0]) {
+            let i = idx[0] as usize;
+            let v = |a: &[Vec<f32>; 3]| V3x8::new(splat(a[0][i]), splat(a[1][i]), splat(a[2][i]));
+            let p = BrdfParams8 {
+                f0: v(&self.f0),
+                f90: splat(self.f90[i]),
+                diffuse: v(&self.diffuse),
+                roughness: splat(self.roughness[i]),
+                alpha: splat(self.alpha[i]),
+            };
+            return (p, v(&self.emissive));
+        }
         let v = |a: &[Vec<f32>; 3]| {
             V3x8::new(
                 gather8(&a[0], idx),
