@@ -96,6 +96,11 @@ pub fn gather_with<T, const N: usize>(
         "gather_with: index {max} out of {}",
         items.len()
     );
+    if idx.iter().all(|&i| i == idx[0]) {
+        // One record for all lanes (a span inside one triangle, a magnified texel): one
+        // load and broadcasts instead of eight loads and a transpose.
+        return f(&items[idx[0] as usize]).map(F8::splat);
+    }
     let mut out = [[0.0f32; 8]; N];
     for lane in 0..8 {
         // SAFETY: idx[lane] <= max < items.len(), asserted above.
