@@ -80,8 +80,9 @@ fn image_light_error_on_spheres_is_bounded() {
         "spheres, default IBL vs 64 spp reference (visibility off): {}",
         m.report()
     );
-    // Measured here (96×54, default IBL: 128² cube, SH9, no multiscatter): FLIP mean 0.172,
-    // relMSE 0.145. That sum holds three things: edge aliasing (the reference integrates the
+    // Measured here (96×54, default IBL: 128² cube, irradiance cube, dominant direction, no
+    // multiscatter): FLIP mean 0.171, relMSE 0.117 (0.172 and 0.145 with SH9 and the plain
+    // mirror direction). That sum holds three things: edge aliasing (the reference integrates the
     // pixel area, the rasterizer samples one point; at 96×54 silhouettes are a large part
     // of the image), the split-sum and SH9 approximations (worst at grazing angles on
     // rough spheres), and the reference's own noise at 64 spp (mean relative standard

@@ -90,8 +90,10 @@ impl Default for IblSettings {
     /// 128..4. 1024 samples with filtered importance sampling: FIS's over-blur bias shrinks
     /// with the count (measured vs brute force on studio: worst 0.3 at 256, 0.16 at 1024,
     /// 0.06 at 8192); the result is cached, so the extra build time is paid once.
-    /// SH9: 27 floats, smooth, but rings near small bright lights (up to 9% of the peak on studio);
-    /// 32² irradiance faces when the cube is chosen. 64² DFG: the table is smooth, bilinear
+    /// Diffuse from the 32² irradiance cube, not SH9: SH9 rings near small bright lights (up
+    /// to 9% of the peak on studio). Measured on `spheres` (IBL only, 384×216, vs the
+    /// 256-spp reference at pixel centres): FLIP mean 0.096 with SH9, 0.065 with the cube,
+    /// for +7% instructions per frame (631 M → 674 M at 1080p). 64² DFG: the table is smooth, bilinear
     /// error ≪ 1% away from grazing n·v. Multiscatter off (see below); with it on, rough
     /// metals keep the ~40–70% of their energy single scattering loses (F0 = 1, roughness 1).
     fn default() -> Self {
@@ -99,7 +101,7 @@ impl Default for IblSettings {
             face_size: 128,
             specular_mips: 6,
             prefilter_samples: 1024,
-            diffuse: DiffuseMode::Sh9,
+            diffuse: DiffuseMode::Cubemap,
             irradiance_face_size: 32,
             lut_size: 64,
             // Off by default: the compensation adds the energy of multiple microfacet
@@ -454,7 +456,7 @@ impl Ibl {
     /// The IBL contribution (diffuse + specular, split sum, multiscatter if on) for 8 pixels:
     /// outgoing radiance toward v. `nv` is the clamped n·v ([`crate::shade::brdf::shading_nv8`]).
     pub fn shade8(&self, p: &BrdfParams8, n: V3x8, v: V3x8, nv: F8) -> V3x8 {
-        let r = n * (splat(2.0) * n.dot(v)) - v;
+        let r = dominant_dir8(n, n * (splat(2.0) * n.dot(v)) - v, p.alpha);
         let (a, b) = self.dfg8(nv, p.roughness);
         let spec = self.specular8(r, p.roughness);
         let irr = self.irradiance8(n);
@@ -486,7 +488,7 @@ impl Ibl {
     pub fn shade(&self, p: &BrdfParams, n: Vec3, v: Vec3) -> Vec3 {
         let ndv = n.dot(v);
         let nv = shading_nv(ndv);
-        let r = n * (2.0 * ndv) - v;
+        let r = dominant_dir(n, n * (2.0 * ndv) - v, p.alpha);
         let (a, b) = self.dfg(nv, p.roughness);
         let spec = self.specular(r, p.roughness);
         let irr = self.irradiance(n);
@@ -512,7 +514,7 @@ impl Ibl {
     pub fn shade_f64(&self, p: &BrdfParams, n: DVec3, v: DVec3) -> DVec3 {
         let ndv = n.dot(v);
         let nv = ndv.abs().max(crate::shade::brdf::MIN_NV as f64);
-        let r = n * (2.0 * ndv) - v;
+        let r = dominant_dir_f64(n, n * (2.0 * ndv) - v, p.alpha as f64);
         let rough = p.roughness as f64;
         let (a, b) = self.dfg_f64(nv, rough);
         let spec = self.specular_f64(r, rough);
@@ -534,6 +536,32 @@ impl Ibl {
             chan(f0.z, c.z, spec.z, irr.z),
         )
     }
+}
+
+/// The lookup direction of the prefiltered radiance: the mirror direction r pulled towards
+/// n as the surface gets rough (Filament's "dominant direction", after Lagarde &
+/// de Rousiers 2014): s = 1 − α, d = normalize(mix(n, r, s·(√s + α))). The split sum
+/// prefilters with n = v = r; a rough lobe at grazing view peaks between r and n. Measured
+/// on `spheres` (IBL only, 384×216, vs the 256-spp reference at pixel centres):
+/// FLIP mean 0.114 → 0.096 with SH9 diffuse (0.065 with the irradiance cube).
+#[inline]
+pub fn dominant_dir(n: Vec3, r: Vec3, alpha: f32) -> Vec3 {
+    let s = 1.0 - alpha;
+    n.lerp(r, s * (s.sqrt() + alpha)).normalize_or_zero()
+}
+
+/// [`dominant_dir`], 8 lanes.
+#[inline(always)]
+pub fn dominant_dir8(n: V3x8, r: V3x8, alpha: F8) -> V3x8 {
+    let s = F8::ONE - alpha;
+    let t = s * (s.sqrt() + alpha);
+    (n + (r - n) * t).normalize_or_zero()
+}
+
+/// [`dominant_dir`], f64.
+pub fn dominant_dir_f64(n: DVec3, r: DVec3, alpha: f64) -> DVec3 {
+    let s = 1.0 - alpha;
+    n.lerp(r, s * (s.sqrt() + alpha)).normalize_or_zero()
 }
 
 /// Shorthand for tests and tools: the IBL of an environment given by source.

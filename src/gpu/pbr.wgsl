@@ -266,7 +266,9 @@ fn irradiance(n: vec3<f32>) -> vec3<f32> {
 
 // Ibl::shade8: split-sum specular and the (1 − E·comp)-weighted diffuse.
 fn ibl_shade(p: Brdf, n: vec3<f32>, v: vec3<f32>, nv: f32) -> vec3<f32> {
-    let r = n * (2.0 * dot(n, v)) - v;
+    // env::ibl::dominant_dir: the mirror direction pulled towards n for rough surfaces.
+    let s = 1.0 - p.alpha;
+    let r = normalize_or_zero(mix(n, n * (2.0 * dot(n, v)) - v, s * (sqrt(s) + p.alpha)));
     let ab = dfg(nv, p.roughness);
     let a = ab.x;
     let b = ab.y;
