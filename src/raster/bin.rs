@@ -104,6 +104,19 @@ pub struct Binned {
     pub stats: FrontStats,
 }
 
+/// The last frame's shade table, handed back by [`Binned`]'s drop.
+static SHADE_POOL: std::sync::Mutex<Vec<ShadeTri>> = std::sync::Mutex::new(Vec::new());
+
+impl Drop for Binned {
+    fn drop(&mut self) {
+        if let Ok(mut p) = SHADE_POOL.lock()
+            && p.capacity() < self.shade.capacity()
+        {
+            *p = std::mem::take(&mut self.shade);
+        }
+    }
+}
+
 /// Options of the front end (each skip can be switched off for tests and benchmarks).
 #[derive(Clone, Copy, Debug)]
 pub struct FrontOptions {
@@ -162,7 +175,14 @@ pub fn front_end(
     opts: FrontOptions,
 ) -> Binned {
     let total: usize = meshes.iter().map(|m| m.indices.len()).sum();
-    let mut shade = vec![ShadeTri::default(); total];
+    // The shade table is reused from the previous frame (no zeroing, no fresh pages): a
+    // slot is always written before it is read, since only triangles set up this frame
+    // appear in the visibility buffer.
+    let mut shade = SHADE_POOL
+        .lock()
+        .map(|mut p| std::mem::take(&mut *p))
+        .unwrap_or_default();
+    shade.resize(total, ShadeTri::default());
     let mut work = Vec::new();
     let mut stats = FrontStats::default();
     for (mi, m) in meshes.iter().enumerate() {
