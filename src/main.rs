@@ -393,6 +393,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         (exposure, scene.image.tonemap)
     };
     let mut frames: Vec<(render::Frame, Stats)> = Vec::new();
+    let mut totals_all: Vec<Duration> = Vec::new();
     pool.install(|| {
         for _ in 0..a.repeat {
             let light = ibl.as_ref().map(|i| i as &dyn ImageLight);
@@ -407,10 +408,14 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
                 ibl_mc_samples: a.ibl_mc,
                 ..base
             };
-            frames.push(render::render(&scene, w, h, light, opts));
+            // Keep only the last frame: a dropped frame's buffers are reused by the next.
+            frames.clear();
+            let (f, st) = render::render(&scene, w, h, light, opts);
+            totals_all.push(st.total());
+            frames.push((f, st));
         }
     });
-    let mut totals: Vec<Duration> = frames.iter().map(|(_, s)| s.total()).collect();
+    let mut totals = totals_all;
     totals.sort();
     let median = totals[totals.len() / 2];
     let (frame, stats) = frames.pop().expect("at least one frame");

@@ -36,7 +36,46 @@ pub struct Frame {
     pub ids: Vec<u32>,
 }
 
+/// Buffers of dropped frames, reused by the next frame of the same or smaller size: a
+/// 1080p frame is 33 MB, and fresh pages cost more than the rendering's own first touch.
+/// Contents are stale; `render_tile` clears its part before use.
+static FRAME_POOL: Mutex<Vec<(Vec<Vec3>, Vec<u32>)>> = Mutex::new(Vec::new());
+
+impl Drop for Frame {
+    fn drop(&mut self) {
+        if let Ok(mut pool) = FRAME_POOL.lock()
+            && pool.len() < 2
+        {
+            pool.push((
+                std::mem::take(&mut self.color),
+                std::mem::take(&mut self.ids),
+            ));
+        }
+    }
+}
+
 impl Frame {
+    /// A frame whose buffers (not cleared) come from the pool when one is large enough.
+    fn with_buffers(width: u32, height: u32, grid: Grid) -> Frame {
+        let n = grid.tiles() * TILE_PIXELS;
+        let reused = FRAME_POOL.lock().ok().and_then(|mut pool| {
+            let i = pool.iter().position(|(c, _)| c.capacity() >= n)?;
+            Some(pool.swap_remove(i))
+        });
+        let (mut color, mut ids) = reused.unwrap_or_default();
+        color.resize(n, Vec3::ZERO);
+        ids.resize(n, NO_TRIANGLE);
+        color.truncate(n);
+        ids.truncate(n);
+        Frame {
+            width,
+            height,
+            grid,
+            color,
+            ids,
+        }
+    }
+
     #[inline]
     fn offset(&self, x: u32, y: u32) -> usize {
         let t = (y / TILE * self.grid.tiles_x + x / TILE) as usize;
@@ -311,13 +350,7 @@ fn render_once(
     stats.variant = Some(ctx.variant);
 
     let t2 = Instant::now();
-    let mut frame = Frame {
-        width,
-        height,
-        grid,
-        color: vec![Vec3::ZERO; grid.tiles() * TILE_PIXELS],
-        ids: vec![NO_TRIANGLE; grid.tiles() * TILE_PIXELS],
-    };
+    let mut frame = Frame::with_buffers(width, height, grid);
     let totals = Mutex::new(TileTotals::default());
     frame
         .color
@@ -427,6 +460,10 @@ fn render_tile(
     let mut tt = TileTotals::default();
     let rect = binned.grid.rect(ti);
     let t0 = Instant::now();
+    // Buffers may come from an earlier frame: each tile clears its own part (in parallel,
+    // while it is about to be used anyway).
+    color.fill(Vec3::ZERO);
+    ids.fill(NO_TRIANGLE);
     let mut depth = [0.0f32; TILE_PIXELS];
     let count_overdraw = ctx.debug == DebugView::Overdraw;
     let mut overdraw = if count_overdraw {
