@@ -522,11 +522,12 @@ impl<T: Texel> CubeMips<T> {
         let y0 = y.floor().min(nf);
         let (fx, fy) = (x - x0, y - y0);
         let base = f8_bits_to_i8(offb) + (face * stride + y0.trunc_int()) * stride + x0.trunc_int();
-        let i00 = base.to_array().map(|i| i as u32);
-        let st = stride.to_array();
-        let i10 = std::array::from_fn(|k| i00[k] + 1);
-        let i01 = std::array::from_fn(|k| i00[k] + st[k] as u32);
-        let i11 = std::array::from_fn(|k| i00[k] + st[k] as u32 + 1);
+        // The four corners in integer lanes, converted once each.
+        let lanes = |v: I8| v.to_array().map(|i| i as u32);
+        let i00 = lanes(base);
+        let i10 = lanes(base + I8::ONE);
+        let i01 = lanes(base + stride);
+        let i11 = lanes(base + stride + I8::ONE);
         let a = T::gather8(&self.texels, i00);
         let b = T::gather8(&self.texels, i10);
         let c = T::gather8(&self.texels, i01);
