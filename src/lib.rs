@@ -16,6 +16,7 @@
 //! reports the time of each.
 
 pub mod assets;
+pub mod bench;
 pub mod compare;
 pub mod env;
 pub mod error;

@@ -32,6 +32,19 @@ enum Command {
     /// Open a live window on a scene: orbit, zoom, pan, switch maps and debug views
     /// (needs the `window` feature and an X display).
     View(ViewArgs),
+    /// Benchmark: frame time against error per quality knob, skips, scaling, and the CPU
+    /// against lavapipe (with `--features gpu`); CSV, Markdown, JSON and PNG plots.
+    Bench(BenchArgs),
+}
+
+#[derive(clap::Args)]
+struct BenchArgs {
+    /// Smaller images, fewer samples, values and runs (a few minutes).
+    #[arg(long)]
+    quick: bool,
+    /// Output folder (references are cached under DIR/refs/).
+    #[arg(long, default_value = "bench-results")]
+    out: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -216,6 +229,12 @@ fn run(cli: Cli) -> Result<()> {
         Command::Reference(args) => reference_cmd(args),
         Command::Compare(args) => compare_cmd(args),
         Command::View(args) => view_cmd(args),
+        Command::Bench(a) => specula::bench::run(&specula::bench::BenchOptions {
+            quick: a.quick,
+            out: a.out,
+            command_line: std::env::args().collect::<Vec<_>>().join(" "),
+        })
+        .map(|_| ()),
     }
 }
 

@@ -1,0 +1,326 @@
+//! `specula bench`: frame time against error, and the CPU rasterizer against lavapipe.
+//!
+//! Takes: [`BenchOptions`] (quick or full, output folder). Produces in that folder:
+//! `results.csv` (one row per measurement), `results.md` (the same as Markdown tables),
+//! `summary.json` (per scene: CPU and lavapipe time and error at default quality, machine
+//! info) and PNG plots (`time_vs_error.png`, `time_vs_triangles.png`, `time_vs_pixels.png`).
+//!
+//! How it measures (see DESIGN.md, "Measuring"):
+//! - *Error* against a path-traced reference with visibility off, i.e. the integral the
+//!   rasterizer approximates; references are cached under `DIR/refs/` with their noise
+//!   level ([`sweep::reference`]), which the report states.
+//! - *Time* is the median of several runs of [`crate::render::render`] (`Stats::total()`);
+//!   preparing the image light is not frame time and is reported on its own.
+//! - *One knob at a time* from the defaults ([`crate::env::ibl::IblSettings::default`],
+//!   [`RenderOptions::ALL_SKIPS`]), all in one run so that ratios compare like with like on
+//!   a noisy shared machine.
+//!
+//! [`run_config`] does the work for any [`Config`]; [`run`] picks the quick or full one.
+
+pub mod plot;
+pub mod report;
+pub mod scaling;
+pub mod sweep;
+
+use crate::env::ibl::DiffuseMode;
+use crate::error::{Error, Result};
+use crate::scene::{self, EnvSource, Scene};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+#[cfg(doc)]
+use crate::render::RenderOptions;
+
+/// What the command line asks for.
+#[derive(Clone, Debug)]
+pub struct BenchOptions {
+    /// Smaller images, fewer samples, values and runs.
+    pub quick: bool,
+    /// Output folder.
+    pub out: PathBuf,
+    /// The command line, for the summary.
+    pub command_line: String,
+}
+
+/// One bench scene: a built-in, optionally with another environment map.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneSpec {
+    pub scene: String,
+    /// Map name under `assets/env/` (without `.exr`); `None`: the scene's own environment.
+    pub map: Option<String>,
+}
+
+impl SceneSpec {
+    pub fn new(scene: &str, map: Option<&str>) -> Self {
+        Self {
+            scene: scene.into(),
+            map: map.map(String::from),
+        }
+    }
+
+    /// `spheres-studio`, `lights-none`.
+    pub fn label(&self) -> String {
+        format!("{}-{}", self.scene, self.map.as_deref().unwrap_or("none"))
+    }
+
+    /// Load the scene at `width × height` with its map.
+    pub fn load(&self, width: u32, height: u32) -> Result<Scene> {
+        let mut s = scene::load(&self.scene)?;
+        s.image.width = width;
+        s.image.height = height;
+        scene::validate_size(width, height).map_err(Error::invalid)?;
+        if let Some(m) = &self.map {
+            s.environment.source =
+                EnvSource::Map(crate::assets::root().join(format!("env/{m}.exr")));
+        }
+        Ok(s)
+    }
+}
+
+/// The values each knob is swept over (one knob at a time, the others at their default).
+#[derive(Clone, Debug)]
+pub struct Knobs {
+    pub face_size: Vec<u32>,
+    pub prefilter_samples: Vec<u32>,
+    pub diffuse: Vec<DiffuseMode>,
+    pub multiscatter: Vec<bool>,
+    pub ssaa: Vec<u32>,
+    pub ibl_mc_samples: Vec<u32>,
+}
+
+/// The resolutions, triangle counts and thread counts of the scaling runs.
+#[derive(Clone, Debug)]
+pub struct ScalingConfig {
+    /// Target triangle counts of the sphere grid, rendered at `triangles_size`.
+    pub triangles: Vec<u64>,
+    pub triangles_size: (u32, u32),
+    /// Resolutions of `spheres`.
+    pub resolutions: Vec<(u32, u32)>,
+    /// Thread counts (on `spheres` at `threads_size`).
+    pub threads: Vec<usize>,
+    pub threads_size: (u32, u32),
+}
+
+/// The headline: one scene at a large size, CPU against lavapipe.
+#[derive(Clone, Debug)]
+pub struct Headline {
+    pub scene: SceneSpec,
+    pub width: u32,
+    pub height: u32,
+    pub ref_spp: u32,
+}
+
+/// Everything a bench run does.
+#[derive(Clone, Debug)]
+pub struct Config {
+    pub quick: bool,
+    /// Size of the error sweeps, the skips and the lavapipe comparison.
+    pub width: u32,
+    pub height: u32,
+    /// Samples per pixel of the references.
+    pub ref_spp: u32,
+    /// Timed runs per measurement (the median is reported).
+    pub runs: usize,
+    pub scenes: Vec<SceneSpec>,
+    pub knobs: Knobs,
+    /// Skip on/off timings (many_lights, suzanne, lights).
+    pub skips: bool,
+    /// Compare with lavapipe (only when built with the `gpu` feature).
+    pub gpu: bool,
+    pub headline: Option<Headline>,
+    pub scaling: Option<ScalingConfig>,
+    pub plots: bool,
+    pub progress: bool,
+}
+
+impl Config {
+    /// The bench scenes: three under two maps each, plus punctual-only `lights`.
+    pub fn default_scenes() -> Vec<SceneSpec> {
+        let mut v = Vec::new();
+        for s in ["spheres", "suzanne", "bunny"] {
+            for m in ["studio", "esplanade"] {
+                v.push(SceneSpec::new(s, Some(m)));
+            }
+        }
+        v.push(SceneSpec::new("lights", None));
+        v
+    }
+
+    /// `specula bench --quick`.
+    pub fn quick() -> Self {
+        Self {
+            quick: true,
+            width: 480,
+            height: 270,
+            ref_spp: 64,
+            runs: 3,
+            scenes: Self::default_scenes(),
+            knobs: Knobs {
+                face_size: vec![64, 128],
+                prefilter_samples: vec![256],
+                diffuse: vec![DiffuseMode::Sh9, DiffuseMode::Cubemap],
+                multiscatter: vec![false, true],
+                ssaa: vec![1, 2],
+                ibl_mc_samples: vec![16, 64],
+            },
+            skips: true,
+            gpu: true,
+            headline: Some(Headline {
+                scene: SceneSpec::new("spheres", Some("studio")),
+                width: 1920,
+                height: 1080,
+                ref_spp: 64,
+            }),
+            scaling: Some(ScalingConfig {
+                triangles: vec![10_000, 100_000, 1_000_000],
+                triangles_size: (1920, 1080),
+                resolutions: vec![(1280, 720), (1920, 1080)],
+                threads: vec![1, 2],
+                threads_size: (1920, 1080),
+            }),
+            plots: true,
+            progress: true,
+        }
+    }
+
+    /// `specula bench`.
+    pub fn full() -> Self {
+        Self {
+            quick: false,
+            width: 960,
+            height: 540,
+            ref_spp: 256,
+            runs: 7,
+            scenes: Self::default_scenes(),
+            knobs: Knobs {
+                face_size: vec![32, 64, 128, 256],
+                prefilter_samples: vec![64, 256, 1024],
+                diffuse: vec![DiffuseMode::Sh9, DiffuseMode::Cubemap],
+                multiscatter: vec![false, true],
+                ssaa: vec![1, 2, 3],
+                ibl_mc_samples: vec![16, 64, 256],
+            },
+            skips: true,
+            gpu: true,
+            headline: Some(Headline {
+                scene: SceneSpec::new("spheres", Some("studio")),
+                width: 1920,
+                height: 1080,
+                ref_spp: 256,
+            }),
+            scaling: Some(ScalingConfig {
+                triangles: vec![10_000, 100_000, 1_000_000],
+                triangles_size: (1920, 1080),
+                resolutions: vec![(1280, 720), (1920, 1080), (3840, 2160)],
+                threads: vec![1, 2],
+                threads_size: (1920, 1080),
+            }),
+            plots: true,
+            progress: true,
+        }
+    }
+}
+
+/// One measurement: a row of `results.csv`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Row {
+    /// `sweep`, `skips`, `lavapipe`, `headline`, `triangles`, `resolution`, `threads`.
+    pub section: String,
+    pub scene: String,
+    pub knob: String,
+    pub value: String,
+    /// `cpu` or `lavapipe`.
+    pub backend: String,
+    pub width: u32,
+    pub height: u32,
+    pub threads: usize,
+    pub triangles: u64,
+    pub runs: usize,
+    /// Median frame time (CPU: `Stats::total()`; lavapipe: render + readback).
+    pub median_ms: f64,
+    pub min_ms: f64,
+    pub max_ms: f64,
+    /// lavapipe only: median submit + wait, and median copy + map.
+    pub render_ms: Option<f64>,
+    pub readback_ms: Option<f64>,
+    /// Image-light preparation (not frame time; from the disk cache when it says so).
+    pub prepare_ms: Option<f64>,
+    pub flip_mean: Option<f64>,
+    pub relmse: Option<f64>,
+    pub psnr: Option<f64>,
+}
+
+/// A reference used by the run and how converged it is.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RefInfo {
+    pub scene: String,
+    pub width: u32,
+    pub height: u32,
+    pub spp: u32,
+    pub mean_rel_std_error: f64,
+    pub path: PathBuf,
+    /// Render time in seconds, or `None` when read from the cache.
+    pub seconds: Option<f64>,
+}
+
+/// Everything a run measured.
+#[derive(Clone, Debug, Default)]
+pub struct Results {
+    pub rows: Vec<Row>,
+    pub refs: Vec<RefInfo>,
+    /// "lavapipe: …" status line (adapter, or why it did not run).
+    pub gpu_note: String,
+    pub notes: Vec<String>,
+}
+
+/// Median, min and max of durations in milliseconds (`v` not empty).
+pub fn median_ms(v: &[Duration]) -> (f64, f64, f64) {
+    let mut ms: Vec<f64> = v.iter().map(|d| d.as_secs_f64() * 1e3).collect();
+    median_min_max(&mut ms)
+}
+
+/// Median (upper middle), min and max of `v` (not empty); sorts `v`.
+pub fn median_min_max(v: &mut [f64]) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[v.len() / 2], v[0], v[v.len() - 1])
+}
+
+/// `specula bench`: run the quick or full configuration and write the report into
+/// `opts.out`.
+pub fn run(opts: &BenchOptions) -> Result<Results> {
+    let config = if opts.quick {
+        Config::quick()
+    } else {
+        Config::full()
+    };
+    let res = run_config(&config, &opts.out, &opts.command_line)?;
+    println!(
+        "bench: {} measurements -> {}",
+        res.rows.len(),
+        opts.out.join("results.md").display()
+    );
+    Ok(res)
+}
+
+/// Run `config`, writing references under `out/refs/` and the report files into `out`.
+pub fn run_config(config: &Config, out: &Path, command_line: &str) -> Result<Results> {
+    std::fs::create_dir_all(out.join("refs"))
+        .map_err(|e| Error::file(out, format!("cannot create the output folder: {e}")))?;
+    let mut res = Results::default();
+    sweep::run_sweeps(config, out, &mut res)?;
+    if config.skips {
+        sweep::run_skips(config, &mut res)?;
+    }
+    sweep::run_gpu(config, out, &mut res)?;
+    if let Some(s) = &config.scaling {
+        scaling::run_scaling(config, s, &mut res)?;
+    }
+    if config.plots {
+        if let Err(e) = plot::write_plots(config, out, &res) {
+            eprintln!("specula: warning: plots not written: {e}");
+            res.notes.push(format!("plots not written: {e}"));
+        }
+    }
+    report::write_all(config, out, command_line, &res)?;
+    Ok(res)
+}

@@ -1,0 +1,445 @@
+//! The report files: `results.csv` (every row), `results.md` (Markdown tables) and
+//! `summary.json` (CPU against lavapipe per scene and size, machine info).
+
+use super::plot::pareto_front;
+use super::{Config, Results, Row};
+use crate::error::{Error, Result};
+use crate::output::write_atomic;
+use serde_json::{Value, json};
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// The CSV header (the columns of [`Row`]).
+pub const CSV_HEADER: &str = "section,scene,knob,value,backend,width,height,threads,triangles,runs,median_ms,min_ms,max_ms,render_ms,readback_ms,prepare_ms,flip_mean,relmse,psnr";
+
+fn opt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.6}")).unwrap_or_default()
+}
+
+fn field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// The rows as CSV.
+pub fn csv(rows: &[Row]) -> String {
+    let mut s = String::from(CSV_HEADER);
+    s.push('\n');
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{},{},{},{},{},{}",
+            field(&r.section),
+            field(&r.scene),
+            field(&r.knob),
+            field(&r.value),
+            field(&r.backend),
+            r.width,
+            r.height,
+            r.threads,
+            r.triangles,
+            r.runs,
+            r.median_ms,
+            r.min_ms,
+            r.max_ms,
+            opt(r.render_ms),
+            opt(r.readback_ms),
+            opt(r.prepare_ms),
+            opt(r.flip_mean),
+            opt(r.relmse),
+            opt(r.psnr)
+        );
+    }
+    s
+}
+
+/// Machine facts for the report: CPU model, logical cores, UTC date.
+#[derive(Clone, Debug)]
+pub struct Machine {
+    pub cpu: String,
+    pub cores: usize,
+    pub date: String,
+}
+
+impl Machine {
+    pub fn detect() -> Self {
+        let cpu = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|s| {
+                s.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .and_then(|l| l.split_once(':'))
+                    .map(|(_, v)| v.trim().to_string())
+            })
+            .unwrap_or_else(|| "unknown".into());
+        let cores = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1);
+        Self {
+            cpu,
+            cores,
+            date: utc_now(),
+        }
+    }
+}
+
+/// The current UTC time as `YYYY-MM-DD HH:MM UTC`.
+pub fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02} UTC",
+        rem / 3600,
+        (rem % 3600) / 60
+    )
+}
+
+fn f2(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "–".into())
+}
+
+fn f4(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "–".into())
+}
+
+/// CPU (`section` rows with backend cpu) and lavapipe rows of the same scene and size.
+struct Pair<'a> {
+    cpu: &'a Row,
+    gpu: Option<&'a Row>,
+}
+
+fn pairs<'a>(rows: &'a [Row], cpu_section: &str, gpu_section: &str) -> Vec<Pair<'a>> {
+    rows.iter()
+        .filter(|r| r.section == cpu_section && r.backend == "cpu" && r.knob == "default")
+        .map(|cpu| Pair {
+            cpu,
+            gpu: rows.iter().find(|g| {
+                g.section == gpu_section
+                    && g.backend == "lavapipe"
+                    && g.scene == cpu.scene
+                    && (g.width, g.height) == (cpu.width, cpu.height)
+            }),
+        })
+        .collect()
+}
+
+/// The speed-up of the CPU: lavapipe frame ms ÷ CPU frame ms.
+fn speedup(p: &Pair) -> Option<f64> {
+    p.gpu.map(|g| g.median_ms / p.cpu.median_ms)
+}
+
+fn pair_json(p: &Pair) -> Value {
+    json!({
+        "scene": p.cpu.scene,
+        "width": p.cpu.width,
+        "height": p.cpu.height,
+        "cpu_median_ms": p.cpu.median_ms,
+        "cpu_flip_mean": p.cpu.flip_mean,
+        "lavapipe_median_ms": p.gpu.map(|g| g.median_ms),
+        "lavapipe_render_ms": p.gpu.and_then(|g| g.render_ms),
+        "lavapipe_readback_ms": p.gpu.and_then(|g| g.readback_ms),
+        "lavapipe_flip_mean": p.gpu.and_then(|g| g.flip_mean),
+        "speedup": speedup(p),
+    })
+}
+
+/// The headline verdicts: (statement, met) for ≥ 5× faster, ≤ equal error, ≤ 16 ms.
+pub fn headline_targets(res: &Results) -> Vec<(String, Option<bool>)> {
+    let Some(p) = pairs(&res.rows, "headline", "headline").into_iter().next() else {
+        return Vec::new();
+    };
+    let c = p.cpu;
+    let mut v = Vec::new();
+    let what = format!("{} {}x{}", c.scene, c.width, c.height);
+    match (p.gpu, speedup(&p)) {
+        (Some(g), Some(s)) => {
+            v.push((
+                format!(
+                    "{what}: CPU {:.2} ms, lavapipe {:.2} ms (render {} + readback {}): {s:.2}× (target ≥ 5×)",
+                    c.median_ms,
+                    g.median_ms,
+                    f2(g.render_ms),
+                    f2(g.readback_ms)
+                ),
+                Some(s >= 5.0),
+            ));
+            let met = match (c.flip_mean, g.flip_mean) {
+                (Some(a), Some(b)) => Some(a <= b),
+                _ => None,
+            };
+            v.push((
+                format!(
+                    "{what}: FLIP mean CPU {} vs lavapipe {} (target: CPU ≤ lavapipe)",
+                    f4(c.flip_mean),
+                    f4(g.flip_mean)
+                ),
+                met,
+            ));
+        }
+        _ => v.push((
+            format!("{what}: lavapipe not measured ({})", res.gpu_note),
+            None,
+        )),
+    }
+    v.push((
+        format!(
+            "{what}: CPU {:.2} ms per frame (target ≤ 16 ms)",
+            c.median_ms
+        ),
+        Some(c.median_ms <= 16.0),
+    ));
+    v
+}
+
+fn verdict(m: Option<bool>) -> &'static str {
+    match m {
+        Some(true) => "met",
+        Some(false) => "not met",
+        None => "not measured",
+    }
+}
+
+/// The Markdown report.
+pub fn markdown(config: &Config, machine: &Machine, command_line: &str, res: &Results) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "# specula bench{}\n",
+        if config.quick { " --quick" } else { "" }
+    );
+    let _ = writeln!(s, "- command: `{command_line}`");
+    let _ = writeln!(s, "- date: {}", machine.date);
+    let _ = writeln!(
+        s,
+        "- CPU: {} ({} logical cores)",
+        machine.cpu, machine.cores
+    );
+    let _ = writeln!(s, "- {}", res.gpu_note);
+    let _ = writeln!(
+        s,
+        "- bench size {}x{}, {} timed runs per measurement (median; min–max in the CSV); frame time = `Stats::total()` (transform + setup/bin + tiles + downsample), image-light preparation not included (its own column; from the disk cache when already built)",
+        config.width, config.height, config.runs
+    );
+    let _ = writeln!(
+        s,
+        "- error: FLIP mean, relMSE, PSNR of the linear frame against a path-traced reference with visibility off (the integral the rasterizer approximates)\n"
+    );
+
+    s.push_str("## Targets (headline)\n\n");
+    let t = headline_targets(res);
+    if t.is_empty() {
+        s.push_str("No headline run.\n\n");
+    }
+    for (line, met) in t {
+        let _ = writeln!(s, "- {line}: **{}**", verdict(met));
+    }
+    s.push('\n');
+
+    s.push_str("## References\n\n| scene | size | spp | mean rel. std. error | render |\n|---|---|---|---|---|\n");
+    for r in &res.refs {
+        let _ = writeln!(
+            s,
+            "| {} | {}x{} | {} | {:.4} | {} |",
+            r.scene,
+            r.width,
+            r.height,
+            r.spp,
+            r.mean_rel_std_error,
+            r.seconds
+                .map(|x| format!("{x:.1} s"))
+                .unwrap_or_else(|| "cached".into())
+        );
+    }
+    s.push('\n');
+
+    s.push_str("## Quality sweep (one knob at a time from the defaults)\n\n");
+    s.push_str("| scene | knob | value | median ms | prepare ms | FLIP mean | relMSE | PSNR dB | Pareto |\n|---|---|---|---|---|---|---|---|---|\n");
+    let mut scenes: Vec<&str> = Vec::new();
+    for r in res.rows.iter().filter(|r| r.section == "sweep") {
+        if !scenes.contains(&r.scene.as_str()) {
+            scenes.push(&r.scene);
+        }
+    }
+    for sc in &scenes {
+        let rows: Vec<&Row> = res
+            .rows
+            .iter()
+            .filter(|r| r.section == "sweep" && r.scene == *sc && r.knob != "default")
+            .collect();
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .map(|r| (r.median_ms, r.flip_mean.unwrap_or(f64::INFINITY)))
+            .collect();
+        let front = pareto_front(&pts);
+        for (i, r) in rows.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {:.2} | {} | {} | {} | {} | {} |",
+                r.scene,
+                r.knob,
+                r.value,
+                r.median_ms,
+                f2(r.prepare_ms),
+                f4(r.flip_mean),
+                f4(r.relmse),
+                f2(r.psnr),
+                if front.contains(&i) { "yes" } else { "" }
+            );
+        }
+    }
+    s.push('\n');
+
+    let skips: Vec<&Row> = res.rows.iter().filter(|r| r.section == "skips").collect();
+    if !skips.is_empty() {
+        s.push_str("## Skips (frame time with the skip on and off, same run)\n\n| scene | skip | on ms | off ms | off ÷ on |\n|---|---|---|---|---|\n");
+        let mut i = 0;
+        while i + 1 < skips.len() {
+            let (a, b) = (skips[i], skips[i + 1]);
+            let (on, off) = (a, b);
+            let _ = writeln!(
+                s,
+                "| {} | {} | {:.2} | {:.2} | {:.2} |",
+                on.scene,
+                if on.knob == "all" {
+                    "all (ALL_SKIPS vs NO_SKIPS)"
+                } else {
+                    &on.knob
+                },
+                on.median_ms,
+                off.median_ms,
+                off.median_ms / on.median_ms
+            );
+            i += 2;
+        }
+        s.push('\n');
+    }
+
+    s.push_str("## CPU against lavapipe (default quality)\n\n");
+    let _ = writeln!(s, "{}\n", res.gpu_note);
+    s.push_str("| scene | size | CPU ms | CPU FLIP | lavapipe render ms | readback ms | lavapipe ms | lavapipe FLIP | speed-up (lavapipe ÷ CPU) |\n|---|---|---|---|---|---|---|---|---|\n");
+    let mut all = pairs(&res.rows, "sweep", "lavapipe");
+    all.extend(pairs(&res.rows, "headline", "headline"));
+    for p in &all {
+        let _ = writeln!(
+            s,
+            "| {} | {}x{} | {:.2} | {} | {} | {} | {} | {} | {} |",
+            p.cpu.scene,
+            p.cpu.width,
+            p.cpu.height,
+            p.cpu.median_ms,
+            f4(p.cpu.flip_mean),
+            f2(p.gpu.and_then(|g| g.render_ms)),
+            f2(p.gpu.and_then(|g| g.readback_ms)),
+            f2(p.gpu.map(|g| g.median_ms)),
+            f4(p.gpu.and_then(|g| g.flip_mean)),
+            speedup(p)
+                .map(|x| format!("{x:.2}×"))
+                .unwrap_or_else(|| "–".into())
+        );
+    }
+    s.push('\n');
+
+    for (section, title) in [
+        ("triangles", "Frame time against triangles (spheres grid)"),
+        ("resolution", "Frame time against resolution (spheres)"),
+        ("threads", "Frame time against threads (spheres)"),
+    ] {
+        let rows: Vec<&Row> = res.rows.iter().filter(|r| r.section == section).collect();
+        if rows.is_empty() {
+            continue;
+        }
+        let _ = writeln!(
+            s,
+            "## {title}\n\n| {section} | size | triangles | threads | median ms | min ms | max ms |\n|---|---|---|---|---|---|---|"
+        );
+        for r in rows {
+            let _ = writeln!(
+                s,
+                "| {} | {}x{} | {} | {} | {:.2} | {:.2} | {:.2} |",
+                r.value, r.width, r.height, r.triangles, r.threads, r.median_ms, r.min_ms, r.max_ms
+            );
+        }
+        s.push('\n');
+    }
+
+    if !res.notes.is_empty() {
+        s.push_str("## Notes\n\n");
+        for n in &res.notes {
+            let _ = writeln!(s, "- {n}");
+        }
+    }
+    s
+}
+
+/// `summary.json`.
+pub fn summary(config: &Config, machine: &Machine, command_line: &str, res: &Results) -> Value {
+    let scenes: Vec<Value> = pairs(&res.rows, "sweep", "lavapipe")
+        .iter()
+        .map(pair_json)
+        .collect();
+    let headline: Vec<Value> = pairs(&res.rows, "headline", "headline")
+        .iter()
+        .map(pair_json)
+        .collect();
+    let targets: Vec<Value> = headline_targets(res)
+        .into_iter()
+        .map(|(what, met)| json!({ "target": what, "met": met }))
+        .collect();
+    let refs: Vec<Value> = res
+        .refs
+        .iter()
+        .map(|r| {
+            json!({
+                "scene": r.scene, "width": r.width, "height": r.height, "spp": r.spp,
+                "mean_rel_std_error": r.mean_rel_std_error,
+                "path": r.path.display().to_string(),
+            })
+        })
+        .collect();
+    json!({
+        "machine": {
+            "cpu": machine.cpu,
+            "cores": machine.cores,
+            "date": machine.date,
+            "command_line": command_line,
+        },
+        "quick": config.quick,
+        "bench_size": [config.width, config.height],
+        "runs": config.runs,
+        "lavapipe": res.gpu_note,
+        "scenes": scenes,
+        "headline": headline,
+        "targets": targets,
+        "references": refs,
+    })
+}
+
+/// Write `results.csv`, `results.md` and `summary.json` into `out`.
+pub fn write_all(config: &Config, out: &Path, command_line: &str, res: &Results) -> Result<()> {
+    let machine = Machine::detect();
+    write_atomic(&out.join("results.csv"), csv(&res.rows).as_bytes())?;
+    write_atomic(
+        &out.join("results.md"),
+        markdown(config, &machine, command_line, res).as_bytes(),
+    )?;
+    let json = serde_json::to_string_pretty(&summary(config, &machine, command_line, res))
+        .map_err(|e| Error::invalid(format!("summary.json: {e}")))?;
+    write_atomic(&out.join("summary.json"), json.as_bytes())?;
+    Ok(())
+}

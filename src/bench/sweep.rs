@@ -1,0 +1,547 @@
+//! The measurements at the bench size: references (cached on disk), the one-knob-at-a-time
+//! quality sweep, the skip on/off timings, and the lavapipe comparison with the 1080p
+//! headline.
+
+use super::{Config, RefInfo, Results, Row, SceneSpec, median_ms};
+use crate::compare::compare;
+use crate::env::ibl::{DiffuseMode, Ibl, IblSettings};
+use crate::error::{Error, Result};
+use crate::render::{self, RenderOptions};
+use crate::scene::Scene;
+use crate::shade::ImageLight;
+use glam::Vec3;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+
+/// A progress bar of `n` steps (hidden when `show` is false).
+pub fn bar(n: u64, msg: &str, show: bool) -> ProgressBar {
+    if !show {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(n);
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg:>12} [{bar:30}] {pos}/{len} {elapsed} {wide_msg}")
+    {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(msg.to_string());
+    pb
+}
+
+/// Where the reference of `label` at `w×h` and `spp` is cached.
+pub fn reference_path(out: &Path, label: &str, w: u32, h: u32, spp: u32) -> PathBuf {
+    out.join("refs").join(format!("{label}-{w}x{h}-{spp}.exr"))
+}
+
+/// The path-traced reference of `scene` (visibility off: the rasterizer's integral) at the
+/// scene's image size: read from `out/refs/` when there, else rendered and written there
+/// with its noise JSON.
+pub fn reference(
+    scene: &Scene,
+    label: &str,
+    spp: u32,
+    out: &Path,
+    progress: bool,
+) -> Result<(Vec<Vec3>, RefInfo)> {
+    let (w, h) = (scene.image.width, scene.image.height);
+    let path = reference_path(out, label, w, h, spp);
+    let noise = crate::pathtrace::noise_path(&path);
+    if path.exists() && noise.exists() {
+        let (rw, rh, px, _) = crate::output::read_image(&path)?;
+        let text = std::fs::read_to_string(&noise).map_err(|e| Error::file(&noise, e))?;
+        let json: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| Error::file(&noise, e))?;
+        let rel = json["mean_rel_std_error"].as_f64();
+        if let (true, Some(rel)) = ((rw, rh) == (w, h), rel) {
+            let info = RefInfo {
+                scene: label.into(),
+                width: w,
+                height: h,
+                spp,
+                mean_rel_std_error: rel,
+                path,
+                seconds: None,
+            };
+            return Ok((px, info));
+        }
+    }
+    let (env, _) = crate::env::load::load_environment(&scene.environment)?;
+    let settings = crate::pathtrace::ReferenceSettings {
+        visibility: false,
+        ..crate::pathtrace::ReferenceSettings::for_scene(scene, spp)
+    };
+    let img = crate::pathtrace::run_reference(scene, &env, &settings, &path, progress)?;
+    let info = RefInfo {
+        scene: label.into(),
+        width: w,
+        height: h,
+        spp,
+        mean_rel_std_error: img.mean_rel_std_error,
+        path,
+        seconds: Some(img.seconds),
+    };
+    Ok((img.radiance, info))
+}
+
+/// Prepare the image light for `settings` (None when the environment gives no light).
+/// Returns it with the preparation time in ms and the cache status.
+pub fn prepare(
+    scene: &Scene,
+    settings: &IblSettings,
+) -> Result<(Option<Ibl>, Option<f64>, String)> {
+    if !crate::env::needs_preparing(&scene.environment) {
+        return Ok((None, None, String::new()));
+    }
+    let (ibl, report) = Ibl::prepare(&scene.environment, settings)?;
+    Ok((
+        Some(ibl),
+        Some(report.seconds * 1e3),
+        format!("prepare {:?}", report.cache).to_lowercase(),
+    ))
+}
+
+/// Render `runs` frames of `scene` at its image size; the median of `Stats::total()` and
+/// the error of the last frame against `reference`.
+pub fn measure_cpu(
+    scene: &Scene,
+    ibl: Option<&Ibl>,
+    opts: RenderOptions,
+    runs: usize,
+    reference: Option<&[Vec3]>,
+) -> Result<Row> {
+    let (w, h) = (scene.image.width, scene.image.height);
+    let light = ibl.map(|i| i as &dyn ImageLight);
+    let mut times = Vec::new();
+    let mut last = None;
+    for _ in 0..runs.max(1) {
+        let (frame, stats) = render::render(scene, w, h, light, opts);
+        times.push(stats.total());
+        last = Some(frame);
+    }
+    let (median, min, max) = median_ms(&times);
+    let mut row = Row {
+        backend: "cpu".into(),
+        width: w,
+        height: h,
+        threads: rayon::current_num_threads(),
+        triangles: scene.triangle_count() as u64,
+        runs: times.len(),
+        median_ms: median,
+        min_ms: min,
+        max_ms: max,
+        ..Row::default()
+    };
+    if let (Some(r), Some(f)) = (reference, last) {
+        set_error(&mut row, r, &f.linear(), w, h)?;
+    }
+    Ok(row)
+}
+
+/// Fill the error columns of `row` from `test` against `reference`.
+fn set_error(row: &mut Row, reference: &[Vec3], test: &[Vec3], w: u32, h: u32) -> Result<()> {
+    let (m, _) = compare(reference, test, w, h)?;
+    row.flip_mean = Some(m.flip_mean);
+    row.relmse = Some(m.relmse);
+    row.psnr = Some(m.psnr);
+    Ok(())
+}
+
+/// One point of the sweep: which knob, its value, and the settings it gives.
+struct Setting {
+    knob: &'static str,
+    value: String,
+    ibl: IblSettings,
+    opts: RenderOptions,
+}
+
+fn settings_for(config: &Config, has_ibl: bool) -> Vec<Setting> {
+    let d = IblSettings::default();
+    let o = RenderOptions::ALL_SKIPS;
+    let k = &config.knobs;
+    let mut v = Vec::new();
+    if has_ibl {
+        for &f in &k.face_size {
+            let ibl = IblSettings {
+                face_size: f,
+                ..d.clone()
+            };
+            v.push(Setting {
+                knob: "face_size",
+                value: f.to_string(),
+                ibl,
+                opts: o,
+            });
+        }
+        for &n in &k.prefilter_samples {
+            let ibl = IblSettings {
+                prefilter_samples: n,
+                ..d.clone()
+            };
+            v.push(Setting {
+                knob: "prefilter_samples",
+                value: n.to_string(),
+                ibl,
+                opts: o,
+            });
+        }
+        for m in &k.diffuse {
+            let ibl = IblSettings {
+                diffuse: m.clone(),
+                ..d.clone()
+            };
+            let value = match m {
+                DiffuseMode::Sh9 => "sh9",
+                DiffuseMode::Cubemap => "cubemap",
+            };
+            v.push(Setting {
+                knob: "diffuse",
+                value: value.into(),
+                ibl,
+                opts: o,
+            });
+        }
+        for &m in &k.multiscatter {
+            let ibl = IblSettings {
+                multiscatter: m,
+                ..d.clone()
+            };
+            v.push(Setting {
+                knob: "multiscatter",
+                value: if m { "on" } else { "off" }.into(),
+                ibl,
+                opts: o,
+            });
+        }
+    }
+    for &s in &k.ssaa {
+        v.push(Setting {
+            knob: "ssaa",
+            value: s.to_string(),
+            ibl: d.clone(),
+            opts: RenderOptions { ssaa: s, ..o },
+        });
+    }
+    if has_ibl {
+        for &n in &k.ibl_mc_samples {
+            v.push(Setting {
+                knob: "ibl_mc_samples",
+                value: n.to_string(),
+                ibl: d.clone(),
+                opts: RenderOptions {
+                    ibl_mc_samples: n,
+                    ..o
+                },
+            });
+        }
+    }
+    v
+}
+
+/// The default-quality measurement and the sweep of every knob, on every bench scene.
+pub fn run_sweeps(config: &Config, out: &Path, res: &mut Results) -> Result<()> {
+    let default_ibl = IblSettings::default();
+    let plans: Vec<(SceneSpec, Scene, Vec<Setting>)> = config
+        .scenes
+        .iter()
+        .map(|spec| {
+            let scene = spec.load(config.width, config.height)?;
+            let has_ibl = crate::env::needs_preparing(&scene.environment);
+            let s = settings_for(config, has_ibl);
+            Ok((spec.clone(), scene, s))
+        })
+        .collect::<Result<_>>()?;
+    let steps: usize = plans.iter().map(|p| p.2.len() + 2).sum();
+    let pb = bar(steps as u64, "sweep", config.progress);
+    for (spec, scene, settings) in &plans {
+        let label = spec.label();
+        pb.set_message(format!("{label}: reference"));
+        let (reference, info) =
+            pb.suspend(|| reference(scene, &label, config.ref_spp, out, config.progress))?;
+        res.refs.push(info);
+        pb.inc(1);
+        pb.set_message(format!("{label}: default"));
+        let (ibl, prep_ms, prep_note) = prepare(scene, &default_ibl)?;
+        let mut base = measure_cpu(
+            scene,
+            ibl.as_ref(),
+            RenderOptions::ALL_SKIPS,
+            config.runs,
+            Some(&reference),
+        )?;
+        base.section = "sweep".into();
+        base.scene = label.clone();
+        base.knob = "default".into();
+        base.value = "default".into();
+        base.prepare_ms = prep_ms;
+        res.rows.push(base.clone());
+        pb.inc(1);
+        for s in settings {
+            pb.set_message(format!("{label}: {} {}", s.knob, s.value));
+            let row = if s.ibl == default_ibl && s.opts.ssaa == 1 && s.opts.ibl_mc_samples == 0 {
+                // The default itself: the same measurement, not a second one.
+                Row {
+                    knob: s.knob.into(),
+                    value: s.value.clone(),
+                    ..base.clone()
+                }
+            } else if s.ibl == default_ibl {
+                let mut r =
+                    measure_cpu(scene, ibl.as_ref(), s.opts, config.runs, Some(&reference))?;
+                r.prepare_ms = prep_ms;
+                r
+            } else {
+                let (ibl2, ms, _) = prepare(scene, &s.ibl)?;
+                let mut r =
+                    measure_cpu(scene, ibl2.as_ref(), s.opts, config.runs, Some(&reference))?;
+                r.prepare_ms = ms;
+                r
+            };
+            res.rows.push(Row {
+                section: "sweep".into(),
+                scene: label.clone(),
+                knob: s.knob.into(),
+                value: s.value.clone(),
+                ..row
+            });
+            pb.inc(1);
+        }
+        if !prep_note.is_empty() {
+            res.notes.push(format!(
+                "{label}: default image light {prep_note} ({:.1} ms)",
+                prep_ms.unwrap_or(0.0)
+            ));
+        }
+    }
+    pb.finish_and_clear();
+    Ok(())
+}
+
+type SkipFlip = fn(RenderOptions) -> RenderOptions;
+
+/// Frame time with each skip switched off against all on, and `NO_SKIPS` against
+/// `ALL_SKIPS`, on the scenes where each matters; one run.
+pub fn run_skips(config: &Config, res: &mut Results) -> Result<()> {
+    let plan: [(&str, Vec<(&str, SkipFlip)>); 3] = [
+        (
+            "many_lights",
+            vec![("light_culling", |o| RenderOptions {
+                light_culling: false,
+                ..o
+            })],
+        ),
+        (
+            "suzanne",
+            vec![
+                ("hiz", |o| RenderOptions { hiz: false, ..o }),
+                ("cull_backfaces", |o| RenderOptions {
+                    cull_backfaces: false,
+                    ..o
+                }),
+                ("cull_meshes", |o| RenderOptions {
+                    cull_meshes: false,
+                    ..o
+                }),
+            ],
+        ),
+        (
+            "lights",
+            vec![
+                ("specialise", |o| RenderOptions {
+                    specialise: false,
+                    ..o
+                }),
+                ("skip_black_background", |o| RenderOptions {
+                    skip_black_background: false,
+                    ..o
+                }),
+            ],
+        ),
+    ];
+    let steps: usize = plan.iter().map(|p| p.1.len() + 2).sum();
+    let pb = bar(steps as u64, "skips", config.progress);
+    for (name, flips) in &plan {
+        let spec = SceneSpec::new(name, None);
+        let scene = spec.load(config.width, config.height)?;
+        let (ibl, _, _) = prepare(&scene, &IblSettings::default())?;
+        let mut push = |knob: &str, value: &str, row: Row| {
+            res.rows.push(Row {
+                section: "skips".into(),
+                scene: (*name).into(),
+                knob: knob.into(),
+                value: value.into(),
+                ..row
+            })
+        };
+        pb.set_message(format!("{name}: all on"));
+        let on = measure_cpu(
+            &scene,
+            ibl.as_ref(),
+            RenderOptions::ALL_SKIPS,
+            config.runs,
+            None,
+        )?;
+        pb.inc(1);
+        push("all", "ALL_SKIPS", on.clone());
+        pb.set_message(format!("{name}: all off"));
+        let off = measure_cpu(
+            &scene,
+            ibl.as_ref(),
+            RenderOptions::NO_SKIPS,
+            config.runs,
+            None,
+        )?;
+        pb.inc(1);
+        push("all", "NO_SKIPS", off);
+        for (knob, flip) in flips {
+            pb.set_message(format!("{name}: {knob} off"));
+            let r = measure_cpu(
+                &scene,
+                ibl.as_ref(),
+                flip(RenderOptions::ALL_SKIPS),
+                config.runs,
+                None,
+            )?;
+            pb.inc(1);
+            push(knob, "on", on.clone());
+            push(knob, "off", r);
+        }
+    }
+    pb.finish_and_clear();
+    Ok(())
+}
+
+/// lavapipe: `runs` frames after one warm-up; the medians of render and readback, their
+/// sum per frame as the frame time, and the error of the last frame.
+#[cfg(feature = "gpu")]
+fn measure_gpu(
+    scene: &Scene,
+    ibl: Option<&Ibl>,
+    runs: usize,
+    reference: &[Vec3],
+) -> Result<(Row, String)> {
+    let (w, h) = (scene.image.width, scene.image.height);
+    let renderer = crate::gpu::GpuRenderer::new(scene, ibl, w, h)?;
+    renderer.render()?;
+    let mut frames = Vec::new();
+    for _ in 0..runs.max(1) {
+        frames.push(renderer.render()?);
+    }
+    let mut total: Vec<f64> = frames.iter().map(|f| f.render_ms + f.readback_ms).collect();
+    let mut render: Vec<f64> = frames.iter().map(|f| f.render_ms).collect();
+    let mut readback: Vec<f64> = frames.iter().map(|f| f.readback_ms).collect();
+    use super::median_min_max;
+    let (median, min, max) = median_min_max(&mut total);
+    let mut row = Row {
+        backend: "lavapipe".into(),
+        width: w,
+        height: h,
+        threads: 0,
+        triangles: scene.triangle_count() as u64,
+        runs: frames.len(),
+        median_ms: median,
+        min_ms: min,
+        max_ms: max,
+        render_ms: Some(median_min_max(&mut render).0),
+        readback_ms: Some(median_min_max(&mut readback).0),
+        ..Row::default()
+    };
+    let last = frames.pop().expect("at least one frame");
+    set_error(&mut row, reference, &last.radiance, w, h)?;
+    Ok((row, renderer.adapter().to_string()))
+}
+
+#[cfg(not(feature = "gpu"))]
+fn measure_gpu(_: &Scene, _: Option<&Ibl>, _: usize, _: &[Vec3]) -> Result<(Row, String)> {
+    Err(Error::invalid("not built with gpu"))
+}
+
+/// lavapipe on every bench scene at the bench size, and the headline (CPU and lavapipe on
+/// one scene at a large size). Without the `gpu` feature, or without a Vulkan driver, the
+/// CPU part of the headline still runs and `gpu_note` says why lavapipe did not.
+pub fn run_gpu(config: &Config, out: &Path, res: &mut Results) -> Result<()> {
+    let mut gpu_ok = config.gpu;
+    res.gpu_note = if config.gpu {
+        String::new()
+    } else {
+        "lavapipe: not run (disabled in this configuration)".into()
+    };
+    let n = if config.gpu { config.scenes.len() } else { 0 } + 2;
+    let pb = bar(n as u64, "lavapipe", config.progress);
+    if config.gpu {
+        for spec in &config.scenes {
+            let label = spec.label();
+            pb.set_message(label.clone());
+            let scene = spec.load(config.width, config.height)?;
+            let (reference, _) = reference(&scene, &label, config.ref_spp, out, false)?;
+            let (ibl, _, _) = prepare(&scene, &IblSettings::default())?;
+            match measure_gpu(&scene, ibl.as_ref(), config.runs, &reference) {
+                Ok((row, adapter)) => {
+                    res.gpu_note = format!("lavapipe: adapter {adapter}");
+                    res.rows.push(Row {
+                        section: "lavapipe".into(),
+                        scene: label,
+                        knob: "default".into(),
+                        value: "default".into(),
+                        ..row
+                    });
+                }
+                Err(e) => {
+                    res.gpu_note = format!("lavapipe: {e}");
+                    gpu_ok = false;
+                    break;
+                }
+            }
+            pb.inc(1);
+        }
+    }
+    if let Some(hl) = &config.headline {
+        let label = hl.scene.label();
+        let scene = hl.scene.load(hl.width, hl.height)?;
+        pb.set_message(format!("{label} {}x{}: reference", hl.width, hl.height));
+        let (reference, info) =
+            pb.suspend(|| reference(&scene, &label, hl.ref_spp, out, config.progress))?;
+        res.refs.push(info);
+        let (ibl, prep_ms, _) = prepare(&scene, &IblSettings::default())?;
+        pb.set_message(format!("{label} {}x{}: cpu", hl.width, hl.height));
+        let cpu = measure_cpu(
+            &scene,
+            ibl.as_ref(),
+            RenderOptions::ALL_SKIPS,
+            config.runs,
+            Some(&reference),
+        )?;
+        pb.inc(1);
+        res.rows.push(Row {
+            section: "headline".into(),
+            scene: label.clone(),
+            knob: "default".into(),
+            value: "default".into(),
+            prepare_ms: prep_ms,
+            ..cpu
+        });
+        if gpu_ok {
+            pb.set_message(format!("{label} {}x{}: lavapipe", hl.width, hl.height));
+            match measure_gpu(&scene, ibl.as_ref(), config.runs, &reference) {
+                Ok((row, adapter)) => {
+                    res.gpu_note = format!("lavapipe: adapter {adapter}");
+                    res.rows.push(Row {
+                        section: "headline".into(),
+                        scene: label,
+                        knob: "default".into(),
+                        value: "default".into(),
+                        ..row
+                    });
+                }
+                Err(e) => res.gpu_note = format!("lavapipe: {e}"),
+            }
+        } else if res.gpu_note.is_empty() {
+            res.gpu_note = "lavapipe: not built with gpu".into();
+        }
+        pb.inc(1);
+    }
+    if !cfg!(feature = "gpu") {
+        res.gpu_note = "lavapipe: not built with gpu".into();
+    }
+    pb.finish_and_clear();
+    Ok(())
+}
