@@ -1,1 +1,177 @@
-fn main() {}
+//! Stage micro-benchmarks (criterion): `cargo bench --bench stages`.
+//!
+//! transform, setup + binning, raster + shade (the tile stage of a frame, timed from its own
+//! `Stats::tiles`), shading of 8 pixels per light type and by the image light, resolve, and a
+//! whole frame at 480×270; all on built-in scenes. Each bench is short (2 s measuring).
+
+use criterion::{Criterion, black_box, criterion_group, criterion_main};
+use glam::Vec3;
+use specula::env::ibl::{Ibl, IblSettings};
+use specula::raster::bin::{self, FrontOptions, Grid};
+use specula::raster::transform;
+use specula::render::{self, RenderOptions};
+use specula::scene::{self, Light, LightKind, Scene};
+use specula::shade::brdf::{BrdfParams, BrdfParams8, Surface8, eval_cos8};
+use specula::shade::lights::incident8;
+use specula::simd::{F8, V3x8, splat};
+use std::time::Duration;
+
+fn load(name: &str, w: u32, h: u32) -> Scene {
+    let mut s = scene::load(name).expect("built-in scene");
+    s.image.width = w;
+    s.image.height = h;
+    s
+}
+
+fn ibl_of(s: &Scene) -> Ibl {
+    Ibl::prepare(&s.environment, &IblSettings::default())
+        .expect("image light")
+        .0
+}
+
+fn view_proj(s: &Scene, w: u32, h: u32) -> glam::Mat4 {
+    s.camera.projection(w as f32 / h as f32) * s.camera.view()
+}
+
+fn front(c: &mut Criterion) {
+    let (w, h) = (960, 540);
+    let s = load("spheres", w, h);
+    let vp = view_proj(&s, w, h);
+    c.bench_function("transform (spheres, 194k tris)", |b| {
+        b.iter(|| {
+            for m in &s.meshes {
+                black_box(transform::transform_mesh(m, vp));
+            }
+        })
+    });
+    let verts: Vec<Option<transform::Vertices>> = s
+        .meshes
+        .iter()
+        .map(|m| Some(transform::transform_mesh(m, vp)))
+        .collect();
+    c.bench_function("setup + binning (spheres 960x540)", |b| {
+        b.iter(|| {
+            black_box(bin::front_end(
+                &s.meshes,
+                &verts,
+                Grid::new(w, h),
+                FrontOptions::default(),
+            ))
+        })
+    });
+}
+
+fn tiles(c: &mut Criterion) {
+    let (w, h) = (240, 135);
+    let s = load("spheres", w, h);
+    let ibl = ibl_of(&s);
+    c.bench_function("raster + shade (tile stage, spheres 240x135)", |b| {
+        b.iter_custom(|iters| {
+            let mut t = Duration::ZERO;
+            for _ in 0..iters {
+                let (f, st) = render::render(&s, w, h, Some(&ibl), RenderOptions::ALL_SKIPS);
+                black_box(f);
+                t += st.tiles;
+            }
+            t
+        })
+    });
+}
+
+fn shade(c: &mut Criterion) {
+    let p8 = BrdfParams8::splat(&BrdfParams::new(Vec3::new(0.9, 0.6, 0.3), 1.0, 0.4, 0.5));
+    let lane = |f: fn(usize) -> f32| F8::new([f(0), f(1), f(2), f(3), f(4), f(5), f(6), f(7)]);
+    let n = V3x8::new(
+        lane(|i| 0.05 * i as f32),
+        splat(1.0),
+        lane(|i| -0.03 * i as f32),
+    )
+    .normalize_or_zero();
+    let v = V3x8::new(splat(0.0), splat(0.3), splat(1.0)).normalize_or_zero();
+    let pos = V3x8::new(lane(|i| 0.1 * i as f32), splat(0.0), splat(0.0));
+    let surf = Surface8::new(n, v, &p8);
+    let lights = [
+        (
+            "directional",
+            LightKind::Directional {
+                direction: Vec3::new(-0.3, -1.0, -0.2),
+            },
+        ),
+        (
+            "point",
+            LightKind::Point {
+                position: Vec3::new(1.0, 2.0, 1.0),
+                range: 0.0,
+            },
+        ),
+        (
+            "spot",
+            LightKind::Spot {
+                position: Vec3::new(0.0, 3.0, 0.0),
+                direction: Vec3::new(0.0, -1.0, 0.0),
+                range: 10.0,
+                cos_inner: 0.9,
+                cos_outer: 0.8,
+            },
+        ),
+    ];
+    for (name, kind) in lights {
+        let light = Light {
+            kind,
+            radiance: Vec3::splat(3.0),
+        };
+        c.bench_function(&format!("shade 8 px: {name} light"), |b| {
+            b.iter(|| {
+                let (l, atten) = incident8(black_box(&light), black_box(pos));
+                let f = eval_cos8(&p8, &surf, l);
+                black_box(V3x8::new(f.x * atten, f.y * atten, f.z * atten))
+            })
+        });
+    }
+    let s = load("spheres", 64, 36);
+    let ibl = ibl_of(&s);
+    c.bench_function("shade 8 px: image light (split sum)", |b| {
+        b.iter(|| black_box(ibl.shade8(&p8, black_box(n), black_box(v), surf.nv)))
+    });
+}
+
+fn resolve_and_frame(c: &mut Criterion) {
+    let (w, h) = (480, 270);
+    let s = load("spheres", w, h);
+    let ibl = ibl_of(&s);
+    let (frame, _) = render::render(&s, w, h, Some(&ibl), RenderOptions::ALL_SKIPS);
+    c.bench_function("resolve (480x270)", |b| {
+        b.iter(|| {
+            black_box(specula::resolve::resolve(
+                &frame,
+                s.image.exposure,
+                s.image.tonemap,
+            ))
+        })
+    });
+    c.bench_function("whole frame (spheres 480x270)", |b| {
+        b.iter(|| {
+            black_box(render::render(
+                &s,
+                w,
+                h,
+                Some(&ibl),
+                RenderOptions::ALL_SKIPS,
+            ))
+        })
+    });
+}
+
+fn config() -> Criterion {
+    Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2))
+}
+
+criterion_group! {
+    name = stages;
+    config = config();
+    targets = front, tiles, shade, resolve_and_frame
+}
+criterion_main!(stages);

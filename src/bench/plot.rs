@@ -128,6 +128,11 @@ fn time_vs_error(path: &Path, res: &Results, scene: &str) -> Result<()> {
         .map(|r| (r.median_ms, r.flip_mean.unwrap_or(f64::NAN)))
         .collect();
     let front = pareto_front(&pts);
+    let default = res
+        .rows
+        .iter()
+        .find(|r| r.section == "sweep" && r.scene == scene && r.knob == "default")
+        .map(|r| (r.median_ms, r.flip_mean.unwrap_or(f64::NAN)));
     let all = pts
         .iter()
         .copied()
@@ -157,33 +162,37 @@ fn time_vs_error(path: &Path, res: &Results, scene: &str) -> Result<()> {
             .map_err(pe)?
             .label("Pareto front")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+        if let Some(d) = default {
+            chart
+                .draw_series(std::iter::once(
+                    EmptyElement::at(d)
+                        + Cross::new((0, 0), 9, BLACK.stroke_width(3))
+                        + Text::new("default", (10, 4), ("sans-serif", 14)),
+                ))
+                .map_err(pe)?
+                .label("default (every knob at its default)")
+                .legend(|(x, y)| Cross::new((x + 10, y), 6, BLACK.stroke_width(3)));
+        }
         for (knob, colour) in KNOB_COLOURS {
             let c = *colour;
-            let kp: Vec<(f64, f64)> = rows
+            let kp: Vec<((f64, f64), String)> = rows
                 .iter()
                 .zip(&pts)
-                .filter(|(r, _)| r.knob == *knob)
-                .map(|(_, p)| *p)
+                .filter(|(r, p)| r.knob == *knob && Some(**p) != default)
+                .map(|(r, p)| (*p, r.value.clone()))
                 .collect();
             if kp.is_empty() {
                 continue;
             }
             chart
-                .draw_series(kp.iter().map(|&p| Circle::new(p, 6, c.filled())))
+                .draw_series(kp.into_iter().map(|(p, v)| {
+                    EmptyElement::at(p)
+                        + Circle::new((0, 0), 6, c.filled())
+                        + Text::new(v, (8, -16), ("sans-serif", 14).into_font().color(&c))
+                }))
                 .map_err(pe)?
                 .label(*knob)
                 .legend(move |(x, y)| Circle::new((x + 10, y), 6, c.filled()));
-            let labels: Vec<(f64, f64, String)> = rows
-                .iter()
-                .zip(&pts)
-                .filter(|(r, _)| r.knob == *knob)
-                .map(|(r, p)| (p.0, p.1, r.value.clone()))
-                .collect();
-            chart
-                .draw_series(labels.into_iter().map(|(x, y, v)| {
-                    Text::new(v, (x, y), ("sans-serif", 13).into_font().color(&c))
-                }))
-                .map_err(pe)?;
         }
         if let (Some(g), Some(e)) = (gpu, gpu.and_then(|g| g.flip_mean)) {
             chart

@@ -100,8 +100,8 @@ pub fn prepare(
     ))
 }
 
-/// Render `runs` frames of `scene` at its image size; the median of `Stats::total()` and
-/// the error of the last frame against `reference`.
+/// Render one untimed frame, then `runs` frames of `scene` at its image size; the median of
+/// `Stats::total()` and the error of the last frame against `reference`.
 pub fn measure_cpu(
     scene: &Scene,
     ibl: Option<&Ibl>,
@@ -111,6 +111,9 @@ pub fn measure_cpu(
 ) -> Result<Row> {
     let (w, h) = (scene.image.width, scene.image.height);
     let light = ibl.map(|i| i as &dyn ImageLight);
+    // One untimed frame first: allocations, page faults and caches of the first frame are
+    // not what a steady frame costs.
+    let _ = render::render(scene, w, h, light, opts);
     let mut times = Vec::new();
     let mut last = None;
     for _ in 0..runs.max(1) {
