@@ -315,11 +315,11 @@ pub fn run_config(config: &Config, out: &Path, command_line: &str) -> Result<Res
     if let Some(s) = &config.scaling {
         scaling::run_scaling(config, s, &mut res)?;
     }
-    if config.plots {
-        if let Err(e) = plot::write_plots(config, out, &res) {
-            eprintln!("specula: warning: plots not written: {e}");
-            res.notes.push(format!("plots not written: {e}"));
-        }
+    if config.plots
+        && let Err(e) = plot::write_plots(config, out, &res)
+    {
+        eprintln!("specula: warning: plots not written: {e}");
+        res.notes.push(format!("plots not written: {e}"));
     }
     report::write_all(config, out, command_line, &res)?;
     Ok(res)
