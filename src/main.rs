@@ -45,6 +45,9 @@ struct BenchArgs {
     /// Output folder (references are cached under DIR/refs/).
     #[arg(long, default_value = "bench-results")]
     out: PathBuf,
+    /// Only redraw the PNG plots from DIR/results.csv.
+    #[arg(long)]
+    replot: bool,
 }
 
 #[derive(clap::Args)]
@@ -233,6 +236,7 @@ fn run(cli: Cli) -> Result<()> {
             quick: a.quick,
             out: a.out,
             command_line: std::env::args().collect::<Vec<_>>().join(" "),
+            replot: a.replot,
         })
         .map(|_| ()),
     }

@@ -40,6 +40,8 @@ pub struct BenchOptions {
     pub out: PathBuf,
     /// The command line, for the summary.
     pub command_line: String,
+    /// Only redraw the plots from `out/results.csv` (no measuring).
+    pub replot: bool,
 }
 
 /// One bench scene: a built-in, optionally with another environment map.
@@ -293,6 +295,17 @@ pub fn run(opts: &BenchOptions) -> Result<Results> {
     } else {
         Config::full()
     };
+    if opts.replot {
+        let path = opts.out.join("results.csv");
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::file(&path, e))?;
+        let res = Results {
+            rows: report::parse_csv(&text)?,
+            ..Results::default()
+        };
+        plot::write_plots(&config, &opts.out, &res)?;
+        println!("bench: plots redrawn from {}", path.display());
+        return Ok(res);
+    }
     let res = run_config(&config, &opts.out, &opts.command_line)?;
     println!(
         "bench: {} measurements -> {}",

@@ -97,6 +97,22 @@ fn log_range(v: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     (lo / 1.3)..(hi * 1.3)
 }
 
+/// Tick values 1, 2, 5 × 10^k inside `r` (a log axis's own choice skips whole decades).
+fn log_ticks(r: &std::ops::Range<f64>) -> Vec<f64> {
+    let mut v = Vec::new();
+    let mut e = r.start.max(1e-12).log10().floor() as i32;
+    while 10f64.powi(e) <= r.end {
+        for m in [1.0, 2.0, 5.0] {
+            let t = m * 10f64.powi(e);
+            if t >= r.start && t <= r.end {
+                v.push(t);
+            }
+        }
+        e += 1;
+    }
+    v
+}
+
 fn lin_range(v: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     let hi = v.filter(|x| x.is_finite()).fold(0.0f64, f64::max);
     0.0..(hi * 1.1).max(1e-6)
@@ -148,7 +164,7 @@ fn time_vs_error(path: &Path, res: &Results, scene: &str) -> Result<()> {
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(70)
-            .build_cartesian_2d(xs.log_scale(), ys)
+            .build_cartesian_2d(xs.clone().log_scale().with_key_points(log_ticks(&xs)), ys)
             .map_err(pe)?;
         chart
             .configure_mesh()
@@ -242,7 +258,10 @@ fn time_vs(
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(70)
-            .build_cartesian_2d(xs.log_scale(), ys.log_scale())
+            .build_cartesian_2d(
+                xs.clone().log_scale().with_key_points(log_ticks(&xs)),
+                ys.clone().log_scale().with_key_points(log_ticks(&ys)),
+            )
             .map_err(pe)?;
         chart
             .configure_mesh()

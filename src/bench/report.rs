@@ -56,6 +56,56 @@ pub fn csv(rows: &[Row]) -> String {
     s
 }
 
+/// Read rows back from [`csv`] output (for `specula bench --replot`). Fields are never
+/// quoted by this bench's own rows except the adapter-free scene names, so a plain split is
+/// used; a malformed line is an error naming its number.
+pub fn parse_csv(text: &str) -> Result<Vec<Row>> {
+    let mut lines = text.lines();
+    if lines.next() != Some(CSV_HEADER) {
+        return Err(Error::invalid(
+            "results.csv: not a specula bench CSV (header differs)",
+        ));
+    }
+    let mut rows = Vec::new();
+    for (i, line) in lines.enumerate().filter(|(_, l)| !l.is_empty()) {
+        let f: Vec<&str> = line.split(',').collect();
+        let bad = || Error::invalid(format!("results.csv line {}: malformed", i + 2));
+        if f.len() != CSV_HEADER.split(',').count() {
+            return Err(bad());
+        }
+        let num = |s: &str| s.parse::<f64>().map_err(|_| bad());
+        let opt = |s: &str| {
+            if s.is_empty() {
+                Ok(None)
+            } else {
+                s.parse::<f64>().map(Some).map_err(|_| bad())
+            }
+        };
+        rows.push(Row {
+            section: f[0].into(),
+            scene: f[1].into(),
+            knob: f[2].into(),
+            value: f[3].into(),
+            backend: f[4].into(),
+            width: f[5].parse().map_err(|_| bad())?,
+            height: f[6].parse().map_err(|_| bad())?,
+            threads: f[7].parse().map_err(|_| bad())?,
+            triangles: f[8].parse().map_err(|_| bad())?,
+            runs: f[9].parse().map_err(|_| bad())?,
+            median_ms: num(f[10])?,
+            min_ms: num(f[11])?,
+            max_ms: num(f[12])?,
+            render_ms: opt(f[13])?,
+            readback_ms: opt(f[14])?,
+            prepare_ms: opt(f[15])?,
+            flip_mean: opt(f[16])?,
+            relmse: opt(f[17])?,
+            psnr: opt(f[18])?,
+        });
+    }
+    Ok(rows)
+}
+
 /// Machine facts for the report: CPU model, logical cores, UTC date.
 #[derive(Clone, Debug)]
 pub struct Machine {
