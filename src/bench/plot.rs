@@ -170,6 +170,7 @@ fn time_vs_error(path: &Path, res: &Results, scene: &str) -> Result<()> {
             .configure_mesh()
             .x_desc("median frame ms (log)")
             .y_desc("FLIP mean vs reference")
+            .x_label_formatter(&|v| format!("{v}"))
             .draw()
             .map_err(pe)?;
         let line: Vec<(f64, f64)> = front.iter().map(|&i| pts[i]).collect();
@@ -267,6 +268,8 @@ fn time_vs(
             .configure_mesh()
             .x_desc(x_desc)
             .y_desc("median frame ms (log)")
+            .x_label_formatter(&|v| format!("{v}"))
+            .y_label_formatter(&|v| format!("{v}"))
             .draw()
             .map_err(pe)?;
         let c = RGBColor(31, 119, 180);
@@ -277,11 +280,10 @@ fn time_vs(
             .draw_series(pts.iter().map(|&p| Circle::new(p, 6, c.filled())))
             .map_err(pe)?;
         chart
-            .draw_series(
-                pts.iter().map(|&(px, py)| {
-                    Text::new(format!("{py:.1} ms"), (px, py), ("sans-serif", 14))
-                }),
-            )
+            .draw_series(pts.iter().map(|&(px, py)| {
+                EmptyElement::at((px, py))
+                    + Text::new(format!("{py:.1} ms"), (8, -18), ("sans-serif", 15))
+            }))
             .map_err(pe)?;
         Ok(())
     })
