@@ -123,6 +123,7 @@ fn converges_to_the_reference() {
     };
     let reference = render_reference(&no_lights, ibl.env_map(), &set, false).unwrap();
     let mut errors = Vec::new();
+    let mut relmse = Vec::new();
     for n in [4, 16, 64] {
         let opts = RenderOptions {
             ibl_mc_samples: n,
@@ -131,7 +132,9 @@ fn converges_to_the_reference() {
         let (f, _) = render::render(&no_lights, w, h, Some(&ibl), opts);
         let (m, _) = specula::compare::compare(&reference.radiance, &f.linear(), w, h).unwrap();
         errors.push(m.flip_mean);
+        relmse.push(m.relmse);
     }
+    println!("relMSE at 4/16/64 samples: {relmse:?}");
     println!(
         "importance-sampled IBL on bunny vs 256 spp reference, FLIP mean at 4/16/64 samples: {errors:?}"
     );
@@ -139,4 +142,8 @@ fn converges_to_the_reference() {
     // reference's own noise floor (256 spp).
     assert!(errors[0] > errors[1] && errors[1] > errors[2], "{errors:?}");
     assert!(errors[2] < 0.035, "{errors:?}");
+    // No fireflies: with plain GGX-NDF sampling a silhouette pixel could reach 10³× its
+    // value (relMSE 13 at 64 samples on spheres); with visible normals relMSE falls
+    // steadily (measured 0.115, 0.031, 0.0094 here; the reference's own noise is part).
+    assert!(relmse[2] < relmse[0] && relmse[2] < 0.02, "{relmse:?}");
 }
