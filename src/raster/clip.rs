@@ -17,7 +17,7 @@
 //! computed from the inside vertex towards the outside one, so two triangles sharing a cut
 //! edge produce bit-identical new vertices.
 
-use glam::Vec4;
+use glam::{DVec4, Vec4};
 
 /// Screen coordinates are kept within ±GUARD_PX pixels of the origin: 2^15, so that with
 /// 8 sub-pixel bits a coordinate fits in 24 bits and an edge function in 50 bits of i64.
@@ -81,14 +81,20 @@ pub fn clip_triangle(
     planes: &[Plane; 5],
     out: &mut [Vec4; MAX_POLY + 1],
 ) -> usize {
-    let mut a = [Vec4::ZERO; MAX_POLY + 1];
-    a[..3].copy_from_slice(&tri);
+    // In f64, and each new vertex put exactly on its plane: with f32 and coordinates of
+    // 10⁴–10⁵ against a near plane of 10⁻³ (the `stress` scene), the interpolated w missed
+    // the plane by more than the near distance itself and setup saw w ≈ 0.
+    let mut a = [DVec4::ZERO; MAX_POLY + 1];
+    for (d, v) in a.iter_mut().zip(tri) {
+        *d = v.as_dvec4();
+    }
     let mut n = 3;
-    let mut b = [Vec4::ZERO; MAX_POLY + 1];
+    let mut b = [DVec4::ZERO; MAX_POLY + 1];
     for (i, p) in planes.iter().enumerate() {
         if mask & (1 << i) == 0 {
             continue;
         }
+        let p = p.as_dvec4();
         let mut m = 0;
         for k in 0..n {
             let cur = a[k];
@@ -109,7 +115,7 @@ pub fn clip_triangle(
                     (nxt, dn, cur, dc)
                 };
                 let t = di / (di - d_o);
-                b[m] = vi + (vo - vi) * t;
+                b[m] = on_plane(vi + (vo - vi) * t, i, p);
                 m += 1;
             }
         }
@@ -119,8 +125,21 @@ pub fn clip_triangle(
             return 0;
         }
     }
-    out[..n].copy_from_slice(&a[..n]);
+    for (o, v) in out.iter_mut().zip(&a[..n]) {
+        *o = v.as_vec4();
+    }
     n
+}
+
+/// Move a vertex computed on plane `i` exactly onto it (it is off by rounding only): the
+/// near plane fixes w = z, the guard planes x or y = ±g·w.
+fn on_plane(mut v: DVec4, i: usize, p: DVec4) -> DVec4 {
+    match i {
+        0 => v.w = v.z,
+        1 | 2 => v.x = -p.x * p.w * v.w,
+        _ => v.y = -p.y * p.w * v.w,
+    }
+    v
 }
 
 #[cfg(test)]
@@ -142,6 +161,31 @@ mod tests {
         assert_eq!(n, 4);
         for v in &out[..n] {
             assert!(v.w - v.z >= -1e-6);
+        }
+    }
+
+    #[test]
+    fn huge_coordinates_against_a_tiny_near_plane_stay_on_it() {
+        // From the `stress` scene (near 0.001, a 10⁵ floor): in f32 the cut gave w ≈ 1e-5
+        // and 0, and setup overflowed.
+        let pl = planes(96, 54);
+        let tri = [
+            Vec4::new(-23599.676, -3899.1042, 0.001, 49786.62),
+            Vec4::new(-23599.676, 3898.6028, 0.001, -49780.652),
+            Vec4::new(23599.676, 3898.6028, 0.001, -49780.652),
+        ];
+        let mut out = [Vec4::ZERO; MAX_POLY + 1];
+        let n = clip_triangle(tri, ALL_PLANES, &pl, &mut out);
+        assert!(n >= 3);
+        for v in &out[..n] {
+            assert!(
+                v.w >= 0.001 * (1.0 - 1e-6),
+                "{v:?} is in front of the near plane"
+            );
+            assert!(
+                (v.x / v.w).abs() <= 2.0 * GUARD_PX / 96.0 * 1.000_001,
+                "{v:?} left the guard band"
+            );
         }
     }
 

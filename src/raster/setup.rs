@@ -64,11 +64,17 @@ pub fn snap(v: Vec4, w: u32, h: u32) -> (i64, i64, f32) {
     let inv_w = 1.0 / v.w;
     let sx = (v.x * inv_w + 1.0) * 0.5 * w as f32;
     let sy = (1.0 - v.y * inv_w) * 0.5 * h as f32;
-    (
-        (sx * ONE as f32).round() as i64,
-        (sy * ONE as f32).round() as i64,
-        v.z * inv_w,
-    )
+    // Clipping keeps |sx|, |sy| ≤ 2^15; the clamp (to 2^16) only guards the edge-function
+    // arithmetic against overflow should rounding ever let a vertex past the guard band.
+    let lim = 2.0 * crate::raster::clip::GUARD_PX * ONE as f32;
+    let fx = |s: f32| {
+        if s.is_nan() {
+            0
+        } else {
+            (s * ONE as f32).round().clamp(-lim, lim) as i64
+        }
+    };
+    (fx(sx), fx(sy), v.z * inv_w)
 }
 
 /// Result of setting up one screen triangle.
