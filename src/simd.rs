@@ -29,12 +29,6 @@ pub fn select(mask: F8, a: F8, b: F8) -> F8 {
     mask.select(a, b)
 }
 
-/// Lane-wise `if mask { a } else { b }` for integer lanes.
-#[inline(always)]
-pub fn select_i(mask: I8, a: I8, b: I8) -> I8 {
-    mask.select(a, b)
-}
-
 /// A lane mask from 8 booleans.
 #[inline(always)]
 pub fn mask_from_bits(bits: u32) -> F8 {
