@@ -30,6 +30,7 @@ pub mod resolve;
 pub mod scene;
 pub mod shade;
 pub mod simd;
+pub mod texture;
 #[cfg(feature = "window")]
 pub mod view;
 

@@ -511,6 +511,7 @@ fn material(base: Vec3, metallic: f32, roughness: f32, reflectance: f32) -> Mate
         roughness,
         reflectance,
         emissive: Vec3::ZERO,
+        ..Default::default()
     }
 }
 
@@ -542,6 +543,7 @@ fn scene(
         materials,
         meshes,
         lights: Vec::new(),
+        textures: Default::default(),
         warnings: Vec::new(),
     }
 }

@@ -449,6 +449,7 @@ fn materials_at_the_edges_of_their_ranges() {
             roughness: [0.0, 1e-8, 1.0][i % 3],
             reflectance: [0.0, 1.0][i / 3 % 2],
             emissive: [Vec3::ZERO, Vec3::splat(65504.0)][i / 5 % 2],
+            ..Default::default()
         };
     }
     render_clean(&s, 96, 54, RenderOptions::default());

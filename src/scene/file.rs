@@ -8,10 +8,11 @@
 //! for the format and README for the full reference.
 
 use super::{
-    Camera, EnvSource, Environment, ImageSettings, Light, LightKind, Material, Scene, Tonemap, obj,
-    primitives,
+    Camera, EnvSource, Environment, ImageSettings, Light, LightKind, Material, MaterialTextures,
+    Scene, Tonemap, obj, primitives,
 };
 use crate::error::{Error, Result};
+use crate::texture::{ColorSpace, TextureSet, Wrap};
 use glam::{EulerRot, Mat4, Quat, Vec3};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -121,6 +122,26 @@ struct FileMaterial {
     reflectance: f32,
     #[serde(default)]
     emissive: [f32; 3],
+    /// Texture files (PNG/JPEG), glTF's channel conventions: base colour and emissive are
+    /// sRGB; metallic (B) / roughness (G), normal and occlusion (R) are linear. Each
+    /// multiplies the factor above (the normal map perturbs the mesh normal).
+    base_color_map: Option<String>,
+    metallic_roughness_map: Option<String>,
+    normal_map: Option<String>,
+    occlusion_map: Option<String>,
+    emissive_map: Option<String>,
+    #[serde(default = "one")]
+    normal_scale: f32,
+    #[serde(default = "one")]
+    occlusion_strength: f32,
+    /// Texture wrap mode: "repeat" (default), "clamp" or "mirror".
+    #[serde(default = "default_wrap")]
+    wrap: String,
+    #[serde(default)]
+    double_sided: bool,
+}
+fn default_wrap() -> String {
+    "repeat".into()
 }
 fn default_base() -> [f32; 3] {
     [0.8, 0.8, 0.8]
@@ -318,6 +339,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         }
     };
 
+    let mut textures = TextureSet::new();
     let mut materials = Vec::with_capacity(fs.materials.len());
     for m in &fs.materials {
         let what = format!("material '{}'", m.name);
@@ -336,6 +358,39 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
                 format!("{what}: metallic, roughness and reflectance must be in [0, 1]"),
             ));
         }
+        finite(path, &what, &[m.normal_scale])?;
+        non_negative(path, &what, &[m.occlusion_strength])?;
+        if m.occlusion_strength > 1.0 {
+            return Err(Error::file(
+                path,
+                format!("{what}: occlusion_strength must be in [0, 1]"),
+            ));
+        }
+        let wrap = match m.wrap.as_str() {
+            "repeat" => Wrap::Repeat,
+            "clamp" => Wrap::Clamp,
+            "mirror" => Wrap::Mirror,
+            other => {
+                return Err(Error::file(
+                    path,
+                    format!("{what}: unknown wrap '{other}' (one of: repeat, clamp, mirror)"),
+                ));
+            }
+        };
+        let mut map = |file: &Option<String>, space: ColorSpace| -> Result<Option<u32>> {
+            file.as_ref()
+                .map(|f| {
+                    textures.add_file(&crate::assets::normalize(&base.join(f)), space, [wrap; 2])
+                })
+                .transpose()
+        };
+        let textures = MaterialTextures {
+            base_color: map(&m.base_color_map, ColorSpace::Srgb)?,
+            metallic_roughness: map(&m.metallic_roughness_map, ColorSpace::Linear)?,
+            normal: map(&m.normal_map, ColorSpace::Linear)?,
+            occlusion: map(&m.occlusion_map, ColorSpace::Linear)?,
+            emissive: map(&m.emissive_map, ColorSpace::Srgb)?,
+        };
         materials.push(Material {
             name: m.name.clone(),
             base_color: v3(m.base_color),
@@ -343,6 +398,10 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
             roughness: m.roughness,
             reflectance: m.reflectance,
             emissive: v3(m.emissive),
+            textures,
+            normal_scale: m.normal_scale,
+            occlusion_strength: m.occlusion_strength,
+            double_sided: m.double_sided,
         });
     }
 
@@ -530,7 +589,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         });
     }
 
-    Ok(Scene {
+    let mut scene = Scene {
         name: name.to_string(),
         base_dir: base.to_path_buf(),
         camera,
@@ -539,6 +598,9 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         materials,
         meshes,
         lights,
+        textures: std::sync::Arc::new(textures),
         warnings,
-    })
+    };
+    super::complete_textured_meshes(&mut scene);
+    Ok(scene)
 }

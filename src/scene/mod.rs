@@ -12,10 +12,11 @@ pub mod builtin;
 pub mod file;
 pub mod obj;
 pub mod primitives;
+pub mod tangents;
 
 use crate::error::{Error, Result};
 use crate::shade::brdf::BrdfParams;
-use glam::{Mat3, Mat4, Vec3, Vec4};
+use glam::{Mat3, Mat4, Vec2, Vec3, Vec4};
 use std::path::{Path, PathBuf};
 
 /// Largest width or height accepted.
@@ -203,6 +204,34 @@ pub struct Material {
     pub roughness: f32,
     pub reflectance: f32,
     pub emissive: Vec3,
+    /// Texture slots (indices into [`Scene::textures`]); `None` samples as 1 (the factors
+    /// above alone).
+    pub textures: MaterialTextures,
+    /// Normal-map strength: the map's x and y are scaled by it (glTF `normalTexture.scale`).
+    pub normal_scale: f32,
+    /// Occlusion strength: ao = 1 + strength · (texel − 1) (glTF `occlusionTexture.strength`).
+    pub occlusion_strength: f32,
+    /// Both faces are drawn; back faces are shaded with the normal (and tangent frame)
+    /// reversed, as glTF's `doubleSided`.
+    pub double_sided: bool,
+}
+
+/// A material's texture slots, each an index into [`Scene::textures`] (texture coordinate
+/// set 0). glTF's channel use: base colour RGB (sRGB), metallic in B and roughness in G
+/// (linear), tangent-space normal RGB (linear), occlusion R (linear), emissive RGB (sRGB).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MaterialTextures {
+    pub base_color: Option<u32>,
+    pub metallic_roughness: Option<u32>,
+    pub normal: Option<u32>,
+    pub occlusion: Option<u32>,
+    pub emissive: Option<u32>,
+}
+
+impl MaterialTextures {
+    pub fn any(&self) -> bool {
+        *self != Self::default()
+    }
 }
 
 impl Material {
@@ -225,6 +254,10 @@ impl Default for Material {
             roughness: 0.5,
             reflectance: 0.5,
             emissive: Vec3::ZERO,
+            textures: MaterialTextures::default(),
+            normal_scale: 1.0,
+            occlusion_strength: 1.0,
+            double_sided: false,
         }
     }
 }
@@ -236,6 +269,11 @@ pub struct Mesh {
     pub positions: Vec<Vec3>,
     pub normals: Vec<Vec3>,
     pub indices: Vec<[u32; 3]>,
+    /// Texture coordinates (set 0), one per vertex, or empty.
+    pub uvs: Vec<Vec2>,
+    /// Object-space tangents (xyz, unit) with the bitangent sign in w
+    /// (bitangent = w · normal × tangent, glTF's convention), one per vertex, or empty.
+    pub tangents: Vec<Vec4>,
     pub material: u32,
     /// Object → world.
     pub transform: Mat4,
@@ -294,6 +332,8 @@ pub struct Scene {
     pub materials: Vec<Material>,
     pub meshes: Vec<Mesh>,
     pub lights: Vec<Light>,
+    /// The materials' textures (shared: cloning a scene does not copy texels).
+    pub textures: std::sync::Arc<crate::texture::TextureSet>,
     /// Problems that were repaired while loading (dropped triangles, cleaned texels).
     pub warnings: Vec<String>,
 }
@@ -301,6 +341,52 @@ pub struct Scene {
 impl Scene {
     pub fn triangle_count(&self) -> usize {
         self.meshes.iter().map(|m| m.indices.len()).sum()
+    }
+
+    /// True when some mesh's material reads a texture (the renderers then run their
+    /// textured paths; otherwise none of that code runs).
+    pub fn is_textured(&self) -> bool {
+        self.meshes.iter().any(|m| {
+            self.materials
+                .get(m.material as usize)
+                .is_some_and(|mat| mat.textures.any())
+        })
+    }
+}
+
+/// Make every textured mesh complete, after a loader has built the scene: a mesh whose
+/// material reads a texture but that has no texture coordinates gets (0, 0) everywhere (and
+/// a warning); a normal-mapped mesh without tangents gets MikkTSpace ones
+/// ([`tangents::generate`]). Where no tangent frame can be built the tangents are zero, which
+/// the renderers read as "no normal map here". Every loader calls this last.
+pub fn complete_textured_meshes(scene: &mut Scene) {
+    for mesh in &mut scene.meshes {
+        let Some(mat) = scene.materials.get(mesh.material as usize) else {
+            continue;
+        };
+        if !mat.textures.any() {
+            continue;
+        }
+        let nv = mesh.positions.len();
+        if mesh.uvs.len() != nv {
+            scene.warnings.push(format!(
+                "mesh '{}' has no texture coordinates: the textures of material '{}' are read at (0, 0)",
+                mesh.name, mat.name
+            ));
+            mesh.uvs = vec![Vec2::ZERO; nv];
+        }
+        if mat.textures.normal.is_some() && mesh.tangents.len() != mesh.positions.len() {
+            if mesh.normals.len() != nv {
+                mesh.normals = obj::generate_normals(&mesh.positions, &mesh.indices);
+            }
+            if !tangents::generate(mesh) {
+                scene.warnings.push(format!(
+                    "mesh '{}': no tangent frame could be built, its normal map is ignored",
+                    mesh.name
+                ));
+                mesh.tangents = vec![Vec4::ZERO; mesh.positions.len()];
+            }
+        }
     }
 }
 

@@ -1,7 +1,7 @@
 //! Built-in primitives: UV sphere and plane, with exact normals.
 
 use super::Mesh;
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 use std::f32::consts::PI;
 
 /// A UV sphere of `segments` around the Y axis and `rings` from pole to pole. The poles are
@@ -53,7 +53,9 @@ pub fn uv_sphere(radius: f32, segments: u32, rings: u32) -> Mesh {
     }
 }
 
-/// A plane in XZ facing +Y, centred on the origin, `sx` by `sz`.
+/// A plane in XZ facing +Y, centred on the origin, `sx` by `sz`. Texture coordinates run
+/// from (0, 0) at the (−x, −z) corner to (1, 1) at (+x, +z): seen from above with −z up,
+/// the image appears upright.
 pub fn plane(sx: f32, sz: f32) -> Mesh {
     let (hx, hz) = (sx * 0.5, sz * 0.5);
     let positions = vec![
@@ -67,6 +69,12 @@ pub fn plane(sx: f32, sz: f32) -> Mesh {
         positions,
         normals: vec![Vec3::Y; 4],
         indices: vec![[0, 1, 2], [0, 2, 3]],
+        uvs: vec![
+            Vec2::new(0.0, 0.0),
+            Vec2::new(0.0, 1.0),
+            Vec2::new(1.0, 1.0),
+            Vec2::new(1.0, 0.0),
+        ],
         ..Default::default()
     }
 }
