@@ -45,6 +45,7 @@ use crate::env::ibl::{DiffuseMode, Ibl};
 use crate::error::{Error, Result};
 use crate::scene::{EnvSource, LightKind, Scene};
 use crate::shade::brdf::{self, BrdfParams, KMode};
+use crate::texture::{TextureSet, Wrap};
 use glam::{Mat3, Vec3};
 use std::sync::mpsc;
 use std::time::Instant;
@@ -181,7 +182,11 @@ impl Gpu {
 
     /// One texel in the cube format (f32, or f16 clamped at 65504).
     fn push_texel(&self, bytes: &mut Vec<u8>, c: Vec3) {
-        let rgba = [c.x, c.y, c.z, 1.0];
+        self.push_rgba(bytes, [c.x, c.y, c.z, 1.0]);
+    }
+
+    /// One RGBA texel in the filterable float format ([`Self::cube_format`]).
+    fn push_rgba(&self, bytes: &mut Vec<u8>, rgba: [f32; 4]) {
         if self.float32_filterable {
             bytes.extend_from_slice(bytemuck::cast_slice(&rgba));
         } else {
@@ -226,6 +231,65 @@ impl Gpu {
             wgpu::util::TextureDataOrder::LayerMajor,
             &bytes,
         )
+    }
+}
+
+impl Gpu {
+    /// Texture `id` of `set` with every level of its mip chain taken from the pool (level 0
+    /// first, row 0 = the image's top row = v 0), in the filterable float format.
+    fn material_texture(&self, set: &TextureSet, id: usize) -> wgpu::Texture {
+        let info = &set.textures[id];
+        let mut bytes: Vec<u8> = Vec::new();
+        for l in &info.levels {
+            let start = l.offset as usize;
+            let texels = &set.texels[start..start + (l.width * l.height) as usize];
+            if self.float32_filterable {
+                bytes.extend_from_slice(bytemuck::cast_slice(texels));
+            } else {
+                for t in texels {
+                    self.push_rgba(&mut bytes, *t);
+                }
+            }
+        }
+        self.device.create_texture_with_data(
+            &self.queue,
+            &wgpu::TextureDescriptor {
+                label: Some(&info.name),
+                size: wgpu::Extent3d {
+                    width: info.width(),
+                    height: info.height(),
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: info.levels.len() as u32,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: self.cube_format(),
+                usage: wgpu::TextureUsages::TEXTURE_BINDING
+                    | wgpu::TextureUsages::COPY_DST
+                    | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            },
+            wgpu::util::TextureDataOrder::LayerMajor,
+            &bytes,
+        )
+    }
+
+    /// The sampler of a material texture: its wrap modes, trilinear.
+    fn material_sampler(&self, wrap: [Wrap; 2]) -> wgpu::Sampler {
+        let mode = |w: Wrap| match w {
+            Wrap::Repeat => wgpu::AddressMode::Repeat,
+            Wrap::Clamp => wgpu::AddressMode::ClampToEdge,
+            Wrap::Mirror => wgpu::AddressMode::MirrorRepeat,
+        };
+        self.device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("material"),
+            address_mode_u: mode(wrap[0]),
+            address_mode_v: mode(wrap[1]),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            ..Default::default()
+        })
     }
 }
 
@@ -314,17 +378,31 @@ fn frame_uniform(scene: &Scene, ibl: Option<&Ibl>, width: u32, height: u32) -> V
     rows
 }
 
-/// Materials as pbr.wgsl's `Material`.
-fn material_rows(scene: &Scene) -> Vec<[f32; 4]> {
+/// Rows (4 words) per material in pbr.wgsl's `Material`.
+const MATERIAL_ROWS: usize = 6;
+
+/// Materials as pbr.wgsl's `Material`: the untextured path's `BrdfParams` and emission,
+/// then the factors the textured path multiplies by its texels (and derives `BrdfParams`
+/// from per fragment), then flags.
+fn material_rows(scene: &Scene) -> Vec<[u32; 4]> {
+    let f = |a: [f32; 4]| a.map(f32::to_bits);
     let mut rows = Vec::new();
     for m in &scene.materials {
         let p = m.brdf();
-        rows.push(v4(p.f0, p.f90));
-        rows.push(v4(p.diffuse, p.roughness));
-        rows.push(v4(m.emissive, p.alpha));
+        rows.push(f(v4(p.f0, p.f90)));
+        rows.push(f(v4(p.diffuse, p.roughness)));
+        rows.push(f(v4(m.emissive, p.alpha)));
+        rows.push(f(v4(m.base_color, m.metallic)));
+        rows.push(f([
+            m.roughness,
+            m.reflectance,
+            m.normal_scale,
+            m.occlusion_strength,
+        ]));
+        rows.push([m.double_sided as u32, 0, 0, 0]);
     }
     if rows.is_empty() {
-        rows.resize(3, [0.0; 4]);
+        rows.resize(MATERIAL_ROWS, [0; 4]);
     }
     rows
 }
@@ -371,25 +449,84 @@ fn light_words(scene: &Scene) -> Vec<u32> {
 
 /// Vertex stride in 32-bit words: position (3), normal (3), triangle (1), mesh + material (2).
 const VERTEX_WORDS: usize = 9;
+/// Textured scenes add uv (2) and the world tangent with its sign (4).
+const TEXTURED_VERTEX_WORDS: usize = VERTEX_WORDS + 6;
 
-/// De-indexed vertices (see the module doc) and their count.
-fn vertex_words(scene: &Scene) -> (Vec<u32>, u32) {
-    let mut out = Vec::with_capacity(scene.triangle_count() * 3 * VERTEX_WORDS);
+/// De-indexed vertices (see the module doc), `textured` adding uvs and world tangents
+/// (zeros where a mesh has none), and each mesh's first vertex and vertex count.
+fn vertex_words(scene: &Scene, textured: bool) -> (Vec<u32>, Vec<(u32, u32)>) {
+    let stride = if textured {
+        TEXTURED_VERTEX_WORDS
+    } else {
+        VERTEX_WORDS
+    };
+    let mut out = Vec::with_capacity(scene.triangle_count() * 3 * stride);
+    let mut ranges = Vec::with_capacity(scene.meshes.len());
     let mut id = 0u32;
     for (mi, mesh) in scene.meshes.iter().enumerate() {
+        let first = (out.len() / stride) as u32;
         let nm: Mat3 = mesh.normal_matrix();
+        // Tangents are vectors on the surface: the model matrix, not the normal matrix.
+        let tm = Mat3::from_mat4(mesh.transform);
         for tri in &mesh.indices {
             for &v in tri {
                 let p = mesh.positions[v as usize];
                 let n = (nm * mesh.normals[v as usize]).normalize_or_zero();
                 out.extend([p.x, p.y, p.z, n.x, n.y, n.z].map(f32::to_bits));
                 out.extend([id, mi as u32, mesh.material]);
+                if textured {
+                    let uv = mesh.uvs.get(v as usize).copied().unwrap_or_default();
+                    let t = mesh.tangents.get(v as usize).copied().unwrap_or_default();
+                    let tw = tm * t.truncate();
+                    out.extend([uv.x, uv.y, tw.x, tw.y, tw.z, t.w].map(f32::to_bits));
+                }
             }
             id += 1;
         }
+        ranges.push((first, (out.len() / stride) as u32 - first));
     }
-    let count = (out.len() / VERTEX_WORDS) as u32;
-    (out, count)
+    (out, ranges)
+}
+
+/// A run of consecutive meshes drawn with one pipeline and one material bind group.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Draw {
+    first: u32,
+    count: u32,
+    /// Index into [`GpuRenderer::material_groups`] (textured scenes), else 0.
+    material: usize,
+    /// No back-face culling (a double-sided material).
+    double_sided: bool,
+}
+
+/// Draw calls for `ranges` in mesh order (so draw order stays triangle-id order, which the
+/// depth test's tie rule needs): consecutive meshes that share a pipeline and (when
+/// `textured`) a material are merged into one call.
+fn draws(scene: &Scene, ranges: &[(u32, u32)], textured: bool) -> Vec<Draw> {
+    let mut out: Vec<Draw> = Vec::new();
+    for (mesh, &(first, count)) in scene.meshes.iter().zip(ranges) {
+        if count == 0 {
+            continue;
+        }
+        let m = mesh.material as usize;
+        let d = Draw {
+            first,
+            count,
+            material: if textured { m } else { 0 },
+            double_sided: scene.materials.get(m).is_some_and(|m| m.double_sided),
+        };
+        match out.last_mut() {
+            Some(last)
+                if last.material == d.material
+                    && last.double_sided == d.double_sided
+                    && last.first + last.count == first =>
+            {
+                last.count += count
+            }
+            _ => out.push(d),
+        }
+    }
+    out
 }
 
 /// Device, pipelines and every buffer and texture of one scene at one size: [`Self::render`]
@@ -398,11 +535,18 @@ pub struct GpuRenderer {
     gpu: Gpu,
     width: u32,
     height: u32,
+    /// Back faces culled (single-sided materials).
     geometry: wgpu::RenderPipeline,
+    /// No culling (double-sided materials); only when the scene has some.
+    geometry_two_sided: Option<wgpu::RenderPipeline>,
     background: wgpu::RenderPipeline,
     bind_group: wgpu::BindGroup,
+    /// Group 1 per material (its five textures and samplers); textured scenes only.
+    material_groups: Vec<wgpu::BindGroup>,
+    /// Every texture of `scene.textures`, in pool order.
+    textures: Vec<wgpu::Texture>,
     vertices: wgpu::Buffer,
-    vertex_count: u32,
+    draws: Vec<Draw>,
     color: wgpu::Texture,
     ids: wgpu::Texture,
     depth: wgpu::TextureView,
@@ -446,6 +590,91 @@ fn texture_entry(
         },
         count: None,
     }
+}
+
+/// The material textures' slots, in pbr.wgsl's group 1 order (texture `k` at binding `k`,
+/// its sampler at `k + SLOTS`).
+const SLOTS: u32 = 5;
+
+/// Group 1: one bind group per material holding its five textures (base colour,
+/// metallic-roughness, normal, occlusion, emissive; an empty slot binds the built-in white,
+/// or flat normal, texture) with each texture's own sampler.
+fn material_groups(
+    gpu: &Gpu,
+    scene: &Scene,
+    textures: &[wgpu::Texture],
+) -> Result<(wgpu::BindGroupLayout, Vec<wgpu::BindGroup>)> {
+    let dev = &gpu.device;
+    let mut entries: Vec<wgpu::BindGroupLayoutEntry> = (0..SLOTS)
+        .map(|k| texture_entry(k, wgpu::TextureViewDimension::D2, true))
+        .collect();
+    entries.extend((0..SLOTS).map(|k| wgpu::BindGroupLayoutEntry {
+        binding: SLOTS + k,
+        visibility: wgpu::ShaderStages::FRAGMENT,
+        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+        count: None,
+    }));
+    let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("material"),
+        entries: &entries,
+    });
+    let set = &scene.textures;
+    let views: Vec<wgpu::TextureView> = textures
+        .iter()
+        .map(|t| t.create_view(&Default::default()))
+        .collect();
+    let samplers: Vec<wgpu::Sampler> = set
+        .textures
+        .iter()
+        .map(|t| gpu.material_sampler(t.wrap))
+        .collect();
+    let mut groups = Vec::with_capacity(scene.materials.len());
+    for m in &scene.materials {
+        let t = &m.textures;
+        let white = TextureSet::WHITE;
+        let slots = [
+            t.base_color.unwrap_or(white),
+            t.metallic_roughness.unwrap_or(white),
+            t.normal.unwrap_or(TextureSet::FLAT_NORMAL),
+            t.occlusion.unwrap_or(white),
+            t.emissive.unwrap_or(white),
+        ];
+        if let Some(bad) = slots.iter().find(|&&i| i as usize >= views.len()) {
+            return Err(Error::invalid(format!(
+                "material '{}' reads texture {bad}, but the scene has {}",
+                m.name,
+                views.len()
+            )));
+        }
+        let mut entries: Vec<wgpu::BindGroupEntry> = Vec::with_capacity(2 * SLOTS as usize);
+        for (k, &i) in slots.iter().enumerate() {
+            entries.push(wgpu::BindGroupEntry {
+                binding: k as u32,
+                resource: wgpu::BindingResource::TextureView(&views[i as usize]),
+            });
+        }
+        for (k, &i) in slots.iter().enumerate() {
+            entries.push(wgpu::BindGroupEntry {
+                binding: SLOTS + k as u32,
+                resource: wgpu::BindingResource::Sampler(&samplers[i as usize]),
+            });
+        }
+        groups.push(dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(&m.name),
+            layout: &layout,
+            entries: &entries,
+        }));
+    }
+    Ok((layout, groups))
+}
+
+/// One uploaded material texture as the device holds it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct GpuTextureInfo {
+    pub width: u32,
+    pub height: u32,
+    pub mip_levels: u32,
+    pub format: wgpu::TextureFormat,
 }
 
 impl GpuRenderer {
@@ -570,13 +799,21 @@ impl GpuRenderer {
             storage,
         );
         let light_buf = buffer("lights", bytemuck::cast_slice(&light_words(scene)), storage);
-        let (vwords, vertex_count) = vertex_words(scene);
+        let textured = scene.is_textured();
+        let (vwords, ranges) = vertex_words(scene, textured);
         let vbytes: &[u8] = if vwords.is_empty() {
-            &[0; VERTEX_WORDS * 4]
+            &[0; TEXTURED_VERTEX_WORDS * 4]
         } else {
             bytemuck::cast_slice(&vwords)
         };
         let vertices = buffer("vertices", vbytes, wgpu::BufferUsages::VERTEX);
+        let draws = draws(scene, &ranges, textured);
+
+        // ---- material textures: all of them, every level from the pool
+        let set = &scene.textures;
+        let textures: Vec<wgpu::Texture> = (0..set.textures.len())
+            .map(|t| gpu.material_texture(set, t))
+            .collect();
 
         // ---- layout and pipelines
         let fv = wgpu::ShaderStages::FRAGMENT;
@@ -672,10 +909,23 @@ impl GpuRenderer {
                 },
             ],
         });
+        let (material_layout, material_groups) = if textured {
+            let (l, g) = material_groups(&gpu, scene, &textures)?;
+            (Some(l), g)
+        } else {
+            (None, Vec::new())
+        };
         let pipeline_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("pbr"),
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
+        });
+        let textured_layout = material_layout.as_ref().map(|ml| {
+            dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("pbr textured"),
+                bind_group_layouts: &[Some(&layout), Some(ml)],
+                immediate_size: 0,
+            })
         });
         let targets = [
             Some(wgpu::ColorTargetState {
@@ -689,45 +939,73 @@ impl GpuRenderer {
                 write_mask: wgpu::ColorWrites::ALL,
             }),
         ];
-        let attributes = wgpu::vertex_attr_array![
+        let plain_attributes = wgpu::vertex_attr_array![
             0 => Float32x3, 1 => Float32x3, 2 => Uint32, 3 => Uint32x2
         ];
-        let geometry = dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("geometry"),
-            layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: (VERTEX_WORDS * 4) as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &attributes,
-                })],
-            },
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::TriangleList,
-                front_face: wgpu::FrontFace::Ccw,
-                cull_mode: Some(wgpu::Face::Back),
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Greater),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &targets,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let textured_attributes = wgpu::vertex_attr_array![
+            0 => Float32x3, 1 => Float32x3, 2 => Uint32, 3 => Uint32x2,
+            4 => Float32x2, 5 => Float32x4
+        ];
+        let geometry_pipeline = |cull: Option<wgpu::Face>| {
+            let (layout, vs, fs, stride, attributes): (_, _, _, _, &[wgpu::VertexAttribute]) =
+                match &textured_layout {
+                    Some(tl) => (
+                        tl,
+                        "vs_textured",
+                        "fs_textured",
+                        TEXTURED_VERTEX_WORDS,
+                        &textured_attributes,
+                    ),
+                    None => (
+                        &pipeline_layout,
+                        "vs_main",
+                        "fs_main",
+                        VERTEX_WORDS,
+                        &plain_attributes,
+                    ),
+                };
+            dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(fs),
+                layout: Some(layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some(vs),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(wgpu::VertexBufferLayout {
+                        array_stride: (stride * 4) as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes,
+                    })],
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology: wgpu::PrimitiveTopology::TriangleList,
+                    front_face: wgpu::FrontFace::Ccw,
+                    cull_mode: cull,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Greater),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &targets,
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let geometry = geometry_pipeline(Some(wgpu::Face::Back));
+        let geometry_two_sided = draws
+            .iter()
+            .any(|d| d.double_sided)
+            .then(|| geometry_pipeline(None));
         let background = dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("background"),
             layout: Some(&pipeline_layout),
@@ -801,10 +1079,13 @@ impl GpuRenderer {
             width,
             height,
             geometry,
+            geometry_two_sided,
             background,
             bind_group,
+            material_groups,
+            textures,
             vertices,
-            vertex_count,
+            draws,
             color,
             ids,
             depth,
@@ -821,6 +1102,86 @@ impl GpuRenderer {
     /// True when the cubes are stored as Rgba32Float (else Rgba16Float, clamped at 65504).
     pub fn float32_cubes(&self) -> bool {
         self.gpu.float32_filterable
+    }
+
+    /// The material textures on the device, in `scene.textures` order (as wgpu reports them).
+    pub fn textures(&self) -> Vec<GpuTextureInfo> {
+        self.textures
+            .iter()
+            .map(|t| GpuTextureInfo {
+                width: t.width(),
+                height: t.height(),
+                mip_levels: t.mip_level_count(),
+                format: t.format(),
+            })
+            .collect()
+    }
+
+    /// Read level `level` of material texture `tex` back from the device, row 0 first, as
+    /// RGBA f32 (f16 texels widened).
+    pub fn read_texture_level(&self, tex: usize, level: u32) -> Result<Vec<[f32; 4]>> {
+        let t = self
+            .textures
+            .get(tex)
+            .ok_or_else(|| Error::invalid(format!("no texture {tex}")))?;
+        if level >= t.mip_level_count() {
+            return Err(Error::invalid(format!(
+                "texture {tex} has no level {level}"
+            )));
+        }
+        let (w, h) = ((t.width() >> level).max(1), (t.height() >> level).max(1));
+        let bpp = t.format().block_copy_size(None).unwrap_or(16);
+        let row = padded_row(w * bpp);
+        let dev = &self.gpu.device;
+        let buf = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("texture readback"),
+            size: row as u64 * h as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let mut enc = dev.create_command_encoder(&Default::default());
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: t,
+                mip_level: level,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buf,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(h),
+                },
+            },
+            wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.gpu.queue.submit([enc.finish()]);
+        let words = map_read(dev, &buf)?;
+        let mut out = Vec::with_capacity((w * h) as usize);
+        for r in words.chunks_exact((row / 4) as usize).take(h as usize) {
+            if bpp == 16 {
+                out.extend(
+                    r[..(w * 4) as usize]
+                        .chunks_exact(4)
+                        .map(|c| std::array::from_fn(|k| f32::from_bits(c[k]))),
+                );
+            } else {
+                // Rgba16Float: two halves per word.
+                let halves: Vec<f32> = r[..(w * 2) as usize]
+                    .iter()
+                    .flat_map(|&x| [x as u16, (x >> 16) as u16])
+                    .map(|b| half::f16::from_bits(b).to_f32())
+                    .collect();
+                out.extend(halves.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]));
+            }
+        }
+        Ok(out)
     }
 
     /// Draw the frame and read it back.
@@ -871,10 +1232,17 @@ impl GpuRenderer {
                 multiview_mask: None,
             });
             pass.set_bind_group(0, &self.bind_group, &[]);
-            if self.vertex_count > 0 {
-                pass.set_pipeline(&self.geometry);
-                pass.set_vertex_buffer(0, self.vertices.slice(..));
-                pass.draw(0..self.vertex_count, 0..1);
+            pass.set_vertex_buffer(0, self.vertices.slice(..));
+            for d in &self.draws {
+                let pipeline = match (&self.geometry_two_sided, d.double_sided) {
+                    (Some(p), true) => p,
+                    _ => &self.geometry,
+                };
+                pass.set_pipeline(pipeline);
+                if let Some(g) = self.material_groups.get(d.material) {
+                    pass.set_bind_group(1, g, &[]);
+                }
+                pass.draw(d.first..d.first + d.count, 0..1);
             }
             pass.set_pipeline(&self.background);
             pass.draw(0..3, 0..1);

@@ -6,6 +6,8 @@
 // Entry points:
 //   vs_main / fs_main   geometry: object-space positions × the mesh's MVP, world normals,
 //                       flat triangle id and material; outputs radiance and the triangle id
+//   vs_textured /       the same plus uvs and world tangents, sampling the material's
+//   fs_textured         textures (group 1); used for every mesh when the scene is textured
 //   vs_background /     full-screen triangle at depth 0 drawn after the geometry with depth
 //   fs_background       compare Equal, so it fills exactly the pixels no triangle covered
 //   cs_brdf             eval_cos over a buffer of inputs (the BRDF test against Rust)
@@ -14,6 +16,8 @@ const PI: f32 = 3.14159265358979323846;
 const INV_PI: f32 = 0.31830988618379067154;
 // brdf::MIN_NV
 const MIN_NV: f32 = 1e-4;
+// brdf::MIN_ROUGHNESS
+const MIN_ROUGHNESS: f32 = 0.045;
 // lights::MIN_DIST2
 const MIN_DIST2: f32 = 1e-4;
 const NO_TRIANGLE: u32 = 0xffffffffu;
@@ -43,11 +47,19 @@ struct FrameU {
     sh: array<vec4<f32>, 9>,
 }
 
-// Material constants (shade::brdf::BrdfParams + emission).
+// Material constants (Rust: gpu::material_rows). The first three rows are
+// shade::brdf::BrdfParams + emission (the untextured path); the textured path multiplies the
+// factors of the next two rows by its texels and derives BrdfParams per fragment.
 struct Material {
     f0_f90: vec4<f32>,
     diffuse_roughness: vec4<f32>,
     emissive_alpha: vec4<f32>,
+    // xyz base colour, w metallic (factors as authored)
+    base_metallic: vec4<f32>,
+    // x roughness (as authored), y reflectance, z normal_scale, w occlusion_strength
+    factors: vec4<f32>,
+    // x double-sided (1) or not (0)
+    flags: vec4<u32>,
 }
 
 struct Light {
@@ -71,6 +83,19 @@ struct Light {
 @group(0) @binding(7) var dfg_lut: texture_2d<f32>;
 @group(0) @binding(8) var cube_sampler: sampler;
 @group(0) @binding(9) var env_sampler: sampler;
+
+// Group 1 (textured scenes only): the material's five textures, each with its own sampler
+// (its wrap modes; trilinear). Empty slots bind the built-in white / flat-normal texture.
+@group(1) @binding(0) var base_color_tex: texture_2d<f32>;
+@group(1) @binding(1) var metallic_roughness_tex: texture_2d<f32>;
+@group(1) @binding(2) var normal_tex: texture_2d<f32>;
+@group(1) @binding(3) var occlusion_tex: texture_2d<f32>;
+@group(1) @binding(4) var emissive_tex: texture_2d<f32>;
+@group(1) @binding(5) var base_color_smp: sampler;
+@group(1) @binding(6) var metallic_roughness_smp: sampler;
+@group(1) @binding(7) var normal_smp: sampler;
+@group(1) @binding(8) var occlusion_smp: sampler;
+@group(1) @binding(9) var emissive_smp: sampler;
 
 // ---------------------------------------------------------------------------------------
 // helpers
@@ -114,6 +139,21 @@ struct Brdf {
 fn material_brdf(m: Material) -> Brdf {
     return Brdf(m.f0_f90.xyz, m.f0_f90.w, m.diffuse_roughness.xyz, m.diffuse_roughness.w,
         m.emissive_alpha.w);
+}
+
+// BrdfParams::new(base, metallic, roughness, reflectance), per fragment.
+fn brdf_params(base: vec3<f32>, metallic_in: f32, roughness_in: f32, reflectance: f32) -> Brdf {
+    let metallic = clamp(metallic_in, 0.0, 1.0);
+    // brdf::clamp_roughness: NaN → 1.
+    var r = 1.0;
+    if !is_nan(roughness_in) {
+        r = clamp(roughness_in, MIN_ROUGHNESS, 1.0);
+    }
+    let dielectric_f0 = vec3<f32>(0.16 * reflectance * reflectance);
+    // glam's Vec3::lerp: a·(1 − t) + b·t.
+    let f0 = dielectric_f0 * (1.0 - metallic) + base * metallic;
+    let f90 = clamp(16.5 * (f0.x + f0.y + f0.z), 0.0, 1.0);
+    return Brdf(f0, f90, base * (1.0 - metallic), r, r * r);
 }
 
 // brdf::smith_k, KMode::Punctual.
@@ -352,19 +392,14 @@ fn vs_main(in: VertexIn) -> VertexOut {
     return out;
 }
 
-@fragment
-fn fs_main(in: VertexOut) -> FragmentOut {
-    let ray = camera_ray(in.clip.xy);
-    // World position from depth: distance along forward = near / (z/w).
-    let dist = frame.eye.w / max(in.clip.z, 1e-30);
-    let p = frame.eye.xyz + ray * dist;
+// Emission + Σ punctual lights + ao × image light at world point `p` seen along `ray`
+// (ShadeCtx::shade8's sum; the untextured path passes ao = 1, which changes nothing).
+fn shade_point(brdf: Brdf, n: vec3<f32>, ray: vec3<f32>, p: vec3<f32>, emissive: vec3<f32>,
+    ao: f32) -> vec3<f32> {
     let v = normalize_or_zero(-ray);
-    let n = normalize_or_zero(in.normal);
-    let m = materials[in.material];
-    let brdf = material_brdf(m);
     let nv = shading_nv(dot(n, v));
     let k = smith_k_punctual(brdf.roughness);
-    var c = m.emissive_alpha.xyz;
+    var c = emissive;
     for (var i = 0u; i < frame.flags.x; i++) {
         let li = lights[i];
         let inc = incident(li, p);
@@ -372,10 +407,116 @@ fn fs_main(in: VertexOut) -> FragmentOut {
         c += f * li.radiance.xyz * inc.atten;
     }
     if frame.flags.z != 0u {
-        c += ibl_shade(brdf, n, v, nv);
+        c += ibl_shade(brdf, n, v, nv) * ao;
+    }
+    return finite_or_zero(c);
+}
+
+// The world position of a fragment from its depth: distance along forward = near / (z/w).
+fn world_position(clip: vec4<f32>, ray: vec3<f32>) -> vec3<f32> {
+    let dist = frame.eye.w / max(clip.z, 1e-30);
+    return frame.eye.xyz + ray * dist;
+}
+
+@fragment
+fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> FragmentOut {
+    let ray = camera_ray(in.clip.xy);
+    let p = world_position(in.clip, ray);
+    let m = materials[in.material];
+    var n = normalize_or_zero(in.normal);
+    // Double-sided materials: a back face is shaded with the normal reversed.
+    if m.flags.x != 0u && !front {
+        n = -n;
     }
     var out: FragmentOut;
-    out.radiance = vec4<f32>(finite_or_zero(c), 1.0);
+    out.radiance = vec4<f32>(shade_point(material_brdf(m), n, ray, p, m.emissive_alpha.xyz, 1.0),
+        1.0);
+    out.id = in.triangle;
+    return out;
+}
+
+// ---------------------------------------------------------------------------------------
+// textured geometry pass (/tmp/texspec.md's per-point model; Rust: shade's textured path)
+
+struct TexVertexIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) triangle: u32,
+    @location(3) mesh_material: vec2<u32>,
+    @location(4) uv: vec2<f32>,
+    // xyz world tangent (model matrix × object tangent, not normalised), w bitangent sign
+    @location(5) tangent: vec4<f32>,
+}
+
+struct TexVertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) normal: vec3<f32>,
+    @location(1) @interpolate(flat) triangle: u32,
+    @location(2) @interpolate(flat) material: u32,
+    @location(3) uv: vec2<f32>,
+    @location(4) tangent: vec4<f32>,
+}
+
+@vertex
+fn vs_textured(in: TexVertexIn) -> TexVertexOut {
+    var out: TexVertexOut;
+    out.clip = mvps[in.mesh_material.x] * vec4<f32>(in.position, 1.0);
+    out.normal = in.normal;
+    out.triangle = in.triangle;
+    out.material = in.mesh_material.y;
+    out.uv = in.uv;
+    out.tangent = in.tangent;
+    return out;
+}
+
+// The shading normal: the tangent-space normal `tn_texel` (a normal-map texel) in the frame
+// (T, B, N) Gram-Schmidt-built from the interpolated normal and tangent; N where the tangent
+// vanishes ("no normal map here").
+fn mapped_normal(n: vec3<f32>, t_in: vec3<f32>, s: f32, tn_texel: vec3<f32>,
+    scale: f32) -> vec3<f32> {
+    let tp = t_in - n * dot(n, t_in);
+    let len2 = dot(tp, tp);
+    if !(len2 > 1e-30) {
+        return n;
+    }
+    let t = tp * (1.0 / sqrt(len2));
+    let b = s * cross(n, t);
+    var tn = tn_texel * 2.0 - vec3<f32>(1.0);
+    tn.x *= scale;
+    tn.y *= scale;
+    return normalize_or_zero(tn.x * t + tn.y * b + tn.z * n);
+}
+
+@fragment
+fn fs_textured(in: TexVertexOut, @builtin(front_facing) front: bool) -> FragmentOut {
+    // Every sample first, in uniform control flow (implicit derivatives).
+    let base_texel = textureSample(base_color_tex, base_color_smp, in.uv).rgb;
+    let mr_texel = textureSample(metallic_roughness_tex, metallic_roughness_smp, in.uv).rgb;
+    let normal_texel = textureSample(normal_tex, normal_smp, in.uv).rgb;
+    let occlusion_texel = textureSample(occlusion_tex, occlusion_smp, in.uv).r;
+    let emissive_texel = textureSample(emissive_tex, emissive_smp, in.uv).rgb;
+
+    let ray = camera_ray(in.clip.xy);
+    let p = world_position(in.clip, ray);
+    let m = materials[in.material];
+    var n = normalize_or_zero(in.normal);
+    var t = in.tangent.xyz;
+    var s = select(-1.0, 1.0, in.tangent.w >= 0.0);
+    // Double-sided materials: a back face reverses N, T and the bitangent sign.
+    if m.flags.x != 0u && !front {
+        n = -n;
+        t = -t;
+        s = -s;
+    }
+    n = mapped_normal(n, t, s, normal_texel, m.factors.z);
+    let base = m.base_metallic.xyz * base_texel;
+    let metallic = m.base_metallic.w * mr_texel.b;
+    let roughness = m.factors.x * mr_texel.g;
+    let brdf = brdf_params(base, metallic, roughness, m.factors.y);
+    let emissive = m.emissive_alpha.xyz * emissive_texel;
+    let ao = 1.0 + m.factors.w * (occlusion_texel - 1.0);
+    var out: FragmentOut;
+    out.radiance = vec4<f32>(shade_point(brdf, n, ray, p, emissive, ao), 1.0);
     out.id = in.triangle;
     return out;
 }
