@@ -299,12 +299,16 @@ fn render_once(
 
     let t1 = Instant::now();
     let grid = Grid::new(width, height);
+    let textured = scene.is_textured();
+    let double_sided: Vec<bool> = scene.materials.iter().map(|m| m.double_sided).collect();
     let binned = bin::front_end(
         &scene.meshes,
         &verts,
         grid,
         FrontOptions {
             cull_backfaces: opts.cull_backfaces,
+            textured,
+            double_sided: &double_sided,
         },
     );
     stats.front_end = t1.elapsed();
@@ -326,6 +330,7 @@ fn render_once(
         up: up * t,
         near: cam.near,
         materials: MaterialTable::new(&scene.materials),
+        textures: &scene.textures,
         lights: &scene.lights,
         environment: ibl,
         background: uniform_bg,
@@ -333,9 +338,12 @@ fn render_once(
         env_lighting: env.lighting,
         debug: opts.debug,
         variant: if opts.specialise {
-            Variant::for_frame(&scene.lights, ibl, env.lighting)
+            Variant::for_frame(&scene.lights, ibl, env.lighting, textured)
         } else {
-            Variant::ALL_ON
+            Variant {
+                textures: textured,
+                ..Variant::ALL_ON
+            }
         },
         mc: match (opts.ibl_mc_samples, ibl) {
             (0, _) | (_, None) => None,
@@ -533,7 +541,7 @@ fn render_tile(
                 tt.lanes += 8;
                 tt.light_evals += lights.len() as u64;
                 let d = F8::from(<[f32; 8]>::try_from(&depth[off..off + 8]).expect("span of 8"));
-                ctx.shade8(&binned.shade, lane_ids, d, x, y, &lights)
+                ctx.shade8(&binned.shade, &binned.tex, lane_ids, d, x, y, &lights)
             };
             let n = ((rect.x1 - x) as usize).min(8);
             let (r, g, b) = (c.x.to_array(), c.y.to_array(), c.z.to_array());

@@ -15,5 +15,6 @@ mod raster;
 mod render;
 mod skips;
 mod stress;
+mod textures;
 #[cfg(feature = "window")]
 mod view;

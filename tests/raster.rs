@@ -36,6 +36,7 @@ fn count(clip: Vec<Vec4>, indices: Vec<[u32; 3]>, cull: bool) -> Vec<u32> {
         clip,
         world: vec![Vec3::ZERO; n],
         normal: vec![Vec3::Z; n],
+        tangent: Vec::new(),
     };
     coverage_counts(
         &[mesh],
@@ -43,6 +44,7 @@ fn count(clip: Vec<Vec4>, indices: Vec<[u32; 3]>, cull: bool) -> Vec<u32> {
         Grid::new(W, H),
         FrontOptions {
             cull_backfaces: cull,
+            ..Default::default()
         },
     )
 }

@@ -22,10 +22,13 @@
 use super::bvh::Bvh;
 use super::sampling::{BrdfLobes, EnvDistribution, Frame, Rng, pdf_brdf, sample_brdf};
 use crate::env::EnvMap;
-use crate::scene::{Light, Scene};
+use crate::raster::setup::TexTri;
+use crate::scene::{Light, Material, Scene};
 use crate::shade::brdf::{BrdfParams, KMode, eval_cos};
 use crate::shade::lights;
-use glam::{Mat3, Vec3};
+use crate::texture::TextureSet;
+use glam::{Mat3, Vec2, Vec3, Vec4};
+use std::sync::Arc;
 
 /// Everything the estimator reads, built once per render.
 pub struct Prepared<'a> {
@@ -35,6 +38,10 @@ pub struct Prepared<'a> {
     /// World-space vertex normals per triangle (unit, or zero where the mesh has none).
     normals: Vec<[Vec3; 3]>,
     material: Vec<u32>,
+    /// Per triangle, when the scene is textured: vertex uvs and world tangents.
+    tex: Vec<TexTri>,
+    materials: Vec<Material>,
+    textures: Arc<TextureSet>,
     brdf: Vec<BrdfParams>,
     emissive: Vec<Vec3>,
     lights: Vec<Light>,
@@ -55,6 +62,8 @@ impl<'a> Prepared<'a> {
         let mut tris = Vec::with_capacity(n_tris);
         let mut normals = Vec::with_capacity(n_tris);
         let mut material = Vec::with_capacity(n_tris);
+        let textured = scene.is_textured();
+        let mut tex = Vec::new();
         for mesh in &scene.meshes {
             let m = mesh.transform;
             let nm: Mat3 = mesh.normal_matrix();
@@ -72,6 +81,15 @@ impl<'a> Prepared<'a> {
             } else {
                 Vec::new()
             };
+            let m3 = Mat3::from_mat4(m);
+            let wt: Vec<Vec4> = if mesh.tangents.len() == mesh.positions.len() {
+                mesh.tangents
+                    .iter()
+                    .map(|t| (m3 * t.truncate()).normalize_or_zero().extend(t.w))
+                    .collect()
+            } else {
+                Vec::new()
+            };
             for idx in &mesh.indices {
                 let [a, b, c] = idx.map(|i| i as usize);
                 if a >= world.len() || b >= world.len() || c >= world.len() {
@@ -84,6 +102,12 @@ impl<'a> Prepared<'a> {
                     [Vec3::ZERO; 3]
                 });
                 material.push(mesh.material);
+                if textured {
+                    tex.push(TexTri {
+                        uv: [a, b, c].map(|i| mesh.uvs.get(i).copied().unwrap_or_default()),
+                        t: [a, b, c].map(|i| wt.get(i).copied().unwrap_or_default()),
+                    });
+                }
             }
         }
         let bvh = Bvh::build(&tris);
@@ -103,6 +127,9 @@ impl<'a> Prepared<'a> {
             tris,
             normals,
             material,
+            tex,
+            materials: scene.materials.clone(),
+            textures: scene.textures.clone(),
             brdf,
             emissive,
             lights: scene.lights.clone(),
@@ -134,16 +161,30 @@ impl<'a> Prepared<'a> {
         let ng = (p1 - p0).cross(p2 - p0).normalize_or_zero();
         let [n0, n1, n2] = self.normals[prim];
         let mut n = (n0 * b0 + n1 * b1 + n2 * b2).normalize_or_zero();
+        let mat = self.material[prim] as usize;
+        let Some(material) = self.materials.get(mat) else {
+            return Vec3::ZERO;
+        };
+        // A double-sided material seen from behind: the reversed surface (normal and
+        // tangent frame negated), as the rasterizer does.
+        let flip = material.double_sided && ng.dot(dir) > 0.0;
+        if flip {
+            n = -n;
+        }
         if n == Vec3::ZERO {
             // No (or cancelling) vertex normals: the geometric normal, facing the viewer.
             n = if ng.dot(dir) > 0.0 { -ng } else { ng };
         }
         let v = -dir;
-        let mat = self.material[prim] as usize;
-        let Some(params) = self.brdf.get(mat) else {
-            return Vec3::ZERO;
+        let textured;
+        let (params, mut l_out, ao) = if self.tex.is_empty() || !material.textures.any() {
+            (&self.brdf[mat], self.emissive[mat], 1.0)
+        } else {
+            let t = self.textured(prim, material, [b0, b1, b2], n, flip);
+            n = t.n;
+            textured = t.params;
+            (&textured, t.emissive, t.ao)
         };
-        let mut l_out = self.emissive[mat];
         // Shadow-ray origin: off the surface along the geometric normal, on the side of l.
         let eps = 1e-4 * (1.0 + p.abs().max_element());
         let origin = |l: Vec3| {
@@ -186,7 +227,7 @@ impl<'a> Prepared<'a> {
                 if f != Vec3::ZERO && visible(l) {
                     let pdf_b = pdf_brdf(&lobes, frame.to_local(l));
                     let w = power_heuristic(pdf_env, pdf_b);
-                    l_out += f * self.env.radiance(l) * (w / pdf_env);
+                    l_out += f * self.env.radiance(l) * (w / pdf_env * ao);
                 }
             }
             // BRDF sample.
@@ -199,7 +240,7 @@ impl<'a> Prepared<'a> {
                 if f != Vec3::ZERO && visible(l) {
                     let pdf_env = dist.pdf(l);
                     let w = power_heuristic(pdf_b, pdf_env);
-                    l_out += f * self.env.radiance(l) * (w / pdf_b);
+                    l_out += f * self.env.radiance(l) * (w / pdf_b * ao);
                 }
             }
         } else {
@@ -212,6 +253,53 @@ impl<'a> Prepared<'a> {
             );
         }
         l_out
+    }
+}
+
+/// A textured hit's material (see DESIGN.md, "Textures").
+struct TexturedHit {
+    params: BrdfParams,
+    emissive: Vec3,
+    n: Vec3,
+    ao: f32,
+}
+
+impl Prepared<'_> {
+    /// Textures at a hit: level 0, bilinear (the surface's true texture function; the
+    /// stratified pixel-area sampling integrates it over the pixel, which is what the
+    /// rasterizer's mip levels approximate). `n` is the shading normal (already flipped
+    /// for a double-sided back face; `flip` then negates the tangent frame too).
+    fn textured(&self, prim: usize, m: &Material, b: [f32; 3], n: Vec3, flip: bool) -> TexturedHit {
+        let tt = &self.tex[prim];
+        let uv = tt.uv[0] * b[0] + tt.uv[1] * b[1] + tt.uv[2] * b[2];
+        let s = |slot: Option<u32>| {
+            slot.map(|t| self.textures.sample_grad(t, uv, Vec2::ZERO, Vec2::ZERO))
+        };
+        let tx = &m.textures;
+        let base = m.base_color * s(tx.base_color).unwrap_or(Vec3::ONE);
+        let mr = s(tx.metallic_roughness).unwrap_or(Vec3::ONE);
+        let emissive = m.emissive * s(tx.emissive).unwrap_or(Vec3::ONE);
+        let ao = s(tx.occlusion).map_or(1.0, |o| m.occlusion_strength.mul_add(o.x - 1.0, 1.0));
+        let n = match s(tx.normal) {
+            None => n,
+            Some(t) => {
+                let tw = tt.t[0] * b[0] + tt.t[1] * b[1] + tt.t[2] * b[2];
+                let tw = if flip { -tw } else { tw };
+                let sign = if tw.w < 0.0 { -1.0 } else { 1.0 };
+                let tn = Vec3::new(
+                    t.x.mul_add(2.0, -1.0) * m.normal_scale,
+                    t.y.mul_add(2.0, -1.0) * m.normal_scale,
+                    t.z.mul_add(2.0, -1.0),
+                );
+                crate::shade::normal_map(n, tw.truncate(), sign, tn)
+            }
+        };
+        TexturedHit {
+            params: BrdfParams::new(base, m.metallic * mr.z, m.roughness * mr.y, m.reflectance),
+            emissive: emissive.max(Vec3::ZERO),
+            n,
+            ao,
+        }
     }
 }
 

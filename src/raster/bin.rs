@@ -12,7 +12,7 @@
 //! tile), so a screen-filling triangle does not visit empty tiles.
 
 use super::clip::{self, MAX_POLY};
-use super::setup::{self, RasterTri, Setup, ShadeTri};
+use super::setup::{self, RasterTri, Setup, ShadeTri, TexTri};
 use super::tile::TILE;
 use super::transform::Vertices;
 use crate::scene::Mesh;
@@ -101,6 +101,8 @@ pub struct Binned {
     pub grid: Grid,
     pub chunks: Vec<Chunk>,
     pub shade: Vec<ShadeTri>,
+    /// Texture inputs per triangle id (empty unless [`FrontOptions::textured`]).
+    pub tex: Vec<TexTri>,
     pub stats: FrontStats,
 }
 
@@ -119,14 +121,21 @@ impl Drop for Binned {
 
 /// Options of the front end (each skip can be switched off for tests and benchmarks).
 #[derive(Clone, Copy, Debug)]
-pub struct FrontOptions {
+pub struct FrontOptions<'a> {
     pub cull_backfaces: bool,
+    /// Fill the [`TexTri`] table (the scene reads textures).
+    pub textured: bool,
+    /// Per material: drawn from both sides (never culled; back faces get reversed normals
+    /// and tangents). Materials past the end are single-sided.
+    pub double_sided: &'a [bool],
 }
 
-impl Default for FrontOptions {
+impl Default for FrontOptions<'_> {
     fn default() -> Self {
         Self {
             cull_backfaces: true,
+            textured: false,
+            double_sided: &[],
         }
     }
 }
@@ -202,13 +211,25 @@ pub fn front_end(
             s = e;
         }
     }
-    // Disjoint slices of the shade table, one per work item, in global order.
+    let mut tex = if opts.textured {
+        vec![TexTri::default(); total]
+    } else {
+        Vec::new()
+    };
+    // Disjoint slices of the shade (and texture) tables, one per work item, in global order.
     let mut slices = Vec::with_capacity(work.len());
     let mut rest: &mut [ShadeTri] = &mut shade;
+    let mut rest_tex: &mut [TexTri] = &mut tex;
     for w in &work {
         let (a, b) = rest.split_at_mut(w.end - w.start);
-        slices.push(a);
+        let (ta, tb) = if opts.textured {
+            rest_tex.split_at_mut(w.end - w.start)
+        } else {
+            (&mut [][..], rest_tex)
+        };
+        slices.push((a, ta));
         rest = b;
+        rest_tex = tb;
     }
     let mut bases = vec![0usize; meshes.len()];
     for i in 1..meshes.len() {
@@ -259,6 +280,7 @@ pub fn front_end(
         grid,
         chunks,
         shade,
+        tex,
         stats,
     }
 }
@@ -270,12 +292,18 @@ fn process_chunk(
     pre: &[Pre],
     w: &Work,
     base: usize,
-    out: &mut [ShadeTri],
+    (out, out_tex): (&mut [ShadeTri], &mut [TexTri]),
     grid: Grid,
     planes: &[Vec4; 5],
     opts: FrontOptions,
 ) -> (Chunk, FrontStats) {
     let mut st = FrontStats::default();
+    let double_sided = opts
+        .double_sided
+        .get(mesh.material as usize)
+        .copied()
+        .unwrap_or(false);
+    let cull_back = opts.cull_backfaces && !double_sided;
     let mut tris = Vec::with_capacity(w.end - w.start);
     let mut poly = [Vec4::ZERO; MAX_POLY + 1];
     for (slot, t) in (w.start..w.end).enumerate() {
@@ -302,7 +330,7 @@ fn process_chunk(
         if gcode == 0 {
             let s = p.map(|p| p.snapped);
             push(
-                setup::setup(s, grid.width, grid.height, id, opts.cull_backfaces),
+                setup::setup(s, grid.width, grid.height, id, cull_back),
                 &mut tris,
             );
         } else {
@@ -316,13 +344,7 @@ fn process_chunk(
                     let s1 = setup::snap(poly[k], grid.width, grid.height);
                     let s2 = setup::snap(poly[k + 1], grid.width, grid.height);
                     push(
-                        setup::setup(
-                            [s0, s1, s2],
-                            grid.width,
-                            grid.height,
-                            id,
-                            opts.cull_backfaces,
-                        ),
+                        setup::setup([s0, s1, s2], grid.width, grid.height, id, cull_back),
                         &mut tris,
                     );
                 }
@@ -334,11 +356,23 @@ fn process_chunk(
                 st.culled_zero_area += 1;
                 continue;
             };
+            // A double-sided material's back face is shaded as the front of a reversed
+            // surface: normal and tangent frame negated (glTF's rule).
+            let flip = double_sided && !setup::is_front_facing(c);
+            let sign = if flip { -1.0 } else { 1.0 };
             out[slot] = ShadeTri {
                 m,
-                n: idx.map(|i| v.normal[i as usize]),
+                n: idx.map(|i| v.normal[i as usize] * sign),
                 material: mesh.material,
             };
+            if opts.textured {
+                let uv = |i: u32| mesh.uvs.get(i as usize).copied().unwrap_or_default();
+                let t = |i: u32| v.tangent.get(i as usize).copied().unwrap_or_default() * sign;
+                out_tex[slot] = TexTri {
+                    uv: idx.map(uv),
+                    t: idx.map(t),
+                };
+            }
         } else if back {
             st.culled_backface += 1;
         } else if zero {

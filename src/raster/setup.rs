@@ -58,6 +58,24 @@ pub struct ShadeTri {
     pub material: u32,
 }
 
+/// Texture inputs of a source triangle (a table parallel to the [`ShadeTri`]s, filled only
+/// when the scene is textured, so untextured frames carry none of it).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TexTri {
+    /// Texture coordinates (set 0) of the three vertices.
+    pub uv: [glam::Vec2; 3],
+    /// World-space tangents (xyz, bitangent sign in w); zero where the mesh has none.
+    pub t: [Vec4; 3],
+}
+
+/// True when the triangle with clip-space vertices `c` is front-facing (counter-clockwise
+/// in NDC, y up). The sign of det[(x, y, w) columns] is the orientation of the projected
+/// triangle, also for triangles that cross the near plane (no division by w).
+pub fn is_front_facing(c: [Vec4; 3]) -> bool {
+    let col = |v: Vec4| DVec3::new(v.x as f64, v.y as f64, v.w as f64);
+    DMat3::from_cols(col(c[0]), col(c[1]), col(c[2])).determinant() > 0.0
+}
+
 /// Snap a clip-space vertex to fixed-point screen coordinates and depth.
 #[inline]
 pub fn snap(v: Vec4, w: u32, h: u32) -> (i64, i64, f32) {
@@ -200,5 +218,23 @@ mod tests {
             let b = u / (u.x + u.y + u.z);
             assert!((b[i] - 1.0).abs() < 1e-5, "vertex {i}: {b:?}");
         }
+    }
+
+    #[test]
+    fn facing_agrees_with_setup() {
+        // Counter-clockwise in NDC: front; setup culls the reversed order as a back face.
+        let c = [
+            Vec4::new(-0.5, -0.5, 0.1, 1.0),
+            Vec4::new(0.5, -0.4, 0.1, 2.0),
+            Vec4::new(0.0, 0.6, 0.1, 4.0),
+        ];
+        assert!(is_front_facing(c));
+        assert!(!is_front_facing([c[0], c[2], c[1]]));
+        let s = c.map(|v| snap(v, 200, 100));
+        assert!(matches!(setup(s, 200, 100, 0, true), Setup::Tri(_)));
+        assert!(matches!(
+            setup([s[0], s[2], s[1]], 200, 100, 0, true),
+            Setup::BackFace
+        ));
     }
 }

@@ -15,6 +15,9 @@ pub struct Vertices {
     pub clip: Vec<Vec4>,
     pub world: Vec<Vec3>,
     pub normal: Vec<Vec3>,
+    /// World-space tangents (xyz unit, bitangent sign in w) when the mesh has tangents,
+    /// else empty. Tangents transform as vectors (the model matrix), not as normals.
+    pub tangent: Vec<Vec4>,
 }
 
 const CHUNK: usize = 4096;
@@ -29,6 +32,7 @@ pub fn transform_mesh(mesh: &Mesh, view_proj: Mat4) -> Vertices {
         clip: vec![Vec4::ZERO; n],
         world: vec![Vec3::ZERO; n],
         normal: vec![Vec3::ZERO; n],
+        tangent: Vec::new(),
     };
     out.clip
         .par_chunks_mut(CHUNK)
@@ -44,6 +48,14 @@ pub fn transform_mesh(mesh: &Mesh, view_proj: Mat4) -> Vertices {
                 normal[i] = (nm * mesh.normals[base + i]).normalize_or_zero();
             }
         });
+    if mesh.tangents.len() == n {
+        let m3 = glam::Mat3::from_mat4(model);
+        out.tangent = mesh
+            .tangents
+            .par_iter()
+            .map(|t| (m3 * t.truncate()).normalize_or_zero().extend(t.w))
+            .collect();
+    }
     out
 }
 

@@ -49,13 +49,17 @@ pub const ALL: &[Builtin] = &[
         about: "white Lambert and metal spheres in a uniform white environment (energy test)",
     },
     Builtin {
+        name: "textured",
+        about: "PBR textures: checker floor (base colour, metallic-roughness) and a brick wall (normal, occlusion, emissive maps); studio IBL + 2 lights",
+    },
+    Builtin {
         name: "example",
         about: "the example scene from the format documentation",
     },
 ];
 
 /// Names of all built-ins.
-pub const NAMES: [&str; 8] = [
+pub const NAMES: [&str; 9] = [
     "spheres",
     "suzanne",
     "bunny",
@@ -63,6 +67,7 @@ pub const NAMES: [&str; 8] = [
     "many_lights",
     "stress",
     "furnace",
+    "textured",
     "example",
 ];
 

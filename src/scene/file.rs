@@ -195,6 +195,12 @@ struct FilePlane {
     /// Side lengths along X and Z (the plane faces +Y).
     #[serde(default = "default_plane")]
     size: [f32; 2],
+    /// Texture coordinates run from (0, 0) to this (default [1, 1]): > 1 tiles a texture.
+    #[serde(default = "unit2")]
+    uv_scale: [f32; 2],
+}
+fn unit2() -> [f32; 2] {
+    [1.0, 1.0]
 }
 fn default_plane() -> [f32; 2] {
     [2.0, 2.0]
@@ -457,7 +463,16 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
                         format!("mesh {}: plane size must be > 0", i + 1),
                     ));
                 }
-                primitives::plane(pl.size[0], pl.size[1])
+                finite(
+                    path,
+                    &format!("mesh {}: plane uv_scale", i + 1),
+                    &pl.uv_scale,
+                )?;
+                let mut m = primitives::plane(pl.size[0], pl.size[1]);
+                for uv in &mut m.uvs {
+                    *uv *= glam::Vec2::from_array(pl.uv_scale);
+                }
+                m
             }
             _ => {
                 return Err(Error::file(

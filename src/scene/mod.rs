@@ -12,6 +12,7 @@ pub mod builtin;
 pub mod file;
 pub mod obj;
 pub mod primitives;
+pub mod procedural;
 pub mod tangents;
 
 use crate::error::{Error, Result};

@@ -238,6 +238,31 @@ impl BrdfParams8 {
             alpha: splat(p.alpha),
         }
     }
+    /// 8-lane twin of [`BrdfParams::new`] (per-pixel material values, e.g. from textures);
+    /// lane for lane the same operations, so the same bits.
+    #[inline(always)]
+    pub fn new8(base: V3x8, metallic: F8, roughness: F8, reflectance: F8) -> Self {
+        let m = metallic.max(F8::ZERO).min(F8::ONE);
+        let r = select(roughness.is_nan(), F8::ONE, roughness)
+            .max(splat(MIN_ROUGHNESS))
+            .min(F8::ONE);
+        let d = splat(0.16) * reflectance * reflectance;
+        let one_m = F8::ONE - m;
+        let f0 = V3x8::new(
+            d * one_m + base.x * m,
+            d * one_m + base.y * m,
+            d * one_m + base.z * m,
+        );
+        Self {
+            f0,
+            f90: (splat(16.5) * (f0.x + f0.y + f0.z))
+                .max(F8::ZERO)
+                .min(F8::ONE),
+            diffuse: V3x8::new(base.x * one_m, base.y * one_m, base.z * one_m),
+            roughness: r,
+            alpha: r * r,
+        }
+    }
     /// One material per lane.
     pub fn from_lanes(p: &[BrdfParams; 8]) -> Self {
         Self {

@@ -18,9 +18,10 @@ pub mod ibl_mc;
 pub mod lights;
 pub mod tile_lights;
 
-use crate::raster::setup::ShadeTri;
+use crate::raster::setup::{ShadeTri, TexTri};
 use crate::scene::{Light, Material};
 use crate::simd::{F8, V3x8, gather_with, gather8, iota8, select, splat};
+use crate::texture::TextureSet;
 use brdf::{BrdfParams8, Surface8};
 use glam::Vec3;
 
@@ -102,7 +103,23 @@ pub struct MaterialTable {
     pub emissive: [Vec<f32>; 3],
     pub roughness: Vec<f32>,
     pub alpha: Vec<f32>,
+    /// The authored factors the textured path multiplies per pixel.
+    pub roughness_factor: Vec<f32>,
+    pub reflectance: Vec<f32>,
+    pub normal_scale: Vec<f32>,
+    pub occlusion_strength: Vec<f32>,
+    /// Texture ids per slot (untextured slots read [`TextureSet::WHITE`], the normal slot
+    /// [`TextureSet::FLAT_NORMAL`]): base colour, metallic-roughness, normal, occlusion,
+    /// emissive.
+    pub tex: [Vec<u32>; 5],
 }
+
+/// Slots of [`MaterialTable::tex`].
+const TEX_BASE: usize = 0;
+const TEX_MR: usize = 1;
+const TEX_NORMAL: usize = 2;
+const TEX_OCCLUSION: usize = 3;
+const TEX_EMISSIVE: usize = 4;
 
 impl MaterialTable {
     pub fn new(materials: &[Material]) -> Self {
@@ -119,6 +136,17 @@ impl MaterialTable {
             t.f90.push(p.f90);
             t.roughness.push(p.roughness);
             t.alpha.push(p.alpha);
+            t.roughness_factor.push(m.roughness);
+            t.reflectance.push(m.reflectance);
+            t.normal_scale.push(m.normal_scale);
+            t.occlusion_strength.push(m.occlusion_strength);
+            let tx = &m.textures;
+            let white = |o: Option<u32>| o.unwrap_or(TextureSet::WHITE);
+            t.tex[TEX_BASE].push(white(tx.base_color));
+            t.tex[TEX_MR].push(white(tx.metallic_roughness));
+            t.tex[TEX_NORMAL].push(tx.normal.unwrap_or(TextureSet::FLAT_NORMAL));
+            t.tex[TEX_OCCLUSION].push(white(tx.occlusion));
+            t.tex[TEX_EMISSIVE].push(white(tx.emissive));
         }
         t
     }
@@ -180,6 +208,8 @@ pub struct ShadeCtx<'a> {
     pub up: Vec3,
     pub near: f32,
     pub materials: MaterialTable,
+    /// The scene's textures (read by the textured variant only).
+    pub textures: &'a TextureSet,
     pub lights: &'a [Light],
     pub environment: Option<&'a dyn ImageLight>,
     /// Uniform background when there is no environment map (already × intensity; black when
@@ -205,26 +235,42 @@ pub struct Variant {
     pub lights: bool,
     /// Image-light call.
     pub ibl: bool,
+    /// Texture fetches, normal mapping and per-pixel material constants. Not part of
+    /// [`Variant::ALL_ON`]: a scene without textures renders the same with or without it
+    /// (every slot would read the 1×1 defaults), so it is on exactly when the scene reads a
+    /// texture.
+    pub textures: bool,
 }
 
 impl Variant {
     pub const ALL_ON: Variant = Variant {
         lights: true,
         ibl: true,
+        textures: false,
     };
     /// The leanest variant that renders this frame exactly.
-    pub fn for_frame(lights: &[Light], ibl: Option<&dyn ImageLight>, env_lighting: bool) -> Self {
+    pub fn for_frame(
+        lights: &[Light],
+        ibl: Option<&dyn ImageLight>,
+        env_lighting: bool,
+        textured: bool,
+    ) -> Self {
         Variant {
             lights: !lights.is_empty(),
             ibl: ibl.is_some() && env_lighting,
+            textures: textured,
         }
     }
     pub fn name(self) -> &'static str {
-        match (self.lights, self.ibl) {
-            (true, true) => "lights+ibl",
-            (true, false) => "lights",
-            (false, true) => "ibl",
-            (false, false) => "emission",
+        match (self.lights, self.ibl, self.textures) {
+            (true, true, false) => "lights+ibl",
+            (true, false, false) => "lights",
+            (false, true, false) => "ibl",
+            (false, false, false) => "emission",
+            (true, true, true) => "lights+ibl+textures",
+            (true, false, true) => "lights+textures",
+            (false, true, true) => "ibl+textures",
+            (false, false, true) => "emission+textures",
         }
     }
 }
@@ -262,32 +308,43 @@ impl<'a> ShadeCtx<'a> {
     /// Dispatches to the compiled variant for this frame ([`Variant`]): a variant without
     /// lights has no light loop, one without image light no IBL call at all.
     #[inline]
+    #[allow(clippy::too_many_arguments)]
     pub fn shade8(
         &self,
         tris: &[ShadeTri],
+        tex: &[TexTri],
         ids: [u32; 8],
         depth: F8,
         x: u32,
         y: u32,
         lights: &[u16],
     ) -> V3x8 {
-        match (self.variant.lights, self.variant.ibl) {
-            (true, true) => self.shade8_v::<true, true>(tris, ids, depth, x, y, lights),
-            (true, false) => self.shade8_v::<true, false>(tris, ids, depth, x, y, lights),
-            (false, true) => self.shade8_v::<false, true>(tris, ids, depth, x, y, lights),
-            (false, false) => self.shade8_v::<false, false>(tris, ids, depth, x, y, lights),
+        let a = (tris, tex, ids, depth, x, y, lights);
+        match (self.variant.lights, self.variant.ibl, self.variant.textures) {
+            (true, true, false) => self.shade8_v::<true, true, false>(a),
+            (true, false, false) => self.shade8_v::<true, false, false>(a),
+            (false, true, false) => self.shade8_v::<false, true, false>(a),
+            (false, false, false) => self.shade8_v::<false, false, false>(a),
+            (true, true, true) => self.shade8_v::<true, true, true>(a),
+            (true, false, true) => self.shade8_v::<true, false, true>(a),
+            (false, true, true) => self.shade8_v::<false, true, true>(a),
+            (false, false, true) => self.shade8_v::<false, false, true>(a),
         }
     }
 
     #[inline(always)]
-    fn shade8_v<const LIGHTS: bool, const IBL: bool>(
+    #[allow(clippy::type_complexity)]
+    fn shade8_v<const LIGHTS: bool, const IBL: bool, const TEX: bool>(
         &self,
-        tris: &[ShadeTri],
-        ids: [u32; 8],
-        depth: F8,
-        x: u32,
-        y: u32,
-        lights: &[u16],
+        (tris, tex, ids, depth, x, y, lights): (
+            &[ShadeTri],
+            &[TexTri],
+            [u32; 8],
+            F8,
+            u32,
+            u32,
+            &[u16],
+        ),
     ) -> V3x8 {
         let ray = self.ray8(x, y);
         let bg_bits = ids
@@ -335,11 +392,27 @@ impl<'a> ShadeCtx<'a> {
         let p = V3x8::splat(self.eye) + ray * dist;
         let v = (-ray).normalize_or_zero();
 
-        if self.debug.is_false_colour() && self.debug != DebugView::Overdraw {
-            let c = self.debug_colour(n, mat_idx, dist);
-            return V3x8::select(crate::simd::mask_from_bits(bg_bits), V3x8::zero(), c);
-        }
-        let (params, emissive) = self.materials.gather(mat_idx);
+        let (params, emissive, n, ao) = if TEX {
+            let bary = Bary8 {
+                b: [b0, b1, b2],
+                dx: [m0x, m1x, m2x],
+                dy: [m0y, m1y, m2y],
+                inv,
+            };
+            let t = self.textured8(tex, idx, mat_idx, &bary, n);
+            if self.debug.is_false_colour() && self.debug != DebugView::Overdraw {
+                let c = self.debug_values(t.n, t.base, t.roughness, t.metallic, dist);
+                return V3x8::select(crate::simd::mask_from_bits(bg_bits), V3x8::zero(), c);
+            }
+            (t.params, t.emissive, t.n, t.ao)
+        } else {
+            if self.debug.is_false_colour() && self.debug != DebugView::Overdraw {
+                let c = self.debug_colour(n, mat_idx, dist);
+                return V3x8::select(crate::simd::mask_from_bits(bg_bits), V3x8::zero(), c);
+            }
+            let (params, emissive) = self.materials.gather(mat_idx);
+            (params, emissive, n, F8::ONE)
+        };
         let surf = Surface8::new(n, v, &params);
         let mut c = emissive;
         if LIGHTS {
@@ -351,13 +424,15 @@ impl<'a> ShadeCtx<'a> {
             }
         }
         if let (true, Some(ibl), true) = (IBL, self.environment, self.env_lighting) {
-            c += match &self.mc {
+            let e = match &self.mc {
                 Some(mc) => {
                     let row = y * self.width + x;
                     mc.shade8(&params, n, v, std::array::from_fn(|i| row + i as u32))
                 }
                 None => ibl.shade8(&params, n, v, surf.nv),
             };
+            // Occlusion (textured variant; 1 otherwise) dims the image light only.
+            c += if TEX { e * ao } else { e };
         }
         let c = finite_or_zero(c);
         if bg_bits != 0 {
@@ -368,7 +443,154 @@ impl<'a> ShadeCtx<'a> {
     }
 }
 
+/// Perspective-correct barycentrics of 8 pixels and what their screen derivatives need:
+/// b_k = u_k / Σu with u_k = M_k·(x, y, 1), so ∂b_k/∂x = (M_kx − b_k Σ_j M_jx) / Σu.
+struct Bary8 {
+    b: [F8; 3],
+    /// M_kx and M_ky (the matrix's first two columns).
+    dx: [F8; 3],
+    dy: [F8; 3],
+    /// 1 / Σu.
+    inv: F8,
+}
+
+impl Bary8 {
+    /// ∂b/∂x and ∂b/∂y per vertex.
+    #[inline(always)]
+    fn derivatives(&self) -> ([F8; 3], [F8; 3]) {
+        let sx = self.dx[0] + self.dx[1] + self.dx[2];
+        let sy = self.dy[0] + self.dy[1] + self.dy[2];
+        let d = |m: &[F8; 3], s: F8| std::array::from_fn(|k| (m[k] - self.b[k] * s) * self.inv);
+        (d(&self.dx, sx), d(&self.dy, sy))
+    }
+}
+
+/// What the textured path hands back: the per-pixel material, the mapped normal and the
+/// occlusion (plus the raw values, for the debug views).
+struct Textured8 {
+    params: BrdfParams8,
+    emissive: V3x8,
+    n: V3x8,
+    ao: F8,
+    base: V3x8,
+    metallic: F8,
+    roughness: F8,
+}
+
+/// Σ_k a_k · b_k over the three vertices.
+#[inline(always)]
+fn interp8(a: [F8; 3], b: &[F8; 3]) -> F8 {
+    a[0].mul_add(b[0], a[1].mul_add(b[1], a[2] * b[2]))
+}
+
 impl ShadeCtx<'_> {
+    /// The textured material of 8 pixels (see DESIGN.md, "Textures"): factors × texels,
+    /// the tangent-space normal map, occlusion. `n` is the interpolated unit normal.
+    #[inline(always)]
+    fn textured8(
+        &self,
+        tex: &[TexTri],
+        idx: [u32; 8],
+        mat: [u32; 8],
+        bary: &Bary8,
+        n: V3x8,
+    ) -> Textured8 {
+        let m = &self.materials;
+        let [u0, v0, u1, v1, u2, v2] = gather_with(tex, idx, |t| {
+            [
+                t.uv[0].x, t.uv[0].y, t.uv[1].x, t.uv[1].y, t.uv[2].x, t.uv[2].y,
+            ]
+        });
+        let (us, vs) = ([u0, u1, u2], [v0, v1, v2]);
+        let (bx, by) = bary.derivatives();
+        let (u, v) = (interp8(us, &bary.b), interp8(vs, &bary.b));
+        let (dudx, dvdx) = (interp8(us, &bx), interp8(vs, &bx));
+        let (dudy, dvdy) = (interp8(us, &by), interp8(vs, &by));
+        let textures = self.textures;
+        // A slot every lane leaves untextured reads as 1 without a fetch.
+        let sample = |slot: usize, default: u32| -> Option<V3x8> {
+            let ids = mat.map(|i| m.tex[slot][i as usize]);
+            if ids.iter().all(|&t| t == default) {
+                return None;
+            }
+            Some(textures.sample_grad8(ids, u, v, dudx, dvdx, dudy, dvdy))
+        };
+        let factor3 = |a: &[Vec<f32>; 3]| {
+            V3x8::new(
+                gather8(&a[0], mat),
+                gather8(&a[1], mat),
+                gather8(&a[2], mat),
+            )
+        };
+        let mut base = factor3(&m.base);
+        if let Some(t) = sample(TEX_BASE, TextureSet::WHITE) {
+            base = base.hadamard(t);
+        }
+        let mut metallic = gather8(&m.metallic, mat);
+        let mut roughness = gather8(&m.roughness_factor, mat);
+        if let Some(t) = sample(TEX_MR, TextureSet::WHITE) {
+            metallic *= t.z;
+            roughness *= t.y;
+        }
+        let mut emissive = factor3(&m.emissive);
+        if let Some(t) = sample(TEX_EMISSIVE, TextureSet::WHITE) {
+            emissive = emissive.hadamard(t);
+        }
+        let mut ao = F8::ONE;
+        if let Some(t) = sample(TEX_OCCLUSION, TextureSet::WHITE) {
+            let s = gather8(&m.occlusion_strength, mat);
+            ao = s.mul_add(t.x - F8::ONE, F8::ONE);
+        }
+        let mut nm = n;
+        if let Some(t) = sample(TEX_NORMAL, TextureSet::FLAT_NORMAL) {
+            let tw = gather_with(tex, idx, |t| {
+                [
+                    t.t[0].x, t.t[0].y, t.t[0].z, t.t[0].w, t.t[1].x, t.t[1].y, t.t[1].z, t.t[1].w,
+                    t.t[2].x, t.t[2].y, t.t[2].z, t.t[2].w,
+                ]
+            });
+            let c = |k: usize| interp8([tw[k], tw[k + 4], tw[k + 8]], &bary.b);
+            let tan = V3x8::new(c(0), c(1), c(2));
+            let sign = select(c(3).simd_lt(F8::ZERO), -F8::ONE, F8::ONE);
+            let scale = gather8(&m.normal_scale, mat);
+            let tn = V3x8::new(
+                t.x.mul_add(splat(2.0), -F8::ONE) * scale,
+                t.y.mul_add(splat(2.0), -F8::ONE) * scale,
+                t.z.mul_add(splat(2.0), -F8::ONE),
+            );
+            nm = normal_map8(n, tan, sign, tn);
+        }
+        let reflectance = gather8(&m.reflectance, mat);
+        Textured8 {
+            params: BrdfParams8::new8(base, metallic, roughness, reflectance),
+            emissive,
+            n: nm,
+            ao,
+            base,
+            metallic,
+            roughness,
+        }
+    }
+
+    /// Debug false colours from per-pixel values (the textured path's).
+    fn debug_values(&self, n: V3x8, base: V3x8, rough: F8, metal: F8, dist: F8) -> V3x8 {
+        let half = splat(0.5);
+        match self.debug {
+            DebugView::Normals => V3x8::new(
+                n.x.mul_add(half, half),
+                n.y.mul_add(half, half),
+                n.z.mul_add(half, half),
+            ),
+            DebugView::BaseColor => base,
+            DebugView::Roughness => V3x8::new(rough, rough, rough),
+            DebugView::Metallic => V3x8::new(metal, metal, metal),
+            _ => {
+                let d = F8::ONE / dist.mul_add(splat(0.25), F8::ONE);
+                V3x8::new(d, d, d)
+            }
+        }
+    }
+
     /// The false colour of a debug view for 8 lanes.
     fn debug_colour(&self, n: V3x8, mat: [u32; 8], dist: F8) -> V3x8 {
         let m = &self.materials;
@@ -398,6 +620,35 @@ impl ShadeCtx<'_> {
             }
         }
     }
+}
+
+/// Tangent-space normal mapping (scalar twin: [`normal_map`]): with unit normal `n`,
+/// interpolated tangent `t` (any length), bitangent sign `sign` (±1) and the decoded,
+/// scaled map normal `tn`: T = normalize(t − n (n·t)), B = sign · n × T,
+/// result = normalize(tn.x T + tn.y B + tn.z n). Where t has no component off n (no
+/// tangent frame) the result is `n`.
+#[inline(always)]
+pub fn normal_map8(n: V3x8, t: V3x8, sign: F8, tn: V3x8) -> V3x8 {
+    let t = t - n * n.dot(t);
+    let ok = t.length_squared().simd_gt(splat(1e-12));
+    let t = t.normalize_or_zero();
+    let b = n.cross(t) * sign;
+    let mapped = (t * tn.x + b * tn.y + n * tn.z).normalize_or_zero();
+    // A map normal that cancels to zero keeps the mesh normal too.
+    let ok = ok & mapped.length_squared().simd_gt(F8::ZERO);
+    V3x8::select(ok, mapped, n)
+}
+
+/// Scalar twin of [`normal_map8`].
+pub fn normal_map(n: Vec3, t: Vec3, sign: f32, tn: Vec3) -> Vec3 {
+    let t = t - n * n.dot(t);
+    if t.length_squared() <= 1e-12 {
+        return n;
+    }
+    let t = t.normalize();
+    let b = n.cross(t) * sign;
+    let mapped = (t * tn.x + b * tn.y + n * tn.z).normalize_or_zero();
+    if mapped == Vec3::ZERO { n } else { mapped }
 }
 
 /// Make radiance safe to store: NaN → 0, negative → 0, +Inf → f32::MAX (an overflowing

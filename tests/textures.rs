@@ -1,0 +1,427 @@
+//! Textures: the sampler lane for lane against its scalar twin and an f64 oracle, the
+//! per-pixel material and normal-map twins, the built-in textured scene's assets, and the
+//! textured rasterizer against the path-traced reference.
+
+use crate::common::{Rng, builtin};
+use glam::{DVec3, Vec2, Vec3};
+use specula::render::{self, RenderOptions};
+use specula::scene::procedural;
+use specula::shade::brdf::{BrdfParams, BrdfParams8};
+use specula::shade::{normal_map, normal_map8};
+use specula::simd::{F8, V3x8};
+use specula::texture::{TextureSet, Wrap, wrap_index};
+
+#[test]
+fn builtin_textures_are_what_the_generator_makes() {
+    let dir = specula::assets::root().join("textures");
+    for img in procedural::textures() {
+        let png = procedural::png(&img);
+        let path = dir.join(img.name);
+        if std::env::var_os("SPECULA_REGENERATE_TEXTURES").is_some() {
+            std::fs::write(&path, &png).unwrap();
+        }
+        let on_disk = std::fs::read(&path).unwrap_or_default();
+        assert!(
+            on_disk == png,
+            "{} differs from src/scene/procedural.rs (regenerate with SPECULA_REGENERATE_TEXTURES=1)",
+            path.display()
+        );
+    }
+}
+
+/// A small set of textures with odd sizes and every wrap mode.
+fn test_set(rng: &mut Rng) -> TextureSet {
+    let mut s = TextureSet::new();
+    for (i, (w, h)) in [(7u32, 5u32), (16, 16), (33, 9), (1, 4)]
+        .into_iter()
+        .enumerate()
+    {
+        let texels = (0..w * h)
+            .map(|_| [rng.f32(), rng.f32() * 4.0, rng.f32(), 1.0])
+            .collect();
+        let wrap = [
+            [Wrap::Repeat, Wrap::Clamp, Wrap::Mirror][i % 3],
+            [Wrap::Mirror, Wrap::Repeat, Wrap::Clamp][i % 3],
+        ];
+        s.add_linear("t", w, h, texels, wrap);
+    }
+    s
+}
+
+/// The trilinear sample written out directly from the definition, in f64.
+fn oracle(s: &TextureSet, tex: u32, uv: Vec2, dx: Vec2, dy: Vec2) -> DVec3 {
+    let info = &s.textures[tex as usize];
+    let (w, h) = (info.width() as f64, info.height() as f64);
+    let rho2 = ((dx.x as f64 * w).powi(2) + (dx.y as f64 * h).powi(2))
+        .max((dy.x as f64 * w).powi(2) + (dy.y as f64 * h).powi(2));
+    let top = (info.levels.len() - 1) as f64;
+    let lod = if rho2 > 0.0 { 0.5 * rho2.log2() } else { 0.0 };
+    let lod = lod.clamp(0.0, top);
+    let bilinear = |l: usize| {
+        let lv = info.levels[l];
+        let x = uv.x as f64 * lv.width as f64 - 0.5;
+        let y = uv.y as f64 * lv.height as f64 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let t = |i: f64, j: f64| {
+            let xi = wrap_index(i as i64, lv.width, info.wrap[0]);
+            let yi = wrap_index(j as i64, lv.height, info.wrap[1]);
+            let p = s.texels[(lv.offset + yi * lv.width + xi) as usize];
+            DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+        };
+        let a = t(x0, y0) * (1.0 - fx) + t(x0 + 1.0, y0) * fx;
+        let b = t(x0, y0 + 1.0) * (1.0 - fx) + t(x0 + 1.0, y0 + 1.0) * fx;
+        a * (1.0 - fy) + b * fy
+    };
+    let l0 = lod.floor();
+    let c0 = bilinear(l0 as usize);
+    if l0 as usize + 1 > top as usize {
+        return c0;
+    }
+    c0 * (1.0 - (lod - l0)) + bilinear(l0 as usize + 1) * (lod - l0)
+}
+
+#[test]
+fn sampler_lanes_equal_scalar_and_match_the_f64_oracle() {
+    let mut rng = Rng(0x7e57);
+    let s = test_set(&mut rng);
+    let n_tex = s.textures.len() as u32;
+    let mut worst = 0.0f64;
+    for case in 0..4000 {
+        // Half the spans read one texture (the common case), half mix textures per lane.
+        let one = rng.next_u64() % n_tex as u64;
+        let tex: [u32; 8] = std::array::from_fn(|_| {
+            if case % 2 == 0 {
+                one as u32
+            } else {
+                (rng.next_u64() % n_tex as u64) as u32
+            }
+        });
+        let mut g = || std::array::from_fn::<f32, 8, _>(|_| rng.range(-2.5, 3.5));
+        let (u, v) = (g(), g());
+        // Derivatives from magnified (1e-4) to far beyond the coarsest level (2).
+        let mut d = || {
+            std::array::from_fn::<f32, 8, _>(|_| {
+                let e = rng.range(-4.0, 0.5);
+                10f32.powf(e) * if rng.f32() < 0.5 { -1.0 } else { 1.0 }
+            })
+        };
+        let (ux, vx, uy, vy) = (d(), d(), d(), d());
+        let out = s.sample_grad8(
+            tex,
+            F8::from(u),
+            F8::from(v),
+            F8::from(ux),
+            F8::from(vx),
+            F8::from(uy),
+            F8::from(vy),
+        );
+        for i in 0..8 {
+            let (uv, dx, dy) = (
+                Vec2::new(u[i], v[i]),
+                Vec2::new(ux[i], vx[i]),
+                Vec2::new(uy[i], vy[i]),
+            );
+            let scalar = s.sample_grad(tex[i], uv, dx, dy);
+            assert_eq!(out.lane(i), scalar, "lane {i} case {case}");
+            let o = oracle(&s, tex[i], uv, dx, dy);
+            let e = (scalar.as_dvec3() - o).abs().max_element();
+            worst = worst.max(e);
+        }
+    }
+    println!("sampler vs f64 oracle: worst absolute error {worst:.2e} (texels in [0, 4])");
+    // f32 weights and lod against f64: a few ulps of values up to 4 (measured ~1e-6).
+    assert!(worst < 1e-5, "worst {worst}");
+}
+
+#[test]
+fn wrap_modes_at_the_sampler() {
+    let mut rng = Rng(3);
+    let s = test_set(&mut rng);
+    let z = Vec2::ZERO;
+    // Texture 2 (16×16): clamp in u, repeat in v.
+    let at = |t: u32, u: f32, v: f32| s.sample_grad(t, Vec2::new(u, v), z, z);
+    // Shifted coordinates are equal up to f32 rounding of u·size (a few ulps of the weights).
+    let same = |a: Vec3, b: Vec3| assert!((a - b).abs().max_element() < 1e-5, "{a:?} vs {b:?}");
+    // Texture 3 (16×16): clamp in u, repeat in v.
+    same(at(3, 1.7, 0.3), at(3, 1.0, 0.3));
+    same(at(3, 0.4, 1.3), at(3, 0.4, 0.3));
+    assert!((at(3, 0.4, 0.3) - at(3, 0.4, 0.6)).abs().max_element() > 1e-3);
+    // Texture 2 (7×5): repeat in u, mirror in v.
+    same(at(2, 1.25, 0.5), at(2, 0.25, 0.5));
+    same(at(2, 0.25, -0.2), at(2, 0.25, 0.2));
+    same(at(2, 0.25, 1.2), at(2, 0.25, 0.8));
+    // NaN coordinates read a texel, not garbage.
+    assert!(at(2, f32::NAN, f32::INFINITY).is_finite());
+}
+
+#[test]
+fn per_pixel_material_and_normal_map_lanes_equal_scalar() {
+    let mut rng = Rng(0xb0b);
+    for _ in 0..2000 {
+        let base: [Vec3; 8] = std::array::from_fn(|_| Vec3::new(rng.f32(), rng.f32(), rng.f32()));
+        let mut g = || std::array::from_fn::<f32, 8, _>(|_| rng.range(-0.1, 1.1));
+        let (m, r, f) = (g(), g(), g());
+        let p8 = BrdfParams8::new8(
+            V3x8::from_lanes(base),
+            F8::from(m),
+            F8::from(r),
+            F8::from(f),
+        );
+        for i in 0..8 {
+            let p = BrdfParams::new(base[i], m[i], r[i], f[i]);
+            assert_eq!(p8.f0.lane(i), p.f0);
+            assert_eq!(p8.diffuse.lane(i), p.diffuse);
+            assert_eq!(p8.f90.to_array()[i], p.f90);
+            assert_eq!(p8.alpha.to_array()[i], p.alpha);
+        }
+        let mut v3 = |s: f32| -> [Vec3; 8] {
+            std::array::from_fn(|_| Vec3::new(rng.range(-s, s), rng.range(-s, s), rng.range(-s, s)))
+        };
+        let n: [Vec3; 8] = v3(1.0).map(|v| v.normalize_or(Vec3::Y));
+        let t = v3(2.0);
+        let tn = v3(1.0);
+        let sign: [f32; 8] = std::array::from_fn(|i| if i % 3 == 0 { -1.0 } else { 1.0 });
+        let o = normal_map8(
+            V3x8::from_lanes(n),
+            V3x8::from_lanes(t),
+            F8::from(sign),
+            V3x8::from_lanes(tn),
+        );
+        for i in 0..8 {
+            let s = normal_map(n[i], t[i], sign[i], tn[i]);
+            let e = (o.lane(i) - s).abs().max_element();
+            // The 8-lane normalisation and dot products round differently from glam's
+            // (measured up to ~6e-7 on unit vectors); allow 2e-6.
+            assert!(e < 2e-6, "lane {i}: {:?} vs {s:?}", o.lane(i));
+        }
+    }
+}
+
+#[test]
+fn normal_map_tilts_toward_image_up() {
+    // A map whose every texel tilts the normal toward the image's top (green > ½): on the
+    // built-in's floor orientation (plane facing +Y, v running toward +z), image-up is −z,
+    // so the shaded normal must lean to −z. This pins the tangent convention (MikkTSpace
+    // fed (u, 1 − v), bitangent = sign · n × t) that all three renderers share.
+    let dir = crate::common::temp_dir("normal_map_up");
+    let tn = Vec3::new(0.0, 0.6, 0.8);
+    let texel = ((tn * 0.5 + 0.5) * 255.0).round();
+    let img = image::RgbaImage::from_pixel(
+        4,
+        4,
+        image::Rgba([texel.x as u8, texel.y as u8, texel.z as u8, 255]),
+    );
+    img.save(dir.join("n.png")).unwrap();
+    let toml = r#"
+[camera]
+eye = [0.0, 3.0, 0.0001]
+target = [0.0, 0.0, 0.0]
+up = [0.0, 0.0, -1.0]
+[image]
+width = 32
+height = 32
+[[material]]
+name = "m"
+normal_map = "n.png"
+[[mesh]]
+plane = { size = [4.0, 4.0] }
+material = "m"
+"#;
+    let s = specula::scene::file::parse_str(toml, &dir.join("s.toml"), &dir, "s").unwrap();
+    assert!(s.is_textured());
+    let opts = RenderOptions {
+        debug: specula::shade::DebugView::Normals,
+        ..RenderOptions::default()
+    };
+    let (frame, _) = render::render(&s, 32, 32, None, opts);
+    let c = frame.linear()[16 * 32 + 16];
+    let n = c * 2.0 - Vec3::ONE;
+    let expect = Vec3::new(0.0, 0.8, -0.6);
+    assert!(
+        (n - expect).length() < 0.02,
+        "normal {n:?}, expected {expect:?}"
+    );
+}
+
+#[test]
+fn textured_builtin_uses_its_textures() {
+    let (w, h) = (96, 54);
+    let s = builtin("textured", w, h);
+    assert!(s.is_textured());
+    let (a, st) = render::render(&s, w, h, None, RenderOptions::default());
+    assert_eq!(st.variant.map(|v| v.name()), Some("lights+textures"));
+    let mut plain = s.clone();
+    for m in &mut plain.materials {
+        m.textures = Default::default();
+    }
+    let (b, st) = render::render(&plain, w, h, None, RenderOptions::default());
+    assert_eq!(st.variant.map(|v| v.name()), Some("lights"));
+    let (la, lb) = (a.linear(), b.linear());
+    let differ = la
+        .iter()
+        .zip(&lb)
+        .filter(|(x, y)| (**x - **y).abs().max_element() > 0.05)
+        .count();
+    // The textures change most of the frame (floor and wall cover ~all of it).
+    assert!(
+        differ > la.len() / 2,
+        "only {differ} of {} pixels changed",
+        la.len()
+    );
+    assert!(la.iter().all(|c| c.is_finite()));
+}
+
+/// The built-in textured scene with its textures magnified (uvs × 0.03, so a texel covers
+/// several pixels even at the floor's grazing back): the rasterizer then reads level 0, as
+/// the path tracer does. (At × 0.15 the back of the floor is minified — lod > 0 mixes gold
+/// and white squares there, worst error 58× — and at × 0.06 a few grazing pixels still
+/// are: worst 1.6e-2, mean 1.9e-5. That is the mip filter at work, tested elsewhere.)
+fn magnified_textured(w: u32, h: u32) -> specula::scene::Scene {
+    let mut s = builtin("textured", w, h);
+    for m in &mut s.meshes {
+        for uv in &mut m.uvs {
+            *uv *= 0.03;
+        }
+    }
+    s
+}
+
+#[test]
+fn textured_punctual_lights_agree_with_the_reference_inside_triangles() {
+    let (w, h) = (160, 90);
+    let mut s = magnified_textured(w, h);
+    s.environment.lighting = false;
+    s.environment.background = false;
+    let (frame, _) = render::render(&s, w, h, None, RenderOptions::default());
+    let (env, _) = specula::env::load::load_environment(&s.environment).unwrap();
+    let set = specula::pathtrace::ReferenceSettings {
+        visibility: false,
+        pixel_centres: true,
+        ..specula::pathtrace::ReferenceSettings::for_scene(&s, 1)
+    };
+    let reference = specula::pathtrace::render_reference(&s, &env, &set, false).unwrap();
+    let ids = frame.id_rows();
+    let raster = frame.linear();
+    let peak = reference
+        .radiance
+        .iter()
+        .map(|c| c.max_element())
+        .fold(0.0, f32::max);
+    let (mut compared, mut worst, mut sum) = (0, 0.0f32, 0.0f64);
+    let wu = w as usize;
+    for y in 1..h as usize - 1 {
+        for x in 1..wu - 1 {
+            let id = ids[y * wu + x];
+            let interior = id != specula::shade::NO_TRIANGLE
+                && (0..9).all(|k| ids[(y + k / 3 - 1) * wu + x + k % 3 - 1] == id);
+            if !interior {
+                continue;
+            }
+            let (a, b) = (raster[y * wu + x], reference.radiance[y * wu + x]);
+            let e = ((a - b).abs() / b.max(Vec3::splat(1e-3 * peak))).max_element();
+            worst = worst.max(e);
+            sum += e as f64;
+            compared += 1;
+        }
+    }
+    let mean = sum / compared as f64;
+    println!("textured punctual agreement: {compared} px, worst {worst:.2e}, mean {mean:.2e}");
+    assert!(compared > 5000, "only {compared} interior pixels");
+    // Same texel fetches (level 0, bilinear) and the same per-point material, normal map
+    // and BRDF on both sides; what differs is the uv at the pixel (barycentrics from the
+    // matrix vs the ray hit, ~1e-6) and the position (from depth vs the hit). Measured:
+    // worst 1.4e-4, mean 1.6e-5; the bounds are the untextured test's 1e-3 for the worst
+    // pixel and 1e-4 for the mean.
+    assert!(mean < 1e-4, "mean relative error {mean}");
+    assert!(worst < 1e-3, "worst relative error {worst}");
+}
+
+#[test]
+fn textured_image_light_error_is_bounded() {
+    use specula::env::ibl::{Ibl, IblSettings};
+    use specula::shade::ImageLight;
+    let (w, h) = (96, 54);
+    let s = builtin("textured", w, h);
+    let ibl = Ibl::uncached(&s.environment, &IblSettings::default()).unwrap();
+    let (frame, _) = render::render(
+        &s,
+        w,
+        h,
+        Some(&ibl as &dyn ImageLight),
+        RenderOptions::default(),
+    );
+    let set = specula::pathtrace::ReferenceSettings {
+        visibility: false,
+        ..specula::pathtrace::ReferenceSettings::for_scene(&s, 64)
+    };
+    let reference = specula::pathtrace::render_reference(&s, ibl.env_map(), &set, false).unwrap();
+    let (m, _) = specula::compare::compare(&reference.radiance, &frame.linear(), w, h).unwrap();
+    println!("textured, default IBL vs 64 spp reference: {}", m.report());
+    // Measured: FLIP mean 0.162, relMSE 0.258 (96×54). Besides the split-sum error of the
+    // untextured case (0.171 on spheres), the floor's checker is minified many times: the
+    // reference integrates the texture over each pixel's area, the rasterizer reads one
+    // isotropic trilinear sample, which over-blurs along the grazing direction. Bounds
+    // ~25% above the measured values.
+    assert!(m.flip_mean < 0.2, "FLIP mean {}", m.flip_mean);
+    assert!(m.relmse < 0.33, "relMSE {}", m.relmse);
+}
+
+#[test]
+fn minified_texture_reads_its_mean_and_magnified_its_texels() {
+    // A checker (128 texels, 16-texel squares) seen from straight above; the view spans
+    // 1.75 of the 2-unit plane, so a pixel covers 3.5 · tiles texels per side. With 256 tiles
+    // (~900 texels a pixel) every pixel must read the texture's linear mean (the coarse mip
+    // levels); with ¼ tile (0.875 texel a pixel: level 0) the two square colours themselves.
+    let dir = crate::common::temp_dir("minified_checker");
+    let base =
+        std::fs::canonicalize(specula::assets::root().join("textures/checker_base.png")).unwrap();
+    let run = |tiles: f32| {
+        let toml = format!(
+            r#"
+[camera]
+eye = [0.0, 10.0, 0.0001]
+target = [0.0, 0.0, 0.0]
+up = [0.0, 0.0, -1.0]
+fov_y = 10.0
+[[material]]
+name = "m"
+base_color = [1.0, 1.0, 1.0]
+base_color_map = "{}"
+[[mesh]]
+plane = {{ size = [2.0, 2.0], uv_scale = [{tiles}, {tiles}] }}
+material = "m"
+"#,
+            base.display()
+        );
+        let s = specula::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap();
+        let opts = RenderOptions {
+            debug: specula::shade::DebugView::BaseColor,
+            ..RenderOptions::default()
+        };
+        let (frame, _) = render::render(&s, 32, 32, None, opts);
+        frame.linear()
+    };
+    let lin = |c: [u8; 3]| {
+        Vec3::from_array(c.map(|v| specula::texture::srgb_to_linear(v as f32 / 255.0)))
+    };
+    let (a, b) = (lin([230, 226, 214]), lin([214, 178, 96]));
+    let mean = (a + b) * 0.5;
+    // fov 10° at distance 10: the view is 1.75 wide, inside the 2-wide plane: all covered.
+    for c in run(256.0) {
+        assert!(
+            (c - mean).abs().max_element() < 0.01,
+            "{c:?} vs mean {mean:?}"
+        );
+    }
+    let near = |c: Vec3, t: Vec3| (c - t).abs().max_element() < 0.01;
+    let px = run(0.25);
+    let exact = px.iter().filter(|c| near(**c, a) || near(**c, b)).count();
+    // Squares are ~18 pixels wide: all but the pixels on a square's bilinear edge read one
+    // square's colour.
+    assert!(
+        exact > px.len() * 3 / 4,
+        "{exact} of {} pixels read a square colour",
+        px.len()
+    );
+}
