@@ -25,7 +25,7 @@
 //! read): a 2048² texture with its mips takes 85 MiB. Half floats would halve that at the
 //! cost of a conversion per fetch; not done.
 
-use crate::simd::{F8, V3x8, gather_rgba8};
+use crate::simd::{F8, I8, V3x8, f8_bits_to_i8, gather_rgba8, i8_bits_to_f8, select, splat};
 use glam::{Vec2, Vec3};
 
 /// Largest texture side accepted (a 16384² RGBA f32 texture is 4 GiB before mips).
@@ -272,7 +272,7 @@ impl TextureSet {
 
     /// 8-lane twin of [`Self::sample_grad`]: lane i samples texture `tex[i]` at
     /// (u, v)[i] with derivatives (dudx, dvdx), (dudy, dvdy). Equal to the scalar path lane
-    /// for lane.
+    /// for lane (the same f32 operations in the same order).
     #[allow(clippy::too_many_arguments)]
     pub fn sample_grad8(
         &self,
@@ -284,38 +284,106 @@ impl TextureSet {
         dudy: F8,
         dvdy: F8,
     ) -> V3x8 {
-        let (u, v) = (u.to_array(), v.to_array());
-        let (ux, vx, uy, vy) = (
-            dudx.to_array(),
-            dvdx.to_array(),
-            dudy.to_array(),
-            dvdy.to_array(),
+        if tex.iter().all(|&t| t == tex[0]) {
+            let f = self.footprint8(tex[0], u, v, [dudx, dvdx, dudy, dvdy]);
+            return self.fetch8(tex[0], &f);
+        }
+        let t = {
+            // Lanes read different textures (a span across a material edge): per lane.
+            let (u, v) = (u.to_array(), v.to_array());
+            let d = [dudx, dvdx, dudy, dvdy].map(F8::to_array);
+            let lanes: [Taps; 8] = std::array::from_fn(|i| {
+                taps(
+                    &self.textures[tex[i] as usize],
+                    Vec2::new(u[i], v[i]),
+                    Vec2::new(d[0][i], d[1][i]),
+                    Vec2::new(d[2][i], d[3][i]),
+                )
+            });
+            Taps8 {
+                idx: std::array::from_fn(|k| std::array::from_fn(|c| lanes.map(|t| t.idx[k][c]))),
+                fx: std::array::from_fn(|k| F8::from(lanes.map(|t| t.fx[k]))),
+                fy: std::array::from_fn(|k| F8::from(lanes.map(|t| t.fy[k]))),
+                t: F8::from(lanes.map(|t| t.t)),
+                level: [[0; 8]; 2],
+            }
+        };
+        self.blend8(&t)
+    }
+
+    /// Where 8 lanes that all read texture `tex` fetch from it: texel positions within the
+    /// levels and the weights. It serves every texture of the same size and wrap modes
+    /// ([`Self::fits`]): a material's maps usually share one layout, so the shader computes
+    /// this once per span, not once per map.
+    pub fn footprint8(&self, tex: u32, u: F8, v: F8, d: [F8; 4]) -> Footprint8 {
+        let info = &self.textures[tex as usize];
+        Footprint8 {
+            width: info.width(),
+            height: info.height(),
+            wrap: info.wrap,
+            taps: taps8(info, u, v, d),
+        }
+    }
+
+    /// True when `footprint` (made for another texture) is valid for texture `tex`.
+    pub fn fits(&self, tex: u32, footprint: &Footprint8) -> bool {
+        let info = &self.textures[tex as usize];
+        info.width() == footprint.width
+            && info.height() == footprint.height
+            && info.wrap == footprint.wrap
+    }
+
+    /// Sample texture `tex` at a footprint that [`Self::fits`] it.
+    pub fn fetch8(&self, tex: u32, footprint: &Footprint8) -> V3x8 {
+        assert!(
+            self.fits(tex, footprint),
+            "footprint of another texture layout"
         );
-        let lanes: [Taps; 8] = std::array::from_fn(|i| {
-            taps(
-                &self.textures[tex[i] as usize],
-                Vec2::new(u[i], v[i]),
-                Vec2::new(ux[i], vx[i]),
-                Vec2::new(uy[i], vy[i]),
-            )
-        });
+        let info = &self.textures[tex as usize];
+        let f = &footprint.taps;
+        let mut t = Taps8 {
+            idx: f.idx,
+            fx: f.fx,
+            fy: f.fy,
+            t: f.t,
+            level: f.level,
+        };
+        for k in 0..2 {
+            let off = f.level[k].map(|l| info.levels[l as usize].offset);
+            for c in 0..4 {
+                t.idx[k][c] = std::array::from_fn(|i| f.idx[k][c][i] + off[i]);
+            }
+        }
+        self.blend8(&t)
+    }
+
+    /// Gather and blend the taps (absolute indices).
+    #[inline(always)]
+    fn blend8(&self, t: &Taps8) -> V3x8 {
         let level = |k: usize| {
             let g = |c: usize| {
-                let [r, g, b] = gather_rgba8(&self.texels, lanes.map(|t| t.idx[k][c]));
+                let [r, g, b] = gather_rgba8(&self.texels, t.idx[k][c]);
                 V3x8::new(r, g, b)
             };
-            let fx = F8::from(lanes.map(|t| t.fx[k]));
-            let fy = F8::from(lanes.map(|t| t.fy[k]));
-            let top = lerp8(g(0), g(1), fx);
-            let bot = lerp8(g(2), g(3), fx);
-            lerp8(top, bot, fy)
+            let top = lerp8(g(0), g(1), t.fx[k]);
+            let bot = lerp8(g(2), g(3), t.fx[k]);
+            lerp8(top, bot, t.fy[k])
         };
         let c0 = level(0);
-        if lanes.iter().all(|t| t.t == 0.0) {
+        if t.t.simd_eq(F8::ZERO).all() {
             return c0;
         }
-        lerp8(c0, level(1), F8::from(lanes.map(|t| t.t)))
+        lerp8(c0, level(1), t.t)
     }
+}
+
+/// See [`TextureSet::footprint8`].
+pub struct Footprint8 {
+    width: u32,
+    height: u32,
+    wrap: [Wrap; 2],
+    /// Indices relative to each lane's level.
+    taps: Taps8,
 }
 
 #[inline(always)]
@@ -337,38 +405,148 @@ struct Taps {
     t: f32,
 }
 
-/// Level of detail for derivatives in uv units, on a `w`×`h` level 0.
+/// [`Taps`] of 8 lanes.
+#[derive(Clone, Copy)]
+struct Taps8 {
+    idx: [[[u32; 8]; 4]; 2],
+    fx: [F8; 2],
+    fy: [F8; 2],
+    t: F8,
+    /// Level per lane (for [`taps8`]'s level-relative indices).
+    level: [[u8; 8]; 2],
+}
+
+/// log2 to ~2e-5 absolute (exponent + an atanh series on the mantissa), the same f32
+/// operations as [`log2_approx8`]. A level of detail needs no more: GPUs keep 8 fractional
+/// bits. Zero and denormals give about −127, +∞ and NaN about +128 (both then clamp to a
+/// level).
+#[inline]
+pub fn log2_approx(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let e = ((bits >> 23) & 0xff) as i32 - 127;
+    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let p = s2.mul_add(s2.mul_add(s2.mul_add(1.0 / 7.0, 1.0 / 5.0), 1.0 / 3.0), 1.0);
+    (s * p).mul_add(2.0 * std::f32::consts::LOG2_E, e as f32)
+}
+
+/// 8-lane twin of [`log2_approx`].
+#[inline(always)]
+pub fn log2_approx8(x: F8) -> F8 {
+    let bits = f8_bits_to_i8(x);
+    let e = F8::from_i32x8(((bits >> 23) & I8::splat(0xff)) - I8::splat(127));
+    let m = i8_bits_to_f8((bits & I8::splat(0x007f_ffff)) | I8::splat(0x3f80_0000));
+    let s = (m - F8::ONE) / (m + F8::ONE);
+    let s2 = s * s;
+    let p = s2.mul_add(
+        s2.mul_add(
+            s2.mul_add(splat(1.0 / 7.0), splat(1.0 / 5.0)),
+            splat(1.0 / 3.0),
+        ),
+        F8::ONE,
+    );
+    (s * p).mul_add(splat(2.0 * std::f32::consts::LOG2_E), e)
+}
+
+/// `a > b ? a : b`, spelled out so NaN behaves the same in the scalar and 8-lane paths.
+#[inline(always)]
+fn pick_max(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}
+
+/// Level of detail for derivatives in uv units, on a `w`×`h` level 0:
+/// ½ log2 max(|dx·size|², |dy·size|²) (NaN derivatives count as 0).
 pub fn lod(w: u32, h: u32, dx: Vec2, dy: Vec2) -> f32 {
-    let s = Vec2::new(w as f32, h as f32);
-    let rho2 = (dx * s).length_squared().max((dy * s).length_squared());
-    // log2(ρ) = ½ log2(ρ²); ρ² = 0 gives −∞: level 0.
-    0.5 * rho2.log2()
+    let (sw, sh) = (w as f32, h as f32);
+    let (ax, ay) = (dx.x * sw, dx.y * sh);
+    let (bx, by) = (dy.x * sw, dy.y * sh);
+    let rho2 = pick_max(ax.mul_add(ax, ay * ay), bx.mul_add(bx, by * by));
+    let rho2 = if rho2.is_nan() { 0.0 } else { rho2 };
+    0.5 * log2_approx(rho2)
+}
+
+/// Reduce a coordinate to one period of its wrap mode (so that f32 texel coordinates stay
+/// small): [0, 1] for repeat, [0, 2] for mirror, [−1, 2] for clamp. Non-finite → 0.
+#[inline(always)]
+fn reduce(c: f32, wrap: Wrap) -> f32 {
+    let c = if c.is_finite() { c } else { 0.0 };
+    match wrap {
+        Wrap::Repeat => c - c.floor(),
+        Wrap::Mirror => c - 2.0 * (c * 0.5).floor(),
+        Wrap::Clamp => c.clamp(-1.0, 2.0),
+    }
+}
+
+/// An integer-valued texel coordinate of a reduced coordinate ([`reduce`]) into [0, n).
+#[inline(always)]
+fn wrap_reduced(i: f32, n: f32, wrap: Wrap) -> f32 {
+    match wrap {
+        Wrap::Repeat => {
+            if i < 0.0 {
+                i + n
+            } else if i >= n {
+                i - n
+            } else {
+                i
+            }
+        }
+        Wrap::Clamp => i.clamp(0.0, n - 1.0),
+        Wrap::Mirror => {
+            let i = if i < 0.0 { -1.0 - i } else { i };
+            let i = if i >= 2.0 * n { i - 2.0 * n } else { i };
+            if i >= n { 2.0 * n - 1.0 - i } else { i }
+        }
+    }
+}
+
+/// 8-lane [`reduce`].
+#[inline(always)]
+fn reduce8(c: F8, wrap: Wrap) -> F8 {
+    let c = select(c.is_finite(), c, F8::ZERO);
+    match wrap {
+        Wrap::Repeat => c - c.floor(),
+        Wrap::Mirror => c - splat(2.0) * (c * splat(0.5)).floor(),
+        Wrap::Clamp => c.max(splat(-1.0)).min(splat(2.0)),
+    }
+}
+
+/// 8-lane [`wrap_reduced`].
+#[inline(always)]
+fn wrap_reduced8(i: F8, n: F8, wrap: Wrap) -> F8 {
+    match wrap {
+        Wrap::Repeat => {
+            let i = select(i.simd_lt(F8::ZERO), i + n, i);
+            select(i.simd_ge(n), i - n, i)
+        }
+        Wrap::Clamp => i.max(F8::ZERO).min(n - F8::ONE),
+        Wrap::Mirror => {
+            let i = select(i.simd_lt(F8::ZERO), -F8::ONE - i, i);
+            let n2 = n + n;
+            let i = select(i.simd_ge(n2), i - n2, i);
+            select(i.simd_ge(n), n2 - F8::ONE - i, i)
+        }
+    }
+}
+
+/// The chosen levels and the weight between them.
+#[inline(always)]
+fn levels_of(lod: f32, n: usize) -> (usize, usize, f32) {
+    let top = (n - 1) as f32;
+    let l = lod.max(0.0).min(top);
+    let l0 = l.floor();
+    let (i0, i1) = (l0 as usize, (l0 as usize + 1).min(n - 1));
+    (i0, i1, if i1 == i0 { 0.0 } else { l - l0 })
 }
 
 fn taps(info: &TexInfo, uv: Vec2, dx: Vec2, dy: Vec2) -> Taps {
     let n = info.levels.len();
-    let mut l = lod(info.width(), info.height(), dx, dy);
-    if !l.is_finite() {
-        // NaN derivatives read level 0; +∞ the coarsest.
-        l = if l == f32::INFINITY {
-            (n - 1) as f32
-        } else {
-            0.0
-        };
-    }
-    let l = l.clamp(0.0, (n - 1) as f32);
-    let l0 = l.floor();
-    let t = l - l0;
-    let l0 = l0 as usize;
-    let l1 = (l0 + 1).min(n - 1);
+    let (l0, l1, t) = levels_of(lod(info.width(), info.height(), dx, dy), n);
     let mut out = Taps {
-        t: if l1 == l0 { 0.0 } else { t },
+        t,
         ..Default::default()
     };
-    let (u, v) = (
-        if uv.x.is_finite() { uv.x } else { 0.0 },
-        if uv.y.is_finite() { uv.y } else { 0.0 },
-    );
+    let (u, v) = (reduce(uv.x, info.wrap[0]), reduce(uv.y, info.wrap[1]));
     for (k, li) in [l0, l1].into_iter().enumerate() {
         let lv = info.levels[li];
         let (x0, x1, fx) = axis(u, lv.width, info.wrap[0]);
@@ -381,16 +559,66 @@ fn taps(info: &TexInfo, uv: Vec2, dx: Vec2, dy: Vec2) -> Taps {
     out
 }
 
-/// The two texels along one axis of size `n` around coordinate `c` (uv units) and the
-/// weight of the second.
+/// The two texels along one axis of size `n` around reduced coordinate `c` and the weight
+/// of the second. Texel i covers [i, i + 1) in texel space, centre i + ½.
+#[inline(always)]
 fn axis(c: f32, n: u32, wrap: Wrap) -> (u32, u32, f32) {
-    // Texel space: texel i covers [i, i + 1), centre i + ½. f64 keeps the integer part exact
-    // for coordinates far outside [0, 1].
-    let x = c as f64 * n as f64 - 0.5;
+    let nf = n as f32;
+    let x = c.mul_add(nf, -0.5);
     let x0 = x.floor();
-    let f = (x - x0) as f32;
-    let i0 = x0.clamp(-(1i64 << 40) as f64, (1i64 << 40) as f64) as i64;
-    (wrap_index(i0, n, wrap), wrap_index(i0 + 1, n, wrap), f)
+    let i0 = wrap_reduced(x0, nf, wrap);
+    let i1 = wrap_reduced(x0 + 1.0, nf, wrap);
+    (i0 as u32, i1 as u32, x - x0)
+}
+
+/// 8-lane [`taps`] for lanes that all read one texture (the common case: a span inside one
+/// material); the level may differ per lane. Indices are relative to each lane's level
+/// (`level`); [`TextureSet::fetch8`] adds the level offsets of the texture it reads.
+#[inline(always)]
+fn taps8(info: &TexInfo, u: F8, v: F8, d: [F8; 4]) -> Taps8 {
+    let n = info.levels.len();
+    let (sw, sh) = (splat(info.width() as f32), splat(info.height() as f32));
+    let (ax, ay) = (d[0] * sw, d[1] * sh);
+    let (bx, by) = (d[2] * sw, d[3] * sh);
+    let (ra, rb) = (ax.mul_add(ax, ay * ay), bx.mul_add(bx, by * by));
+    let rho2 = select(ra.simd_gt(rb), ra, rb);
+    let rho2 = select(rho2.is_nan(), F8::ZERO, rho2);
+    let lod = splat(0.5) * log2_approx8(rho2);
+    let top = splat((n - 1) as f32);
+    let l = lod.max(F8::ZERO).min(top);
+    let l0 = l.floor();
+    let l0i = l0.to_array().map(|x| x as usize);
+    let l1i = l0i.map(|x| (x + 1).min(n - 1));
+    let t = select(l0.simd_ge(top), F8::ZERO, l - l0);
+    let (u, v) = (reduce8(u, info.wrap[0]), reduce8(v, info.wrap[1]));
+    let mut out = Taps8 {
+        idx: [[[0; 8]; 4]; 2],
+        fx: [F8::ZERO; 2],
+        fy: [F8::ZERO; 2],
+        t,
+        level: [l0i.map(|l| l as u8), l1i.map(|l| l as u8)],
+    };
+    for (k, li) in [l0i, l1i].into_iter().enumerate() {
+        let lv = li.map(|i| info.levels[i]);
+        let w = F8::from(lv.map(|l| l.width as f32));
+        let h = F8::from(lv.map(|l| l.height as f32));
+        let axis8 = |c: F8, n: F8, wrap: Wrap| {
+            let x = c.mul_add(n, splat(-0.5));
+            let x0 = x.floor();
+            let i0 = wrap_reduced8(x0, n, wrap).trunc_int();
+            let i1 = wrap_reduced8(x0 + F8::ONE, n, wrap).trunc_int();
+            (i0, i1, x - x0)
+        };
+        let (x0, x1, fx) = axis8(u, w, info.wrap[0]);
+        let (y0, y1, fy) = axis8(v, h, info.wrap[1]);
+        let wi = I8::from(lv.map(|l| l.width as i32));
+        let (r0, r1) = (y0 * wi, y1 * wi);
+        let idx = |v: I8| v.to_array().map(|i| i as u32);
+        out.idx[k] = [idx(r0 + x0), idx(r0 + x1), idx(r1 + x0), idx(r1 + x1)];
+        out.fx[k] = fx;
+        out.fy[k] = fy;
+    }
+    out
 }
 
 /// Map an integer texel coordinate into [0, n).

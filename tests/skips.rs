@@ -21,7 +21,14 @@ fn run(s: &Scene, ibl: Option<&Ibl>, opts: RenderOptions) -> (Vec<u32>, Vec<u32>
 
 #[test]
 fn all_skips_on_equal_all_skips_off_bit_for_bit() {
-    for name in ["spheres", "suzanne", "bunny", "lights", "many_lights", "textured"] {
+    for name in [
+        "spheres",
+        "suzanne",
+        "bunny",
+        "lights",
+        "many_lights",
+        "textured",
+    ] {
         let s = builtin(name, 192, 108);
         let ibl = specula::env::needs_preparing(&s.environment).then(|| {
             Ibl::uncached(

@@ -130,8 +130,29 @@ fn sampler_lanes_equal_scalar_and_match_the_f64_oracle() {
         }
     }
     println!("sampler vs f64 oracle: worst absolute error {worst:.2e} (texels in [0, 4])");
-    // f32 weights and lod against f64: a few ulps of values up to 4 (measured ~1e-6).
-    assert!(worst < 1e-5, "worst {worst}");
+    // The sampler's lod comes from `log2_approx` (≤ 2.5e-5 off, tested below); between two
+    // levels whose texels differ by up to 4 that moves a result by ≤ 1e-4. Measured 1.8e-5
+    // (3.6e-7 with an exact log2: the f32 weights alone).
+    assert!(worst < 1e-4, "worst {worst}");
+}
+
+#[test]
+fn log2_approx_is_within_2_5e_5_and_its_lanes_equal_scalar() {
+    use specula::texture::{log2_approx, log2_approx8};
+    let mut worst = 0.0f64;
+    let mut x = 1e-30f32;
+    while x < 1e30 {
+        let xs: [f32; 8] = std::array::from_fn(|i| x * (1.0 + i as f32 * 0.123));
+        let l8 = log2_approx8(F8::from(xs)).to_array();
+        for i in 0..8 {
+            assert_eq!(l8[i], log2_approx(xs[i]));
+            worst = worst.max((l8[i] as f64 - (xs[i] as f64).log2()).abs());
+        }
+        x *= 1.37;
+    }
+    println!("log2_approx: worst absolute error {worst:.2e}");
+    assert!(worst < 2.5e-5, "worst {worst}");
+    assert!(log2_approx(0.0) < -126.0 && log2_approx(f32::INFINITY) > 127.0);
 }
 
 #[test]

@@ -507,13 +507,26 @@ impl ShadeCtx<'_> {
         let (dudx, dvdx) = (interp8(us, &bx), interp8(vs, &bx));
         let (dudy, dvdy) = (interp8(us, &by), interp8(vs, &by));
         let textures = self.textures;
+        // The footprint of the last map sampled: maps of one size and wrap mode share it
+        // (the texel positions and weights are computed once per span, not once per map).
+        let mut last: Option<crate::texture::Footprint8> = None;
         // A slot every lane leaves untextured reads as 1 without a fetch.
-        let sample = |slot: usize, default: u32| -> Option<V3x8> {
+        let mut sample = |slot: usize, default: u32| -> Option<V3x8> {
             let ids = mat.map(|i| m.tex[slot][i as usize]);
             if ids.iter().all(|&t| t == default) {
                 return None;
             }
-            Some(textures.sample_grad8(ids, u, v, dudx, dvdx, dudy, dvdy))
+            if ids.iter().any(|&t| t != ids[0]) {
+                return Some(textures.sample_grad8(ids, u, v, dudx, dvdx, dudy, dvdy));
+            }
+            let t = ids[0];
+            let f = match last.take() {
+                Some(f) if textures.fits(t, &f) => f,
+                _ => textures.footprint8(t, u, v, [dudx, dvdx, dudy, dvdy]),
+            };
+            let c = textures.fetch8(t, &f);
+            last = Some(f);
+            Some(c)
         };
         let factor3 = |a: &[Vec<f32>; 3]| {
             V3x8::new(
