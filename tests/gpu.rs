@@ -15,7 +15,9 @@ use specula::shade::brdf::{self, BrdfParams, KMode};
 
 use crate::common;
 use glam::Vec3;
-use std::path::PathBuf;
+use specula::scene::MaterialTextures;
+use specula::texture::TextureSet;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 const W: u32 = 256;
@@ -23,6 +25,18 @@ const H: u32 = 144;
 
 /// Mean FLIP allowed between the two renderers (the issue's bound).
 const MAX_FLIP: f64 = 0.005;
+/// Mean FLIP allowed on the textured test scene at 256×144. The level of detail differs by
+/// construction (the GPU's derivatives come from 2×2 pixel quads and the driver's own lod
+/// and filter arithmetic, the CPU's are analytic per pixel), and at this size most texels
+/// are minified, so texture edges land on different mip blends. Measured on lavapipe
+/// (Mesa 22.3.6): 0.00486; bound = 1.5 × that. (The same scene at 1024×576 measures
+/// 0.0002, at 2048×1152 0.0001: the model agrees, the filtering footprint does not.)
+const MAX_TEXTURED_FLIP: f64 = 0.0075;
+/// The built-in `textured` scene at 256×144: a 4× tiled checker whose squares switch between
+/// polished metal and rough dielectric, and emissive bricks at 4×, so a different mip blend
+/// at a square's edge changes the shading a lot. Measured on lavapipe: 0.01154 (960×540:
+/// 0.0029, 1920×1080: 0.0013); bound = 1.5 × that.
+const MAX_TEXTURED_BUILTIN_FLIP: f64 = 0.0175;
 /// Fraction of pixels whose coverage (triangle id, or background) must agree.
 const MIN_COVERAGE: f64 = 0.999;
 
@@ -55,13 +69,23 @@ fn heatmap_path(name: &str) -> PathBuf {
 
 /// CPU vs wgpu on one built-in scene: mean FLIP and coverage agreement.
 fn cpu_matches_gpu(name: &str) {
+    cpu_matches_gpu_bound(name, MAX_FLIP);
+}
+
+fn cpu_matches_gpu_bound(name: &str, max_flip: f64) {
     let scene = common::builtin(name, W, H);
-    let ibl = prepare(&scene);
+    assert_cpu_matches_gpu(name, &scene, max_flip);
+}
+
+/// CPU vs wgpu on `scene`: mean FLIP at most `max_flip` and coverage agreement; returns the
+/// metrics.
+fn assert_cpu_matches_gpu(name: &str, scene: &Scene, max_flip: f64) -> compare::Metrics {
+    let ibl = prepare(scene);
     let light = ibl.as_ref().map(|i| i as &dyn ImageLight);
-    let (frame, _) = render::render(&scene, W, H, light, RenderOptions::default());
+    let (frame, _) = render::render(scene, W, H, light, RenderOptions::default());
     let cpu = frame.linear();
     let cpu_ids = frame.id_rows();
-    let g = gpu_frame(&scene, ibl.as_ref());
+    let g = gpu_frame(scene, ibl.as_ref());
     assert_eq!((g.width, g.height), (W, H));
 
     let same = cpu_ids.iter().zip(&g.ids).filter(|(a, b)| a == b).count();
@@ -78,17 +102,18 @@ fn cpu_matches_gpu(name: &str) {
         coverage * 100.0,
         m.rmse
     );
-    if m.flip_mean > MAX_FLIP || coverage < MIN_COVERAGE {
+    if m.flip_mean > max_flip || coverage < MIN_COVERAGE {
         let path = heatmap_path(name);
         compare::heatmap_png(&path, &map, W, H).expect("write heat map");
         panic!(
-            "'{name}': CPU vs wgpu mean FLIP {:.5} (max {MAX_FLIP}), coverage {:.4}% (min {}%); heat map: {}",
+            "'{name}': CPU vs wgpu mean FLIP {:.5} (max {max_flip}), coverage {:.4}% (min {}%); heat map: {}",
             m.flip_mean,
             coverage * 100.0,
             MIN_COVERAGE * 100.0,
             path.display()
         );
     }
+    m
 }
 
 #[test]
@@ -284,4 +309,257 @@ fn gpu_cli_renders_with_wgpu() {
     );
     assert!(stdout.contains("adapter"), "stdout: {stdout}");
     assert!(png.exists());
+}
+
+// ---------------------------------------------------------------------------------------
+// textures
+
+/// Write the textured test scene's PNGs into `dir`: a 64² sRGB checkerboard (base colour), a
+/// 32² metallic-roughness map (metal in B across, roughness in G down), a 64² normal map of
+/// round bumps, a 32² occlusion map (dark rings) and a 16² emissive map (two glowing cells).
+fn write_test_textures(dir: &Path) {
+    let save = |name: &str, w: u32, h: u32, f: &dyn Fn(u32, u32) -> [u8; 4]| {
+        image::RgbaImage::from_fn(w, h, |x, y| image::Rgba(f(x, y)))
+            .save(dir.join(name))
+            .expect("write test texture");
+    };
+    save("base.png", 64, 64, &|x, y| {
+        if (x / 8 + y / 8) % 2 == 0 {
+            [230, 200, 60, 255]
+        } else {
+            [40, 90, 200, 255]
+        }
+    });
+    save("mr.png", 32, 32, &|x, y| {
+        [0, (40 + y * 6) as u8, (x * 8).min(255) as u8, 255]
+    });
+    save("normal.png", 64, 64, &|x, y| {
+        // Bumps of radius 6 texels on a 16-texel grid: the gradient of a cosine cap.
+        let (dx, dy) = ((x % 16) as f32 - 7.5, (y % 16) as f32 - 7.5);
+        let r = (dx * dx + dy * dy).sqrt();
+        let (nx, ny) = if r < 6.0 {
+            let s = 0.8 * (r / 6.0 * std::f32::consts::PI).sin() / r.max(1e-3);
+            (dx * s, dy * s)
+        } else {
+            (0.0, 0.0)
+        };
+        let n = Vec3::new(nx, ny, 1.0).normalize();
+        let q = |c: f32| ((c * 0.5 + 0.5) * 255.0).round() as u8;
+        [q(n.x), q(n.y), q(n.z), 255]
+    });
+    save("ao.png", 32, 32, &|x, y| {
+        let (dx, dy) = (x as f32 - 15.5, y as f32 - 15.5);
+        let r = (dx * dx + dy * dy).sqrt();
+        let v = (160.0 + 95.0 * (r * 0.8).cos()) as u8;
+        [v, v, v, 255]
+    });
+    save("emissive.png", 16, 16, &|x, y| match (x / 4, y / 4) {
+        (1, 1) => [255, 140, 40, 255],
+        (2, 3) => [60, 255, 120, 255],
+        _ => [0, 0, 0, 255],
+    });
+}
+
+/// A floor (checker, metallic-roughness, normal and occlusion maps, repeat, tiled 3×), a
+/// wall facing the camera (base colour, normal, emissive, occlusion at strength 0.7, mirror
+/// wrap over uvs to 2.5 × 1.5) and a double-sided card seen from behind (clamp wrap), under
+/// a uniform sky and two punctual lights.
+const TEXTURED_TOML: &str = r#"
+[camera]
+eye = [0.0, 1.5, 3.4]
+target = [0.0, 0.4, 0.0]
+fov_y = 45.0
+
+[image]
+width = 256
+height = 144
+
+[environment]
+color = [0.55, 0.6, 0.7]
+
+[[material]]
+name = "floor"
+base_color = [1.0, 1.0, 1.0]
+metallic = 1.0
+roughness = 1.0
+base_color_map = "base.png"
+metallic_roughness_map = "mr.png"
+normal_map = "normal.png"
+occlusion_map = "ao.png"
+
+[[material]]
+name = "wall"
+base_color = [0.9, 0.9, 0.9]
+roughness = 0.6
+emissive = [3.0, 3.0, 3.0]
+base_color_map = "base.png"
+normal_map = "normal.png"
+normal_scale = 0.8
+occlusion_map = "ao.png"
+occlusion_strength = 0.7
+emissive_map = "emissive.png"
+wrap = "mirror"
+
+[[material]]
+name = "card"
+base_color = [1.0, 0.9, 0.8]
+metallic = 0.5
+roughness = 0.8
+base_color_map = "base.png"
+metallic_roughness_map = "mr.png"
+normal_map = "normal.png"
+wrap = "clamp"
+double_sided = true
+
+[[mesh]]
+plane = { size = [6.0, 6.0], uv_scale = [3.0, 3.0] }
+material = "floor"
+
+[[mesh]]
+plane = { size = [2.0, 1.2], uv_scale = [2.5, 1.5] }
+material = "wall"
+rotate = [90.0, 0.0, 0.0]
+translate = [-0.7, 0.6, -1.0]
+
+[[mesh]]
+plane = { size = [1.0, 1.0], uv_scale = [1.4, 1.4] }
+material = "card"
+rotate = [-90.0, 25.0, 0.0]
+translate = [1.2, 0.6, 0.2]
+
+[[light]]
+type = "directional"
+direction = [-0.4, -0.8, -0.5]
+intensity = 2.0
+
+[[light]]
+type = "point"
+position = [0.5, 1.5, 1.5]
+color = [1.0, 0.8, 0.6]
+intensity = 4.0
+"#;
+
+/// The textured test scene, its PNGs written to a temp dir named after `test`.
+fn textured_scene(test: &str) -> Scene {
+    let dir = common::temp_dir(test);
+    write_test_textures(&dir);
+    let path = dir.join("textured.toml");
+    let scene = specula::scene::file::parse_str(TEXTURED_TOML, &path, &dir, "textured")
+        .expect("the textured test scene parses");
+    assert!(scene.is_textured());
+    // 2 built-ins + 5 files per material that uses them (each material loads its own).
+    assert!(scene.textures.textures.len() > 7);
+    scene
+}
+
+/// The same scene with some texture slots emptied (`keep` says which survive).
+fn without_textures(scene: &Scene, keep: impl Fn(&mut MaterialTextures)) -> Scene {
+    let mut s = scene.clone();
+    for m in &mut s.materials {
+        keep(&mut m.textures);
+    }
+    s
+}
+
+/// Every texture of the pool is on the device with all its levels, and each level holds
+/// the pool's texels (row 0 first): exactly in Rgba32Float, to f16 rounding otherwise.
+#[test]
+fn gpu_uploads_every_texture_level() {
+    let scene = textured_scene("gpu-tex-upload");
+    let r = gpu::GpuRenderer::new(&scene, None, 64, 36).unwrap_or_else(|e| panic!("{e}"));
+    let set: &TextureSet = &scene.textures;
+    let on_gpu = r.textures();
+    assert_eq!(on_gpu.len(), set.textures.len());
+    let f32_format = r.float32_cubes();
+    let mut levels = 0;
+    for (i, (g, t)) in on_gpu.iter().zip(&set.textures).enumerate() {
+        assert_eq!((g.width, g.height), (t.width(), t.height()), "texture {i}");
+        assert_eq!(g.mip_levels as usize, t.levels.len(), "texture {i}");
+        assert_eq!(
+            g.format,
+            if f32_format {
+                wgpu::TextureFormat::Rgba32Float
+            } else {
+                wgpu::TextureFormat::Rgba16Float
+            }
+        );
+        for (k, l) in t.levels.iter().enumerate() {
+            let got = r.read_texture_level(i, k as u32).expect("read level");
+            let want = &set.texels[l.offset as usize..(l.offset + l.width * l.height) as usize];
+            assert_eq!(got.len(), want.len(), "texture {i} level {k}");
+            for (j, (a, b)) in got.iter().zip(want).enumerate() {
+                for c in 0..4 {
+                    let tol = if f32_format { 0.0 } else { b[c].abs() * 1e-3 };
+                    assert!(
+                        (a[c] - b[c]).abs() <= tol,
+                        "texture {i} level {k} texel {j}: GPU {a:?}, pool {b:?}"
+                    );
+                }
+            }
+            levels += 1;
+        }
+    }
+    eprintln!(
+        "gpu textures: {} textures, {levels} levels, {:?}",
+        on_gpu.len(),
+        on_gpu[0].format
+    );
+}
+
+/// The textures are used: the GPU image of the textured scene differs clearly from the same
+/// scene without textures, and from the scene with any one slot emptied.
+#[test]
+fn gpu_textures_change_the_image() {
+    let scene = textured_scene("gpu-tex-used");
+    let ibl = prepare(&scene);
+    let full = gpu_frame(&scene, ibl.as_ref());
+    let flip = |s: &Scene| {
+        let g = gpu_frame(s, ibl.as_ref());
+        assert_eq!(g.ids, full.ids, "textures must not change coverage");
+        compare::compare(&full.radiance, &g.radiance, W, H)
+            .expect("compare")
+            .0
+            .flip_mean
+    };
+    let none = flip(&without_textures(&scene, |t| {
+        *t = MaterialTextures::default()
+    }));
+    eprintln!("gpu textured vs untextured: mean FLIP {none:.4}");
+    // Measured on lavapipe: 0.505 without any texture; 0.472 / 0.226 / 0.061 / 0.176 / 0.084
+    // without the base colour / metallic-roughness / normal / occlusion / emissive map alone.
+    // The bounds are ~10× (and 25×) below: a slot bound to the wrong texture or not read
+    // would fail them, 0.002 is still 2.5× the CPU-vs-GPU mean on this scene.
+    assert!(
+        none > 0.05,
+        "textures barely change the image: mean FLIP {none:.4}"
+    );
+    let slots: [(&str, fn(&mut MaterialTextures)); 5] = [
+        ("base colour", |t| t.base_color = None),
+        ("metallic-roughness", |t| t.metallic_roughness = None),
+        ("normal", |t| t.normal = None),
+        ("occlusion", |t| t.occlusion = None),
+        ("emissive", |t| t.emissive = None),
+    ];
+    for (name, clear) in slots {
+        let d = flip(&without_textures(&scene, clear));
+        eprintln!("gpu textured vs without the {name} map: mean FLIP {d:.4}");
+        assert!(
+            d > 0.002,
+            "the {name} map barely changes the image: mean FLIP {d:.4}"
+        );
+    }
+}
+
+/// CPU rasterizer vs wgpu on the textured test scene (every slot, every wrap mode, a
+/// double-sided back face).
+#[test]
+fn gpu_matches_cpu_textured_test_scene() {
+    let scene = textured_scene("gpu-tex-cpu");
+    assert_cpu_matches_gpu("textured-test", &scene, MAX_TEXTURED_FLIP);
+}
+
+/// CPU rasterizer vs wgpu on the built-in `textured` scene (environment map).
+#[test]
+fn gpu_matches_cpu_textured_builtin() {
+    cpu_matches_gpu_bound("textured", MAX_TEXTURED_BUILTIN_FLIP);
 }

@@ -466,7 +466,8 @@ fn vertex_words(scene: &Scene, textured: bool) -> (Vec<u32>, Vec<(u32, u32)>) {
     for (mi, mesh) in scene.meshes.iter().enumerate() {
         let first = (out.len() / stride) as u32;
         let nm: Mat3 = mesh.normal_matrix();
-        // Tangents are vectors on the surface: the model matrix, not the normal matrix.
+        // Tangents are vectors on the surface: the model matrix, not the normal matrix;
+        // normalised per vertex as raster::transform does.
         let tm = Mat3::from_mat4(mesh.transform);
         for tri in &mesh.indices {
             for &v in tri {
@@ -477,7 +478,7 @@ fn vertex_words(scene: &Scene, textured: bool) -> (Vec<u32>, Vec<(u32, u32)>) {
                 if textured {
                     let uv = mesh.uvs.get(v as usize).copied().unwrap_or_default();
                     let t = mesh.tangents.get(v as usize).copied().unwrap_or_default();
-                    let tw = tm * t.truncate();
+                    let tw = (tm * t.truncate()).normalize_or_zero();
                     out.extend([uv.x, uv.y, tw.x, tw.y, tw.z, t.w].map(f32::to_bits));
                 }
             }

@@ -444,7 +444,7 @@ struct TexVertexIn {
     @location(2) triangle: u32,
     @location(3) mesh_material: vec2<u32>,
     @location(4) uv: vec2<f32>,
-    // xyz world tangent (model matrix × object tangent, not normalised), w bitangent sign
+    // xyz world tangent (model matrix × object tangent, normalised), w bitangent sign
     @location(5) tangent: vec4<f32>,
 }
 
@@ -474,17 +474,21 @@ fn vs_textured(in: TexVertexIn) -> TexVertexOut {
 // vanishes ("no normal map here").
 fn mapped_normal(n: vec3<f32>, t_in: vec3<f32>, s: f32, tn_texel: vec3<f32>,
     scale: f32) -> vec3<f32> {
+    // shade::normal_map8: the same threshold, and a map normal that cancels to zero keeps N.
     let tp = t_in - n * dot(n, t_in);
-    let len2 = dot(tp, tp);
-    if !(len2 > 1e-30) {
+    if !(dot(tp, tp) > 1e-12) {
         return n;
     }
-    let t = tp * (1.0 / sqrt(len2));
-    let b = s * cross(n, t);
-    var tn = tn_texel * 2.0 - vec3<f32>(1.0);
+    let t = normalize_or_zero(tp);
+    let b = cross(n, t) * s;
+    var tn = fma(tn_texel, vec3<f32>(2.0), vec3<f32>(-1.0));
     tn.x *= scale;
     tn.y *= scale;
-    return normalize_or_zero(tn.x * t + tn.y * b + tn.z * n);
+    let mapped = normalize_or_zero(t * tn.x + b * tn.y + n * tn.z);
+    if dot(mapped, mapped) > 0.0 {
+        return mapped;
+    }
+    return n;
 }
 
 @fragment
