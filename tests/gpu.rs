@@ -527,13 +527,14 @@ fn gpu_textures_change_the_image() {
     eprintln!("gpu textured vs untextured: mean FLIP {none:.4}");
     // Measured on lavapipe: 0.505 without any texture; 0.472 / 0.226 / 0.061 / 0.176 / 0.084
     // without the base colour / metallic-roughness / normal / occlusion / emissive map alone.
-    // The bounds are ~10× (and 25×) below: a slot bound to the wrong texture or not read
-    // would fail them, 0.002 is still 2.5× the CPU-vs-GPU mean on this scene.
+    // The bounds are 10× to 100× below: a slot left unread (or bound to the built-in 1×1
+    // texture) fails them; both sides are GPU frames, deterministic on one driver.
     assert!(
         none > 0.05,
         "textures barely change the image: mean FLIP {none:.4}"
     );
-    let slots: [(&str, fn(&mut MaterialTextures)); 5] = [
+    type Clear = fn(&mut MaterialTextures);
+    let slots: [(&str, Clear); 5] = [
         ("base colour", |t| t.base_color = None),
         ("metallic-roughness", |t| t.metallic_roughness = None),
         ("normal", |t| t.normal = None),

@@ -17,17 +17,45 @@
 //! camera     Camera::view() / projection(aspect): reversed-Z, infinite far; Depth32Float,
 //!            cleared to 0, compare Greater; the world position is rebuilt from depth and the
 //!            pixel's camera ray exactly as ShadeCtx::shade8 does
-//! materials  BrdfParams (f0, f90, c_diff, clamped roughness, α) + emission, storage buffer
+//! materials  BrdfParams (f0, f90, c_diff, clamped roughness, α) + emission, then the
+//!            authored factors (base, metallic, roughness, reflectance, normal_scale,
+//!            occlusion_strength) and the double-sided flag, storage buffer
 //! lights     storage buffer (kind, position, normalised direction, range, cone, radiance)
 //! IBL        prefiltered specular cube with its mips (level m = roughness m/(N−1), sampled
 //!            trilinearly at lod = roughness·(N−1)), the equirectangular map itself (background, bilinear, as `EnvMap::radiance`), the
 //!            irradiance cube or SH9 (uniform), the DFG table (Rg32Float, bilinear in the
 //!            shader exactly as DfgLut::lookup8)
+//! textures   every texture of `scene.textures` (the two built-in 1×1 ones too), all levels
+//!            of its mip chain copied from the pool (the GPU generates none, so both renderers
+//!            filter the same level data), row 0 = v 0 = the image's top row, in the cube
+//!            format below; one sampler per texture from its wrap modes, trilinear
 //! ```
 //!
-//! Cube texels are Rgba32Float when the adapter can filter f32 (`FLOAT32_FILTERABLE`;
-//! lavapipe can), else Rgba16Float, which clamps radiance at 65504 (the `esplanade` sun,
-//! ≈ 30 000, still fits at intensity 1). The cube faces use the CPU's convention, which is
+//! Textured scenes ([`Scene::is_textured`]) run a second pair of entry points,
+//! `vs_textured` / `fs_textured`, whose vertices also carry the uv and the world tangent
+//! (model matrix × object tangent, normalised, bitangent sign in w; zeros where a mesh has
+//! none), and which implement the per-point model of the CPU's textured variant: factors ×
+//! texels, derived `BrdfParams` per fragment, Gram-Schmidt tangent frame, occlusion on the
+//! image light only. Untextured scenes keep the original 9-word vertices and `fs_main`
+//! unchanged, so their frames are bit for bit what they were.
+//!
+//! Binding: one bind group (group 1) per material with its five textures (empty slots bind
+//! the built-in white or flat-normal texture) and their samplers, and one draw call per run
+//! of consecutive meshes sharing a material — in mesh order, so the draw order is still the
+//! triangle-id order the depth tie rule needs. Chosen over a binding array because it needs
+//! no optional feature (`TEXTURE_BINDING_ARRAY` + non-uniform indexing), works on any
+//! WebGPU-class adapter, keeps every `textureSample` in uniform control flow with a
+//! statically known texture, and costs a handful of draw calls per scene (the scenes have
+//! a few materials, not thousands). Double-sided materials get a second pipeline without
+//! culling; `@builtin(front_facing)` (counter-clockwise in NDC, y up, like the CPU's
+//! `is_front_facing`) negates N, T and the sign on their back faces. Level of detail comes
+//! from the hardware's 2×2-quad derivatives (`textureSample`), where the CPU uses analytic
+//! per-pixel derivatives: the one difference by construction (see `docs/gpu.md`).
+//!
+//! Cube and material texels are Rgba32Float when the adapter can filter f32
+//! (`FLOAT32_FILTERABLE`; lavapipe can, so the material textures hold the pool's f32 texels
+//! exactly), else Rgba16Float, which clamps radiance at 65504 (the `esplanade` sun,
+//! ≈ 30 000, still fits at intensity 1) and rounds texels to 11 significant bits. The cube faces use the CPU's convention, which is
 //! Vulkan's (see [`crate::env::cubemap`]); the driver filters seamlessly across faces, where
 //! the CPU uses bordered faces: the two agree except within a texel of the 8 cube corners.
 //!
