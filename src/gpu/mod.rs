@@ -37,7 +37,8 @@
 //! none), and which implement the per-point model of the CPU's textured variant: factors ×
 //! texels, derived `BrdfParams` per fragment, Gram-Schmidt tangent frame, occlusion on the
 //! image light only. Untextured scenes keep the original 9-word vertices and `fs_main`
-//! unchanged, so their frames are bit for bit what they were.
+//! (whose image light is now multiplied by an ao of exactly 1), so their frames are what they
+//! were: the four CPU-vs-GPU comparisons measure the same to every printed digit.
 //!
 //! Binding: one bind group (group 1) per material with its five textures (empty slots bind
 //! the built-in white or flat-normal texture) and their samplers, and one draw call per run
