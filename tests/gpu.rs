@@ -557,6 +557,22 @@ fn gpu_textures_change_the_image() {
 fn gpu_matches_cpu_textured_test_scene() {
     let scene = textured_scene("gpu-tex-cpu");
     assert_cpu_matches_gpu("textured-test", &scene, MAX_TEXTURED_FLIP);
+    // The card (mesh 2: triangles 4 and 5) faces away from the camera: only the
+    // double-sided pipeline draws it (identical coverage above says the CPU agrees).
+    let g = gpu_frame(&scene, prepare(&scene).as_ref());
+    let card = g.ids.iter().filter(|&&i| i == 4 || i == 5).count();
+    assert!(card > 500, "the double-sided card covers {card} pixels");
+}
+
+/// The untextured path with a double-sided material (the test scene without its textures):
+/// the back face is drawn and shaded with the reversed normal, as on the CPU.
+#[test]
+fn gpu_matches_cpu_double_sided_untextured() {
+    let scene = without_textures(&textured_scene("gpu-two-sided"), |t| {
+        *t = MaterialTextures::default()
+    });
+    assert!(!scene.is_textured() && scene.materials.iter().any(|m| m.double_sided));
+    assert_cpu_matches_gpu("double-sided", &scene, MAX_FLIP);
 }
 
 /// CPU rasterizer vs wgpu on the built-in `textured` scene (environment map).
