@@ -89,3 +89,64 @@ pub fn generate(mesh: &mut Mesh) -> bool {
         .collect();
     true
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec2;
+
+    /// Two triangles of the z = 0 plane sharing the edge x = 0, the right one with its u
+    /// mirrored (a mirrored UV island, as bakers make for symmetric models).
+    fn mirrored() -> Mesh {
+        Mesh {
+            positions: vec![
+                Vec3::new(-1.0, -1.0, 0.0),
+                Vec3::new(0.0, -1.0, 0.0),
+                Vec3::new(0.0, 1.0, 0.0),
+                Vec3::new(1.0, -1.0, 0.0),
+            ],
+            normals: vec![Vec3::Z; 4],
+            uvs: vec![
+                Vec2::new(0.0, 1.0),
+                Vec2::new(1.0, 1.0),
+                Vec2::new(1.0, 0.0),
+                Vec2::new(0.0, 1.0),
+            ],
+            indices: vec![[0, 1, 2], [1, 3, 2]],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn tangents_follow_u_and_mirrored_islands_split_shared_vertices() {
+        let mut m = mirrored();
+        assert!(generate(&mut m));
+        assert_eq!(m.tangents.len(), m.positions.len());
+        // The shared edge's two vertices get a copy each: 4 + 2 vertices.
+        assert_eq!(m.positions.len(), 6);
+        for (f, expect_x) in [(0usize, 1.0f32), (1, -1.0)] {
+            for &i in &m.indices[f] {
+                let t = m.tangents[i as usize];
+                // Tangent along +u: +x on the left island, −x on the mirrored one; the
+                // bitangent (w · n × t) points along image-up (+y here) on both.
+                assert!(
+                    (t.x - expect_x).abs() < 1e-5 && t.y.abs() < 1e-5,
+                    "face {f}: {t:?}"
+                );
+                let b = Vec3::Z.cross(t.truncate()) * t.w;
+                assert!((b - Vec3::Y).length() < 1e-5, "face {f}: bitangent {b:?}");
+            }
+        }
+        // Positions and uvs of the split copies are the originals'.
+        assert_eq!(m.positions[4], m.positions[1]);
+        assert_eq!(m.uvs[5], m.uvs[2]);
+    }
+
+    #[test]
+    fn no_uvs_no_tangents() {
+        let mut m = mirrored();
+        m.uvs.clear();
+        assert!(!generate(&mut m));
+        assert!(m.tangents.is_empty());
+    }
+}
