@@ -94,7 +94,7 @@ pub fn textures() -> Vec<ProcImage> {
             if checker(x, y) {
                 [255, byte(0.8), 0, 255]
             } else {
-                [255, byte(0.25), 255, 255]
+                [255, byte(0.4), 255, 255]
             }
         }),
         image("bricks_base.png", |x, y| {
