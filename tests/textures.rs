@@ -379,13 +379,13 @@ fn textured_image_light_error_is_bounded() {
     let reference = specula::pathtrace::render_reference(&s, ibl.env_map(), &set, false).unwrap();
     let (m, _) = specula::compare::compare(&reference.radiance, &frame.linear(), w, h).unwrap();
     println!("textured, default IBL vs 64 spp reference: {}", m.report());
-    // Measured: FLIP mean 0.162, relMSE 0.258 (96×54). Besides the split-sum error of the
+    // Measured: FLIP mean 0.132, relMSE 0.141 (96×54). Besides the split-sum error of the
     // untextured case (0.171 on spheres), the floor's checker is minified many times: the
     // reference integrates the texture over each pixel's area, the rasterizer reads one
     // isotropic trilinear sample, which over-blurs along the grazing direction. Bounds
     // ~25% above the measured values.
-    assert!(m.flip_mean < 0.2, "FLIP mean {}", m.flip_mean);
-    assert!(m.relmse < 0.33, "relMSE {}", m.relmse);
+    assert!(m.flip_mean < 0.165, "FLIP mean {}", m.flip_mean);
+    assert!(m.relmse < 0.18, "relMSE {}", m.relmse);
 }
 
 #[test]
