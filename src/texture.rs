@@ -169,15 +169,21 @@ impl TextureSet {
         wrap: [Wrap; 2],
     ) -> crate::error::Result<u32> {
         use crate::error::Error;
-        let img = image::load_from_memory(bytes)
-            .map_err(|e| Error::file(path, format!("cannot decode texture: {e}")))?;
-        let (w, h) = (img.width(), img.height());
+        let bad = |e: image::ImageError| Error::file(path, format!("cannot decode texture: {e}"));
+        let reader = || {
+            image::ImageReader::new(std::io::Cursor::new(bytes))
+                .with_guessed_format()
+                .map_err(|e| Error::file(path, format!("cannot read texture: {e}")))
+        };
+        // The header's size first: an absurd image is refused before it is decoded.
+        let (w, h) = reader()?.into_dimensions().map_err(bad)?;
         if w == 0 || h == 0 || w > MAX_TEXTURE_DIM || h > MAX_TEXTURE_DIM {
             return Err(Error::file(
                 path,
                 format!("texture is {w}x{h}: sides must be 1..={MAX_TEXTURE_DIM}"),
             ));
         }
+        let img = reader()?.decode().map_err(bad)?;
         let name = path.display().to_string();
         Ok(match img {
             image::DynamicImage::ImageRgb32F(_) | image::DynamicImage::ImageRgba32F(_) => {

@@ -446,3 +446,57 @@ material = "m"
         px.len()
     );
 }
+
+#[test]
+fn bad_texture_files_are_one_line_errors_naming_the_file() {
+    let dir = crate::common::temp_dir("bad_textures");
+    std::fs::write(dir.join("garbage.png"), b"\x89PNG\r\n\x1a\nnot really").unwrap();
+    let scene = |map: &str, extra: &str| {
+        format!(
+            "[camera]\neye = [0.0, 1.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[[material]]\nname = \"m\"\n{map}\n{extra}\n[[mesh]]\nplane = {{ size = [1.0, 1.0] }}\nmaterial = \"m\"\n"
+        )
+    };
+    let load = |text: String| {
+        specula::scene::file::parse_str(&text, &dir.join("s.toml"), &dir, "s")
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    };
+    let e = load(scene("base_color_map = \"missing.png\"", ""));
+    assert!(e.contains("missing.png") && e.contains("not found"), "{e}");
+    let e = load(scene("normal_map = \"garbage.png\"", ""));
+    assert!(
+        e.contains("garbage.png") && e.contains("cannot decode texture"),
+        "{e}"
+    );
+    let e = load(scene(
+        "base_color_map = \"garbage.png\"",
+        "wrap = \"wobble\"",
+    ));
+    assert!(e.contains("unknown wrap 'wobble'"), "{e}");
+    let e = load(scene("occlusion_strength = 2.0", ""));
+    assert!(e.contains("occlusion_strength"), "{e}");
+    for e in [&e] {
+        assert!(!e.contains('\n'));
+    }
+}
+
+#[test]
+fn oversized_textures_are_refused_before_decoding_them_all() {
+    let mut set = TextureSet::new();
+    let big = image::RgbaImage::new(specula::texture::MAX_TEXTURE_DIM + 1, 1);
+    let mut png = Vec::new();
+    image::DynamicImage::ImageRgba8(big)
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .unwrap();
+    let e = set
+        .add_encoded(
+            &png,
+            std::path::Path::new("wide.png"),
+            specula::texture::ColorSpace::Srgb,
+            [Wrap::Repeat; 2],
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("wide.png") && e.contains("8193x1"), "{e}");
+}
