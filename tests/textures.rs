@@ -462,22 +462,34 @@ fn bad_texture_files_are_one_line_errors_naming_the_file() {
             .map(|e| e.to_string())
             .unwrap_or_default()
     };
-    let e = load(scene("base_color_map = \"missing.png\"", ""));
-    assert!(e.contains("missing.png") && e.contains("not found"), "{e}");
-    let e = load(scene("normal_map = \"garbage.png\"", ""));
-    assert!(
-        e.contains("garbage.png") && e.contains("cannot decode texture"),
-        "{e}"
-    );
-    let e = load(scene(
-        "base_color_map = \"garbage.png\"",
-        "wrap = \"wobble\"",
-    ));
-    assert!(e.contains("unknown wrap 'wobble'"), "{e}");
-    let e = load(scene("occlusion_strength = 2.0", ""));
-    assert!(e.contains("occlusion_strength"), "{e}");
-    for e in [&e] {
-        assert!(!e.contains('\n'));
+    let cases = [
+        (
+            r#"base_color_map = "missing.png""#,
+            "",
+            ["missing.png", "not found"],
+        ),
+        (
+            r#"normal_map = "garbage.png""#,
+            "",
+            ["garbage.png", "cannot decode texture"],
+        ),
+        (
+            r#"base_color_map = "garbage.png""#,
+            r#"wrap = "wobble""#,
+            ["s.toml", "unknown wrap 'wobble'"],
+        ),
+        (
+            "occlusion_strength = 2.0",
+            "",
+            ["s.toml", "occlusion_strength"],
+        ),
+    ];
+    for (map, extra, needles) in cases {
+        let e = load(scene(map, extra));
+        assert!(
+            needles.iter().all(|n| e.contains(n)) && !e.contains('\n'),
+            "{map}: {e}"
+        );
     }
 }
 
