@@ -379,13 +379,13 @@ fn textured_image_light_error_is_bounded() {
     let reference = specula::pathtrace::render_reference(&s, ibl.env_map(), &set, false).unwrap();
     let (m, _) = specula::compare::compare(&reference.radiance, &frame.linear(), w, h).unwrap();
     println!("textured, default IBL vs 64 spp reference: {}", m.report());
-    // Measured: FLIP mean 0.162, relMSE 0.258 (96×54). Besides the split-sum error of the
+    // Measured: FLIP mean 0.132, relMSE 0.141 (96×54). Besides the split-sum error of the
     // untextured case (0.171 on spheres), the floor's checker is minified many times: the
     // reference integrates the texture over each pixel's area, the rasterizer reads one
     // isotropic trilinear sample, which over-blurs along the grazing direction. Bounds
     // ~25% above the measured values.
-    assert!(m.flip_mean < 0.2, "FLIP mean {}", m.flip_mean);
-    assert!(m.relmse < 0.33, "relMSE {}", m.relmse);
+    assert!(m.flip_mean < 0.165, "FLIP mean {}", m.flip_mean);
+    assert!(m.relmse < 0.18, "relMSE {}", m.relmse);
 }
 
 #[test]
@@ -445,4 +445,70 @@ material = "m"
         "{exact} of {} pixels read a square colour",
         px.len()
     );
+}
+
+#[test]
+fn bad_texture_files_are_one_line_errors_naming_the_file() {
+    let dir = crate::common::temp_dir("bad_textures");
+    std::fs::write(dir.join("garbage.png"), b"\x89PNG\r\n\x1a\nnot really").unwrap();
+    let scene = |map: &str, extra: &str| {
+        format!(
+            "[camera]\neye = [0.0, 1.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[[material]]\nname = \"m\"\n{map}\n{extra}\n[[mesh]]\nplane = {{ size = [1.0, 1.0] }}\nmaterial = \"m\"\n"
+        )
+    };
+    let load = |text: String| {
+        specula::scene::file::parse_str(&text, &dir.join("s.toml"), &dir, "s")
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    };
+    let cases = [
+        (
+            r#"base_color_map = "missing.png""#,
+            "",
+            ["missing.png", "not found"],
+        ),
+        (
+            r#"normal_map = "garbage.png""#,
+            "",
+            ["garbage.png", "cannot decode texture"],
+        ),
+        (
+            r#"base_color_map = "garbage.png""#,
+            r#"wrap = "wobble""#,
+            ["s.toml", "unknown wrap 'wobble'"],
+        ),
+        (
+            "occlusion_strength = 2.0",
+            "",
+            ["s.toml", "occlusion_strength"],
+        ),
+    ];
+    for (map, extra, needles) in cases {
+        let e = load(scene(map, extra));
+        assert!(
+            needles.iter().all(|n| e.contains(n)) && !e.contains('\n'),
+            "{map}: {e}"
+        );
+    }
+}
+
+#[test]
+fn oversized_textures_are_refused_before_decoding_them_all() {
+    let mut set = TextureSet::new();
+    let big = image::RgbaImage::new(specula::texture::MAX_TEXTURE_DIM + 1, 1);
+    let mut png = Vec::new();
+    image::DynamicImage::ImageRgba8(big)
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .unwrap();
+    let e = set
+        .add_encoded(
+            &png,
+            std::path::Path::new("wide.png"),
+            specula::texture::ColorSpace::Srgb,
+            [Wrap::Repeat; 2],
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("wide.png") && e.contains("8193x1"), "{e}");
 }
