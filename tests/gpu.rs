@@ -33,10 +33,10 @@ const MAX_FLIP: f64 = 0.005;
 /// 0.0002, at 2048×1152 0.0001: the model agrees, the filtering footprint does not.)
 const MAX_TEXTURED_FLIP: f64 = 0.0075;
 /// The built-in `textured` scene at 256×144: a 4× tiled checker whose squares switch between
-/// polished metal and rough dielectric, and emissive bricks at 4×, so a different mip blend
-/// at a square's edge changes the shading a lot. Measured on lavapipe: 0.01154 (960×540:
-/// 0.0029, 1920×1080: 0.0013); bound = 1.5 × that.
-const MAX_TEXTURED_BUILTIN_FLIP: f64 = 0.0175;
+/// metal (gold, roughness 0.4) and rough dielectric, and emissive bricks at 4×, so a
+/// different mip blend at a square's edge changes the shading a lot. Measured on lavapipe:
+/// 0.01035 (960×540: 0.0026, 1920×1080: 0.0012); bound = 1.5 × that.
+const MAX_TEXTURED_BUILTIN_FLIP: f64 = 0.0155;
 /// Fraction of pixels whose coverage (triangle id, or background) must agree.
 const MIN_COVERAGE: f64 = 0.999;
 
