@@ -16,7 +16,7 @@ use specula::shade::brdf::{self, BrdfParams, KMode};
 use crate::common;
 use glam::Vec3;
 use specula::scene::MaterialTextures;
-use specula::texture::TextureSet;
+use specula::texture::{TextureSet, Wrap};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -37,6 +37,12 @@ const MAX_TEXTURED_FLIP: f64 = 0.0075;
 /// different mip blend at a square's edge changes the shading a lot. Measured on lavapipe:
 /// 0.01035 (960×540: 0.0026, 1920×1080: 0.0012); bound = 1.5 × that.
 const MAX_TEXTURED_BUILTIN_FLIP: f64 = 0.0155;
+/// Largest per-channel difference allowed between the driver's trilinear sample and
+/// `TextureSet::sample_grad` at the same lod (random texels in [0, 1]). Measured on lavapipe:
+/// 2.98e-6 worst over 1600 probes (f32 weights; the CPU's lod is 2e-5 off through its
+/// approximate log2). 1e-3 leaves room for drivers with 10-bit filter weights (Vulkan
+/// requires only 4) and still fails a wrong wrap mode, level or row order by two orders.
+const MAX_SAMPLER_DIFF: f32 = 1e-3;
 /// Fraction of pixels whose coverage (triangle id, or background) must agree.
 const MIN_COVERAGE: f64 = 0.999;
 
@@ -579,4 +585,59 @@ fn gpu_matches_cpu_double_sided_untextured() {
 #[test]
 fn gpu_matches_cpu_textured_builtin() {
     cpu_matches_gpu_bound("textured", MAX_TEXTURED_BUILTIN_FLIP);
+}
+
+/// The driver's sampler against [`TextureSet::sample_grad`] on the same level data: odd and
+/// power-of-two sizes, every wrap mode on each axis, uvs from −1.3 to 2.3 (so every wrap is
+/// exercised), explicit lods from magnification through fractional blends to past the last
+/// level (the CPU gets the lod through derivatives (2^lod / width, 0)).
+#[test]
+fn gpu_sampler_matches_cpu_trilinear() {
+    use glam::Vec2;
+    let mut rng = common::Rng(0x7e57_5a4d);
+    let mut set = TextureSet::new();
+    let wraps = [
+        [Wrap::Repeat, Wrap::Repeat],
+        [Wrap::Clamp, Wrap::Mirror],
+        [Wrap::Mirror, Wrap::Clamp],
+        [Wrap::Repeat, Wrap::Mirror],
+    ];
+    let sizes = [(16u32, 16u32), (7, 5), (33, 9), (1, 4)];
+    let ids: Vec<u32> = sizes
+        .iter()
+        .zip(wraps)
+        .map(|(&(w, h), wrap)| {
+            let texels = (0..w * h)
+                .map(|_| [rng.f32(), rng.f32(), rng.f32(), 1.0])
+                .collect();
+            set.add_linear("probe", w, h, texels, wrap)
+        })
+        .collect();
+    let lods = [0.0f32, 0.3, 1.0, 1.5, 2.75, 9.0];
+    let (mut worst, mut n) = (0.0f32, 0usize);
+    for &t in &ids {
+        let info = &set.textures[t as usize];
+        let probes: Vec<(Vec2, f32)> = (0..400)
+            .map(|k| {
+                let uv = Vec2::new(rng.range(-1.3, 2.3), rng.range(-1.3, 2.3));
+                (uv, lods[k % lods.len()])
+            })
+            .collect();
+        let (got, _) = gpu::sample_texture_gpu(&set, t, &probes).unwrap_or_else(|e| panic!("{e}"));
+        for (&(uv, l), g) in probes.iter().zip(&got) {
+            let dx = Vec2::new(l.exp2() / info.width() as f32, 0.0);
+            let want = set.sample_grad(t, uv, dx, Vec2::ZERO);
+            let d = (*g - want).abs().max_element();
+            assert!(
+                d <= MAX_SAMPLER_DIFF,
+                "texture {t} ({}x{}, {:?}) at uv {uv} lod {l}: GPU {g}, CPU {want}",
+                info.width(),
+                info.height(),
+                info.wrap
+            );
+            worst = worst.max(d);
+            n += 1;
+        }
+    }
+    eprintln!("gpu sampler vs TextureSet::sample_grad: {n} probes, worst difference {worst:.2e}");
 }

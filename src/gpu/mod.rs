@@ -1391,11 +1391,6 @@ pub struct BrdfCase {
 /// every case in a compute pass, and return its RGB results.
 pub fn eval_cos_gpu(cases: &[BrdfCase]) -> Result<(Vec<Vec3>, String)> {
     let gpu = Gpu::new()?;
-    let dev = &gpu.device;
-    if cases.is_empty() {
-        return Ok((Vec::new(), gpu.adapter));
-    }
-    let shader = gpu.shader();
     let mut rows: Vec<[f32; 4]> = Vec::with_capacity(cases.len() * 6);
     for c in cases {
         let p = &c.params;
@@ -1406,53 +1401,135 @@ pub fn eval_cos_gpu(cases: &[BrdfCase]) -> Result<(Vec<Vec3>, String)> {
         rows.push(v4(p.diffuse, p.roughness));
         rows.push([p.alpha, brdf::smith_k(p.roughness, c.mode), 0.0, 0.0]);
     }
+    let out = run_kernel(&gpu, "cs_brdf", 20, &rows, cases.len(), &[], &[])?;
+    Ok((out, gpu.adapter))
+}
+
+/// Sample material texture `tex` of `set`, uploaded exactly as [`GpuRenderer`] uploads it
+/// (every pool level, the same format and sampler), with `textureSampleLevel` at each
+/// probe's (uv, explicit lod) in a compute pass; returns RGB per probe. The tests compare
+/// it with [`TextureSet::sample_grad`] at the same lod: the driver's filtering and wrapping
+/// of the very level data the CPU filters.
+pub fn sample_texture_gpu(
+    set: &TextureSet,
+    tex: u32,
+    probes: &[(glam::Vec2, f32)],
+) -> Result<(Vec<Vec3>, String)> {
+    let gpu = Gpu::new()?;
+    let info = set
+        .textures
+        .get(tex as usize)
+        .ok_or_else(|| Error::invalid(format!("no texture {tex}")))?;
+    let texture = gpu.material_texture(set, tex as usize);
+    let view = texture.create_view(&Default::default());
+    let sampler = gpu.material_sampler(info.wrap);
+    let rows: Vec<[f32; 4]> = probes.iter().map(|(uv, l)| [uv.x, uv.y, *l, 0.0]).collect();
+    let cs = wgpu::ShaderStages::COMPUTE;
+    let layout = [
+        wgpu::BindGroupLayoutEntry {
+            visibility: cs,
+            ..texture_entry(22, wgpu::TextureViewDimension::D2, true)
+        },
+        wgpu::BindGroupLayoutEntry {
+            binding: 23,
+            visibility: cs,
+            ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+            count: None,
+        },
+    ];
+    let entries = [
+        wgpu::BindGroupEntry {
+            binding: 22,
+            resource: wgpu::BindingResource::TextureView(&view),
+        },
+        wgpu::BindGroupEntry {
+            binding: 23,
+            resource: wgpu::BindingResource::Sampler(&sampler),
+        },
+    ];
+    let out = run_kernel(
+        &gpu,
+        "cs_sample",
+        24,
+        &rows,
+        probes.len(),
+        &layout,
+        &entries,
+    )?;
+    Ok((out, gpu.adapter))
+}
+
+/// Run compute entry point `entry` over `count` items: `input` rows at storage binding
+/// `input_binding`, one vec4 result per item at binding 21, plus `extra` bindings. Returns
+/// the results' RGB.
+fn run_kernel(
+    gpu: &Gpu,
+    entry: &str,
+    input_binding: u32,
+    input: &[[f32; 4]],
+    count: usize,
+    extra_layout: &[wgpu::BindGroupLayoutEntry],
+    extra: &[wgpu::BindGroupEntry],
+) -> Result<Vec<Vec3>> {
+    let dev = &gpu.device;
+    if count == 0 {
+        return Ok(Vec::new());
+    }
+    let shader = gpu.shader();
     let input = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some("brdf cases"),
-        contents: bytemuck::cast_slice(&rows),
+        label: Some(entry),
+        contents: bytemuck::cast_slice(input),
         usage: wgpu::BufferUsages::STORAGE,
     });
-    let out_size = (cases.len() * 16) as u64;
+    let out_size = (count * 16) as u64;
     let output = dev.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("brdf out"),
+        label: Some("kernel out"),
         size: out_size,
         usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
         mapped_at_creation: false,
     });
     let readback = dev.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("brdf readback"),
+        label: Some("kernel readback"),
         size: out_size,
         usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
         mapped_at_creation: false,
     });
     let cs = wgpu::ShaderStages::COMPUTE;
+    let mut layout_entries = vec![
+        storage_entry(input_binding, cs, true),
+        storage_entry(21, cs, false),
+    ];
+    layout_entries.extend_from_slice(extra_layout);
     let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("brdf"),
-        entries: &[storage_entry(20, cs, true), storage_entry(21, cs, false)],
+        label: Some(entry),
+        entries: &layout_entries,
     });
+    let mut entries = vec![
+        wgpu::BindGroupEntry {
+            binding: input_binding,
+            resource: input.as_entire_binding(),
+        },
+        wgpu::BindGroupEntry {
+            binding: 21,
+            resource: output.as_entire_binding(),
+        },
+    ];
+    entries.extend_from_slice(extra);
     let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: Some("brdf"),
+        label: Some(entry),
         layout: &layout,
-        entries: &[
-            wgpu::BindGroupEntry {
-                binding: 20,
-                resource: input.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 21,
-                resource: output.as_entire_binding(),
-            },
-        ],
+        entries: &entries,
     });
     let pipeline_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("brdf"),
+        label: Some(entry),
         bind_group_layouts: &[Some(&layout)],
         immediate_size: 0,
     });
     let pipeline = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some("brdf"),
+        label: Some(entry),
         layout: Some(&pipeline_layout),
         module: &shader,
-        entry_point: Some("cs_brdf"),
+        entry_point: Some(entry),
         compilation_options: Default::default(),
         cache: None,
     });
@@ -1461,12 +1538,12 @@ pub fn eval_cos_gpu(cases: &[BrdfCase]) -> Result<(Vec<Vec3>, String)> {
         let mut pass = enc.begin_compute_pass(&Default::default());
         pass.set_pipeline(&pipeline);
         pass.set_bind_group(0, &bind_group, &[]);
-        pass.dispatch_workgroups((cases.len() as u32).div_ceil(64), 1, 1);
+        pass.dispatch_workgroups((count as u32).div_ceil(64), 1, 1);
     }
     enc.copy_buffer_to_buffer(&output, 0, &readback, 0, out_size);
     gpu.queue.submit([enc.finish()]);
     let words = map_read(dev, &readback)?;
-    let out = words
+    Ok(words
         .chunks_exact(4)
         .map(|c| {
             Vec3::new(
@@ -1475,6 +1552,5 @@ pub fn eval_cos_gpu(cases: &[BrdfCase]) -> Result<(Vec<Vec3>, String)> {
                 f32::from_bits(c[2]),
             )
         })
-        .collect();
-    Ok((out, gpu.adapter))
+        .collect())
 }

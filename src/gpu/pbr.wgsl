@@ -11,6 +11,7 @@
 //   vs_background /     full-screen triangle at depth 0 drawn after the geometry with depth
 //   fs_background       compare Equal, so it fills exactly the pixels no triangle covered
 //   cs_brdf             eval_cos over a buffer of inputs (the BRDF test against Rust)
+//   cs_sample           textureSampleLevel of one material texture (the sampler test)
 
 const PI: f32 = 3.14159265358979323846;
 const INV_PI: f32 = 0.31830988618379067154;
@@ -570,4 +571,23 @@ fn cs_brdf(@builtin(global_invocation_id) gid: vec3<u32>) {
     let p = Brdf(c.f0_f90.xyz, c.f0_f90.w, c.diffuse_roughness.xyz, c.diffuse_roughness.w,
         c.alpha_k.x);
     brdf_out[i] = vec4<f32>(eval_cos(p, c.n.xyz, c.v.xyz, c.l.xyz, c.alpha_k.y), 0.0);
+}
+
+// ---------------------------------------------------------------------------------------
+// texture probe kernel (gpu::sample_texture_gpu): one material texture, uploaded and
+// sampled as the geometry pass does, at explicit (uv, lod)
+
+@group(0) @binding(22) var probe_tex: texture_2d<f32>;
+@group(0) @binding(23) var probe_smp: sampler;
+// xy uv, z lod
+@group(0) @binding(24) var<storage, read> probes: array<vec4<f32>>;
+
+@compute @workgroup_size(64)
+fn cs_sample(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if i >= arrayLength(&probes) {
+        return;
+    }
+    let q = probes[i];
+    brdf_out[i] = vec4<f32>(textureSampleLevel(probe_tex, probe_smp, q.xy, q.z).rgb, 0.0);
 }
