@@ -622,6 +622,15 @@ fn texture_entry(
     }
 }
 
+fn sampler_entry(binding: u32, visibility: wgpu::ShaderStages) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility,
+        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+        count: None,
+    }
+}
+
 /// The material textures' slots, in pbr.wgsl's group 1 order (texture `k` at binding `k`,
 /// its sampler at `k + SLOTS`).
 const SLOTS: u32 = 5;
@@ -638,12 +647,7 @@ fn material_groups(
     let mut entries: Vec<wgpu::BindGroupLayoutEntry> = (0..SLOTS)
         .map(|k| texture_entry(k, wgpu::TextureViewDimension::D2, true))
         .collect();
-    entries.extend((0..SLOTS).map(|k| wgpu::BindGroupLayoutEntry {
-        binding: SLOTS + k,
-        visibility: wgpu::ShaderStages::FRAGMENT,
-        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-        count: None,
-    }));
+    entries.extend((0..SLOTS).map(|k| sampler_entry(SLOTS + k, wgpu::ShaderStages::FRAGMENT)));
     let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
         label: Some("material"),
         entries: &entries,
@@ -867,18 +871,8 @@ impl GpuRenderer {
                 texture_entry(5, wgpu::TextureViewDimension::D2, true),
                 texture_entry(6, wgpu::TextureViewDimension::Cube, true),
                 texture_entry(7, wgpu::TextureViewDimension::D2, false),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 8,
-                    visibility: fv,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 9,
-                    visibility: fv,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                    count: None,
-                },
+                sampler_entry(8, fv),
+                sampler_entry(9, fv),
             ],
         });
         let (spec_view, irr_view) = (cube_view(&spec_tex), cube_view(&irr_tex));
@@ -1430,12 +1424,7 @@ pub fn sample_texture_gpu(
             visibility: cs,
             ..texture_entry(22, wgpu::TextureViewDimension::D2, true)
         },
-        wgpu::BindGroupLayoutEntry {
-            binding: 23,
-            visibility: cs,
-            ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-            count: None,
-        },
+        sampler_entry(23, cs),
     ];
     let entries = [
         wgpu::BindGroupEntry {
