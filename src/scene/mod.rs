@@ -1,7 +1,8 @@
 //! The scene model every renderer takes: camera, image settings, environment, materials,
 //! meshes (object space plus a transform) and punctual lights.
 //!
-//! Takes: a TOML scene file or a built-in name ([`load`]). Produces: a validated [`Scene`]
+//! Takes: a TOML scene file, a glTF (`.gltf`/`.glb`) or OBJ file, or a built-in name
+//! ([`load`]). Produces: a validated [`Scene`]
 //! in which every vertex is finite, every material reference resolved and every number in
 //! range, so the stages after it need no checks of their own.
 //!
@@ -10,6 +11,7 @@
 
 pub mod builtin;
 pub mod file;
+pub mod gltf;
 pub mod obj;
 pub mod primitives;
 pub mod tangents;
@@ -152,6 +154,18 @@ impl ImageSettings {
     }
 }
 
+impl Default for ImageSettings {
+    /// The TOML format's defaults: 640×360, exposure 0, ACES.
+    fn default() -> Self {
+        Self {
+            width: 640,
+            height: 360,
+            exposure: 0.0,
+            tonemap: Tonemap::Aces,
+        }
+    }
+}
+
 /// Refuse a zero or absurd resolution before anything is allocated.
 pub fn validate_size(w: u32, h: u32) -> std::result::Result<(), String> {
     if w == 0 || h == 0 {
@@ -280,6 +294,19 @@ pub struct Mesh {
 }
 
 impl Mesh {
+    /// Undo a mirroring transform's effect (call when `det(transform) < 0`): swap two
+    /// corners of every triangle so front faces stay counter-clockwise after the mirror, and
+    /// negate the tangents' bitangent sign so `w · N × T` of the world vectors is still the
+    /// mirrored bitangent. Calling it twice restores the mesh.
+    pub fn flip_handedness(&mut self) {
+        for t in &mut self.indices {
+            t.swap(1, 2);
+        }
+        for t in &mut self.tangents {
+            t.w = -t.w;
+        }
+    }
+
     /// Normal matrix (inverse transpose of the upper 3×3).
     pub fn normal_matrix(&self) -> Mat3 {
         Mat3::from_mat4(self.transform).inverse().transpose()
@@ -390,7 +417,110 @@ pub fn complete_textured_meshes(scene: &mut Scene) {
     }
 }
 
-/// Load a scene: a built-in name (see [`builtin::NAMES`]) or a path to a TOML file.
+/// A camera framing `meshes` (world space) for a file that has none: it looks at the centre
+/// of the vertices' bounding sphere from the +Z side, a little above and to the right
+/// (direction (0.3, 0.35, 1)), far enough that the sphere fits the 45° vertical field of view
+/// with a 10 % margin; the near plane is at 1 % of that distance.
+pub fn default_camera_for(meshes: &[Mesh]) -> Camera {
+    let world = || {
+        meshes.iter().flat_map(|m| {
+            m.positions
+                .iter()
+                .map(|p| m.transform.transform_point3(*p))
+                .filter(|p| p.is_finite())
+        })
+    };
+    let (lo, hi) = world().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+        (lo.min(p), hi.max(p))
+    });
+    let centre = if lo.x <= hi.x {
+        (lo + hi) * 0.5
+    } else {
+        Vec3::ZERO
+    };
+    let radius = world()
+        .map(|p| p.distance(centre))
+        .fold(0.0f32, f32::max)
+        .max(1e-3 * centre.length().max(1.0));
+    let fov_y = 45.0f32;
+    let distance = 1.1 * radius / (fov_y.to_radians() * 0.5).sin();
+    let dir = Vec3::new(0.3, 0.35, 1.0).normalize();
+    Camera {
+        eye: centre + dir * distance,
+        target: centre,
+        up: Vec3::Y,
+        fov_y,
+        near: 0.01 * distance,
+    }
+}
+
+/// The environment of a file that has none (glTF, OBJ loaded directly): the built-in studio
+/// map at intensity 1, as background and as light.
+pub fn default_environment() -> Environment {
+    Environment {
+        source: EnvSource::Map(crate::assets::normalize(
+            &crate::assets::root().join("env").join("studio.exr"),
+        )),
+        intensity: 1.0,
+        rotation_y: 0.0,
+        background: true,
+        lighting: true,
+    }
+}
+
+/// A file's stem as a scene name ("scene" when it has none).
+pub fn file_stem(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scene".into())
+}
+
+/// A file's stem as a mesh name (empty when it has none).
+fn file_stem_or_empty(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// An OBJ file as a whole scene: its meshes (one per MTL material), the default camera
+/// and environment.
+fn load_obj_scene(path: &Path) -> Result<Scene> {
+    let mut textures = crate::texture::TextureSet::new();
+    let imp = obj::load_with_materials(path, &mut textures)?;
+    let mut materials = imp.materials;
+    let mut default = None;
+    let meshes: Vec<Mesh> = imp
+        .meshes
+        .into_iter()
+        .map(|(mut m, mat)| {
+            m.material = match mat {
+                Some(i) => i as u32,
+                None => *default.get_or_insert_with(|| {
+                    materials.push(Material::default());
+                    materials.len() as u32 - 1
+                }),
+            };
+            m
+        })
+        .collect();
+    let mut scene = Scene {
+        name: file_stem(path),
+        base_dir: path.parent().map(Path::to_path_buf).unwrap_or_default(),
+        camera: default_camera_for(&meshes),
+        image: ImageSettings::default(),
+        environment: default_environment(),
+        materials,
+        meshes,
+        lights: Vec::new(),
+        textures: std::sync::Arc::new(textures),
+        warnings: imp.warnings,
+    };
+    complete_textured_meshes(&mut scene);
+    Ok(scene)
+}
+
+/// Load a scene: a built-in name (see [`builtin::NAMES`]), a glTF file (`.gltf`, `.glb`),
+/// an OBJ file (`.obj`, with its MTL materials) or a TOML scene file (anything else).
 pub fn load(name_or_path: &str) -> Result<Scene> {
     if let Some(b) = builtin::find(name_or_path) {
         return file::parse_file(&b.path());
@@ -402,5 +532,12 @@ pub fn load(name_or_path: &str) -> Result<Scene> {
             builtin::NAMES.join(", ")
         )));
     }
-    file::parse_file(path)
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("gltf" | "glb") => self::gltf::load(path),
+        Some("obj") => load_obj_scene(path),
+        _ => file::parse_file(path),
+    }
 }

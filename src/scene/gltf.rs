@@ -1,0 +1,898 @@
+//! glTF 2.0 scenes (`.gltf` with external or data-URI buffers and images, and `.glb`)
+//! through the `gltf` crate.
+//!
+//! Takes: a glTF file. Produces: meshes in world placement (one [`Mesh`] per triangle
+//! primitive, `transform` = the node's composed world matrix), metallic-roughness materials
+//! with their textures (added to a [`TextureSet`]), KHR_lights_punctual lights and the first
+//! perspective camera — either as a whole [`Scene`] ([`load`], used by `specula render
+//! model.glb`) or as parts to merge into a TOML scene ([`import`], `[[mesh]] gltf = …`).
+//!
+//! Why here and not in the renderers: the renderers take a validated [`Scene`] and nothing
+//! else, so everything a glTF can hold that they do not do is decided here, once — dropped
+//! with a warning naming it (alpha modes, vertex colours, skins, morph targets, animations,
+//! texture transforms, other texture coordinate sets, nearest filtering, unknown extensions)
+//! or refused with one error line naming the file (a required extension we lack, broken
+//! buffers, accessors or indices out of range). Nothing in a file can make this module panic:
+//! every accessor is bounds-checked before the `gltf` reader touches it and every index is
+//! checked before use.
+//!
+//! Conventions kept from glTF: the default material is white, metallic 1, roughness 1;
+//! F0 of dielectrics is 0.04 (our `reflectance` 0.5); base colour and emissive textures are
+//! sRGB, the others linear; point and spot intensities are candela (our radiant intensity),
+//! directional intensity is lux (our illuminance). A node whose transform mirrors (negative
+//! determinant) gets its triangles' winding swapped and its tangents' bitangent sign
+//! negated, so front faces stay counter-clockwise in world space and the renderer's
+//! B = w · N × T (world vectors) still points where the file meant.
+
+use super::{Camera, Light, LightKind, Material, MaterialTextures, Mesh, Scene, obj};
+use crate::error::{Error, Result};
+use crate::texture::{ColorSpace, MAX_TEXTURE_DIM, TextureSet, Wrap};
+use glam::{Mat4, Vec2, Vec3, Vec4};
+use std::path::Path;
+
+/// Node hierarchies deeper than this are refused (glTF forbids cycles; this bounds the
+/// recursion whatever the file says).
+const MAX_DEPTH: usize = 128;
+
+/// Extensions whose content we read.
+const HANDLED: &[&str] = &["KHR_lights_punctual", "KHR_materials_emissive_strength"];
+
+/// What a glTF file holds, ready to merge into a scene. Mesh material indices already
+/// include the offset given to [`import`].
+#[derive(Debug, Default)]
+pub struct Imported {
+    pub meshes: Vec<Mesh>,
+    pub materials: Vec<Material>,
+    pub lights: Vec<Light>,
+    /// The first perspective camera of the scene, if any.
+    pub camera: Option<Camera>,
+    pub warnings: Vec<String>,
+}
+
+/// Load a glTF file as a whole scene: its camera (or one framing the model), the built-in
+/// studio environment, default image settings.
+pub fn load(path: &Path) -> Result<Scene> {
+    let mut textures = TextureSet::new();
+    let imp = import(path, &mut textures, 0)?;
+    let camera = match imp.camera {
+        Some(c) => c,
+        None => super::default_camera_for(&imp.meshes),
+    };
+    let mut scene = Scene {
+        name: super::file_stem(path),
+        base_dir: path.parent().map(Path::to_path_buf).unwrap_or_default(),
+        camera,
+        image: super::ImageSettings::default(),
+        environment: super::default_environment(),
+        materials: imp.materials,
+        meshes: imp.meshes,
+        lights: imp.lights,
+        textures: std::sync::Arc::new(textures),
+        warnings: imp.warnings,
+    };
+    super::complete_textured_meshes(&mut scene);
+    Ok(scene)
+}
+
+/// Read a glTF file: meshes, materials (their indices start at `material_offset`), textures
+/// (added to `textures`), lights and camera.
+pub fn import(path: &Path, textures: &mut TextureSet, material_offset: u32) -> Result<Imported> {
+    let bytes = crate::assets::read(path)?;
+    let err = |m: String| Error::file(path, m);
+    check_glb_header(&bytes).map_err(err)?;
+    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(&bytes)
+        .map_err(|e| err(format!("malformed glTF: {e}")))?;
+    for ext in document.extensions_required() {
+        if !HANDLED.contains(&ext) {
+            return Err(err(format!(
+                "requires extension {ext}, which is not supported (supported: {})",
+                HANDLED.join(", ")
+            )));
+        }
+    }
+    let document = gltf::Document::from_json(document.into_json())
+        .map_err(|e| err(format!("invalid glTF: {}", validation_message(&e))))?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let buffers = load_buffers(&document, base, blob).map_err(err)?;
+    let mut ctx = Ctx {
+        document: &document,
+        buffers: &buffers,
+        base,
+        images: vec![None; document.images().count()],
+        cache: Vec::new(),
+        warned_samplers: Vec::new(),
+        textures,
+        warnings: Vec::new(),
+    };
+    ctx.read(material_offset).map_err(err)
+}
+
+/// Refuse a GLB whose header does not fit the file before the `gltf` crate reads it.
+fn check_glb_header(bytes: &[u8]) -> std::result::Result<(), String> {
+    if !bytes.starts_with(b"glTF") {
+        return Ok(());
+    }
+    if bytes.len() < 12 {
+        return Err(format!(
+            "truncated GLB: {} bytes, the header alone is 12",
+            bytes.len()
+        ));
+    }
+    let declared = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize;
+    if declared < 20 || declared > bytes.len() {
+        return Err(format!(
+            "truncated GLB: the header says {declared} bytes, the file has {}",
+            bytes.len()
+        ));
+    }
+    Ok(())
+}
+
+/// The first few validation problems on one line.
+fn validation_message(e: &gltf::Error) -> String {
+    match e {
+        gltf::Error::Validation(list) => {
+            let parts: Vec<String> = list
+                .iter()
+                .take(3)
+                .map(|(p, e)| format!("{}: {e}", p.as_str()))
+                .collect();
+            let more = list.len().saturating_sub(3);
+            if more > 0 {
+                format!("{} (and {more} more)", parts.join("; "))
+            } else {
+                parts.join("; ")
+            }
+        }
+        other => other.to_string(),
+    }
+}
+
+fn load_buffers(
+    doc: &gltf::Document,
+    base: &Path,
+    mut blob: Option<Vec<u8>>,
+) -> std::result::Result<Vec<gltf::buffer::Data>, String> {
+    let mut out = Vec::new();
+    for b in doc.buffers() {
+        let what = match b.source() {
+            gltf::buffer::Source::Bin => format!("buffer {} (GLB binary chunk)", b.index()),
+            gltf::buffer::Source::Uri(u) if u.starts_with("data:") => {
+                format!("buffer {} (data URI)", b.index())
+            }
+            gltf::buffer::Source::Uri(u) => format!("buffer {} ('{u}')", b.index()),
+        };
+        let data = gltf::buffer::Data::from_source_and_blob(b.source(), Some(base), &mut blob)
+            .map_err(|e| format!("{what}: {}", import_error(&e)))?;
+        if data.len() < b.length() {
+            return Err(format!(
+                "{what} holds {} bytes, the file declares {}",
+                data.len(),
+                b.length()
+            ));
+        }
+        out.push(data);
+    }
+    Ok(out)
+}
+
+fn import_error(e: &gltf::Error) -> String {
+    match e {
+        gltf::Error::Io(io) if io.kind() == std::io::ErrorKind::NotFound => "file not found".into(),
+        gltf::Error::Io(io) => format!("cannot read: {io}"),
+        gltf::Error::MissingBlob => "the GLB has no binary chunk".into(),
+        other => other.to_string(),
+    }
+}
+
+/// Loader state: the document, its buffers, decoded images and the texture cache.
+struct Ctx<'a> {
+    document: &'a gltf::Document,
+    buffers: &'a [gltf::buffer::Data],
+    base: &'a Path,
+    images: Vec<Option<std::rc::Rc<gltf::image::Data>>>,
+    /// (image index, colour space, wrap) → texture id.
+    cache: Vec<((usize, ColorSpace, [Wrap; 2]), u32)>,
+    warned_samplers: Vec<Option<usize>>,
+    textures: &'a mut TextureSet,
+    warnings: Vec<String>,
+}
+
+type Res<T> = std::result::Result<T, String>;
+
+fn named(kind: &str, index: usize, name: Option<&str>) -> String {
+    match name {
+        Some(n) if !n.is_empty() => format!("{kind} '{n}'"),
+        _ => format!("{kind} {index}"),
+    }
+}
+
+impl Ctx<'_> {
+    fn read(&mut self, material_offset: u32) -> Res<Imported> {
+        let doc = self.document;
+        for ext in doc.extensions_used() {
+            if !HANDLED.contains(&ext) && ext != "KHR_texture_transform" {
+                self.warnings
+                    .push(format!("extension {ext} is not supported and is ignored"));
+            }
+        }
+        if doc.animations().count() > 0 {
+            self.warnings.push(format!(
+                "{} animations ignored (the first frame's pose is not applied either: the rest pose is drawn)",
+                doc.animations().count()
+            ));
+        }
+        if doc.skins().count() > 0 {
+            self.warnings.push(format!(
+                "{} skins ignored (meshes are drawn unskinned)",
+                doc.skins().count()
+            ));
+        }
+        let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {
+            Some(s) => s.nodes().collect(),
+            None => {
+                // No scene: every node that is nobody's child is a root.
+                let mut child = vec![false; doc.nodes().count()];
+                for n in doc.nodes() {
+                    for c in n.children() {
+                        if let Some(f) = child.get_mut(c.index()) {
+                            *f = true;
+                        }
+                    }
+                }
+                doc.nodes().filter(|n| !child[n.index()]).collect()
+            }
+        };
+        let mut out = Imported::default();
+        let mut default_material = None;
+        let mut material_map: Vec<Option<u32>> = vec![None; doc.materials().count()];
+        let mut ortho_warned = false;
+        let mut stack: Vec<(gltf::Node, Mat4, usize)> = roots
+            .into_iter()
+            .rev()
+            .map(|n| (n, Mat4::IDENTITY, 0))
+            .collect();
+        while let Some((node, parent, depth)) = stack.pop() {
+            if depth > MAX_DEPTH {
+                return Err(format!(
+                    "node hierarchy deeper than {MAX_DEPTH} levels (a cycle?)"
+                ));
+            }
+            let node_name = named("node", node.index(), node.name());
+            let local = Mat4::from_cols_array_2d(&node.transform().matrix());
+            let world = parent * local;
+            if !world.is_finite() {
+                return Err(format!("{node_name}: transform is not finite"));
+            }
+            if let Some(cam) = node.camera() {
+                match cam.projection() {
+                    gltf::camera::Projection::Perspective(p) => {
+                        if out.camera.is_none() {
+                            out.camera =
+                                Some(camera_from(&world, p.yfov(), p.znear(), &node_name)?);
+                        }
+                    }
+                    gltf::camera::Projection::Orthographic(_) => {
+                        if !ortho_warned {
+                            self.warnings.push(format!(
+                                "{}: orthographic camera ignored (only perspective cameras are supported)",
+                                named("camera", cam.index(), cam.name())
+                            ));
+                            ortho_warned = true;
+                        }
+                    }
+                }
+            }
+            if let Some(light) = node.light() {
+                out.lights.push(light_from(&light, &world)?);
+            }
+            if let Some(mesh) = node.mesh() {
+                let mesh_name = named("mesh", mesh.index(), mesh.name());
+                if mesh.weights().is_some()
+                    || mesh.primitives().any(|p| p.morph_targets().count() > 0)
+                {
+                    self.warnings.push(format!(
+                        "{mesh_name}: morph targets ignored (base shape drawn)"
+                    ));
+                }
+                for prim in mesh.primitives() {
+                    let Some(mut m) = self.primitive(&prim, &mesh_name)? else {
+                        continue;
+                    };
+                    let mat = prim.material();
+                    m.material = match mat.index() {
+                        None => *default_material.get_or_insert_with(|| {
+                            out.materials.push(gltf_default_material());
+                            material_offset + out.materials.len() as u32 - 1
+                        }),
+                        Some(i) => match material_map.get(i).copied().flatten() {
+                            Some(id) => id,
+                            None => {
+                                let converted = self.material(&mat)?;
+                                out.materials.push(converted);
+                                let id = material_offset + out.materials.len() as u32 - 1;
+                                if let Some(slot) = material_map.get_mut(i) {
+                                    *slot = Some(id);
+                                }
+                                id
+                            }
+                        },
+                    };
+                    m.transform = world;
+                    let local_mat = &out.materials[(m.material - material_offset) as usize];
+                    if local_mat.textures.normal.is_some() && m.tangents.len() != m.positions.len()
+                    {
+                        // Generated here, before mirroring, so mirrored nodes get their
+                        // sign flipped like tangents from the file.
+                        super::tangents::generate(&mut m);
+                    }
+                    if world.determinant() < 0.0 {
+                        m.flip_handedness();
+                    }
+                    out.meshes.push(m);
+                }
+            }
+            let children: Vec<gltf::Node> = node.children().collect();
+            for c in children.into_iter().rev() {
+                stack.push((c, world, depth + 1));
+            }
+        }
+        if out.meshes.is_empty() {
+            return Err(
+                "no triangles to draw (no mesh with a triangle primitive in the scene)".into(),
+            );
+        }
+        out.warnings = std::mem::take(&mut self.warnings);
+        Ok(out)
+    }
+
+    /// Check an accessor can be read without leaving its buffer (the `gltf` reader slices
+    /// with `get`, but computes `count − 1` and products unchecked).
+    fn check_accessor(&self, acc: &gltf::Accessor, what: &str) -> Res<()> {
+        let bad = |m: &str| Err(format!("{what}: accessor {} {m}", acc.index()));
+        if acc.sparse().is_some() {
+            return bad("is sparse, which is not supported");
+        }
+        if acc.count() == 0 {
+            return bad("has count 0");
+        }
+        let Some(view) = acc.view() else {
+            return bad("has no buffer view");
+        };
+        let Some(buf) = self.buffers.get(view.buffer().index()) else {
+            return bad("refers to a missing buffer");
+        };
+        let elem = acc.size();
+        let stride = view.stride().unwrap_or(elem).max(elem);
+        let view_end = view.offset().checked_add(view.length());
+        if view_end.is_none_or(|e| e > buf.len()) {
+            return bad("lies in a buffer view that runs past the end of its buffer");
+        }
+        let need = (acc.count() - 1)
+            .checked_mul(stride)
+            .and_then(|x| x.checked_add(elem))
+            .and_then(|x| x.checked_add(acc.offset()));
+        if need.is_none_or(|n| n > view.length()) {
+            return bad("runs past the end of its buffer view");
+        }
+        Ok(())
+    }
+
+    /// One triangle primitive as a mesh in object space (transform and material unset), or
+    /// `None` (with a warning) when it cannot be drawn.
+    fn primitive(&mut self, prim: &gltf::Primitive, mesh_name: &str) -> Res<Option<Mesh>> {
+        let what = format!("{mesh_name} primitive {}", prim.index());
+        if prim.mode() != gltf::mesh::Mode::Triangles {
+            self.warnings.push(format!(
+                "{what}: mode {:?} is not supported (triangles only), skipped",
+                prim.mode()
+            ));
+            return Ok(None);
+        }
+        for (sem, acc) in prim.attributes() {
+            self.check_accessor(&acc, &format!("{what} {sem:?}"))?;
+            if let gltf::Semantic::Colors(_) = sem {
+                self.warnings
+                    .push(format!("{what}: vertex colours ({sem:?}) ignored"));
+            }
+        }
+        if let Some(acc) = prim.indices() {
+            self.check_accessor(&acc, &format!("{what} indices"))?;
+        }
+        let buffers = self.buffers;
+        let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+        let unreadable = |attr: &str| format!("{what}: {attr} cannot be read");
+        let Some(pos) = reader.read_positions() else {
+            self.warnings
+                .push(format!("{what}: no POSITION attribute, skipped"));
+            return Ok(None);
+        };
+        let positions: Vec<Vec3> = pos.map(Vec3::from_array).collect();
+        let nv = positions.len();
+        if nv > u32::MAX as usize {
+            return Err(format!("{what}: too many vertices"));
+        }
+        let mut normals: Vec<Vec3> = match prim.get(&gltf::Semantic::Normals) {
+            None => Vec::new(),
+            Some(_) => reader
+                .read_normals()
+                .ok_or_else(|| unreadable("NORMAL"))?
+                .map(Vec3::from_array)
+                .collect(),
+        };
+        let mut uvs: Vec<Vec2> = match prim.get(&gltf::Semantic::TexCoords(0)) {
+            None => Vec::new(),
+            Some(_) => reader
+                .read_tex_coords(0)
+                .ok_or_else(|| unreadable("TEXCOORD_0"))?
+                .into_f32()
+                .map(Vec2::from_array)
+                .collect(),
+        };
+        let mut tangents: Vec<Vec4> = match prim.get(&gltf::Semantic::Tangents) {
+            None => Vec::new(),
+            Some(_) => reader
+                .read_tangents()
+                .ok_or_else(|| unreadable("TANGENT"))?
+                .map(Vec4::from_array)
+                .collect(),
+        };
+        let mut mismatched = |attr: &str, len: usize| {
+            let bad = len != 0 && len != nv;
+            if bad {
+                self.warnings.push(format!(
+                    "{what}: {attr} has {len} entries for {nv} vertices, ignored"
+                ));
+            }
+            bad
+        };
+        if mismatched("NORMAL", normals.len()) {
+            normals.clear();
+        }
+        if mismatched("TEXCOORD_0", uvs.len()) {
+            uvs.clear();
+        }
+        if mismatched("TANGENT", tangents.len()) {
+            tangents.clear();
+        }
+        let flat: Vec<u32> = match prim.indices() {
+            None => (0..nv as u32).collect(),
+            Some(_) => reader
+                .read_indices()
+                .ok_or_else(|| unreadable("the indices"))?
+                .into_u32()
+                .collect(),
+        };
+        if flat.len() % 3 != 0 {
+            self.warnings.push(format!(
+                "{what}: {} indices is not a multiple of 3, the last {} ignored",
+                flat.len(),
+                flat.len() % 3
+            ));
+        }
+        if let Some(&bad) = flat.iter().find(|&&i| i as usize >= nv) {
+            return Err(format!(
+                "{what}: vertex index {bad} out of range ({nv} vertices)"
+            ));
+        }
+        let indices: Vec<[u32; 3]> = flat.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
+        let (indices, dropped) = obj::drop_non_finite(&positions, indices);
+        if dropped > 0 {
+            self.warnings.push(format!(
+                "{what}: dropped {dropped} triangles with NaN/Inf vertices"
+            ));
+        }
+        if indices.is_empty() {
+            self.warnings
+                .push(format!("{what}: no drawable triangles, skipped"));
+            return Ok(None);
+        }
+        // Normals: generate when absent, repair unusable ones, normalise.
+        let generated = obj::generate_normals(&positions, &indices);
+        if normals.is_empty() {
+            normals = generated;
+        } else {
+            let mut bad = 0;
+            for (n, g) in normals.iter_mut().zip(&generated) {
+                match n.try_normalize() {
+                    Some(u) => *n = u,
+                    None => {
+                        *n = *g;
+                        bad += 1;
+                    }
+                }
+            }
+            if bad > 0 {
+                self.warnings
+                    .push(format!("{what}: regenerated {bad} unusable vertex normals"));
+            }
+        }
+        let bad_uv = uvs.iter().filter(|u| !u.is_finite()).count();
+        if bad_uv > 0 {
+            self.warnings.push(format!(
+                "{what}: {bad_uv} NaN/Inf texture coordinates set to 0"
+            ));
+            for u in &mut uvs {
+                if !u.is_finite() {
+                    *u = Vec2::ZERO;
+                }
+            }
+        }
+        for t in &mut tangents {
+            // Unusable tangents become zero: "no normal map here".
+            *t = match Vec3::new(t.x, t.y, t.z).try_normalize() {
+                Some(xyz) if t.w.is_finite() => xyz.extend(if t.w < 0.0 { -1.0 } else { 1.0 }),
+                _ => Vec4::ZERO,
+            };
+        }
+        Ok(Some(Mesh {
+            name: what,
+            positions,
+            normals,
+            indices,
+            uvs,
+            tangents,
+            ..Default::default()
+        }))
+    }
+
+    fn material(&mut self, m: &gltf::Material) -> Res<Material> {
+        let name = named("material", m.index().unwrap_or(0), m.name());
+        let pbr = m.pbr_metallic_roughness();
+        match m.alpha_mode() {
+            gltf::material::AlphaMode::Opaque => {}
+            mode => self
+                .warnings
+                .push(format!("{name}: alphaMode {mode:?} ignored (drawn opaque)")),
+        }
+        let bc = pbr.base_color_factor();
+        let strength = m.emissive_strength().unwrap_or(1.0);
+        let emissive = Vec3::from_array(m.emissive_factor()) * strength;
+        let base_color = Vec3::new(bc[0], bc[1], bc[2]);
+        if !base_color.is_finite()
+            || base_color.min_element() < 0.0
+            || !emissive.is_finite()
+            || emissive.min_element() < 0.0
+        {
+            return Err(format!(
+                "{name}: base colour and emissive must be finite and not negative"
+            ));
+        }
+        let unit = |x: f32, what: &str| -> Res<f32> {
+            if (0.0..=1.0).contains(&x) {
+                Ok(x)
+            } else {
+                Err(format!("{name}: {what} = {x} must be in [0, 1]"))
+            }
+        };
+        let metallic = unit(pbr.metallic_factor(), "metallicFactor")?;
+        let roughness = unit(pbr.roughness_factor(), "roughnessFactor")?;
+        let mut textures = MaterialTextures::default();
+        if let Some(t) = pbr.base_color_texture() {
+            textures.base_color =
+                self.texture_info(&t, ColorSpace::Srgb, &name, "baseColorTexture")?;
+        }
+        if let Some(t) = pbr.metallic_roughness_texture() {
+            textures.metallic_roughness =
+                self.texture_info(&t, ColorSpace::Linear, &name, "metallicRoughnessTexture")?;
+        }
+        if let Some(t) = m.emissive_texture() {
+            textures.emissive =
+                self.texture_info(&t, ColorSpace::Srgb, &name, "emissiveTexture")?;
+        }
+        let mut normal_scale = 1.0;
+        if let Some(t) = m.normal_texture() {
+            normal_scale = t.scale();
+            if !normal_scale.is_finite() {
+                return Err(format!("{name}: normalTexture.scale must be finite"));
+            }
+            textures.normal = self.texture(
+                &t.texture(),
+                t.tex_coord(),
+                ColorSpace::Linear,
+                &name,
+                "normalTexture",
+            )?;
+        }
+        let mut occlusion_strength = 1.0;
+        if let Some(t) = m.occlusion_texture() {
+            occlusion_strength = unit(t.strength(), "occlusionTexture.strength")?;
+            textures.occlusion = self.texture(
+                &t.texture(),
+                t.tex_coord(),
+                ColorSpace::Linear,
+                &name,
+                "occlusionTexture",
+            )?;
+        }
+        Ok(Material {
+            name: m.name().map(str::to_string).unwrap_or(name),
+            base_color,
+            metallic,
+            roughness,
+            reflectance: 0.5,
+            emissive,
+            textures,
+            normal_scale,
+            occlusion_strength,
+            double_sided: m.double_sided(),
+        })
+    }
+
+    fn texture_info(
+        &mut self,
+        info: &gltf::texture::Info,
+        space: ColorSpace,
+        material: &str,
+        slot: &str,
+    ) -> Res<Option<u32>> {
+        if info.texture_transform().is_some() {
+            self.warnings.push(format!(
+                "{material} {slot}: KHR_texture_transform ignored (the texture is read untransformed)"
+            ));
+        }
+        self.texture(&info.texture(), info.tex_coord(), space, material, slot)
+    }
+
+    /// A texture slot's id (decoded once per image, colour space and wrap modes), or
+    /// `None` when it reads a texture coordinate set other than 0 (warned).
+    fn texture(
+        &mut self,
+        tex: &gltf::Texture,
+        tex_coord: u32,
+        space: ColorSpace,
+        material: &str,
+        slot: &str,
+    ) -> Res<Option<u32>> {
+        if tex_coord != 0 {
+            self.warnings.push(format!(
+                "{material} {slot}: texCoord {tex_coord} is not supported (only set 0), texture ignored"
+            ));
+            return Ok(None);
+        }
+        let sampler = tex.sampler();
+        let wrap = [wrap_of(sampler.wrap_s()), wrap_of(sampler.wrap_t())];
+        use gltf::texture::{MagFilter, MinFilter};
+        let odd_min = !matches!(
+            sampler.min_filter(),
+            None | Some(MinFilter::Linear) | Some(MinFilter::LinearMipmapLinear)
+        );
+        let odd_mag = matches!(sampler.mag_filter(), Some(MagFilter::Nearest));
+        if (odd_min || odd_mag) && !self.warned_samplers.contains(&sampler.index()) {
+            self.warned_samplers.push(sampler.index());
+            self.warnings.push(format!(
+                "{}: filters {:?}/{:?} ignored (textures are always sampled trilinear)",
+                named("sampler", sampler.index().unwrap_or(0), sampler.name()),
+                sampler.mag_filter(),
+                sampler.min_filter()
+            ));
+        }
+        let image = tex.source();
+        let key = (image.index(), space, wrap);
+        if let Some((_, id)) = self.cache.iter().find(|(k, _)| *k == key) {
+            return Ok(Some(*id));
+        }
+        let img_name = named(
+            "image",
+            image.index(),
+            image.name().or(match image.source() {
+                gltf::image::Source::Uri { uri, .. } if !uri.starts_with("data:") => Some(uri),
+                _ => None,
+            }),
+        );
+        let data = self.image(&image, &img_name)?;
+        let id = add_image(self.textures, &img_name, &data, space, wrap)?;
+        self.cache.push((key, id));
+        Ok(Some(id))
+    }
+
+    fn image(&mut self, image: &gltf::Image, name: &str) -> Res<std::rc::Rc<gltf::image::Data>> {
+        let i = image.index();
+        if let Some(Some(d)) = self.images.get(i) {
+            return Ok(d.clone());
+        }
+        if let gltf::image::Source::View { view, .. } = image.source() {
+            let ok = self.buffers.get(view.buffer().index()).is_some_and(|b| {
+                view.offset()
+                    .checked_add(view.length())
+                    .is_some_and(|e| e <= b.len())
+            });
+            if !ok {
+                return Err(format!(
+                    "{name}: its buffer view runs past the end of its buffer"
+                ));
+            }
+        }
+        let data = gltf::image::Data::from_source(image.source(), Some(self.base), self.buffers)
+            .map_err(|e| format!("{name}: {}", import_error(&e)))?;
+        let d = std::rc::Rc::new(data);
+        if let Some(slot) = self.images.get_mut(i) {
+            *slot = Some(d.clone());
+        }
+        Ok(d)
+    }
+}
+
+fn wrap_of(w: gltf::texture::WrappingMode) -> Wrap {
+    match w {
+        gltf::texture::WrappingMode::Repeat => Wrap::Repeat,
+        gltf::texture::WrappingMode::ClampToEdge => Wrap::Clamp,
+        gltf::texture::WrappingMode::MirroredRepeat => Wrap::Mirror,
+    }
+}
+
+/// The spec's default material: white, fully metallic, fully rough.
+fn gltf_default_material() -> Material {
+    Material {
+        name: "glTF default".into(),
+        base_color: Vec3::ONE,
+        metallic: 1.0,
+        roughness: 1.0,
+        ..Material::default()
+    }
+}
+
+/// Add a decoded glTF image to the set. 8-bit images go through the 8-bit path (sRGB or
+/// linear per `space`); 16-bit ones are scaled to [0, 1] and sRGB-decoded when `space` is
+/// sRGB; float ones are linear values taken as they are. Grey images fill R, G and B; grey
+/// + alpha images are grey and alpha (the `image` crate's luma-alpha).
+fn add_image(
+    set: &mut TextureSet,
+    name: &str,
+    d: &gltf::image::Data,
+    space: ColorSpace,
+    wrap: [Wrap; 2],
+) -> Res<u32> {
+    use gltf::image::Format as F;
+    let (w, h) = (d.width, d.height);
+    if w == 0 || h == 0 || w > MAX_TEXTURE_DIM || h > MAX_TEXTURE_DIM {
+        return Err(format!(
+            "{name} is {w}x{h}: texture sides must be 1..={MAX_TEXTURE_DIM}"
+        ));
+    }
+    let (channels, bytes) = match d.format {
+        F::R8 => (1, 1),
+        F::R8G8 => (2, 1),
+        F::R8G8B8 => (3, 1),
+        F::R8G8B8A8 => (4, 1),
+        F::R16 => (1, 2),
+        F::R16G16 => (2, 2),
+        F::R16G16B16 => (3, 2),
+        F::R16G16B16A16 => (4, 2),
+        F::R32G32B32FLOAT => (3, 4),
+        F::R32G32B32A32FLOAT => (4, 4),
+    };
+    let n = (w as usize) * (h as usize);
+    if d.pixels.len() != n * channels * bytes {
+        return Err(format!("{name}: decoded size does not match {w}x{h}"));
+    }
+    let expand = |p: [f32; 4]| -> [f32; 4] {
+        match channels {
+            1 => [p[0], p[0], p[0], 1.0],
+            2 => [p[0], p[0], p[0], p[1]],
+            3 => [p[0], p[1], p[2], 1.0],
+            _ => p,
+        }
+    };
+    match bytes {
+        1 => {
+            let rgba: Vec<u8> = d
+                .pixels
+                .chunks_exact(channels)
+                .flat_map(|p| {
+                    let q = expand(std::array::from_fn(|c| {
+                        p.get(c).copied().unwrap_or(0) as f32
+                    }));
+                    q.map(|v| v as u8)
+                })
+                .collect();
+            Ok(set.add_rgba8(name, w, h, &rgba, space, wrap))
+        }
+        2 => {
+            let decode = |v: f32| match space {
+                ColorSpace::Srgb => crate::texture::srgb_to_linear(v),
+                ColorSpace::Linear => v,
+            };
+            let texels = d
+                .pixels
+                .chunks_exact(channels * 2)
+                .map(|p| {
+                    let ch = |c: usize| {
+                        p.get(2 * c..2 * c + 2)
+                            .map(|b| u16::from_ne_bytes([b[0], b[1]]) as f32 / 65535.0)
+                            .unwrap_or(0.0)
+                    };
+                    let q = expand(std::array::from_fn(ch));
+                    [decode(q[0]), decode(q[1]), decode(q[2]), q[3]]
+                })
+                .collect();
+            Ok(set.add_linear(name, w, h, texels, wrap))
+        }
+        _ => {
+            let texels: Vec<[f32; 4]> = d
+                .pixels
+                .chunks_exact(channels * 4)
+                .map(|p| {
+                    expand(std::array::from_fn(|c| {
+                        p.get(4 * c..4 * c + 4)
+                            .map(|b| f32::from_ne_bytes([b[0], b[1], b[2], b[3]]))
+                            .unwrap_or(0.0)
+                    }))
+                })
+                .collect();
+            if texels.iter().flatten().any(|v| !v.is_finite() || *v < 0.0) {
+                return Err(format!("{name} holds NaN, Inf or negative texels"));
+            }
+            Ok(set.add_linear(name, w, h, texels, wrap))
+        }
+    }
+}
+
+/// A perspective camera at a node: eye at its origin, looking down its −Z, up its +Y.
+fn camera_from(world: &Mat4, yfov: f32, znear: f32, node: &str) -> Res<Camera> {
+    let eye = world.transform_point3(Vec3::ZERO);
+    let dir = world.transform_vector3(Vec3::NEG_Z).normalize_or_zero();
+    let cam = Camera {
+        eye,
+        target: eye + dir,
+        up: world.transform_vector3(Vec3::Y),
+        fov_y: yfov.to_degrees(),
+        near: znear,
+    };
+    cam.validate().map_err(|m| format!("{node}: {m}"))?;
+    Ok(cam)
+}
+
+fn light_from(l: &gltf::khr_lights_punctual::Light, world: &Mat4) -> Res<Light> {
+    use gltf::khr_lights_punctual::Kind;
+    let name = named("light", l.index(), l.name());
+    let color = Vec3::from_array(l.color());
+    let range = l.range().unwrap_or(0.0);
+    let intensity = l.intensity();
+    if !color.is_finite()
+        || color.min_element() < 0.0
+        || !(intensity.is_finite() && intensity >= 0.0)
+        || !(range.is_finite() && range >= 0.0)
+    {
+        return Err(format!(
+            "{name}: colour, intensity and range must be finite and not negative"
+        ));
+    }
+    let position = world.transform_point3(Vec3::ZERO);
+    let direction = || {
+        world
+            .transform_vector3(Vec3::NEG_Z)
+            .try_normalize()
+            .ok_or_else(|| format!("{name}: its node's transform has no −Z direction"))
+    };
+    let kind = match l.kind() {
+        Kind::Directional => LightKind::Directional {
+            direction: direction()?,
+        },
+        Kind::Point => LightKind::Point { position, range },
+        Kind::Spot {
+            inner_cone_angle,
+            outer_cone_angle,
+        } => {
+            let half_pi = std::f32::consts::FRAC_PI_2;
+            if !(0.0..=half_pi).contains(&outer_cone_angle)
+                || !(0.0..=outer_cone_angle).contains(&inner_cone_angle)
+            {
+                return Err(format!(
+                    "{name}: need 0 <= innerConeAngle <= outerConeAngle <= pi/2"
+                ));
+            }
+            LightKind::Spot {
+                position,
+                direction: direction()?,
+                range,
+                cos_inner: inner_cone_angle.cos(),
+                cos_outer: outer_cone_angle.cos(),
+            }
+        }
+    };
+    Ok(Light {
+        kind,
+        radiance: color * intensity,
+    })
+}
