@@ -161,6 +161,9 @@ enum Scale {
 #[serde(deny_unknown_fields)]
 struct FileMesh {
     obj: Option<String>,
+    /// A glTF file (`.gltf`/`.glb`): all its meshes, materials, textures and lights, placed
+    /// by their nodes and then by this entry's transform.
+    gltf: Option<String>,
     sphere: Option<FileSphere>,
     plane: Option<FilePlane>,
     material: Option<String>,
@@ -407,105 +410,130 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
 
     let mut warnings = Vec::new();
     let mut meshes = Vec::with_capacity(fs.meshes.len());
+    // Lights that come with glTF meshes, placed by their entries.
+    let mut gltf_lights = Vec::new();
+    // `material = "…"` names one of the scene file's own materials, never an imported one.
+    let defined = materials.len();
+    let mut default_id: Option<u32> = None;
     for (i, m) in fs.meshes.iter().enumerate() {
+        let sources = [
+            m.obj.is_some(),
+            m.gltf.is_some(),
+            m.sphere.is_some(),
+            m.plane.is_some(),
+        ];
+        if sources.iter().filter(|s| **s).count() != 1 {
+            return Err(Error::file(
+                path,
+                format!(
+                    "mesh {}: give exactly one of `obj`, `gltf`, `sphere` or `plane`",
+                    i + 1
+                ),
+            ));
+        }
+        if m.gltf.is_some() && m.material.is_some() {
+            return Err(Error::file(
+                path,
+                format!(
+                    "mesh {}: `material` does not apply to `gltf` (the glTF's own materials are used)",
+                    i + 1
+                ),
+            ));
+        }
         let material = match &m.material {
-            None => {
-                if materials.iter().all(|x| x.name != "default") {
-                    materials.push(Material::default());
-                }
-                materials
+            None => None,
+            // A scene material, or the default one once it exists (as before imports).
+            Some(n) if n == "default" && default_id.is_some() => default_id,
+            Some(n) => Some(
+                materials[..defined]
                     .iter()
-                    .position(|x| x.name == "default")
-                    .unwrap_or(0)
+                    .position(|x| &x.name == n)
+                    .ok_or_else(|| {
+                        Error::file(
+                            path,
+                            format!("mesh {}: material '{n}' is not defined", i + 1),
+                        )
+                    })? as u32,
+            ),
+        };
+        let transform = entry_transform(m, path, i)?;
+        if let Some(g) = &m.gltf {
+            let p = crate::assets::normalize(&base.join(g));
+            let imp = super::gltf::import(&p, &mut textures, materials.len() as u32)?;
+            materials.extend(imp.materials);
+            warnings.extend(imp.warnings);
+            let mirrored = transform.determinant() < 0.0;
+            for mut mesh in imp.meshes {
+                mesh.transform = transform * mesh.transform;
+                if mirrored {
+                    mesh.flip_handedness();
+                }
+                meshes.push(mesh);
             }
-            Some(n) => materials.iter().position(|x| &x.name == n).ok_or_else(|| {
-                Error::file(
+            gltf_lights.extend(imp.lights.into_iter().map(|l| place_light(l, &transform)));
+            continue;
+        }
+        if let (Some(o), None) = (&m.obj, material) {
+            // No material given: the OBJ's MTL materials, when it has any.
+            let p: PathBuf = crate::assets::normalize(&base.join(o));
+            let imp = obj::load_with_materials(&p, &mut textures)?;
+            warnings.extend(imp.warnings);
+            let offset = materials.len() as u32;
+            let has_mtl = !imp.materials.is_empty();
+            materials.extend(imp.materials);
+            for (mut mesh, id) in imp.meshes {
+                mesh.material = match id {
+                    Some(id) if has_mtl => offset + id as u32,
+                    _ => default_material(&mut materials, defined, &mut default_id),
+                };
+                mesh.transform = transform;
+                meshes.push(mesh);
+            }
+            continue;
+        }
+        let material = match material {
+            Some(id) => id,
+            None => default_material(&mut materials, defined, &mut default_id),
+        };
+        let mut mesh = if let Some(o) = &m.obj {
+            let p: PathBuf = crate::assets::normalize(&base.join(o));
+            let (mesh, w) = obj::load(&p)?;
+            warnings.extend(w);
+            mesh
+        } else if let Some(s) = &m.sphere {
+            if !(s.radius.is_finite() && s.radius > 0.0) {
+                return Err(Error::file(
                     path,
-                    format!("mesh {}: material '{n}' is not defined", i + 1),
-                )
-            })?,
-        } as u32;
-        let mut mesh = match (&m.obj, &m.sphere, &m.plane) {
-            (Some(o), None, None) => {
-                let p: PathBuf = crate::assets::normalize(&base.join(o));
-                let (mesh, w) = obj::load(&p)?;
-                warnings.extend(w);
-                mesh
+                    format!("mesh {}: sphere radius must be > 0", i + 1),
+                ));
             }
-            (None, Some(s), None) => {
-                if !(s.radius.is_finite() && s.radius > 0.0) {
-                    return Err(Error::file(
-                        path,
-                        format!("mesh {}: sphere radius must be > 0", i + 1),
-                    ));
-                }
-                if !(3..=4096).contains(&s.segments) || !(2..=4096).contains(&s.rings) {
-                    return Err(Error::file(
-                        path,
-                        format!(
-                            "mesh {}: sphere needs 3..=4096 segments and 2..=4096 rings",
-                            i + 1
-                        ),
-                    ));
-                }
-                primitives::uv_sphere(s.radius, s.segments, s.rings)
-            }
-            (None, None, Some(pl)) => {
-                if pl.size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-                    return Err(Error::file(
-                        path,
-                        format!("mesh {}: plane size must be > 0", i + 1),
-                    ));
-                }
-                primitives::plane(pl.size[0], pl.size[1])
-            }
-            _ => {
+            if !(3..=4096).contains(&s.segments) || !(2..=4096).contains(&s.rings) {
                 return Err(Error::file(
                     path,
                     format!(
-                        "mesh {}: give exactly one of `obj`, `sphere` or `plane`",
+                        "mesh {}: sphere needs 3..=4096 segments and 2..=4096 rings",
                         i + 1
                     ),
                 ));
             }
+            primitives::uv_sphere(s.radius, s.segments, s.rings)
+        } else {
+            let pl = m.plane.as_ref().expect("one source is given");
+            if pl.size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+                return Err(Error::file(
+                    path,
+                    format!("mesh {}: plane size must be > 0", i + 1),
+                ));
+            }
+            primitives::plane(pl.size[0], pl.size[1])
         };
-        finite(
-            path,
-            &format!("mesh {} translate/rotate", i + 1),
-            &[m.translate, m.rotate].concat(),
-        )?;
-        let scale = match m.scale {
-            None => Vec3::ONE,
-            Some(Scale::Uniform(s)) => Vec3::splat(s),
-            Some(Scale::PerAxis(s)) => v3(s),
-        };
-        if !scale.is_finite() || scale.cmpeq(Vec3::ZERO).any() {
-            return Err(Error::file(
-                path,
-                format!("mesh {}: scale must be finite and non-zero", i + 1),
-            ));
-        }
-        let r = Vec3::from_array(m.rotate) * (std::f32::consts::PI / 180.0);
-        mesh.transform = Mat4::from_scale_rotation_translation(
-            scale,
-            Quat::from_euler(EulerRot::ZYX, r.z, r.y, r.x),
-            v3(m.translate),
-        );
+        mesh.transform = transform;
         mesh.material = material;
         meshes.push(mesh);
     }
+    lights_from_gltf_limit(path, fs.lights.len() + gltf_lights.len())?;
 
-    if fs.lights.len() > u16::MAX as usize {
-        return Err(Error::file(
-            path,
-            format!(
-                "{} lights: at most {} are supported",
-                fs.lights.len(),
-                u16::MAX
-            ),
-        ));
-    }
-    let mut lights = Vec::with_capacity(fs.lights.len());
+    let mut lights = Vec::with_capacity(fs.lights.len() + gltf_lights.len());
     for (i, l) in fs.lights.iter().enumerate() {
         let what = format!("light {} ({})", i + 1, l.kind);
         non_negative(path, &what, &l.color)?;
@@ -589,6 +617,8 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         });
     }
 
+    lights.extend(gltf_lights);
+
     let mut scene = Scene {
         name: name.to_string(),
         base_dir: base.to_path_buf(),
@@ -603,4 +633,86 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
     };
     super::complete_textured_meshes(&mut scene);
     Ok(scene)
+}
+
+/// Refuse more lights than the renderers index (u16).
+fn lights_from_gltf_limit(path: &Path, n: usize) -> Result<()> {
+    if n > u16::MAX as usize {
+        return Err(Error::file(
+            path,
+            format!("{n} lights: at most {} are supported", u16::MAX),
+        ));
+    }
+    Ok(())
+}
+
+/// A `[[mesh]]` entry's object → world matrix: scale, then rotate (X, Y, Z), then translate.
+fn entry_transform(m: &FileMesh, path: &Path, i: usize) -> Result<Mat4> {
+    finite(
+        path,
+        &format!("mesh {} translate/rotate", i + 1),
+        &[m.translate, m.rotate].concat(),
+    )?;
+    let scale = match m.scale {
+        None => Vec3::ONE,
+        Some(Scale::Uniform(s)) => Vec3::splat(s),
+        Some(Scale::PerAxis(s)) => v3(s),
+    };
+    if !scale.is_finite() || scale.cmpeq(Vec3::ZERO).any() {
+        return Err(Error::file(
+            path,
+            format!("mesh {}: scale must be finite and non-zero", i + 1),
+        ));
+    }
+    let r = Vec3::from_array(m.rotate) * (std::f32::consts::PI / 180.0);
+    Ok(Mat4::from_scale_rotation_translation(
+        scale,
+        Quat::from_euler(EulerRot::ZYX, r.z, r.y, r.x),
+        v3(m.translate),
+    ))
+}
+
+/// A light imported with a glTF mesh, moved by the mesh entry's transform.
+fn place_light(mut l: Light, t: &Mat4) -> Light {
+    let dir = |d: Vec3| t.transform_vector3(d).try_normalize().unwrap_or(d);
+    l.kind = match l.kind {
+        LightKind::Directional { direction } => LightKind::Directional {
+            direction: dir(direction),
+        },
+        LightKind::Point { position, range } => LightKind::Point {
+            position: t.transform_point3(position),
+            range,
+        },
+        LightKind::Spot {
+            position,
+            direction,
+            range,
+            cos_inner,
+            cos_outer,
+        } => LightKind::Spot {
+            position: t.transform_point3(position),
+            direction: dir(direction),
+            range,
+            cos_inner,
+            cos_outer,
+        },
+    };
+    l
+}
+
+/// The material of meshes that name none: the scene's own "default", else
+/// [`Material::default`] added once.
+fn default_material(materials: &mut Vec<Material>, defined: usize, id: &mut Option<u32>) -> u32 {
+    *id.get_or_insert_with(|| {
+        match materials[..defined]
+            .iter()
+            .position(|x| x.name == "default")
+        {
+            Some(i) => i as u32,
+            None => {
+                materials.push(Material::default());
+                materials.len() as u32 - 1
+            }
+        }
+    })
 }

@@ -349,7 +349,13 @@ fn build_mesh(models: &[&tobj::Model], path: &Path, name: String) -> Result<(Mes
     let mut positions = Vec::new();
     let mut normals = Vec::new();
     let mut indices = Vec::new();
+    let mut uvs = Vec::new();
     let mut have_normals = true;
+    // Texture coordinates only when every object has them; OBJ's v points up the image,
+    // ours (glTF's) down it.
+    let have_uvs = models
+        .iter()
+        .all(|m| m.mesh.texcoords.len() / 2 == m.mesh.positions.len() / 3);
     for m in models {
         let mesh = &m.mesh;
         let base = positions.len() as u32;
@@ -368,6 +374,12 @@ fn build_mesh(models: &[&tobj::Model], path: &Path, name: String) -> Result<(Mes
         } else {
             have_normals = false;
             normals.extend(std::iter::repeat_n(Vec3::ZERO, nv));
+        }
+        if have_uvs {
+            uvs.extend(mesh.texcoords.chunks_exact(2).map(|t| {
+                let uv = glam::Vec2::new(t[0], 1.0 - t[1]);
+                if uv.is_finite() { uv } else { glam::Vec2::ZERO }
+            }));
         }
         for t in mesh.indices.chunks_exact(3) {
             if t.iter().any(|&i| i as usize >= nv) {
@@ -423,6 +435,7 @@ fn build_mesh(models: &[&tobj::Model], path: &Path, name: String) -> Result<(Mes
             positions,
             normals,
             indices,
+            uvs,
             ..Default::default()
         },
         warnings,
