@@ -7,6 +7,8 @@ mod cli;
 mod common;
 mod compare;
 mod env;
+mod gltf;
+mod gltf_gen;
 #[cfg(feature = "gpu")]
 mod gpu;
 mod ibl_mc;

@@ -192,13 +192,16 @@ struct Ctx<'a> {
     base: &'a Path,
     images: Vec<Option<std::rc::Rc<gltf::image::Data>>>,
     /// (image index, colour space, wrap) → texture id.
-    cache: Vec<((usize, ColorSpace, [Wrap; 2]), u32)>,
+    cache: Vec<(TexKey, u32)>,
     warned_samplers: Vec<Option<usize>>,
     textures: &'a mut TextureSet,
     warnings: Vec<String>,
 }
 
 type Res<T> = std::result::Result<T, String>;
+
+/// A decoded texture's identity: image index, colour space, wrap modes.
+type TexKey = (usize, ColorSpace, [Wrap; 2]);
 
 fn named(kind: &str, index: usize, name: Option<&str>) -> String {
     match name {
@@ -463,7 +466,7 @@ impl Ctx<'_> {
                 .into_u32()
                 .collect(),
         };
-        if flat.len() % 3 != 0 {
+        if !flat.len().is_multiple_of(3) {
             self.warnings.push(format!(
                 "{what}: {} indices is not a multiple of 3, the last {} ignored",
                 flat.len(),
@@ -849,11 +852,8 @@ fn light_from(l: &gltf::khr_lights_punctual::Light, world: &Mat4) -> Res<Light> 
     let color = Vec3::from_array(l.color());
     let range = l.range().unwrap_or(0.0);
     let intensity = l.intensity();
-    if !color.is_finite()
-        || color.min_element() < 0.0
-        || !(intensity.is_finite() && intensity >= 0.0)
-        || !(range.is_finite() && range >= 0.0)
-    {
+    let ok = |x: f32| x.is_finite() && x >= 0.0;
+    if !(color.is_finite() && ok(color.min_element()) && ok(intensity) && ok(range)) {
         return Err(format!(
             "{name}: colour, intensity and range must be finite and not negative"
         ));

@@ -1,0 +1,641 @@
+//! glTF 2.0 and OBJ/MTL loading: node transforms, attributes, materials and texture slots,
+//! cameras, lights, the default camera, every warning for what is ignored and every error
+//! for what is broken. Models come from `gltf_gen` (documented content).
+
+use crate::common::temp_dir;
+use crate::gltf_gen::{self, GenOptions, Shape};
+use glam::{Vec3, Vec4};
+use serde_json::json;
+use specula::scene::{self, EnvSource, LightKind, Scene};
+use specula::texture::{Wrap, srgb_to_linear};
+use std::path::Path;
+
+fn load(p: &Path) -> Scene {
+    scene::load(p.to_str().unwrap()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn load_err(p: &Path) -> String {
+    match scene::load(p.to_str().unwrap()) {
+        Ok(_) => panic!("{} loaded but should not", p.display()),
+        Err(e) => e.to_string(),
+    }
+}
+
+/// Level-0 texel (x, y) of texture `id`.
+fn texel(s: &Scene, id: Option<u32>, x: u32, y: u32) -> [f32; 4] {
+    let t = &s.textures.textures[id.expect("slot is set") as usize];
+    let l = t.levels[0];
+    s.textures.texels[(l.offset + y * l.width + x) as usize]
+}
+
+fn push(array: &mut serde_json::Value, v: serde_json::Value) {
+    array.as_array_mut().expect("a JSON array").push(v);
+}
+
+fn close(a: Vec3, b: Vec3) -> bool {
+    (a - b).abs().max_element() < 1e-5
+}
+
+fn near(a: f32, b: f32) -> bool {
+    (a - b).abs() < 1e-5
+}
+
+#[test]
+fn gltf_nodes_attributes_materials_and_textures_are_read() {
+    let d = temp_dir("gltf_read");
+    let p = gltf_gen::write_textured_gltf(&d, &GenOptions::default());
+    let s = load(&p);
+    assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+    assert_eq!(s.meshes.len(), 1);
+    let m = &s.meshes[0];
+    // Composed TRS: root T(1,2,3)·Ry(90°)·S(2) × child T(0.5,0,0).
+    let world = |i: usize| m.transform.transform_point3(m.positions[i]);
+    assert_eq!(m.positions[1], Vec3::new(1.0, 1.0, 0.0));
+    assert!(close(world(1), Vec3::new(1.0, 4.0, 0.0)), "{}", world(1));
+    assert_eq!(m.positions[3], Vec3::new(-1.0, -1.0, 0.0));
+    assert!(close(world(3), Vec3::new(1.0, 0.0, 4.0)), "{}", world(3));
+    assert_eq!(m.indices, [[3, 2, 1], [3, 1, 0]]);
+    assert_eq!(m.uvs[0], glam::Vec2::new(0.0, 0.0));
+    assert_eq!(m.uvs[2], glam::Vec2::new(1.0, 1.0));
+    assert_eq!(m.normals, [Vec3::Z; 4]);
+    assert_eq!(m.tangents, [Vec4::new(1.0, 0.0, 0.0, 1.0); 4]);
+
+    let mat = &s.materials[m.material as usize];
+    assert_eq!(mat.name, "textured");
+    assert_eq!(mat.base_color, Vec3::new(1.0, 0.5, 0.25));
+    assert!(near(mat.metallic, 0.9) && near(mat.roughness, 0.6));
+    assert_eq!(mat.reflectance, 0.5);
+    assert_eq!(mat.emissive, Vec3::splat(2.0), "emissiveFactor × strength");
+    assert!(near(mat.normal_scale, 0.8) && near(mat.occlusion_strength, 0.7));
+    assert!(mat.double_sided);
+    let t = mat.textures;
+    // Base colour: sRGB decoded; texel (0,0) is grey 128 → 0.2158605.
+    let b0 = texel(&s, t.base_color, 0, 0);
+    assert!(near(b0[0], 0.2158605) && near(b0[2], 0.2158605), "{b0:?}");
+    let b1 = texel(&s, t.base_color, 1, 0);
+    assert!(near(b1[0], 1.0) && near(b1[1], srgb_to_linear(64.0 / 255.0)) && b1[2] == 0.0);
+    // Metallic-roughness, normal, occlusion: linear.
+    let mr = texel(&s, t.metallic_roughness, 1, 1);
+    assert!(near(mr[1], 128.0 / 255.0) && near(mr[2], 1.0), "{mr:?}");
+    let n = texel(&s, t.normal, 0, 0);
+    assert!(near(n[0], 128.0 / 255.0) && near(n[2], 1.0));
+    assert!(near(texel(&s, t.occlusion, 0, 1)[0], 64.0 / 255.0));
+    let e = texel(&s, t.emissive, 0, 0);
+    assert!(
+        near(e[0], 1.0) && near(e[1], 0.2158605) && e[2] == 0.0,
+        "{e:?}"
+    );
+    // Wrap modes per sampler.
+    let wrap = |id: Option<u32>| s.textures.textures[id.unwrap() as usize].wrap;
+    assert_eq!(wrap(t.base_color), [Wrap::Repeat; 2]);
+    assert_eq!(wrap(t.metallic_roughness), [Wrap::Clamp, Wrap::Mirror]);
+    assert_eq!(wrap(t.occlusion), [Wrap::Clamp, Wrap::Mirror]);
+    assert_eq!(wrap(t.emissive), [Wrap::Repeat; 2]);
+    assert_eq!(s.textures.textures.len(), 2 + 5, "each image once");
+    // No environment in a glTF: the built-in studio map; TOML's image defaults.
+    assert!(
+        matches!(&s.environment.source, EnvSource::Map(p) if p.ends_with("env/studio.exr")),
+        "{:?}",
+        s.environment
+    );
+    assert!(s.environment.background && s.environment.lighting);
+    assert_eq!((s.image.width, s.image.height), (640, 360));
+    assert!(s.is_textured());
+}
+
+#[test]
+fn gltf_index_sizes_shared_images_and_default_material() {
+    let d = temp_dir("gltf_index_sizes");
+    for bytes in [1u8, 4] {
+        let o = GenOptions {
+            name: format!("i{bytes}"),
+            index_bytes: bytes,
+            ..Default::default()
+        };
+        let s = load(&gltf_gen::write_textured_gltf(&d, &o));
+        assert_eq!(
+            s.meshes[0].indices,
+            [[3, 2, 1], [3, 1, 0]],
+            "u{}",
+            bytes * 8
+        );
+    }
+    // One image used as sRGB (base colour) and linear (occlusion): added twice; used twice
+    // with the same colour space and wrap: once. No material: the spec's default one.
+    let mut g = gltf_gen::build(&GenOptions::default());
+    g.json["textures"][3]["source"] = json!(0);
+    g.json["textures"][3]["sampler"] = json!(0);
+    g.json["textures"][4]["source"] = json!(0);
+    let mut bare = g.json["meshes"][0]["primitives"][0].clone();
+    bare.as_object_mut().unwrap().remove("material");
+    push(&mut g.json["meshes"][0]["primitives"], bare);
+    let s = load(&gltf_gen::write_gltf_parts(&d, "shared", &g, false));
+    let t = s.materials[s.meshes[0].material as usize].textures;
+    assert_eq!(
+        t.base_color, t.emissive,
+        "same image, space and wrap: decoded once"
+    );
+    assert_ne!(t.base_color, t.occlusion);
+    assert!(
+        near(texel(&s, t.occlusion, 0, 0)[0], 128.0 / 255.0),
+        "linear copy"
+    );
+    assert_eq!(s.textures.textures.len(), 2 + 4);
+    let dm = &s.materials[s.meshes[1].material as usize];
+    assert_eq!(
+        (dm.base_color, dm.metallic, dm.roughness),
+        (Vec3::ONE, 1.0, 1.0)
+    );
+    assert!(!dm.textures.any());
+}
+
+#[test]
+fn gltf_camera_and_lights_are_read() {
+    let d = temp_dir("gltf_camera_lights");
+    let o = GenOptions {
+        camera: true,
+        lights: true,
+        ..Default::default()
+    };
+    let s = load(&gltf_gen::write_textured_glb(&d, &o));
+    let c = &s.camera;
+    assert!(close(c.eye, Vec3::new(0.0, 0.0, 5.0)));
+    assert!(close((c.target - c.eye).normalize(), Vec3::NEG_Z));
+    assert!(close(c.up.normalize(), Vec3::Y));
+    assert!(near(c.fov_y, 0.8f32.to_degrees()) && near(c.near, 0.1));
+    assert_eq!(s.lights.len(), 3);
+    match s.lights[0].kind {
+        LightKind::Directional { direction } => assert!(close(direction, Vec3::NEG_Y)),
+        k => panic!("{k:?}"),
+    }
+    assert_eq!(s.lights[0].radiance, Vec3::splat(3.0));
+    assert_eq!(
+        s.lights[1].kind,
+        LightKind::Point {
+            position: Vec3::new(0.0, 3.0, 0.0),
+            range: 20.0
+        }
+    );
+    assert_eq!(s.lights[1].radiance, Vec3::new(10.0, 5.0, 2.5));
+    match s.lights[2].kind {
+        LightKind::Spot {
+            position,
+            direction,
+            range,
+            cos_inner,
+            cos_outer,
+        } => {
+            assert!(close(position, Vec3::new(2.0, 0.0, 0.0)));
+            assert!(close(direction, Vec3::NEG_Z));
+            assert_eq!(range, 0.0);
+            assert!(near(cos_inner, 0.3f32.cos()) && near(cos_outer, 0.6f32.cos()));
+        }
+        k => panic!("{k:?}"),
+    }
+    assert_eq!(s.lights[2].radiance, Vec3::splat(5.0));
+}
+
+#[test]
+fn gltf_and_glb_of_the_same_content_load_identically() {
+    let d = temp_dir("gltf_vs_glb");
+    let o = GenOptions {
+        shape: Shape::Cube,
+        camera: true,
+        lights: true,
+        external_bin: true,
+        ..Default::default()
+    };
+    let a = load(&gltf_gen::write_textured_gltf(&d, &o));
+    let b = load(&gltf_gen::write_textured_glb(&d, &o));
+    assert_eq!(a.meshes.len(), b.meshes.len());
+    for (x, y) in a.meshes.iter().zip(&b.meshes) {
+        assert_eq!(x.positions, y.positions);
+        assert_eq!(x.normals, y.normals);
+        assert_eq!(x.uvs, y.uvs);
+        assert_eq!(x.tangents, y.tangents);
+        assert_eq!(x.indices, y.indices);
+        assert_eq!(x.transform, y.transform);
+        assert_eq!(x.material, y.material);
+    }
+    assert_eq!(a.meshes[0].positions.len(), 24);
+    assert_eq!(a.materials, b.materials);
+    assert_eq!(a.lights, b.lights);
+    assert_eq!(a.camera, b.camera);
+    assert_eq!(a.textures, b.textures);
+    assert_eq!(a.warnings, b.warnings);
+}
+
+/// Every vertex of `s` projects inside its image and in front of the camera.
+fn assert_framed(s: &Scene) {
+    let c = &s.camera;
+    let vp = c.projection(s.image.aspect()) * c.view();
+    for m in &s.meshes {
+        for p in &m.positions {
+            let w = m.transform.transform_point3(*p);
+            let clip = vp * w.extend(1.0);
+            assert!(clip.w > c.near, "{w} behind the near plane");
+            let ndc = clip.truncate() / clip.w;
+            assert!(
+                ndc.x.abs() < 1.0 && ndc.y.abs() < 1.0,
+                "{w} projects to {ndc} outside the image"
+            );
+        }
+    }
+}
+
+#[test]
+fn default_camera_frames_the_bounding_sphere() {
+    let d = temp_dir("gltf_default_camera");
+    let o = GenOptions {
+        shape: Shape::Cube,
+        ..Default::default()
+    };
+    let mut s = load(&gltf_gen::write_textured_gltf(&d, &o));
+    assert_eq!(s.camera.fov_y, 45.0);
+    s.image.width = 64;
+    s.image.height = 36;
+    assert_framed(&s);
+    // Far from the origin and huge.
+    let mut g = gltf_gen::build(&o);
+    g.json["nodes"][0]["translation"] = json!([1000.0, -500.0, 20.0]);
+    g.json["nodes"][0]["scale"] = json!([300.0, 300.0, 300.0]);
+    let mut s = load(&gltf_gen::write_gltf_parts(&d, "far", &g, false));
+    s.image.width = 64;
+    s.image.height = 36;
+    assert_framed(&s);
+}
+
+#[test]
+fn gltf_mirrored_nodes_keep_front_faces_counter_clockwise() {
+    let d = temp_dir("gltf_mirror");
+    let mut g = gltf_gen::build(&GenOptions::default());
+    g.json["nodes"][0]["scale"] = json!([-2.0, 2.0, 2.0]);
+    let s = load(&gltf_gen::write_gltf_parts(&d, "mirror", &g, false));
+    let m = &s.meshes[0];
+    assert!(m.transform.determinant() < 0.0);
+    assert_eq!(m.indices, [[3, 1, 2], [3, 0, 1]], "two corners swapped");
+    assert!(
+        m.tangents.iter().all(|t| t.w == -1.0),
+        "bitangent sign negated"
+    );
+    let nm = m.normal_matrix();
+    for t in &m.indices {
+        let [a, b, c] = t.map(|i| m.transform.transform_point3(m.positions[i as usize]));
+        let geometric = (b - a).cross(c - a);
+        let shading = nm * m.normals[t[0] as usize];
+        assert!(
+            geometric.dot(shading) > 0.0,
+            "winding agrees with the normal"
+        );
+    }
+}
+
+#[test]
+fn gltf_ignored_features_are_warned_by_name() {
+    let d = temp_dir("gltf_warnings");
+    let mut g = gltf_gen::build(&GenOptions::default());
+    let j = &mut g.json;
+    j["materials"][0]["occlusionTexture"]["texCoord"] = json!(1);
+    j["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["extensions"] =
+        json!({"KHR_texture_transform": {"scale": [2.0, 2.0]}});
+    j["materials"][0]["alphaMode"] = json!("BLEND");
+    j["extensionsUsed"] = json!([
+        "KHR_materials_emissive_strength",
+        "KHR_texture_transform",
+        "EXT_made_up"
+    ]);
+    let prim = &mut j["meshes"][0]["primitives"][0];
+    prim["attributes"]["COLOR_0"] = json!(1);
+    prim["targets"] = json!([{"POSITION": 1}]);
+    let mut points = prim.clone();
+    points["mode"] = json!(0);
+    push(&mut j["meshes"][0]["primitives"], points);
+    j["samplers"][0]["magFilter"] = json!(9728);
+    j["skins"] = json!([{"joints": [1]}]);
+    j["animations"] = json!([{
+        "channels": [{"sampler": 0, "target": {"node": 1, "path": "translation"}}],
+        "samplers": [{"input": 4, "output": 0}]
+    }]);
+    j["cameras"] = json!([{"type": "orthographic", "orthographic": {"xmag": 1.0, "ymag": 1.0, "znear": 0.1, "zfar": 10.0}}]);
+    j["nodes"][0]["camera"] = json!(0);
+    let s = load(&gltf_gen::write_gltf_parts(&d, "ignored", &g, false));
+    let all = s.warnings.join("\n");
+    for needle in [
+        "texCoord 1",
+        "KHR_texture_transform ignored",
+        "alphaMode Blend",
+        "vertex colours",
+        "morph targets",
+        "mode Points",
+        "sampler 0: filters",
+        "skins ignored",
+        "animations ignored",
+        "orthographic camera",
+        "extension EXT_made_up",
+    ] {
+        assert!(
+            all.contains(needle),
+            "no warning with {needle:?} in:\n{all}"
+        );
+    }
+    assert_eq!(s.meshes.len(), 1, "the points primitive is skipped");
+    assert_eq!(s.camera.fov_y, 45.0, "orthographic → default camera");
+    let mat = &s.materials[0];
+    assert!(mat.textures.occlusion.is_none() && mat.textures.base_color.is_some());
+}
+
+#[test]
+fn gltf_nan_positions_are_dropped_and_counted() {
+    let d = temp_dir("gltf_nan");
+    let o = GenOptions {
+        shape: Shape::Cube,
+        ..Default::default()
+    };
+    let mut g = gltf_gen::build(&o);
+    // Vertex 1 (x) is in both triangles of face 0.
+    let at = g.positions_offset + 12;
+    g.bin[at..at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    let s = load(&gltf_gen::write_gltf_parts(&d, "nan", &g, false));
+    assert_eq!(s.triangle_count(), 10);
+    assert!(
+        s.warnings
+            .iter()
+            .any(|w| w.contains("dropped 2 triangles with NaN/Inf")),
+        "{:?}",
+        s.warnings
+    );
+}
+
+#[test]
+fn broken_gltf_files_are_one_line_errors_naming_the_file() {
+    let d = temp_dir("gltf_errors");
+    let check = |p: &Path, needle: &str| {
+        let e = load_err(p);
+        let file = p.file_name().unwrap().to_str().unwrap();
+        assert!(e.contains(file) && e.contains(needle), "{e}");
+        assert!(!e.contains('\n'), "{e}");
+    };
+    // Missing .bin.
+    let o = GenOptions {
+        name: "nobin".into(),
+        external_bin: true,
+        ..Default::default()
+    };
+    let p = gltf_gen::write_textured_gltf(&d, &o);
+    std::fs::remove_file(d.join("nobin.bin")).unwrap();
+    check(&p, "buffer 0 ('nobin.bin'): file not found");
+    // Truncated GLB, at several lengths.
+    let glb = gltf_gen::glb_bytes(&gltf_gen::build(&GenOptions::default()));
+    for cut in [0, 7, 12, 30, glb.len() / 2, glb.len() - 1] {
+        let p = d.join(format!("cut{cut}.glb"));
+        std::fs::write(&p, &glb[..cut]).unwrap();
+        let e = load_err(&p);
+        assert!(e.contains(&format!("cut{cut}.glb")), "{e}");
+    }
+    check(&d.join("cut30.glb"), "truncated GLB");
+    // Bad JSON.
+    let p = d.join("bad.gltf");
+    std::fs::write(&p, "{ \"asset\": { \"version\": ").unwrap();
+    check(&p, "malformed glTF");
+    // Vertex index out of range.
+    let mut g = gltf_gen::build(&GenOptions::default());
+    let view = g.json["bufferViews"][4]["byteOffset"].as_u64().unwrap() as usize;
+    g.bin[view..view + 2].copy_from_slice(&99u16.to_le_bytes());
+    let p = gltf_gen::write_gltf_parts(&d, "badindex", &g, false);
+    check(&p, "vertex index 99 out of range (4 vertices)");
+    // Accessor past its view.
+    let mut g = gltf_gen::build(&GenOptions::default());
+    g.json["accessors"][0]["count"] = json!(1000);
+    let p = gltf_gen::write_gltf_parts(&d, "badaccessor", &g, false);
+    check(&p, "runs past the end of its buffer view");
+    // Unsupported required extension.
+    let mut g = gltf_gen::build(&GenOptions::default());
+    g.json["extensionsRequired"] = json!(["KHR_draco_mesh_compression"]);
+    g.json["extensionsUsed"] = json!(["KHR_draco_mesh_compression"]);
+    let p = gltf_gen::write_gltf_parts(&d, "draco", &g, false);
+    check(&p, "requires extension KHR_draco_mesh_compression");
+    // No triangles at all.
+    let mut g = gltf_gen::build(&GenOptions::default());
+    g.json["meshes"][0]["primitives"][0]["mode"] = json!(1);
+    let p = gltf_gen::write_gltf_parts(&d, "lines", &g, false);
+    check(&p, "no triangles");
+    // Texture too large is refused naming the image (checked with a 1×9000 PNG).
+    let mut g = gltf_gen::build(&GenOptions::default());
+    let big = image::GrayImage::new(1, 9000);
+    big.save(d.join("big.png")).unwrap();
+    g.json["images"][0] = json!({"uri": "big.png", "name": "huge"});
+    let p = gltf_gen::write_gltf_parts(&d, "bigtex", &g, false);
+    check(&p, "image 'huge' is 1x9000");
+}
+
+#[test]
+fn gltf_inside_a_toml_scene() {
+    let d = temp_dir("gltf_in_toml");
+    let o = GenOptions {
+        lights: true,
+        ..Default::default()
+    };
+    gltf_gen::write_textured_glb(&d, &o);
+    let cam = "[camera]\neye = [0.0, 0.0, 9.0]\ntarget = [0.0, 0.0, 0.0]\n";
+    let toml = format!(
+        "{cam}[[material]]\nname = \"red\"\nbase_color = [1.0, 0.0, 0.0]\n\
+         [[mesh]]\nsphere = {{ radius = 1.0, segments = 8, rings = 4 }}\nmaterial = \"red\"\n\
+         [[mesh]]\ngltf = \"model.glb\"\ntranslate = [0.0, 10.0, 0.0]\n"
+    );
+    std::fs::write(d.join("s.toml"), toml).unwrap();
+    let s = load(&d.join("s.toml"));
+    assert_eq!(s.meshes.len(), 2);
+    let m = &s.meshes[1];
+    // entry × node: the quad corner (1, 1, 0) lands at (1, 4, 0) + (0, 10, 0).
+    let w = m.transform.transform_point3(m.positions[1]);
+    assert!(close(w, Vec3::new(1.0, 14.0, 0.0)), "{w}");
+    assert_eq!(s.materials[0].name, "red");
+    assert_eq!(s.materials[m.material as usize].name, "textured");
+    assert!(
+        s.materials[m.material as usize]
+            .textures
+            .base_color
+            .is_some()
+    );
+    assert_eq!(s.lights.len(), 3);
+    assert_eq!(
+        s.lights[1].kind,
+        LightKind::Point {
+            position: Vec3::new(0.0, 13.0, 0.0),
+            range: 20.0
+        }
+    );
+    assert_eq!(
+        s.camera.eye,
+        Vec3::new(0.0, 0.0, 9.0),
+        "the TOML camera wins"
+    );
+    // `material` does not go with `gltf`.
+    let bad = format!(
+        "{cam}[[material]]\nname = \"red\"\n[[mesh]]\ngltf = \"model.glb\"\nmaterial = \"red\"\n"
+    );
+    std::fs::write(d.join("bad.toml"), bad).unwrap();
+    let e = load_err(&d.join("bad.toml"));
+    assert!(
+        e.contains("bad.toml") && e.contains("`material` does not apply to `gltf`"),
+        "{e}"
+    );
+}
+
+const TWO_MATERIAL_OBJ: &str = "mtllib pbr.mtl\n\
+    v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n\
+    vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n\
+    usemtl metal\nf 1/1 2/2 3/3\n\
+    usemtl plastic\nf 1/1 3/3 4/4\n";
+
+const PBR_MTL: &str = "newmtl metal\nKd 0.9 0.8 0.7\nPr 0.25\nPm 1.0\nKe 0.5 0.0 0.0\n\
+    map_Kd base.png\nmap_Pr rough.png\nmap_Pm metal.png\nnorm -bm 0.5 normal.png\nmap_Ke glow.png\n\
+    newmtl plastic\nKd 0.1 0.2 0.3\nNs 198\n";
+
+fn write_pbr_obj(d: &Path) {
+    std::fs::write(d.join("two.obj"), TWO_MATERIAL_OBJ).unwrap();
+    std::fs::write(d.join("pbr.mtl"), PBR_MTL).unwrap();
+    let save = |name: &str, w: u32, h: u32, c: [u8; 3]| {
+        image::RgbImage::from_pixel(w, h, image::Rgb(c))
+            .save(d.join(name))
+            .unwrap()
+    };
+    save("base.png", 2, 2, [128, 128, 128]);
+    save("rough.png", 4, 4, [200, 0, 0]);
+    save("metal.png", 2, 2, [100, 0, 0]);
+    save("normal.png", 2, 2, [128, 128, 255]);
+    save("glow.png", 2, 2, [255, 255, 255]);
+}
+
+#[test]
+fn mtl_pbr_keys_are_mapped_and_the_obj_split_per_material() {
+    let d = temp_dir("mtl_pbr");
+    write_pbr_obj(&d);
+    let s = load(&d.join("two.obj"));
+    assert_eq!(s.meshes.len(), 2, "one mesh per material");
+    assert_eq!(s.triangle_count(), 2);
+    let metal = &s.materials[s.meshes[0].material as usize];
+    assert_eq!(metal.name, "metal");
+    assert_eq!(metal.base_color, Vec3::new(0.9, 0.8, 0.7));
+    assert_eq!((metal.roughness, metal.metallic), (0.25, 1.0));
+    assert_eq!(metal.emissive, Vec3::new(0.5, 0.0, 0.0));
+    assert_eq!(metal.normal_scale, 0.5, "-bm");
+    let t = metal.textures;
+    assert!(
+        near(texel(&s, t.base_color, 0, 0)[0], 0.2158605),
+        "map_Kd is sRGB"
+    );
+    assert!(t.normal.is_some() && t.emissive.is_some());
+    // map_Pr (4×4) and map_Pm (2×2) combined: G = roughness map, B = metallic map.
+    let info = &s.textures.textures[t.metallic_roughness.unwrap() as usize];
+    assert_eq!((info.width(), info.height()), (4, 4));
+    let mr = texel(&s, t.metallic_roughness, 3, 3);
+    assert!(
+        near(mr[1], 200.0 / 255.0) && near(mr[2], 100.0 / 255.0),
+        "{mr:?}"
+    );
+    assert!(
+        s.warnings.iter().any(|w| w.contains("resampled")),
+        "{:?}",
+        s.warnings
+    );
+    // The OBJ's uvs (v flipped to glTF's down-the-image convention), tangents generated.
+    let m = &s.meshes[0];
+    assert_eq!(m.uvs.len(), m.positions.len());
+    assert!(m.uvs.contains(&glam::Vec2::new(0.0, 1.0)));
+    assert_eq!(m.tangents.len(), m.positions.len());
+    let plastic = &s.materials[s.meshes[1].material as usize];
+    assert_eq!(plastic.name, "plastic");
+    assert!(near(plastic.roughness, 0.1), "sqrt(2 / (198 + 2))");
+    assert_eq!(plastic.metallic, 0.0);
+    assert!(!plastic.textures.any());
+    // Loaded directly: default camera framing it, default environment.
+    let mut framed = s.clone();
+    framed.image.width = 64;
+    framed.image.height = 36;
+    assert_framed(&framed);
+    assert!(matches!(s.environment.source, EnvSource::Map(_)));
+
+    // In TOML: no `material` → the MTL materials; `material` → it overrides all.
+    let cam = "[camera]\neye = [0.0, 0.0, 5.0]\ntarget = [0.0, 0.0, 0.0]\n";
+    std::fs::write(
+        d.join("a.toml"),
+        format!("{cam}[[mesh]]\nobj = \"two.obj\"\n"),
+    )
+    .unwrap();
+    let a = load(&d.join("a.toml"));
+    let names: Vec<&str> = a
+        .meshes
+        .iter()
+        .map(|m| a.materials[m.material as usize].name.as_str())
+        .collect();
+    assert_eq!(names, ["metal", "plastic"]);
+    std::fs::write(
+        d.join("b.toml"),
+        format!(
+            "{cam}[[material]]\nname = \"grey\"\n[[mesh]]\nobj = \"two.obj\"\nmaterial = \"grey\"\n"
+        ),
+    )
+    .unwrap();
+    let b = load(&d.join("b.toml"));
+    assert_eq!(b.meshes.len(), 1);
+    assert_eq!(b.materials[b.meshes[0].material as usize].name, "grey");
+}
+
+#[test]
+fn missing_mtl_is_a_warning() {
+    let d = temp_dir("mtl_missing");
+    std::fs::write(
+        d.join("lonely.obj"),
+        TWO_MATERIAL_OBJ.replace("pbr.mtl", "gone.mtl"),
+    )
+    .unwrap();
+    let s = load(&d.join("lonely.obj"));
+    assert_eq!(s.meshes.len(), 1);
+    assert_eq!(s.triangle_count(), 2);
+    assert_eq!(s.materials[s.meshes[0].material as usize].name, "default");
+    assert!(
+        s.warnings
+            .iter()
+            .any(|w| w.contains("gone.mtl") && w.contains("file not found")),
+        "{:?}",
+        s.warnings
+    );
+}
+
+#[test]
+fn cli_renders_a_glb_and_rejects_a_broken_gltf() {
+    use std::process::Command;
+    let d = temp_dir("gltf_cli");
+    let glb = gltf_gen::write_textured_glb(&d, &GenOptions::default());
+    let out = d.join("out.png");
+    let o = Command::new(env!("CARGO_BIN_EXE_specula"))
+        .args(["render", glb.to_str().unwrap(), "-o", out.to_str().unwrap()])
+        .args(["--width", "64", "--height", "36"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let img = image::open(&out).expect("png decodes");
+    assert_eq!((img.width(), img.height()), (64, 36));
+
+    let broken = d.join("broken.gltf");
+    std::fs::write(&broken, "{ not json").unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_specula"))
+        .args([
+            "render",
+            broken.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(
+        lines[0].contains("broken.gltf") && lines[0].contains("malformed glTF"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
