@@ -428,6 +428,65 @@ fn broken_gltf_files_are_one_line_errors_naming_the_file() {
     check(&p, "image 'huge' is 1x9000");
 }
 
+/// Random byte damage to a GLB and to a `.gltf`'s text: every result is a scene or one error
+/// line, never a panic (a deterministic miniature of `scripts/fuzz` target `gltf`).
+#[test]
+fn damaged_gltf_bytes_never_panic() {
+    use specula::texture::TextureSet;
+    let o = GenOptions {
+        camera: true,
+        lights: true,
+        ..Default::default()
+    };
+    let g = gltf_gen::build(&o);
+    let glb = gltf_gen::glb_bytes(&g);
+    let text = serde_json::to_vec(&gltf_gen::self_contained(&g)).unwrap();
+    let json_len = serde_json::to_vec(&g.json).unwrap().len();
+    let mut rng = crate::common::Rng(0x9e37_79b9_7f4a_7c15);
+    let (mut loaded, mut refused) = (0, 0);
+    for round in 0..3000 {
+        let mut b = if round % 2 == 0 {
+            glb.clone()
+        } else {
+            text.clone()
+        };
+        for _ in 0..1 + rng.next_u64() % 4 {
+            // Half the damage in the JSON (and the GLB header), half anywhere.
+            let span = if rng.next_u64() % 2 == 0 {
+                (20 + json_len).min(b.len())
+            } else {
+                b.len()
+            };
+            let i = (rng.next_u64() % span as u64) as usize;
+            b[i] = match rng.next_u64() % 3 {
+                0 => rng.next_u64() as u8,
+                1 => b"0123456789"[(rng.next_u64() % 10) as usize],
+                _ => 0xff,
+            };
+        }
+        let mut set = TextureSet::new();
+        match scene::gltf::import_bytes(&b, Path::new("damaged.glb"), &mut set, 0) {
+            Ok(imp) => {
+                for m in &imp.meshes {
+                    let n = m.positions.len() as u32;
+                    assert!(m.indices.iter().flatten().all(|&i| i < n));
+                }
+                loaded += 1;
+            }
+            Err(e) => {
+                let e = e.to_string();
+                assert!(e.contains("damaged.glb") && !e.contains('\n'), "{e}");
+                refused += 1;
+            }
+        }
+    }
+    // Both outcomes happen: the damage is neither always fatal nor always harmless.
+    assert!(
+        loaded > 100 && refused > 100,
+        "{loaded} loaded, {refused} refused"
+    );
+}
+
 #[test]
 fn gltf_inside_a_toml_scene() {
     let d = temp_dir("gltf_in_toml");

@@ -308,20 +308,28 @@ pub fn build(opts: &GenOptions) -> Generated {
 
 /// Write `g` as `<dir>/<name>.gltf`: the buffer as a data URI, or as `<name>.bin` next to it.
 pub fn write_gltf_parts(dir: &Path, name: &str, g: &Generated, external_bin: bool) -> PathBuf {
-    let mut json = g.json.clone();
-    json["buffers"][0]["uri"] = if external_bin {
+    let json = if external_bin {
         let bin = format!("{name}.bin");
         std::fs::write(dir.join(&bin), &g.bin).expect("write bin");
-        json!(bin)
+        let mut json = g.json.clone();
+        json["buffers"][0]["uri"] = json!(bin);
+        json
     } else {
-        json!(format!(
-            "data:application/octet-stream;base64,{}",
-            base64(&g.bin)
-        ))
+        self_contained(g)
     };
     let path = dir.join(format!("{name}.gltf"));
     std::fs::write(&path, serde_json::to_string_pretty(&json).unwrap()).expect("write gltf");
     path
+}
+
+/// `g`'s JSON with its buffer as a data URI: a complete `.gltf`.
+pub fn self_contained(g: &Generated) -> Value {
+    let mut json = g.json.clone();
+    json["buffers"][0]["uri"] = json!(format!(
+        "data:application/octet-stream;base64,{}",
+        base64(&g.bin)
+    ));
+    json
 }
 
 /// `g` as GLB bytes (JSON chunk, then the buffer as the BIN chunk).

@@ -78,10 +78,36 @@ pub fn load(path: &Path) -> Result<Scene> {
 /// (added to `textures`), lights and camera.
 pub fn import(path: &Path, textures: &mut TextureSet, material_offset: u32) -> Result<Imported> {
     let bytes = crate::assets::read(path)?;
+    import_bytes(&bytes, path, textures, material_offset)
+}
+
+/// [`import`] of a file's bytes already in memory; `path` names it in messages and its
+/// directory resolves external buffers and images.
+pub fn import_bytes(
+    bytes: &[u8],
+    path: &Path,
+    textures: &mut TextureSet,
+    material_offset: u32,
+) -> Result<Imported> {
     let err = |m: String| Error::file(path, m);
-    check_glb_header(&bytes).map_err(err)?;
-    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(&bytes)
+    check_glb_header(bytes).map_err(err)?;
+    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(bytes)
         .map_err(|e| err(format!("malformed glTF: {e}")))?;
+    // gltf-json's own validation indexes POSITION accessors unchecked.
+    let root = document.as_json();
+    for (mi, mesh) in root.meshes.iter().enumerate() {
+        for (pi, prim) in mesh.primitives.iter().enumerate() {
+            for (sem, acc) in &prim.attributes {
+                if acc.value() >= root.accessors.len() {
+                    return Err(err(format!(
+                        "mesh {mi} primitive {pi}: attribute {sem:?} refers to accessor {} of {}",
+                        acc.value(),
+                        root.accessors.len()
+                    )));
+                }
+            }
+        }
+    }
     for ext in document.extensions_required() {
         if !HANDLED.contains(&ext) {
             return Err(err(format!(
@@ -92,6 +118,7 @@ pub fn import(path: &Path, textures: &mut TextureSet, material_offset: u32) -> R
     }
     let document = gltf::Document::from_json(document.into_json())
         .map_err(|e| err(format!("invalid glTF: {}", validation_message(&e))))?;
+    precheck(document.as_json()).map_err(err)?;
     let base = path.parent().unwrap_or(Path::new("."));
     let buffers = load_buffers(&document, base, blob).map_err(err)?;
     let mut ctx = Ctx {
@@ -126,6 +153,91 @@ fn check_glb_header(bytes: &[u8]) -> std::result::Result<(), String> {
         ));
     }
     Ok(())
+}
+
+/// Refuse what passes the `gltf` crate's validation but would make its accessors panic
+/// (they `unwrap` these): an image with neither `uri` nor `bufferView`, or a `bufferView`
+/// without `mimeType`; a camera or spot light without its type's object; a relative URI that
+/// does not percent-decode to UTF-8.
+fn precheck(root: &gltf::json::Root) -> std::result::Result<(), String> {
+    use gltf::json::validation::Checked;
+    let uri_ok = |what: String, uri: &str| -> std::result::Result<(), String> {
+        if uri.contains(':') || percent_decodes(uri) {
+            Ok(())
+        } else {
+            Err(format!(
+                "{what}: URI '{uri}' is not valid percent-encoded UTF-8"
+            ))
+        }
+    };
+    for (i, b) in root.buffers.iter().enumerate() {
+        if let Some(u) = &b.uri {
+            uri_ok(format!("buffer {i}"), u)?;
+        }
+    }
+    for (i, img) in root.images.iter().enumerate() {
+        match (&img.buffer_view, &img.mime_type, &img.uri) {
+            (Some(_), Some(_), _) => {}
+            (Some(_), None, _) => {
+                return Err(format!("image {i}: bufferView without mimeType"));
+            }
+            (None, _, Some(u)) => uri_ok(format!("image {i}"), u)?,
+            (None, _, None) => return Err(format!("image {i}: neither uri nor bufferView")),
+        }
+    }
+    for (i, c) in root.cameras.iter().enumerate() {
+        let ok = match c.type_ {
+            Checked::Valid(gltf::json::camera::Type::Perspective) => c.perspective.is_some(),
+            Checked::Valid(gltf::json::camera::Type::Orthographic) => c.orthographic.is_some(),
+            Checked::Invalid => false,
+        };
+        if !ok {
+            return Err(format!("camera {i}: its type's parameters are missing"));
+        }
+    }
+    let lights = root
+        .extensions
+        .as_ref()
+        .and_then(|e| e.khr_lights_punctual.as_ref())
+        .map_or(&[][..], |l| &l.lights[..]);
+    for (i, l) in lights.iter().enumerate() {
+        use gltf::json::extensions::scene::khr_lights_punctual::Type;
+        let ok = match l.type_ {
+            Checked::Valid(Type::Spot) => l.spot.is_some(),
+            Checked::Valid(_) => true,
+            Checked::Invalid => false,
+        };
+        if !ok {
+            return Err(format!(
+                "light {i}: invalid type or spot parameters missing"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// True when `%XX` escapes in `s` are well formed and decode to UTF-8.
+fn percent_decodes(s: &str) -> bool {
+    let b = s.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == b'%' {
+            let hex = b
+                .get(i + 1..i + 3)
+                .and_then(|h| std::str::from_utf8(h).ok())
+                .and_then(|h| u8::from_str_radix(h, 16).ok());
+            match hex {
+                Some(v) => out.push(v),
+                None => out.push(b'%'),
+            }
+            i += if hex.is_some() { 3 } else { 1 };
+        } else {
+            out.push(b[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).is_ok()
 }
 
 /// The first few validation problems on one line.
@@ -394,6 +506,8 @@ impl Ctx<'_> {
         }
         for (sem, acc) in prim.attributes() {
             self.check_accessor(&acc, &format!("{what} {sem:?}"))?;
+            check_type(&sem, &acc)
+                .map_err(|m| format!("{what} {sem:?}: accessor {} {m}", acc.index()))?;
             if let gltf::Semantic::Colors(_) = sem {
                 self.warnings
                     .push(format!("{what}: vertex colours ({sem:?}) ignored"));
@@ -401,6 +515,14 @@ impl Ctx<'_> {
         }
         if let Some(acc) = prim.indices() {
             self.check_accessor(&acc, &format!("{what} indices"))?;
+            use gltf::accessor::{DataType as T, Dimensions as D};
+            if acc.dimensions() != D::Scalar || !matches!(acc.data_type(), T::U8 | T::U16 | T::U32)
+            {
+                return Err(format!(
+                    "{what} indices: accessor {} must be SCALAR of unsigned bytes, shorts or ints",
+                    acc.index()
+                ));
+            }
         }
         let buffers = self.buffers;
         let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
@@ -713,6 +835,30 @@ impl Ctx<'_> {
             *slot = Some(d.clone());
         }
         Ok(d)
+    }
+}
+
+/// The accessor types the `gltf` reader assumes for the attributes we read (it only
+/// debug-asserts them): POSITION, NORMAL VEC3 float; TANGENT VEC4 float; TEXCOORD VEC2
+/// float or normalised unsigned byte/short; COLOR VEC3/VEC4 float or unsigned byte/short.
+fn check_type(sem: &gltf::Semantic, acc: &gltf::Accessor) -> std::result::Result<(), &'static str> {
+    use gltf::Semantic as S;
+    use gltf::accessor::{DataType as T, Dimensions as D};
+    let (dims, ty) = (acc.dimensions(), acc.data_type());
+    let ok = match sem {
+        S::Positions | S::Normals => dims == D::Vec3 && ty == T::F32,
+        S::Tangents => dims == D::Vec4 && ty == T::F32,
+        S::TexCoords(_) => dims == D::Vec2 && matches!(ty, T::F32 | T::U8 | T::U16),
+        S::Colors(_) => matches!(dims, D::Vec3 | D::Vec4) && matches!(ty, T::F32 | T::U8 | T::U16),
+        S::Joints(_) => dims == D::Vec4 && matches!(ty, T::U8 | T::U16),
+        S::Weights(_) => dims == D::Vec4 && matches!(ty, T::F32 | T::U8 | T::U16),
+        #[allow(unreachable_patterns)]
+        _ => true,
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err("has a type or component type this attribute does not allow")
     }
 }
 
