@@ -445,14 +445,14 @@ fn damaged_gltf_bytes_never_panic() {
     let mut rng = crate::common::Rng(0x9e37_79b9_7f4a_7c15);
     let (mut loaded, mut refused) = (0, 0);
     for round in 0..3000 {
-        let mut b = if round % 2 == 0 {
+        let mut b = if round.is_multiple_of(2) {
             glb.clone()
         } else {
             text.clone()
         };
         for _ in 0..1 + rng.next_u64() % 4 {
             // Half the damage in the JSON (and the GLB header), half anywhere.
-            let span = if rng.next_u64() % 2 == 0 {
+            let span = if rng.next_u64().is_multiple_of(2) {
                 (20 + json_len).min(b.len())
             } else {
                 b.len()
