@@ -444,7 +444,7 @@ fn damaged_gltf_bytes_never_panic() {
     let json_len = serde_json::to_vec(&g.json).unwrap().len();
     let mut rng = crate::common::Rng(0x9e37_79b9_7f4a_7c15);
     let (mut loaded, mut refused) = (0, 0);
-    for round in 0..3000 {
+    for round in 0..3000u32 {
         let mut b = if round.is_multiple_of(2) {
             glb.clone()
         } else {
