@@ -54,24 +54,15 @@ pub struct Imported {
 pub fn load(path: &Path) -> Result<Scene> {
     let mut textures = TextureSet::new();
     let imp = import(path, &mut textures, 0)?;
-    let camera = match imp.camera {
-        Some(c) => c,
-        None => super::default_camera_for(&imp.meshes),
-    };
-    let mut scene = Scene {
-        name: super::file_stem(path),
-        base_dir: path.parent().map(Path::to_path_buf).unwrap_or_default(),
-        camera,
-        image: super::ImageSettings::default(),
-        environment: super::default_environment(),
-        materials: imp.materials,
-        meshes: imp.meshes,
-        lights: imp.lights,
-        textures: std::sync::Arc::new(textures),
-        warnings: imp.warnings,
-    };
-    super::complete_textured_meshes(&mut scene);
-    Ok(scene)
+    Ok(super::standalone_scene(
+        path,
+        imp.camera,
+        imp.materials,
+        imp.meshes,
+        imp.lights,
+        textures,
+        imp.warnings,
+    ))
 }
 
 /// Read a glTF file: meshes, materials (their indices start at `material_offset`), textures

@@ -503,20 +503,42 @@ fn load_obj_scene(path: &Path) -> Result<Scene> {
             m
         })
         .collect();
+    Ok(standalone_scene(
+        path,
+        None,
+        materials,
+        meshes,
+        Vec::new(),
+        textures,
+        imp.warnings,
+    ))
+}
+
+/// A model file loaded on its own as a scene: its camera or [`default_camera_for`] its
+/// meshes, [`default_environment`], default image settings; textured meshes completed.
+pub fn standalone_scene(
+    path: &Path,
+    camera: Option<Camera>,
+    materials: Vec<Material>,
+    meshes: Vec<Mesh>,
+    lights: Vec<Light>,
+    textures: crate::texture::TextureSet,
+    warnings: Vec<String>,
+) -> Scene {
     let mut scene = Scene {
         name: file_stem(path),
         base_dir: path.parent().map(Path::to_path_buf).unwrap_or_default(),
-        camera: default_camera_for(&meshes),
+        camera: camera.unwrap_or_else(|| default_camera_for(&meshes)),
         image: ImageSettings::default(),
         environment: default_environment(),
         materials,
         meshes,
-        lights: Vec::new(),
+        lights,
         textures: std::sync::Arc::new(textures),
-        warnings: imp.warnings,
+        warnings,
     };
     complete_textured_meshes(&mut scene);
-    Ok(scene)
+    scene
 }
 
 /// Load a scene: a built-in name (see [`builtin::NAMES`]), a glTF file (`.gltf`, `.glb`),
