@@ -150,6 +150,47 @@ fn gltf_index_sizes_shared_images_and_default_material() {
 }
 
 #[test]
+fn gltf_image_formats_are_converted() {
+    let d = temp_dir("gltf_image_formats");
+    // 16-bit grey (sRGB slot), 8-bit grey + alpha (sRGB slot), 16-bit RGB (linear slot).
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(2, 2, image::Luma([32768]))
+        .save(d.join("grey16.png"))
+        .unwrap();
+    image::ImageBuffer::<image::LumaA<u8>, Vec<u8>>::from_pixel(2, 2, image::LumaA([128, 51]))
+        .save(d.join("greya8.png"))
+        .unwrap();
+    image::ImageBuffer::<image::Rgb<u16>, Vec<u16>>::from_pixel(
+        2,
+        2,
+        image::Rgb([0, 65535, 13107]),
+    )
+    .save(d.join("rgb16.png"))
+    .unwrap();
+    let mut g = gltf_gen::build(&GenOptions::default());
+    g.json["images"][0] = json!({"uri": "grey16.png"});
+    g.json["images"][4] = json!({"uri": "greya8.png"});
+    g.json["images"][1] = json!({"uri": "rgb16.png"});
+    let s = load(&gltf_gen::write_gltf_parts(&d, "formats", &g, false));
+    let t = s.materials[0].textures;
+    let b = texel(&s, t.base_color, 1, 1);
+    let want = srgb_to_linear(32768.0 / 65535.0);
+    assert!(
+        near(b[0], want) && near(b[1], want) && near(b[2], want) && b[3] == 1.0,
+        "{b:?}"
+    );
+    let e = texel(&s, t.emissive, 0, 0);
+    assert!(
+        near(e[0], 0.2158605) && near(e[2], 0.2158605) && near(e[3], 0.2),
+        "{e:?}"
+    );
+    let mr = texel(&s, t.metallic_roughness, 0, 0);
+    assert!(
+        mr[0] == 0.0 && near(mr[1], 1.0) && near(mr[2], 0.2),
+        "{mr:?}"
+    );
+}
+
+#[test]
 fn gltf_camera_and_lights_are_read() {
     let d = temp_dir("gltf_camera_lights");
     let o = GenOptions {
