@@ -460,6 +460,16 @@ fn broken_gltf_files_are_one_line_errors_naming_the_file() {
     g.json["meshes"][0]["primitives"][0]["mode"] = json!(1);
     let p = gltf_gen::write_gltf_parts(&d, "lines", &g, false);
     check(&p, "no triangles");
+    // A node listed under two parents at every level: 2^24 paths, bounded, refused.
+    let mut g = gltf_gen::build(&GenOptions::default());
+    let mut nodes: Vec<serde_json::Value> = (0..24)
+        .map(|i| json!({"children": [i + 1, i + 1]}))
+        .collect();
+    nodes.push(json!({"mesh": 0}));
+    g.json["nodes"] = json!(nodes);
+    g.json["scenes"] = json!([{"nodes": [0]}]);
+    let p = gltf_gen::write_gltf_parts(&d, "shared_nodes", &g, false);
+    check(&p, "nodes shared between parents");
     // Texture too large is refused naming the image (checked with a 1×9000 PNG).
     let mut g = gltf_gen::build(&GenOptions::default());
     let big = image::GrayImage::new(1, 9000);

@@ -34,6 +34,9 @@ use std::path::Path;
 /// recursion whatever the file says).
 const MAX_DEPTH: usize = 128;
 
+/// Bound on node visits while walking the hierarchy.
+const MAX_NODE_VISITS: usize = 1 << 20;
+
 /// Extensions whose content we read.
 const HANDLED: &[&str] = &["KHR_lights_punctual", "KHR_materials_emissive_strength"];
 
@@ -358,7 +361,16 @@ impl Ctx<'_> {
             .rev()
             .map(|n| (n, Mat4::IDENTITY, 0))
             .collect();
+        let mut visits = 0usize;
         while let Some((node, parent, depth)) = stack.pop() {
+            // A valid glTF is a forest; a node listed under several parents (invalid) could
+            // multiply the walk, so it is bounded.
+            visits += 1;
+            if visits > MAX_NODE_VISITS {
+                return Err(format!(
+                    "node hierarchy visits more than {MAX_NODE_VISITS} nodes (nodes shared between parents?)"
+                ));
+            }
             if depth > MAX_DEPTH {
                 return Err(format!(
                     "node hierarchy deeper than {MAX_DEPTH} levels (a cycle?)"
@@ -448,7 +460,12 @@ impl Ctx<'_> {
                 "no triangles to draw (no mesh with a triangle primitive in the scene)".into(),
             );
         }
-        out.warnings = std::mem::take(&mut self.warnings);
+        // A mesh used by several nodes repeats its primitives' warnings: keep each once.
+        let mut seen = std::collections::HashSet::new();
+        out.warnings = std::mem::take(&mut self.warnings)
+            .into_iter()
+            .filter(|w| seen.insert(w.clone()))
+            .collect();
         Ok(out)
     }
 
