@@ -714,6 +714,25 @@ fn missing_mtl_is_a_warning() {
 }
 
 #[test]
+fn mtl_bad_values_and_missing_maps_are_errors_naming_the_file() {
+    let d = temp_dir("mtl_errors");
+    let obj = TWO_MATERIAL_OBJ.replace("pbr.mtl", "bad.mtl");
+    std::fs::write(d.join("m.obj"), obj).unwrap();
+    std::fs::write(d.join("bad.mtl"), "newmtl metal\nPr rough\n").unwrap();
+    let e = load_err(&d.join("m.obj"));
+    assert!(
+        e.contains("bad.mtl") && e.contains("Pr 'rough' is not a number"),
+        "{e}"
+    );
+    std::fs::write(d.join("bad.mtl"), "newmtl metal\nmap_Kd nowhere.png\n").unwrap();
+    let e = load_err(&d.join("m.obj"));
+    assert!(
+        e.contains("nowhere.png") && e.contains("file not found"),
+        "{e}"
+    );
+}
+
+#[test]
 fn cli_renders_a_glb_and_rejects_a_broken_gltf() {
     use std::process::Command;
     let d = temp_dir("gltf_cli");

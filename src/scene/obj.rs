@@ -78,7 +78,7 @@ pub struct ObjImport {
 pub fn load_with_materials(path: &Path, textures: &mut TextureSet) -> Result<ObjImport> {
     let bytes = crate::assets::read(path)?;
     let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-    // (MTL directory, number of materials it gave), in load order; and problems.
+    // (MTL file, number of materials it gave), in load order; and problems.
     let libs: RefCell<Vec<(PathBuf, usize)>> = RefCell::new(Vec::new());
     let problems: RefCell<Vec<String>> = RefCell::new(Vec::new());
     let (models, mtls) = read_models(&bytes, path, |p| {
@@ -91,10 +91,7 @@ pub fn load_with_materials(path: &Path, textures: &mut TextureSet) -> Result<Obj
         })?;
         let res = tobj::load_mtl_buf(&mut std::io::BufReader::new(&read[..]));
         match &res {
-            Ok((m, _)) => libs.borrow_mut().push((
-                full.parent().map(Path::to_path_buf).unwrap_or_default(),
-                m.len(),
-            )),
+            Ok((m, _)) => libs.borrow_mut().push((full.clone(), m.len())),
             Err(e) => problems.borrow_mut().push(format!(
                 "{}: malformed MTL ({e}): materials ignored",
                 full.display()
@@ -107,11 +104,11 @@ pub fn load_with_materials(path: &Path, textures: &mut TextureSet) -> Result<Obj
         ..Default::default()
     };
     let libs = libs.into_inner();
-    let mut lib_dirs = libs.iter().flat_map(|(d, n)| std::iter::repeat_n(d, *n));
+    let mut lib_of = libs.iter().flat_map(|(f, n)| std::iter::repeat_n(f, *n));
     let mut cache = Vec::new();
     for m in &mtls {
-        let mdir = lib_dirs.next().unwrap_or(&dir);
-        let mat = mtl_material(m, mdir, textures, &mut cache, &mut out.warnings)?;
+        let mtl = lib_of.next().cloned().unwrap_or_else(|| path.to_path_buf());
+        let mat = mtl_material(m, &mtl, textures, &mut cache, &mut out.warnings)?;
         out.materials.push(mat);
     }
     // Group the models by material, in order of first appearance.
@@ -199,16 +196,18 @@ fn param<'a>(m: &'a tobj::Material, key: &str) -> Option<&'a str> {
     m.unknown_param.get(key).map(String::as_str)
 }
 
-/// One MTL material in our model (see the module documentation).
+/// One MTL material (from file `mtl`, whose directory its texture paths start from) in our
+/// model (see the module documentation).
 fn mtl_material(
     m: &tobj::Material,
-    dir: &Path,
+    mtl: &Path,
     textures: &mut TextureSet,
     cache: &mut Vec<((PathBuf, ColorSpace, Wrap), u32)>,
     warnings: &mut Vec<String>,
 ) -> Result<Material> {
     let what = format!("MTL material '{}'", m.name);
-    let bad = |msg: String| Error::file(dir.join(&m.name), msg);
+    let dir = mtl.parent().unwrap_or(Path::new(""));
+    let bad = |msg: String| Error::file(mtl, msg);
     let scalar = |key: &str| -> Result<Option<f32>> {
         param(m, key)
             .map(|v| {
