@@ -580,6 +580,17 @@ fn gltf_inside_a_toml_scene() {
         Vec3::new(0.0, 0.0, 9.0),
         "the TOML camera wins"
     );
+    // A mirroring entry on top of the node: winding and tangent sign flipped once more.
+    std::fs::write(
+        d.join("m.toml"),
+        format!("{cam}[[mesh]]\ngltf = \"model.glb\"\nscale = [-1.0, 1.0, 1.0]\n"),
+    )
+    .unwrap();
+    let mirrored = load(&d.join("m.toml"));
+    let mm = &mirrored.meshes[0];
+    assert!(mm.transform.determinant() < 0.0);
+    assert_eq!(mm.indices, [[3, 1, 2], [3, 0, 1]]);
+    assert!(mm.tangents.iter().all(|t| t.w == -1.0));
     // `material` does not go with `gltf`.
     let bad = format!(
         "{cam}[[material]]\nname = \"red\"\n[[mesh]]\ngltf = \"model.glb\"\nmaterial = \"red\"\n"
