@@ -37,6 +37,10 @@ const MAX_TEXTURED_FLIP: f64 = 0.0075;
 /// different mip blend at a square's edge changes the shading a lot. Measured on lavapipe:
 /// 0.01035 (960×540: 0.0026, 1920×1080: 0.0012); bound = 1.5 × that.
 const MAX_TEXTURED_BUILTIN_FLIP: f64 = 0.0155;
+/// Mean FLIP allowed on the glTF cube at 256×144: its maps are 4×4 and 2×2, minified to
+/// their last levels, where the two lods pick nearly the same blend. Measured on lavapipe:
+/// 0.00062 (p99 0.0105); bound = 0.001 (1.6 × that).
+const MAX_GLTF_FLIP: f64 = 0.001;
 /// Largest per-channel difference allowed between the driver's trilinear sample and
 /// `TextureSet::sample_grad` at the same lod (random texels in [0, 1]). Measured on lavapipe:
 /// 2.98e-6 worst over 1600 probes (f32 weights; the CPU's lod is 2e-5 off through its
@@ -640,4 +644,30 @@ fn gpu_sampler_matches_cpu_trilinear() {
         }
     }
     eprintln!("gpu sampler vs TextureSet::sample_grad: {n} probes, worst difference {worst:.2e}");
+}
+
+/// CPU rasterizer vs wgpu on a glTF cube (tests/gltf_gen.rs: every slot filled, a
+/// double-sided material, base colour / normal / emissive on a REPEAT sampler and
+/// metallic-roughness / occlusion on a CLAMP × MIRROR one, so one material binds two
+/// different samplers), seen from a corner so three faces show.
+#[test]
+fn gpu_matches_cpu_textured_gltf() {
+    use crate::gltf_gen::{self, GenOptions, Shape};
+    let dir = common::temp_dir("gpu-gltf");
+    let opts = GenOptions {
+        shape: Shape::Cube,
+        lights: true,
+        ..GenOptions::default()
+    };
+    let path = gltf_gen::write_textured_gltf(&dir, &opts);
+    let mut scene = specula::scene::load(path.to_str().unwrap()).unwrap_or_else(|e| panic!("{e}"));
+    assert!(scene.is_textured());
+    let (lo, hi) = scene.meshes[0].bounds();
+    let c = scene.meshes[0].transform.transform_point3((lo + hi) * 0.5);
+    scene.camera.eye = c + Vec3::new(4.0, 3.5, 5.0);
+    scene.camera.target = c;
+    scene.camera.up = Vec3::Y;
+    scene.image.width = W;
+    scene.image.height = H;
+    assert_cpu_matches_gpu("gltf-cube", &scene, MAX_GLTF_FLIP);
 }
