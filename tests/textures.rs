@@ -512,3 +512,26 @@ fn oversized_textures_are_refused_before_decoding_them_all() {
         .to_string();
     assert!(e.contains("wide.png") && e.contains("8193x1"), "{e}");
 }
+
+#[test]
+fn textured_mesh_without_uvs_warns() {
+    // Spheres have no texture coordinates: a textured material on one is read at (0, 0)
+    // with a warning naming the mesh and the material, and the frame stays finite.
+    let dir = crate::common::temp_dir("textured_no_uvs");
+    let base =
+        std::fs::canonicalize(specula::assets::root().join("textures/checker_base.png")).unwrap();
+    let toml = format!(
+        "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[[material]]\nname = \"m\"\nbase_color_map = \"{}\"\n[[mesh]]\nsphere = {{ radius = 1.0 }}\nmaterial = \"m\"\n",
+        base.display()
+    );
+    let s = specula::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap();
+    assert!(
+        s.warnings
+            .iter()
+            .any(|w| w.contains("no texture coordinates") && w.contains("'m'")),
+        "{:?}",
+        s.warnings
+    );
+    let (frame, _) = render::render(&s, 32, 18, None, RenderOptions::default());
+    assert!(frame.linear().iter().all(|c| c.is_finite()));
+}
