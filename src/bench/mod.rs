@@ -136,7 +136,8 @@ pub struct Config {
 }
 
 impl Config {
-    /// The bench scenes: three under two maps each, plus punctual-only `lights`.
+    /// The bench scenes: three under two maps each, the textured built-in under its own
+    /// map, plus punctual-only `lights`.
     pub fn default_scenes() -> Vec<SceneSpec> {
         let mut v = Vec::new();
         for s in ["spheres", "suzanne", "bunny"] {
@@ -144,6 +145,7 @@ impl Config {
                 v.push(SceneSpec::new(s, Some(m)));
             }
         }
+        v.push(SceneSpec::new("textured", Some("studio")));
         v.push(SceneSpec::new("lights", None));
         v
     }
