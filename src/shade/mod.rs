@@ -604,34 +604,17 @@ impl ShadeCtx<'_> {
         }
     }
 
-    /// The false colour of a debug view for 8 lanes.
+    /// The false colour of a debug view for 8 lanes, from the material table.
     fn debug_colour(&self, n: V3x8, mat: [u32; 8], dist: F8) -> V3x8 {
         let m = &self.materials;
-        let half = splat(0.5);
-        match self.debug {
-            DebugView::Normals => V3x8::new(
-                n.x.mul_add(half, half),
-                n.y.mul_add(half, half),
-                n.z.mul_add(half, half),
-            ),
-            DebugView::BaseColor => V3x8::new(
-                gather8(&m.base[0], mat),
-                gather8(&m.base[1], mat),
-                gather8(&m.base[2], mat),
-            ),
-            DebugView::Roughness => {
-                let r = gather8(&m.roughness, mat);
-                V3x8::new(r, r, r)
-            }
-            DebugView::Metallic => {
-                let r = gather8(&m.metallic, mat);
-                V3x8::new(r, r, r)
-            }
-            _ => {
-                let d = F8::ONE / dist.mul_add(splat(0.25), F8::ONE);
-                V3x8::new(d, d, d)
-            }
-        }
+        let base = V3x8::new(
+            gather8(&m.base[0], mat),
+            gather8(&m.base[1], mat),
+            gather8(&m.base[2], mat),
+        );
+        let rough = gather8(&m.roughness, mat);
+        let metal = gather8(&m.metallic, mat);
+        self.debug_values(n, base, rough, metal, dist)
     }
 }
 
