@@ -144,8 +144,9 @@ impl TextureSet {
                 }
             })
             .collect();
+        use rayon::prelude::*;
         let texels = rgba
-            .chunks_exact(4)
+            .par_chunks_exact(4)
             .map(|p| {
                 [
                     lut[p[0] as usize],
@@ -226,22 +227,30 @@ impl TextureSet {
         wrap: [Wrap; 2],
     ) -> u32 {
         assert!(width >= 1 && height >= 1 && texels.len() == (width * height) as usize);
-        let mut levels = Vec::new();
-        let (mut w, mut h) = (width, height);
-        let mut cur = texels;
-        loop {
+        let mut dims = vec![(width, height)];
+        while let Some(&(w, h)) = dims.last().filter(|&&(w, h)| w > 1 || h > 1) {
+            dims.push(((w / 2).max(1), (h / 2).max(1)));
+        }
+        // The whole chain at once: no reallocation (a 4096² map's level 0 alone is 256 MiB),
+        // each level computed from the previous one in place.
+        let total: usize = dims.iter().map(|&(w, h)| (w * h) as usize).sum();
+        self.texels.reserve(total);
+        let mut levels = Vec::with_capacity(dims.len());
+        for (i, &(w, h)) in dims.iter().enumerate() {
+            let offset = self.texels.len();
             levels.push(Level {
-                offset: self.texels.len() as u32,
+                offset: offset as u32,
                 width: w,
                 height: h,
             });
-            self.texels.extend_from_slice(&cur);
-            if w == 1 && h == 1 {
-                break;
+            if i == 0 {
+                self.texels.extend_from_slice(&texels);
+            } else {
+                let prev: Level = levels[i - 1];
+                let src = &self.texels[prev.offset as usize..offset];
+                let next = downsample(src, prev.width, prev.height, w, h);
+                self.texels.extend_from_slice(&next);
             }
-            let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
-            cur = downsample(&cur, w, h, nw, nh);
-            (w, h) = (nw, nh);
         }
         self.textures.push(TexInfo {
             name: name.to_string(),
@@ -649,25 +658,28 @@ fn downsample(src: &[[f32; 4]], w: u32, h: u32, nw: u32, nh: u32) -> Vec<[f32; 4
         let hi = if i + 1 == nn { n } else { (i + 1) * n / nn };
         lo..hi
     };
-    let mut out = Vec::with_capacity((nw * nh) as usize);
-    for y in 0..nh {
-        let ys = span(y, h, nh);
-        for x in 0..nw {
-            let xs = span(x, w, nw);
-            let mut acc = [0.0f64; 4];
-            let mut count = 0.0;
-            for sy in ys.clone() {
-                for sx in xs.clone() {
-                    let t = src[(sy * w + sx) as usize];
-                    for c in 0..4 {
-                        acc[c] += t[c] as f64;
+    use rayon::prelude::*;
+    let mut out = vec![[0.0f32; 4]; (nw * nh) as usize];
+    out.par_chunks_mut(nw as usize)
+        .enumerate()
+        .for_each(|(y, row)| {
+            let ys = span(y as u32, h, nh);
+            for (x, o) in row.iter_mut().enumerate() {
+                let xs = span(x as u32, w, nw);
+                let mut acc = [0.0f64; 4];
+                let mut count = 0.0;
+                for sy in ys.clone() {
+                    for sx in xs.clone() {
+                        let t = src[(sy * w + sx) as usize];
+                        for c in 0..4 {
+                            acc[c] += t[c] as f64;
+                        }
+                        count += 1.0;
                     }
-                    count += 1.0;
                 }
+                *o = acc.map(|a| (a / count) as f32);
             }
-            out.push(acc.map(|a| (a / count) as f32));
-        }
-    }
+        });
     out
 }
 
