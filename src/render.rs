@@ -331,6 +331,7 @@ fn render_once(
         near: cam.near,
         materials: MaterialTable::new(&scene.materials),
         textures: &scene.textures,
+        vertex_colors: scene.has_vertex_colors(),
         lights: &scene.lights,
         environment: ibl,
         background: uniform_bg,

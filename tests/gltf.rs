@@ -346,7 +346,7 @@ fn gltf_ignored_features_are_warned_by_name() {
         "EXT_made_up"
     ]);
     let prim = &mut j["meshes"][0]["primitives"][0];
-    prim["attributes"]["COLOR_0"] = json!(1);
+    prim["attributes"]["COLOR_1"] = json!(1);
     prim["targets"] = json!([{"POSITION": 1}]);
     let mut points = prim.clone();
     points["mode"] = json!(0);
@@ -383,6 +383,23 @@ fn gltf_ignored_features_are_warned_by_name() {
     assert_eq!(s.camera.fov_y, 45.0, "orthographic → default camera");
     let mat = &s.materials[0];
     assert!(mat.textures.occlusion.is_none() && mat.textures.base_color.is_some());
+}
+
+#[test]
+fn gltf_vertex_colours_are_read_from_color_0() {
+    // COLOR_0 pointed at the NORMAL accessor (VEC3 float, the quad's (0, 0, 1)): every vertex
+    // gets that colour, and a scene with colours takes the per-pixel path.
+    let d = temp_dir("gltf_colors");
+    let mut g = gltf_gen::build(&GenOptions::default());
+    let prim = &mut g.json["meshes"][0]["primitives"][0];
+    let normals = prim["attributes"]["NORMAL"].clone();
+    prim["attributes"]["COLOR_0"] = normals;
+    let s = load(&gltf_gen::write_gltf_parts(&d, "colors", &g, false));
+    let m = &s.meshes[0];
+    assert_eq!(m.colors.len(), m.positions.len());
+    assert!(m.colors.iter().all(|c| *c == Vec3::Z), "{:?}", m.colors);
+    assert!(s.has_vertex_colors() && s.is_textured());
+    assert!(!s.warnings.iter().any(|w| w.contains("vertex colours")));
 }
 
 #[test]

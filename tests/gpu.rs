@@ -591,6 +591,16 @@ fn gpu_matches_cpu_textured_builtin() {
     cpu_matches_gpu_bound("textured", MAX_TEXTURED_BUILTIN_FLIP);
 }
 
+/// CPU vs wgpu with vertex colours on the built-in `textured` scene (a different colour at
+/// every vertex): the same bound as without them — the colour is interpolated per fragment
+/// on the GPU and from the same barycentrics as the uv on the CPU. Measured on lavapipe:
+/// 0.01043 (0.01035 without the colours).
+#[test]
+fn gpu_matches_cpu_vertex_colours() {
+    let scene = crate::textures::with_vertex_colours(common::builtin("textured", W, H));
+    assert_cpu_matches_gpu("vertex colours", &scene, MAX_TEXTURED_BUILTIN_FLIP);
+}
+
 /// The driver's sampler against [`TextureSet::sample_grad`] on the same level data: odd and
 /// power-of-two sizes, every wrap mode on each axis, uvs from −1.3 to 2.3 (so every wrap is
 /// exercised), explicit lods from magnification through fractional blends to past the last

@@ -308,10 +308,10 @@ fn magnified_textured(w: u32, h: u32) -> specula::scene::Scene {
     s
 }
 
-#[test]
-fn textured_punctual_lights_agree_with_the_reference_inside_triangles() {
-    let (w, h) = (160, 90);
-    let mut s = magnified_textured(w, h);
+/// Rasterizer against the pixel-centre reference with punctual lights only, over interior
+/// pixels (the 3×3 neighbourhood shows one triangle): (pixels compared, worst, mean relative
+/// error).
+fn punctual_agreement(mut s: specula::scene::Scene, w: u32, h: u32) -> (usize, f32, f64) {
     s.environment.lighting = false;
     s.environment.background = false;
     let (frame, _) = render::render(&s, w, h, None, RenderOptions::default());
@@ -346,7 +346,13 @@ fn textured_punctual_lights_agree_with_the_reference_inside_triangles() {
             compared += 1;
         }
     }
-    let mean = sum / compared as f64;
+    (compared, worst, sum / compared.max(1) as f64)
+}
+
+#[test]
+fn textured_punctual_lights_agree_with_the_reference_inside_triangles() {
+    let (w, h) = (160, 90);
+    let (compared, worst, mean) = punctual_agreement(magnified_textured(w, h), w, h);
     println!("textured punctual agreement: {compared} px, worst {worst:.2e}, mean {mean:.2e}");
     assert!(compared > 5000, "only {compared} interior pixels");
     // Same texel fetches (level 0, bilinear) and the same per-point material, normal map
@@ -356,6 +362,53 @@ fn textured_punctual_lights_agree_with_the_reference_inside_triangles() {
     // pixel and 1e-4 for the mean.
     assert!(mean < 1e-4, "mean relative error {mean}");
     assert!(worst < 1e-3, "worst relative error {worst}");
+}
+
+/// The magnified textured scene with a different colour at every vertex.
+pub fn with_vertex_colours(mut s: specula::scene::Scene) -> specula::scene::Scene {
+    let palette = [
+        Vec3::new(1.0, 0.4, 0.2),
+        Vec3::new(0.2, 1.0, 0.5),
+        Vec3::new(0.3, 0.5, 1.0),
+        Vec3::new(0.9, 0.9, 0.1),
+    ];
+    for m in &mut s.meshes {
+        m.colors = (0..m.positions.len()).map(|i| palette[i % 4]).collect();
+    }
+    s
+}
+
+#[test]
+fn vertex_colours_agree_with_the_reference_and_change_the_image() {
+    let (w, h) = (160, 90);
+    let s = with_vertex_colours(magnified_textured(w, h));
+    assert!(s.has_vertex_colors());
+    let (compared, worst, mean) = punctual_agreement(s.clone(), w, h);
+    println!(
+        "vertex colours punctual agreement: {compared} px, worst {worst:.2e}, mean {mean:.2e}"
+    );
+    assert!(compared > 5000, "only {compared} interior pixels");
+    // The colour is interpolated with the same barycentrics as the uv: the same bounds.
+    assert!(mean < 1e-4, "mean relative error {mean}");
+    assert!(worst < 1e-3, "worst relative error {worst}");
+    let (a, _) = render::render(&s, w, h, None, RenderOptions::default());
+    let (b, _) = render::render(
+        &magnified_textured(w, h),
+        w,
+        h,
+        None,
+        RenderOptions::default(),
+    );
+    let differ = a
+        .linear()
+        .iter()
+        .zip(b.linear())
+        .filter(|(x, y)| (**x - *y).abs().max_element() > 0.02)
+        .count();
+    assert!(
+        differ > (w * h / 2) as usize,
+        "colours changed only {differ} pixels"
+    );
 }
 
 #[test]

@@ -32,7 +32,7 @@
 //! ```
 //!
 //! Textured scenes ([`Scene::is_textured`]) run a second pair of entry points,
-//! `vs_textured` / `fs_textured`, whose vertices also carry the uv and the world tangent
+//! `vs_textured` / `fs_textured`, whose vertices also carry the uv, the vertex colour and the world tangent
 //! (model matrix × object tangent, normalised, bitangent sign in w; zeros where a mesh has
 //! none), and which implement the per-point model of the CPU's textured variant: factors ×
 //! texels, derived `BrdfParams` per fragment, Gram-Schmidt tangent frame, occlusion on the
@@ -478,8 +478,8 @@ fn light_words(scene: &Scene) -> Vec<u32> {
 
 /// Vertex stride in 32-bit words: position (3), normal (3), triangle (1), mesh + material (2).
 const VERTEX_WORDS: usize = 9;
-/// Textured scenes add uv (2) and the world tangent with its sign (4).
-const TEXTURED_VERTEX_WORDS: usize = VERTEX_WORDS + 6;
+/// Textured scenes add uv (2), the world tangent with its sign (4) and the vertex colour (3).
+const TEXTURED_VERTEX_WORDS: usize = VERTEX_WORDS + 9;
 
 /// De-indexed vertices (see the module doc), `textured` adding uvs and world tangents
 /// (zeros where a mesh has none), and each mesh's first vertex and vertex count.
@@ -509,6 +509,8 @@ fn vertex_words(scene: &Scene, textured: bool) -> (Vec<u32>, Vec<(u32, u32)>) {
                     let t = mesh.tangents.get(v as usize).copied().unwrap_or_default();
                     let tw = (tm * t.truncate()).normalize_or_zero();
                     out.extend([uv.x, uv.y, tw.x, tw.y, tw.z, t.w].map(f32::to_bits));
+                    let c = mesh.colors.get(v as usize).copied().unwrap_or(Vec3::ONE);
+                    out.extend([c.x, c.y, c.z].map(f32::to_bits));
                 }
             }
             id += 1;
@@ -968,7 +970,7 @@ impl GpuRenderer {
         ];
         let textured_attributes = wgpu::vertex_attr_array![
             0 => Float32x3, 1 => Float32x3, 2 => Uint32, 3 => Uint32x2,
-            4 => Float32x2, 5 => Float32x4
+            4 => Float32x2, 5 => Float32x4, 6 => Float32x3
         ];
         let geometry_pipeline = |cull: Option<wgpu::Face>| {
             let (layout, vs, fs, stride, attributes): (_, _, _, _, &[wgpu::VertexAttribute]) =

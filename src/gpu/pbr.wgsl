@@ -447,6 +447,8 @@ struct TexVertexIn {
     @location(4) uv: vec2<f32>,
     // xyz world tangent (model matrix × object tangent, normalised), w bitangent sign
     @location(5) tangent: vec4<f32>,
+    // linear RGB vertex colour (white where the mesh has none); multiplies the base colour
+    @location(6) color: vec3<f32>,
 }
 
 struct TexVertexOut {
@@ -456,6 +458,7 @@ struct TexVertexOut {
     @location(2) @interpolate(flat) material: u32,
     @location(3) uv: vec2<f32>,
     @location(4) tangent: vec4<f32>,
+    @location(5) color: vec3<f32>,
 }
 
 @vertex
@@ -467,6 +470,7 @@ fn vs_textured(in: TexVertexIn) -> TexVertexOut {
     out.material = in.mesh_material.y;
     out.uv = in.uv;
     out.tangent = in.tangent;
+    out.color = in.color;
     return out;
 }
 
@@ -514,7 +518,7 @@ fn fs_textured(in: TexVertexOut, @builtin(front_facing) front: bool) -> Fragment
         s = -s;
     }
     n = mapped_normal(n, t, s, normal_texel, m.factors.z);
-    let base = m.base_metallic.xyz * base_texel;
+    let base = m.base_metallic.xyz * base_texel * in.color;
     let metallic = m.base_metallic.w * mr_texel.b;
     let roughness = m.factors.x * mr_texel.g;
     let brdf = brdf_params(base, metallic, roughness, m.factors.y);

@@ -106,6 +106,7 @@ impl<'a> Prepared<'a> {
                     tex.push(TexTri {
                         uv: [a, b, c].map(|i| mesh.uvs.get(i).copied().unwrap_or_default()),
                         t: [a, b, c].map(|i| wt.get(i).copied().unwrap_or_default()),
+                        color: [a, b, c].map(|i| mesh.colors.get(i).copied().unwrap_or(Vec3::ONE)),
                     });
                 }
             }
@@ -177,7 +178,8 @@ impl<'a> Prepared<'a> {
         }
         let v = -dir;
         let textured;
-        let (params, mut l_out, ao) = if self.tex.is_empty() || !material.textures.any() {
+        // Untextured scenes (no maps, no vertex colours) keep the per-material constants.
+        let (params, mut l_out, ao) = if self.tex.is_empty() {
             (&self.brdf[mat], self.emissive[mat], 1.0)
         } else {
             let t = self.textured(prim, material, [b0, b1, b2], n, flip);
@@ -276,7 +278,8 @@ impl Prepared<'_> {
             slot.map(|t| self.textures.sample_grad(t, uv, Vec2::ZERO, Vec2::ZERO))
         };
         let tx = &m.textures;
-        let base = m.base_color * s(tx.base_color).unwrap_or(Vec3::ONE);
+        let color = tt.color[0] * b[0] + tt.color[1] * b[1] + tt.color[2] * b[2];
+        let base = m.base_color * s(tx.base_color).unwrap_or(Vec3::ONE) * color;
         let mr = s(tx.metallic_roughness).unwrap_or(Vec3::ONE);
         let emissive = m.emissive * s(tx.emissive).unwrap_or(Vec3::ONE);
         let ao = s(tx.occlusion).map_or(1.0, |o| m.occlusion_strength.mul_add(o.x - 1.0, 1.0));

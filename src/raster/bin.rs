@@ -368,9 +368,16 @@ fn process_chunk(
             if opts.textured {
                 let uv = |i: u32| mesh.uvs.get(i as usize).copied().unwrap_or_default();
                 let t = |i: u32| v.tangent.get(i as usize).copied().unwrap_or_default() * sign;
+                let col = |i: u32| {
+                    mesh.colors
+                        .get(i as usize)
+                        .copied()
+                        .unwrap_or(glam::Vec3::ONE)
+                };
                 out_tex[slot] = TexTri {
                     uv: idx.map(uv),
                     t: idx.map(t),
+                    color: idx.map(col),
                 };
             }
         } else if back {

@@ -66,6 +66,8 @@ pub struct TexTri {
     pub uv: [glam::Vec2; 3],
     /// World-space tangents (xyz, bitangent sign in w); zero where the mesh has none.
     pub t: [Vec4; 3],
+    /// Vertex colours (linear RGB); white where the mesh has none.
+    pub color: [Vec3; 3],
 }
 
 /// True when the triangle with clip-space vertices `c` is front-facing (counter-clockwise

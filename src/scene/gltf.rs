@@ -9,7 +9,7 @@
 //!
 //! Why here and not in the renderers: the renderers take a validated [`Scene`] and nothing
 //! else, so everything a glTF can hold that they do not do is decided here, once — dropped
-//! with a warning naming it (alpha modes, vertex colours, skins, morph targets, animations,
+//! with a warning naming it (alpha modes, colour sets past COLOR_0, skins, morph targets, animations,
 //! texture transforms, other texture coordinate sets, nearest filtering, unknown extensions)
 //! or refused with one error line naming the file (a required extension we lack, broken
 //! buffers, accessors or indices out of range). Nothing in a file can make this module panic:
@@ -516,9 +516,12 @@ impl Ctx<'_> {
             self.check_accessor(&acc, &format!("{what} {sem:?}"))?;
             check_type(&sem, &acc)
                 .map_err(|m| format!("{what} {sem:?}: accessor {} {m}", acc.index()))?;
-            if let gltf::Semantic::Colors(_) = sem {
-                self.warnings
-                    .push(format!("{what}: vertex colours ({sem:?}) ignored"));
+            if let gltf::Semantic::Colors(set) = sem
+                && set != 0
+            {
+                self.warnings.push(format!(
+                    "{what}: vertex colours ({sem:?}) ignored (only COLOR_0 is read)"
+                ));
             }
         }
         if let Some(acc) = prim.indices() {
@@ -570,6 +573,20 @@ impl Ctx<'_> {
                 .map(Vec4::from_array)
                 .collect(),
         };
+        // COLOR_0 is linear RGB(A); alpha is dropped (alpha modes are not drawn either).
+        let mut colors: Vec<Vec3> = match prim.get(&gltf::Semantic::Colors(0)) {
+            None => Vec::new(),
+            Some(_) => reader
+                .read_colors(0)
+                .ok_or_else(|| unreadable("COLOR_0"))?
+                .into_rgb_f32()
+                .map(|c| {
+                    let c = Vec3::from_array(c);
+                    // Clean what a file can hold: NaN → 0, negative → 0.
+                    Vec3::select(c.cmpge(Vec3::ZERO), c, Vec3::ZERO)
+                })
+                .collect(),
+        };
         let mut mismatched = |attr: &str, len: usize| {
             let bad = len != 0 && len != nv;
             if bad {
@@ -587,6 +604,9 @@ impl Ctx<'_> {
         }
         if mismatched("TANGENT", tangents.len()) {
             tangents.clear();
+        }
+        if mismatched("COLOR_0", colors.len()) {
+            colors.clear();
         }
         let flat: Vec<u32> = match prim.indices() {
             None => (0..nv as u32).collect(),
@@ -665,6 +685,7 @@ impl Ctx<'_> {
             indices,
             uvs,
             tangents,
+            colors,
             ..Default::default()
         }))
     }

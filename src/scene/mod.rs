@@ -286,6 +286,9 @@ pub struct Mesh {
     pub indices: Vec<[u32; 3]>,
     /// Texture coordinates (set 0), one per vertex, or empty.
     pub uvs: Vec<Vec2>,
+    /// Vertex colours (glTF `COLOR_0`, linear RGB; multiply the base colour), one per
+    /// vertex, or empty.
+    pub colors: Vec<Vec3>,
     /// Object-space tangents (xyz, unit) with the bitangent sign in w
     /// (bitangent = w · normal × tangent, glTF's convention), one per vertex, or empty.
     pub tangents: Vec<Vec4>,
@@ -371,14 +374,21 @@ impl Scene {
         self.meshes.iter().map(|m| m.indices.len()).sum()
     }
 
-    /// True when some mesh's material reads a texture (the renderers then run their
-    /// textured paths; otherwise none of that code runs).
+    /// True when some mesh has per-pixel material inputs — a material that reads a texture,
+    /// or vertex colours (the renderers then run their textured paths; otherwise none of
+    /// that code runs).
     pub fn is_textured(&self) -> bool {
-        self.meshes.iter().any(|m| {
-            self.materials
-                .get(m.material as usize)
-                .is_some_and(|mat| mat.textures.any())
-        })
+        self.has_vertex_colors()
+            || self.meshes.iter().any(|m| {
+                self.materials
+                    .get(m.material as usize)
+                    .is_some_and(|mat| mat.textures.any())
+            })
+    }
+
+    /// True when some mesh has vertex colours.
+    pub fn has_vertex_colors(&self) -> bool {
+        self.meshes.iter().any(|m| !m.colors.is_empty())
     }
 }
 

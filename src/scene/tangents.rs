@@ -74,6 +74,9 @@ pub fn generate(mesh: &mut Mesh) -> bool {
                 mesh.positions.push(mesh.positions[vi]);
                 mesh.normals.push(mesh.normals[vi]);
                 mesh.uvs.push(mesh.uvs[vi]);
+                if !mesh.colors.is_empty() {
+                    mesh.colors.push(mesh.colors[vi]);
+                }
                 tangents.push(Some(t));
                 mesh.indices[face][vert] = new as u32;
             }

@@ -210,6 +210,9 @@ pub struct ShadeCtx<'a> {
     pub materials: MaterialTable,
     /// The scene's textures (read by the textured variant only).
     pub textures: &'a TextureSet,
+    /// Some mesh has vertex colours (the textured variant then multiplies the base colour
+    /// by the interpolated colour).
+    pub vertex_colors: bool,
     pub lights: &'a [Light],
     pub environment: Option<&'a dyn ImageLight>,
     /// Uniform background when there is no environment map (already × intensity; black when
@@ -538,6 +541,23 @@ impl ShadeCtx<'_> {
         let mut base = factor3(&m.base);
         if let Some(t) = sample(TEX_BASE, TextureSet::WHITE) {
             base = base.hadamard(t);
+        }
+        if self.vertex_colors {
+            let c = gather_with(tex, idx, |t| {
+                [
+                    t.color[0].x,
+                    t.color[0].y,
+                    t.color[0].z,
+                    t.color[1].x,
+                    t.color[1].y,
+                    t.color[1].z,
+                    t.color[2].x,
+                    t.color[2].y,
+                    t.color[2].z,
+                ]
+            });
+            let ch = |k: usize| interp8([c[k], c[k + 3], c[k + 6]], &bary.b);
+            base = base.hadamard(V3x8::new(ch(0), ch(1), ch(2)));
         }
         let mut metallic = gather8(&m.metallic, mat);
         let mut roughness = gather8(&m.roughness_factor, mat);
