@@ -88,6 +88,20 @@ impl Default for TextureSet {
     }
 }
 
+/// The uv transform of glTF's `KHR_texture_transform`: uv' = offset + R(rotation)·S(scale)·uv,
+/// with the rotation turning uvs counter-clockwise in the (u, v) plane as the extension
+/// defines it (u' = cos·sx·u + sin·sy·v + ox, v' = −sin·sx·u + cos·sy·v + oy; its example —
+/// offset (0, 1), rotation π/2, scale ½ — maps the unit square onto the image's lower-left
+/// quadrant).
+pub fn khr_uv_transform(offset: [f32; 2], rotation: f32, scale: [f32; 2]) -> glam::Affine2 {
+    let (s, c) = rotation.sin_cos();
+    glam::Affine2::from_cols(
+        Vec2::new(c * scale[0], -s * scale[0]),
+        Vec2::new(s * scale[1], c * scale[1]),
+        Vec2::from_array(offset),
+    )
+}
+
 /// sRGB → linear (the exact piecewise curve).
 pub fn srgb_to_linear(c: f32) -> f32 {
     if c <= 0.04045 {

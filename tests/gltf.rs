@@ -4,7 +4,7 @@
 
 use crate::common::temp_dir;
 use crate::gltf_gen::{self, GenOptions, Shape};
-use glam::{Vec3, Vec4};
+use glam::{Vec2, Vec3, Vec4};
 use serde_json::json;
 use specula::scene::{self, EnvSource, LightKind, Scene};
 use specula::texture::{Wrap, srgb_to_linear};
@@ -363,7 +363,6 @@ fn gltf_ignored_features_are_warned_by_name() {
     let all = s.warnings.join("\n");
     for needle in [
         "texCoord 1",
-        "KHR_texture_transform ignored",
         "alphaMode Blend",
         "vertex colours",
         "morph targets",
@@ -383,6 +382,74 @@ fn gltf_ignored_features_are_warned_by_name() {
     assert_eq!(s.camera.fov_y, 45.0, "orthographic → default camera");
     let mat = &s.materials[0];
     assert!(mat.textures.occlusion.is_none() && mat.textures.base_color.is_some());
+    // KHR_texture_transform is read, not warned about.
+    assert!(!all.contains("KHR_texture_transform"), "{all}");
+}
+
+#[test]
+fn gltf_texture_transforms_are_read_per_slot() {
+    use specula::scene::slot;
+    let d = temp_dir("gltf_uv_transform");
+    let mut g = gltf_gen::build(&GenOptions::default());
+    let j = &mut g.json;
+    j["extensionsUsed"] = json!(["KHR_materials_emissive_strength", "KHR_texture_transform"]);
+    j["extensionsRequired"] = json!(["KHR_texture_transform"]);
+    // The extension's own example on the base colour; a plain scale on the normal map (a
+    // texture info the crate keeps as JSON); a texCoord override to set 1 on occlusion.
+    j["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["extensions"] = json!({
+        "KHR_texture_transform": {"offset": [0.0, 1.0], "rotation": std::f32::consts::FRAC_PI_2, "scale": [0.5, 0.5]}
+    });
+    j["materials"][0]["normalTexture"]["extensions"] =
+        json!({"KHR_texture_transform": {"scale": [3.0, 2.0]}});
+    j["materials"][0]["occlusionTexture"]["extensions"] =
+        json!({"KHR_texture_transform": {"texCoord": 1}});
+    let s = load(&gltf_gen::write_gltf_parts(&d, "xform", &g, false));
+    let m = &s.materials[0];
+    let base = m.uv_transforms[slot::BASE_COLOR];
+    // The example "utilizes only the lower left quadrant of the source image, rotated
+    // clockwise 90°": the unit square's corners land on the quadrant [0, ½] × [½, 1].
+    for (uv, expect) in [
+        (Vec2::new(0.0, 0.0), Vec2::new(0.0, 1.0)),
+        (Vec2::new(1.0, 0.0), Vec2::new(0.0, 0.5)),
+        (Vec2::new(0.0, 1.0), Vec2::new(0.5, 1.0)),
+        (Vec2::new(1.0, 1.0), Vec2::new(0.5, 0.5)),
+    ] {
+        let got = base.transform_point2(uv);
+        assert!(
+            (got - expect).length() < 1e-6,
+            "{uv} -> {got}, expected {expect}"
+        );
+    }
+    let n = m.uv_transforms[slot::NORMAL];
+    assert!((n.transform_point2(Vec2::new(1.0, 1.0)) - Vec2::new(3.0, 2.0)).length() < 1e-6);
+    assert_eq!(m.uv_transforms[slot::EMISSIVE], glam::Affine2::IDENTITY);
+    assert!(
+        m.textures.occlusion.is_none(),
+        "texCoord 1 via the extension drops the map"
+    );
+    assert!(
+        s.warnings
+            .iter()
+            .any(|w| w.contains("occlusionTexture: texCoord 1"))
+    );
+    // A malformed transform is an error naming the file and the slot.
+    malformed_transform_is_an_error(&d, &g);
+}
+
+fn malformed_transform_is_an_error(d: &std::path::Path, g: &gltf_gen::Generated) {
+    let mut g = g.clone();
+    g.json["materials"][0]["normalTexture"]["extensions"] =
+        json!({"KHR_texture_transform": {"scale": [1.0, "two"]}});
+    let p = gltf_gen::write_gltf_parts(d, "xform_bad", &g, false);
+    let e = specula::scene::load(p.to_str().unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("xform_bad")
+            && e.contains("normalTexture")
+            && e.contains("KHR_texture_transform"),
+        "{e}"
+    );
 }
 
 #[test]

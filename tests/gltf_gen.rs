@@ -71,6 +71,7 @@ impl Default for GenOptions {
 
 /// The generated document before writing: the JSON (its buffer 0 has no `uri` yet) and the
 /// binary buffer; `positions_offset` is where vertex 0's POSITION starts in `bin`.
+#[derive(Clone)]
 pub struct Generated {
     pub json: Value,
     pub bin: Vec<u8>,

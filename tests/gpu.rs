@@ -601,6 +601,16 @@ fn gpu_matches_cpu_vertex_colours() {
     assert_cpu_matches_gpu("vertex colours", &scene, MAX_TEXTURED_BUILTIN_FLIP);
 }
 
+/// CPU vs wgpu with a different uv transform (KHR_texture_transform) on every slot of the
+/// built-in `textured` scene: the GPU samples with gradients mapped by the slot's matrix, the
+/// CPU maps its analytic derivatives the same way. Measured on lavapipe: 0.00918; the bound
+/// of the untransformed scene.
+#[test]
+fn gpu_matches_cpu_uv_transforms() {
+    let scene = crate::textures::with_uv_transforms(common::builtin("textured", W, H));
+    assert_cpu_matches_gpu("uv transforms", &scene, MAX_TEXTURED_BUILTIN_FLIP);
+}
+
 /// The driver's sampler against [`TextureSet::sample_grad`] on the same level data: odd and
 /// power-of-two sizes, every wrap mode on each axis, uvs from −1.3 to 2.3 (so every wrap is
 /// exercised), explicit lods from magnification through fractional blends to past the last

@@ -378,6 +378,86 @@ pub fn with_vertex_colours(mut s: specula::scene::Scene) -> specula::scene::Scen
     s
 }
 
+/// The scene with a different uv transform (KHR_texture_transform) on every texture slot.
+pub fn with_uv_transforms(mut s: specula::scene::Scene) -> specula::scene::Scene {
+    use specula::texture::khr_uv_transform;
+    for m in &mut s.materials {
+        for (k, t) in m.uv_transforms.iter_mut().enumerate() {
+            let k = k as f32;
+            *t = khr_uv_transform(
+                [0.1 * k, -0.2 + 0.05 * k],
+                0.3 + 0.4 * k,
+                [1.2 - 0.1 * k, 0.7 + 0.2 * k],
+            );
+        }
+    }
+    s
+}
+
+#[test]
+fn uv_transforms_agree_with_the_reference_and_change_the_image() {
+    let (w, h) = (160, 90);
+    let s = with_uv_transforms(magnified_textured(w, h));
+    let (compared, worst, mean) = punctual_agreement(s.clone(), w, h);
+    println!("uv transforms punctual agreement: {compared} px, worst {worst:.2e}, mean {mean:.2e}");
+    assert!(compared > 5000, "only {compared} interior pixels");
+    // The same bounds as untransformed: the transform is an exact affine map on both sides.
+    assert!(mean < 1e-4, "mean relative error {mean}");
+    assert!(worst < 1e-3, "worst relative error {worst}");
+    let (a, _) = render::render(&s, w, h, None, RenderOptions::default());
+    let (b, _) = render::render(
+        &magnified_textured(w, h),
+        w,
+        h,
+        None,
+        RenderOptions::default(),
+    );
+    let differ = a
+        .linear()
+        .iter()
+        .zip(b.linear())
+        .filter(|(x, y)| (**x - *y).abs().max_element() > 0.02)
+        .count();
+    assert!(
+        differ > (w * h / 4) as usize,
+        "transforms changed only {differ} pixels"
+    );
+}
+
+#[test]
+fn uv_transform_scales_the_mip_level() {
+    // Scaling uvs by 8 must pick a level 3 higher: a magnified checker then reads its mean.
+    let (w, h) = (32, 32);
+    let dir = crate::common::temp_dir("uv_transform_lod");
+    let base =
+        std::fs::canonicalize(specula::assets::root().join("textures/checker_base.png")).unwrap();
+    let toml = format!(
+        "[camera]\neye = [0.0, 10.0, 0.0001]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 0.0, -1.0]\nfov_y = 10.0\n[[material]]\nname = \"m\"\nbase_color = [1.0, 1.0, 1.0]\nbase_color_map = \"{}\"\n[[mesh]]\nplane = {{ size = [2.0, 2.0], uv_scale = [32.0, 32.0] }}\nmaterial = \"m\"\n",
+        base.display()
+    );
+    let mut s = specula::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap();
+    let opts = RenderOptions {
+        debug: specula::shade::DebugView::BaseColor,
+        ..RenderOptions::default()
+    };
+    let spread = |s: &specula::scene::Scene| {
+        let (f, _) = render::render(s, w, h, None, opts);
+        // Blue: the channel in which the two squares differ most (0.67 against 0.12).
+        let l: Vec<f32> = f.linear().iter().map(|c| c.z).collect();
+        l.iter().cloned().fold(f32::MIN, f32::max) - l.iter().cloned().fold(f32::MAX, f32::min)
+    };
+    // 32 tiles: ~112 texels a pixel, already near the mean.
+    let plain = spread(&s);
+    s.materials[0].uv_transforms[specula::scene::slot::BASE_COLOR] =
+        specula::texture::khr_uv_transform([0.0, 0.0], 0.0, [1.0 / 64.0, 1.0 / 64.0]);
+    // Scaled down 64×: 1.75 texels a pixel, the squares (16 texels) visible again.
+    let scaled = spread(&s);
+    assert!(
+        plain < 0.02 && scaled > 0.3,
+        "spread {plain} untransformed, {scaled} scaled"
+    );
+}
+
 #[test]
 fn vertex_colours_agree_with_the_reference_and_change_the_image() {
     let (w, h) = (160, 90);

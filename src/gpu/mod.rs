@@ -408,7 +408,7 @@ fn frame_uniform(scene: &Scene, ibl: Option<&Ibl>, width: u32, height: u32) -> V
 }
 
 /// Rows (4 words) per material in pbr.wgsl's `Material`.
-const MATERIAL_ROWS: usize = 6;
+const MATERIAL_ROWS: usize = 16;
 
 /// Materials as pbr.wgsl's `Material`: the untextured path's `BrdfParams` and emission,
 /// then the factors the textured path multiplies by its texels (and derives `BrdfParams`
@@ -429,6 +429,13 @@ fn material_rows(scene: &Scene) -> Vec<[u32; 4]> {
             m.occlusion_strength,
         ]));
         rows.push([m.double_sided as u32, 0, 0, 0]);
+        // Per texture slot, the uv transform (KHR_texture_transform): the 2×2 matrix's
+        // columns, then the translation.
+        for a in &m.uv_transforms {
+            let (c0, c1, t) = (a.matrix2.x_axis, a.matrix2.y_axis, a.translation);
+            rows.push(f([c0.x, c0.y, c1.x, c1.y]));
+            rows.push(f([t.x, t.y, 0.0, 0.0]));
+        }
     }
     if rows.is_empty() {
         rows.resize(MATERIAL_ROWS, [0; 4]);

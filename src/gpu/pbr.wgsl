@@ -61,6 +61,20 @@ struct Material {
     factors: vec4<f32>,
     // x double-sided (1) or not (0)
     flags: vec4<u32>,
+    // per texture slot (base, metallic-roughness, normal, occlusion, emissive): the uv
+    // transform's matrix columns (xy, zw), then its translation (xy)
+    uv_xform: array<vec4<f32>, 10>,
+}
+
+// A slot's uv after its transform (KHR_texture_transform; identity when absent): `a` holds
+// the matrix columns, `t` the translation.
+fn xform_uv(a: vec4<f32>, t: vec4<f32>, uv: vec2<f32>) -> vec2<f32> {
+    return xform_d(a, uv) + t.xy;
+}
+
+// A uv derivative through the slot's matrix (columns in `a`).
+fn xform_d(a: vec4<f32>, d: vec2<f32>) -> vec2<f32> {
+    return vec2<f32>(a.x * d.x + a.z * d.y, a.y * d.x + a.w * d.y);
 }
 
 struct Light {
@@ -498,16 +512,29 @@ fn mapped_normal(n: vec3<f32>, t_in: vec3<f32>, s: f32, tn_texel: vec3<f32>,
 
 @fragment
 fn fs_textured(in: TexVertexOut, @builtin(front_facing) front: bool) -> FragmentOut {
-    // Every sample first, in uniform control flow (implicit derivatives).
-    let base_texel = textureSample(base_color_tex, base_color_smp, in.uv).rgb;
-    let mr_texel = textureSample(metallic_roughness_tex, metallic_roughness_smp, in.uv).rgb;
-    let normal_texel = textureSample(normal_tex, normal_smp, in.uv).rgb;
-    let occlusion_texel = textureSample(occlusion_tex, occlusion_smp, in.uv).r;
-    let emissive_texel = textureSample(emissive_tex, emissive_smp, in.uv).rgb;
+    // Every sample first, in uniform control flow, each slot at its own transformed uv.
+    // The gradients are the quad's derivatives of the interpolated uv (varyings, exact in
+    // helper lanes too) mapped by the slot's matrix: computing them from the transformed
+    // uv instead differences values loaded from the material buffer, which lavapipe's
+    // helper lanes do not load (measured: mean FLIP vs the CPU 0.0106 instead of 0.0026 at
+    // 960×540, all of it along triangle edges).
+    let m = materials[in.material];
+    let x = m.uv_xform;
+    let dx = dpdx(in.uv);
+    let dy = dpdy(in.uv);
+    let base_texel = textureSampleGrad(base_color_tex, base_color_smp,
+        xform_uv(x[0], x[1], in.uv), xform_d(x[0], dx), xform_d(x[0], dy)).rgb;
+    let mr_texel = textureSampleGrad(metallic_roughness_tex, metallic_roughness_smp,
+        xform_uv(x[2], x[3], in.uv), xform_d(x[2], dx), xform_d(x[2], dy)).rgb;
+    let normal_texel = textureSampleGrad(normal_tex, normal_smp,
+        xform_uv(x[4], x[5], in.uv), xform_d(x[4], dx), xform_d(x[4], dy)).rgb;
+    let occlusion_texel = textureSampleGrad(occlusion_tex, occlusion_smp,
+        xform_uv(x[6], x[7], in.uv), xform_d(x[6], dx), xform_d(x[6], dy)).r;
+    let emissive_texel = textureSampleGrad(emissive_tex, emissive_smp,
+        xform_uv(x[8], x[9], in.uv), xform_d(x[8], dx), xform_d(x[8], dy)).rgb;
 
     let ray = camera_ray(in.clip.xy);
     let p = world_position(in.clip, ray);
-    let m = materials[in.material];
     var n = normalize_or_zero(in.normal);
     var t = in.tangent.xyz;
     var s = select(-1.0, 1.0, in.tangent.w >= 0.0);

@@ -274,16 +274,20 @@ impl Prepared<'_> {
     fn textured(&self, prim: usize, m: &Material, b: [f32; 3], n: Vec3, flip: bool) -> TexturedHit {
         let tt = &self.tex[prim];
         let uv = tt.uv[0] * b[0] + tt.uv[1] * b[1] + tt.uv[2] * b[2];
-        let s = |slot: Option<u32>| {
-            slot.map(|t| self.textures.sample_grad(t, uv, Vec2::ZERO, Vec2::ZERO))
+        // Each slot reads at its own transformed uv (KHR_texture_transform; identity else).
+        let s = |tex: Option<u32>, k: usize| {
+            let uv = m.uv_transforms[k].transform_point2(uv);
+            tex.map(|t| self.textures.sample_grad(t, uv, Vec2::ZERO, Vec2::ZERO))
         };
+        use crate::scene::slot;
         let tx = &m.textures;
         let color = tt.color[0] * b[0] + tt.color[1] * b[1] + tt.color[2] * b[2];
-        let base = m.base_color * s(tx.base_color).unwrap_or(Vec3::ONE) * color;
-        let mr = s(tx.metallic_roughness).unwrap_or(Vec3::ONE);
-        let emissive = m.emissive * s(tx.emissive).unwrap_or(Vec3::ONE);
-        let ao = s(tx.occlusion).map_or(1.0, |o| m.occlusion_strength.mul_add(o.x - 1.0, 1.0));
-        let n = match s(tx.normal) {
+        let base = m.base_color * s(tx.base_color, slot::BASE_COLOR).unwrap_or(Vec3::ONE) * color;
+        let mr = s(tx.metallic_roughness, slot::METALLIC_ROUGHNESS).unwrap_or(Vec3::ONE);
+        let emissive = m.emissive * s(tx.emissive, slot::EMISSIVE).unwrap_or(Vec3::ONE);
+        let ao = s(tx.occlusion, slot::OCCLUSION)
+            .map_or(1.0, |o| m.occlusion_strength.mul_add(o.x - 1.0, 1.0));
+        let n = match s(tx.normal, slot::NORMAL) {
             None => n,
             Some(t) => {
                 let tw = tt.t[0] * b[0] + tt.t[1] * b[1] + tt.t[2] * b[2];

@@ -411,6 +411,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
             normal_scale: m.normal_scale,
             occlusion_strength: m.occlusion_strength,
             double_sided: m.double_sided,
+            uv_transforms: [glam::Affine2::IDENTITY; 5],
         });
     }
 

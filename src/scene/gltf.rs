@@ -27,7 +27,7 @@
 use super::{Camera, Light, LightKind, Material, MaterialTextures, Mesh, Scene, obj};
 use crate::error::{Error, Result};
 use crate::texture::{ColorSpace, MAX_TEXTURE_DIM, TextureSet, Wrap};
-use glam::{Mat4, Vec2, Vec3, Vec4};
+use glam::{Affine2, Mat4, Vec2, Vec3, Vec4};
 use std::path::Path;
 
 /// Node hierarchies deeper than this are refused (glTF forbids cycles; this bounds the
@@ -38,7 +38,11 @@ const MAX_DEPTH: usize = 128;
 const MAX_NODE_VISITS: usize = 1 << 20;
 
 /// Extensions whose content we read.
-const HANDLED: &[&str] = &["KHR_lights_punctual", "KHR_materials_emissive_strength"];
+const HANDLED: &[&str] = &[
+    "KHR_lights_punctual",
+    "KHR_materials_emissive_strength",
+    "KHR_texture_transform",
+];
 
 /// What a glTF file holds, ready to merge into a scene. Mesh material indices already
 /// include the offset given to [`import`].
@@ -320,7 +324,7 @@ impl Ctx<'_> {
     fn read(&mut self, material_offset: u32) -> Res<Imported> {
         let doc = self.document;
         for ext in doc.extensions_used() {
-            if !HANDLED.contains(&ext) && ext != "KHR_texture_transform" {
+            if !HANDLED.contains(&ext) {
                 self.warnings
                     .push(format!("extension {ext} is not supported and is ignored"));
             }
@@ -722,17 +726,26 @@ impl Ctx<'_> {
         let metallic = unit(pbr.metallic_factor(), "metallicFactor")?;
         let roughness = unit(pbr.roughness_factor(), "roughnessFactor")?;
         let mut textures = MaterialTextures::default();
+        let mut uv_transforms = [Affine2::IDENTITY; 5];
+        use super::slot;
         if let Some(t) = pbr.base_color_texture() {
-            textures.base_color =
-                self.texture_info(&t, ColorSpace::Srgb, &name, "baseColorTexture")?;
+            let what = format!("{name} baseColorTexture");
+            let (tc, xf) = info_transform(&t, &what)?;
+            uv_transforms[slot::BASE_COLOR] = xf;
+            textures.base_color = self.texture(&t.texture(), tc, ColorSpace::Srgb, &what)?;
         }
         if let Some(t) = pbr.metallic_roughness_texture() {
+            let what = format!("{name} metallicRoughnessTexture");
+            let (tc, xf) = info_transform(&t, &what)?;
+            uv_transforms[slot::METALLIC_ROUGHNESS] = xf;
             textures.metallic_roughness =
-                self.texture_info(&t, ColorSpace::Linear, &name, "metallicRoughnessTexture")?;
+                self.texture(&t.texture(), tc, ColorSpace::Linear, &what)?;
         }
         if let Some(t) = m.emissive_texture() {
-            textures.emissive =
-                self.texture_info(&t, ColorSpace::Srgb, &name, "emissiveTexture")?;
+            let what = format!("{name} emissiveTexture");
+            let (tc, xf) = info_transform(&t, &what)?;
+            uv_transforms[slot::EMISSIVE] = xf;
+            textures.emissive = self.texture(&t.texture(), tc, ColorSpace::Srgb, &what)?;
         }
         let mut normal_scale = 1.0;
         if let Some(t) = m.normal_texture() {
@@ -740,24 +753,26 @@ impl Ctx<'_> {
             if !normal_scale.is_finite() {
                 return Err(format!("{name}: normalTexture.scale must be finite"));
             }
-            textures.normal = self.texture(
-                &t.texture(),
+            let what = format!("{name} normalTexture");
+            let (tc, xf) = uv_transform(
+                t.extension_value("KHR_texture_transform"),
                 t.tex_coord(),
-                ColorSpace::Linear,
-                &name,
-                "normalTexture",
+                &what,
             )?;
+            uv_transforms[slot::NORMAL] = xf;
+            textures.normal = self.texture(&t.texture(), tc, ColorSpace::Linear, &what)?;
         }
         let mut occlusion_strength = 1.0;
         if let Some(t) = m.occlusion_texture() {
             occlusion_strength = unit(t.strength(), "occlusionTexture.strength")?;
-            textures.occlusion = self.texture(
-                &t.texture(),
+            let what = format!("{name} occlusionTexture");
+            let (tc, xf) = uv_transform(
+                t.extension_value("KHR_texture_transform"),
                 t.tex_coord(),
-                ColorSpace::Linear,
-                &name,
-                "occlusionTexture",
+                &what,
             )?;
+            uv_transforms[slot::OCCLUSION] = xf;
+            textures.occlusion = self.texture(&t.texture(), tc, ColorSpace::Linear, &what)?;
         }
         Ok(Material {
             name: m.name().map(str::to_string).unwrap_or(name),
@@ -770,22 +785,8 @@ impl Ctx<'_> {
             normal_scale,
             occlusion_strength,
             double_sided: m.double_sided(),
+            uv_transforms,
         })
-    }
-
-    fn texture_info(
-        &mut self,
-        info: &gltf::texture::Info,
-        space: ColorSpace,
-        material: &str,
-        slot: &str,
-    ) -> Res<Option<u32>> {
-        if info.texture_transform().is_some() {
-            self.warnings.push(format!(
-                "{material} {slot}: KHR_texture_transform ignored (the texture is read untransformed)"
-            ));
-        }
-        self.texture(&info.texture(), info.tex_coord(), space, material, slot)
     }
 
     /// A texture slot's id (decoded once per image, colour space and wrap modes), or
@@ -795,12 +796,11 @@ impl Ctx<'_> {
         tex: &gltf::Texture,
         tex_coord: u32,
         space: ColorSpace,
-        material: &str,
-        slot: &str,
+        what: &str,
     ) -> Res<Option<u32>> {
         if tex_coord != 0 {
             self.warnings.push(format!(
-                "{material} {slot}: texCoord {tex_coord} is not supported (only set 0), texture ignored"
+                "{what}: texCoord {tex_coord} is not supported (only set 0), texture ignored"
             ));
             return Ok(None);
         }
@@ -889,6 +889,73 @@ fn check_type(sem: &gltf::Semantic, acc: &gltf::Accessor) -> std::result::Result
     } else {
         Err("has a type or component type this attribute does not allow")
     }
+}
+
+/// `KHR_texture_transform` of a plain texture info (base colour, metallic-roughness,
+/// emissive), which the crate parses itself: see [`uv_transform`].
+fn info_transform(t: &gltf::texture::Info, what: &str) -> Res<(u32, Affine2)> {
+    let Some(x) = t.texture_transform() else {
+        return Ok((t.tex_coord(), Affine2::IDENTITY));
+    };
+    let (o, r, s) = (x.offset(), x.rotation(), x.scale());
+    if !o.iter().chain(&s).chain(&[r]).all(|v| v.is_finite()) {
+        return Err(format!(
+            "{what}: KHR_texture_transform offset, rotation and scale must be finite"
+        ));
+    }
+    let tc = x.tex_coord().unwrap_or(t.tex_coord());
+    Ok((tc, crate::texture::khr_uv_transform(o, r, s)))
+}
+
+/// A texture slot's `KHR_texture_transform` as an affine uv map, and the texture coordinate
+/// set it selects (its `texCoord` overrides the slot's). The normal and occlusion texture
+/// infos keep the extension as JSON (the crate parses it only on plain infos). Absent:
+/// identity and `tex_coord`.
+fn uv_transform(
+    ext: Option<&serde_json::Value>,
+    tex_coord: u32,
+    what: &str,
+) -> Res<(u32, Affine2)> {
+    let Some(v) = ext else {
+        return Ok((tex_coord, Affine2::IDENTITY));
+    };
+    let bad = || {
+        format!(
+            "{what}: KHR_texture_transform is malformed (offset, rotation, scale must be finite numbers)"
+        )
+    };
+    let pair = |key: &str, default: [f32; 2]| -> Res<[f32; 2]> {
+        match v.get(key) {
+            None => Ok(default),
+            Some(a) => {
+                let a = a.as_array().filter(|a| a.len() == 2).ok_or_else(bad)?;
+                let f =
+                    |x: &serde_json::Value| x.as_f64().map(|x| x as f32).filter(|x| x.is_finite());
+                Ok([f(&a[0]).ok_or_else(bad)?, f(&a[1]).ok_or_else(bad)?])
+            }
+        }
+    };
+    let offset = pair("offset", [0.0, 0.0])?;
+    let scale = pair("scale", [1.0, 1.0])?;
+    let rotation = match v.get("rotation") {
+        None => 0.0,
+        Some(r) => r
+            .as_f64()
+            .map(|x| x as f32)
+            .filter(|x| x.is_finite())
+            .ok_or_else(bad)?,
+    };
+    let tc = match v.get("texCoord") {
+        None => tex_coord,
+        Some(t) => t
+            .as_u64()
+            .and_then(|t| u32::try_from(t).ok())
+            .ok_or_else(bad)?,
+    };
+    Ok((
+        tc,
+        crate::texture::khr_uv_transform(offset, rotation, scale),
+    ))
 }
 
 fn wrap_of(w: gltf::texture::WrappingMode) -> Wrap {

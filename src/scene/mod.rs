@@ -229,6 +229,19 @@ pub struct Material {
     /// Both faces are drawn; back faces are shaded with the normal (and tangent frame)
     /// reversed, as glTF's `doubleSided`.
     pub double_sided: bool,
+    /// Per texture slot (base colour, metallic-roughness, normal, occlusion, emissive — the
+    /// order of [`MaterialTextures`]' fields): the affine map applied to the mesh's uvs
+    /// before that slot is sampled (glTF `KHR_texture_transform`; identity by default).
+    pub uv_transforms: [glam::Affine2; 5],
+}
+
+/// Index of each texture slot in [`Material::uv_transforms`].
+pub mod slot {
+    pub const BASE_COLOR: usize = 0;
+    pub const METALLIC_ROUGHNESS: usize = 1;
+    pub const NORMAL: usize = 2;
+    pub const OCCLUSION: usize = 3;
+    pub const EMISSIVE: usize = 4;
 }
 
 /// A material's texture slots, each an index into [`Scene::textures`] (texture coordinate
@@ -273,6 +286,7 @@ impl Default for Material {
             normal_scale: 1.0,
             occlusion_strength: 1.0,
             double_sided: false,
+            uv_transforms: [glam::Affine2::IDENTITY; 5],
         }
     }
 }

@@ -340,6 +340,7 @@ fn mtl_material(
         normal_scale,
         occlusion_strength: 1.0,
         double_sided: false,
+        uv_transforms: [glam::Affine2::IDENTITY; 5],
     })
 }
 

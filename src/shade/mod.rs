@@ -112,14 +112,21 @@ pub struct MaterialTable {
     /// [`TextureSet::FLAT_NORMAL`]): base colour, metallic-roughness, normal, occlusion,
     /// emissive.
     pub tex: [Vec<u32>; 5],
+    /// Per slot and material: the uv transform (`Material::uv_transforms`) as
+    /// [m00, m10, m01, m11, tx, ty] (u' = m00·u + m01·v + tx, v' = m10·u + m11·v + ty).
+    pub uv_xform: [Vec<[f32; 6]>; 5],
+    /// Per slot: some material's transform is not the identity.
+    pub uv_xform_any: [bool; 5],
 }
 
+/// [`MaterialTable::uv_xform`] of the identity map.
+const IDENTITY_XFORM: [f32; 6] = [1.0, 0.0, 0.0, 1.0, 0.0, 0.0];
+
 /// Slots of [`MaterialTable::tex`].
-const TEX_BASE: usize = 0;
-const TEX_MR: usize = 1;
-const TEX_NORMAL: usize = 2;
-const TEX_OCCLUSION: usize = 3;
-const TEX_EMISSIVE: usize = 4;
+use crate::scene::slot::{
+    BASE_COLOR as TEX_BASE, EMISSIVE as TEX_EMISSIVE, METALLIC_ROUGHNESS as TEX_MR,
+    NORMAL as TEX_NORMAL, OCCLUSION as TEX_OCCLUSION,
+};
 
 impl MaterialTable {
     pub fn new(materials: &[Material]) -> Self {
@@ -147,6 +154,11 @@ impl MaterialTable {
             t.tex[TEX_NORMAL].push(tx.normal.unwrap_or(TextureSet::FLAT_NORMAL));
             t.tex[TEX_OCCLUSION].push(white(tx.occlusion));
             t.tex[TEX_EMISSIVE].push(white(tx.emissive));
+            for (k, a) in m.uv_transforms.iter().enumerate() {
+                let (c0, c1, tr) = (a.matrix2.x_axis, a.matrix2.y_axis, a.translation);
+                t.uv_xform[k].push([c0.x, c0.y, c1.x, c1.y, tr.x, tr.y]);
+                t.uv_xform_any[k] |= *a != glam::Affine2::IDENTITY;
+            }
         }
         t
     }
@@ -518,6 +530,24 @@ impl ShadeCtx<'_> {
             let ids = mat.map(|i| m.tex[slot][i as usize]);
             if ids.iter().all(|&t| t == default) {
                 return None;
+            }
+            if m.uv_xform_any[slot] {
+                // KHR_texture_transform: uv' = A·uv + t, derivatives A·d (per lane).
+                let x = mat.map(|i| m.uv_xform[slot][i as usize]);
+                if x.iter().any(|x| *x != IDENTITY_XFORM) {
+                    let c = |k: usize| F8::from(x.map(|x| x[k]));
+                    let (a, b, cc, d, tx, ty) = (c(0), c(1), c(2), c(3), c(4), c(5));
+                    let map = |u: F8, v: F8, tu: F8, tv: F8| {
+                        (
+                            a.mul_add(u, cc.mul_add(v, tu)),
+                            b.mul_add(u, d.mul_add(v, tv)),
+                        )
+                    };
+                    let (u2, v2) = map(u, v, tx, ty);
+                    let (ux, vx) = map(dudx, dvdx, F8::ZERO, F8::ZERO);
+                    let (uy, vy) = map(dudy, dvdy, F8::ZERO, F8::ZERO);
+                    return Some(textures.sample_grad8(ids, u2, v2, ux, vx, uy, vy));
+                }
             }
             if ids.iter().any(|&t| t != ids[0]) {
                 return Some(textures.sample_grad8(ids, u, v, dudx, dvdx, dudy, dvdy));
