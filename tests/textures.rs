@@ -648,13 +648,18 @@ fn oversized_textures_are_refused_before_decoding_them_all() {
 
 #[test]
 fn textured_mesh_without_uvs_warns() {
-    // Spheres have no texture coordinates: a textured material on one is read at (0, 0)
-    // with a warning naming the mesh and the material, and the frame stays finite.
+    // An OBJ without `vt` lines: a textured material on it is read at (0, 0), with a
+    // warning naming the mesh and the material, and the frame stays finite.
     let dir = crate::common::temp_dir("textured_no_uvs");
+    std::fs::write(
+        dir.join("tri.obj"),
+        "v -1 -1 0\nv 1 -1 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\n",
+    )
+    .unwrap();
     let base =
         std::fs::canonicalize(specula::assets::root().join("textures/checker_base.png")).unwrap();
     let toml = format!(
-        "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[[material]]\nname = \"m\"\nbase_color_map = \"{}\"\n[[mesh]]\nsphere = {{ radius = 1.0 }}\nmaterial = \"m\"\n",
+        "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[[material]]\nname = \"m\"\nbase_color_map = \"{}\"\n[[mesh]]\nobj = \"tri.obj\"\nmaterial = \"m\"\n",
         base.display()
     );
     let s = specula::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap();
@@ -667,4 +672,52 @@ fn textured_mesh_without_uvs_warns() {
     );
     let (frame, _) = render::render(&s, 32, 18, None, RenderOptions::default());
     assert!(frame.linear().iter().all(|c| c.is_finite()));
+}
+
+#[test]
+fn textured_sphere_shows_its_checker_without_a_seam_gap() {
+    // The sphere primitive's uvs, seen across the seam: a checker on it shows both square
+    // colours, each on more than a fifth of the sphere's pixels (without uvs it would read
+    // one texel everywhere, with a wrapped seam the mean colour along it).
+    let dir = crate::common::temp_dir("textured_sphere");
+    let base =
+        std::fs::canonicalize(specula::assets::root().join("textures/checker_base.png")).unwrap();
+    let toml = format!(
+        "[camera]\neye = [3.0, 0.0, 0.0]\ntarget = [0.0, 0.0, 0.0]\nfov_y = 50.0\n[[material]]\nname = \"m\"\nbase_color = [1.0, 1.0, 1.0]\nbase_color_map = \"{}\"\nwrap = \"clamp\"\n[[mesh]]\nsphere = {{ radius = 1.0 }}\nmaterial = \"m\"\n",
+        base.display()
+    );
+    let s = specula::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap();
+    assert!(
+        s.warnings
+            .iter()
+            .all(|w| !w.contains("texture coordinates"))
+    );
+    let opts = RenderOptions {
+        debug: specula::shade::DebugView::BaseColor,
+        ..RenderOptions::default()
+    };
+    // Looking along −X at the seam (u = 0 | 1 faces +X).
+    let (frame, _) = render::render(&s, 64, 64, None, opts);
+    let ids = frame.id_rows();
+    let lin = |c: [u8; 3]| {
+        Vec3::from_array(c.map(|v| specula::texture::srgb_to_linear(v as f32 / 255.0)))
+    };
+    let (a, b) = (lin([230, 226, 214]), lin([214, 178, 96]));
+    let px: Vec<Vec3> = frame
+        .linear()
+        .into_iter()
+        .zip(ids)
+        .filter(|(_, id)| *id != specula::shade::NO_TRIANGLE)
+        .map(|(c, _)| c)
+        .collect();
+    let near = |c: &Vec3, t: Vec3| (*c - t).abs().max_element() < 0.02;
+    let (na, nb) = (
+        px.iter().filter(|c| near(c, a)).count(),
+        px.iter().filter(|c| near(c, b)).count(),
+    );
+    assert!(
+        na > px.len() / 5 && nb > px.len() / 5,
+        "{na} light, {nb} gold of {}",
+        px.len()
+    );
 }
