@@ -394,34 +394,35 @@ pub fn with_uv_transforms(mut s: specula::scene::Scene) -> specula::scene::Scene
     s
 }
 
-#[test]
-fn uv_transforms_agree_with_the_reference_and_change_the_image() {
-    let (w, h) = (160, 90);
-    let s = with_uv_transforms(magnified_textured(w, h));
+/// A variant of the magnified textured scene agrees with the reference as tightly as the
+/// plain one (the bounds of `textured_punctual_lights_agree…`: the variant's inputs are
+/// interpolated or mapped exactly alike on both sides), and changes more than
+/// `min_changed` of the frame against the plain scene (so the feature is really used).
+fn assert_variant_agrees_and_changes(label: &str, s: specula::scene::Scene, min_changed: f64) {
+    let (w, h) = (s.image.width, s.image.height);
     let (compared, worst, mean) = punctual_agreement(s.clone(), w, h);
-    println!("uv transforms punctual agreement: {compared} px, worst {worst:.2e}, mean {mean:.2e}");
+    println!("{label} punctual agreement: {compared} px, worst {worst:.2e}, mean {mean:.2e}");
     assert!(compared > 5000, "only {compared} interior pixels");
-    // The same bounds as untransformed: the transform is an exact affine map on both sides.
     assert!(mean < 1e-4, "mean relative error {mean}");
     assert!(worst < 1e-3, "worst relative error {worst}");
-    let (a, _) = render::render(&s, w, h, None, RenderOptions::default());
-    let (b, _) = render::render(
-        &magnified_textured(w, h),
-        w,
-        h,
-        None,
-        RenderOptions::default(),
-    );
+    let opts = RenderOptions::default();
+    let (a, _) = render::render(&s, w, h, None, opts);
+    let (b, _) = render::render(&magnified_textured(w, h), w, h, None, opts);
     let differ = a
         .linear()
         .iter()
         .zip(b.linear())
         .filter(|(x, y)| (**x - *y).abs().max_element() > 0.02)
         .count();
-    assert!(
-        differ > (w * h / 4) as usize,
-        "transforms changed only {differ} pixels"
-    );
+    let frac = differ as f64 / (w * h) as f64;
+    assert!(frac > min_changed, "{label} changed only {differ} pixels");
+}
+
+#[test]
+fn uv_transforms_agree_with_the_reference_and_change_the_image() {
+    // Measured: worst 2.6e-4, mean 3.7e-5.
+    let s = with_uv_transforms(magnified_textured(160, 90));
+    assert_variant_agrees_and_changes("uv transforms", s, 0.25);
 }
 
 #[test]
@@ -460,35 +461,10 @@ fn uv_transform_scales_the_mip_level() {
 
 #[test]
 fn vertex_colours_agree_with_the_reference_and_change_the_image() {
-    let (w, h) = (160, 90);
-    let s = with_vertex_colours(magnified_textured(w, h));
+    // Measured: worst 1.4e-4, mean 1.6e-5 (as without colours).
+    let s = with_vertex_colours(magnified_textured(160, 90));
     assert!(s.has_vertex_colors());
-    let (compared, worst, mean) = punctual_agreement(s.clone(), w, h);
-    println!(
-        "vertex colours punctual agreement: {compared} px, worst {worst:.2e}, mean {mean:.2e}"
-    );
-    assert!(compared > 5000, "only {compared} interior pixels");
-    // The colour is interpolated with the same barycentrics as the uv: the same bounds.
-    assert!(mean < 1e-4, "mean relative error {mean}");
-    assert!(worst < 1e-3, "worst relative error {worst}");
-    let (a, _) = render::render(&s, w, h, None, RenderOptions::default());
-    let (b, _) = render::render(
-        &magnified_textured(w, h),
-        w,
-        h,
-        None,
-        RenderOptions::default(),
-    );
-    let differ = a
-        .linear()
-        .iter()
-        .zip(b.linear())
-        .filter(|(x, y)| (**x - *y).abs().max_element() > 0.02)
-        .count();
-    assert!(
-        differ > (w * h / 2) as usize,
-        "colours changed only {differ} pixels"
-    );
+    assert_variant_agrees_and_changes("vertex colours", s, 0.5);
 }
 
 #[test]
