@@ -301,6 +301,11 @@ fn render_once(
     let grid = Grid::new(width, height);
     let textured = scene.is_textured();
     let double_sided: Vec<bool> = scene.materials.iter().map(|m| m.double_sided).collect();
+    let masked: Vec<bool> = scene
+        .materials
+        .iter()
+        .map(|m| m.alpha_cutoff.is_some())
+        .collect();
     let binned = bin::front_end(
         &scene.meshes,
         &verts,
@@ -309,6 +314,7 @@ fn render_once(
             cull_backfaces: opts.cull_backfaces,
             textured,
             double_sided: &double_sided,
+            masked: &masked,
         },
     );
     stats.front_end = t1.elapsed();
@@ -489,6 +495,13 @@ fn render_tile(
             let h = opts.hiz.then_some(&mut hiz);
             tile::raster_tri(tri, rect, &mut tt.counters, h, |y, x, mask, z| {
                 let off = ((y - rect.y0) * TILE + (x - rect.x0)) as usize;
+                // Alpha-masked triangles cover only where their alpha passes.
+                let mask = if tri.masked {
+                    let id = tri.id as usize;
+                    mask & ctx.alpha_pass8(&binned.shade[id], &binned.tex[id], x, y)
+                } else {
+                    mask
+                };
                 if count_overdraw {
                     for lane in 0..8 {
                         overdraw[off + lane] += mask >> lane & 1;

@@ -299,6 +299,25 @@ impl TextureSet {
         lerp(c0, level(1), t.t)
     }
 
+    /// The alpha channel of [`Self::sample_grad`]'s trilinear sample (the same taps and
+    /// weights, 4th channel).
+    pub fn sample_alpha_grad(&self, tex: u32, uv: Vec2, dx: Vec2, dy: Vec2) -> f32 {
+        let t = taps(&self.textures[tex as usize], uv, dx, dy);
+        let fetch = |i: u32| self.texels[i as usize][3];
+        let lerp = |a: f32, b: f32, t: f32| (b - a).mul_add(t, a);
+        let level = |k: usize| {
+            let [i00, i10, i01, i11] = t.idx[k];
+            let top = lerp(fetch(i00), fetch(i10), t.fx[k]);
+            let bot = lerp(fetch(i01), fetch(i11), t.fx[k]);
+            lerp(top, bot, t.fy[k])
+        };
+        let a0 = level(0);
+        if t.t == 0.0 {
+            return a0;
+        }
+        lerp(a0, level(1), t.t)
+    }
+
     /// 8-lane twin of [`Self::sample_grad`]: lane i samples texture `tex[i]` at
     /// (u, v)[i] with derivatives (dudx, dvdx), (dudy, dvdy). Equal to the scalar path lane
     /// for lane (the same f32 operations in the same order).

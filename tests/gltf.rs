@@ -387,6 +387,33 @@ fn gltf_ignored_features_are_warned_by_name() {
 }
 
 #[test]
+fn gltf_alpha_mask_is_read() {
+    let d = temp_dir("gltf_alpha_mask");
+    let mut g = gltf_gen::build(&GenOptions::default());
+    g.json["materials"][0]["alphaMode"] = json!("MASK");
+    g.json["materials"][0]["alphaCutoff"] = json!(0.3);
+    g.json["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] =
+        json!([1.0, 0.5, 0.25, 0.8]);
+    let s = load(&gltf_gen::write_gltf_parts(&d, "mask", &g, false));
+    let m = &s.materials[0];
+    assert_eq!(m.alpha_cutoff, Some(0.3));
+    assert_eq!(m.alpha, 0.8);
+    assert!(s.has_alpha_masks());
+    assert!(
+        !s.warnings.iter().any(|w| w.contains("alphaMode")),
+        "{:?}",
+        s.warnings
+    );
+    // MASK without a cutoff takes the spec's default, ½.
+    g.json["materials"][0]
+        .as_object_mut()
+        .unwrap()
+        .remove("alphaCutoff");
+    let s = load(&gltf_gen::write_gltf_parts(&d, "mask_default", &g, false));
+    assert_eq!(s.materials[0].alpha_cutoff, Some(0.5));
+}
+
+#[test]
 fn gltf_texture_transforms_are_read_per_slot() {
     use specula::scene::slot;
     let d = temp_dir("gltf_uv_transform");

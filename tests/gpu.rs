@@ -611,6 +611,16 @@ fn gpu_matches_cpu_uv_transforms() {
     assert_cpu_matches_gpu("uv transforms", &scene, MAX_TEXTURED_BUILTIN_FLIP);
 }
 
+/// CPU vs wgpu on an alpha-masked cut-out in front of a wall: the GPU discards where the
+/// alpha fails, the CPU drops those pixels from coverage before the depth test; coverage
+/// must agree as everywhere (the texture is magnified: both read level 0).
+#[test]
+fn gpu_matches_cpu_alpha_mask() {
+    let scene = crate::textures::cutout_scene(W, H);
+    let m = assert_cpu_matches_gpu("alpha mask", &scene, MAX_FLIP);
+    println!("alpha mask: mean FLIP {:.5}", m.flip_mean);
+}
+
 /// The driver's sampler against [`TextureSet::sample_grad`] on the same level data: odd and
 /// power-of-two sizes, every wrap mode on each axis, uvs from −1.3 to 2.3 (so every wrap is
 /// exercised), explicit lods from magnification through fractional blends to past the last

@@ -697,3 +697,106 @@ fn textured_sphere_shows_its_checker_without_a_seam_gap() {
         px.len()
     );
 }
+
+/// A cut-out: an alpha-masked quad (a disc of alpha 1 in a 64² texture, 0 around it,
+/// cutoff ½) in front of a grey wall, the quad first in mesh order so that a wrong
+/// hierarchical-depth update would hide the wall behind the quad's transparent corners.
+/// Triangle ids: 0, 1 the quad, 2, 3 the wall.
+pub fn cutout_scene(w: u32, h: u32) -> specula::scene::Scene {
+    let dir = crate::common::temp_dir(&format!("cutout_{w}x{h}"));
+    let img = image::RgbaImage::from_fn(64, 64, |x, y| {
+        let (dx, dy) = (x as f32 + 0.5 - 32.0, y as f32 + 0.5 - 32.0);
+        let inside = dx * dx + dy * dy < 24.0 * 24.0;
+        image::Rgba([
+            200,
+            120 + (x * 2) as u8,
+            60 + (y * 2) as u8,
+            if inside { 255 } else { 0 },
+        ])
+    });
+    img.save(dir.join("disc.png")).unwrap();
+    let toml = format!(
+        r#"
+[camera]
+eye = [0.3, 0.2, 3.0]
+target = [0.0, 0.0, 0.0]
+fov_y = 40.0
+[image]
+width = {w}
+height = {h}
+[[material]]
+name = "cut"
+base_color = [1.0, 1.0, 1.0]
+roughness = 0.4
+base_color_map = "disc.png"
+alpha_cutoff = 0.5
+wrap = "clamp"
+[[material]]
+name = "wall"
+base_color = [0.5, 0.5, 0.5]
+[[mesh]]
+plane = {{ size = [1.6, 1.6] }}
+material = "cut"
+rotate = [90.0, 0.0, 0.0]
+translate = [0.0, 0.0, 0.5]
+[[mesh]]
+plane = {{ size = [6.0, 6.0] }}
+material = "wall"
+rotate = [90.0, 0.0, 0.0]
+[[light]]
+type = "directional"
+direction = [-0.3, -0.4, -1.0]
+intensity = 2.0
+[[light]]
+type = "point"
+position = [0.8, 0.6, 1.5]
+intensity = 1.5
+"#
+    );
+    specula::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap()
+}
+
+#[test]
+fn alpha_mask_cuts_the_quad_and_shows_the_wall_behind() {
+    let (w, h) = (160, 90);
+    let s = cutout_scene(w, h);
+    assert!(s.has_alpha_masks() && s.is_textured());
+    let (frame, _) = render::render(&s, w, h, None, RenderOptions::default());
+    let ids = frame.id_rows();
+    let quad = ids.iter().filter(|&&i| i < 2).count();
+    let wall = ids.iter().filter(|&&i| i == 2 || i == 3).count();
+    // The quad (1.6 wide at distance 2.5 in a 40° view) covers ~80×80 px unmasked; the
+    // disc is 44% of it (~2800 px; measured 2673), its transparent corners show the wall.
+    let centre = ids[(h as usize / 2) * w as usize + w as usize / 2];
+    assert!(
+        centre < 2,
+        "the disc's centre shows the quad, got id {centre}"
+    );
+    assert!((2000..3400).contains(&quad), "{quad} quad pixels");
+    let mut opaque = s.clone();
+    opaque.materials[0].alpha_cutoff = None;
+    let (full, _) = render::render(&opaque, w, h, None, RenderOptions::default());
+    let unmasked = full.id_rows().iter().filter(|&&i| i < 2).count();
+    assert!(unmasked > 5000, "{unmasked} pixels of the unmasked quad");
+    assert!(
+        wall + quad == (w * h) as usize,
+        "{wall} wall + {quad} quad pixels"
+    );
+    // Everything off: the same bits (the masked quad must not feed the hierarchical depth).
+    let (off, _) = render::render(&s, w, h, None, RenderOptions::NO_SKIPS);
+    assert_eq!(off.id_rows(), ids);
+    assert!(off.linear() == frame.linear());
+}
+
+#[test]
+fn alpha_mask_agrees_with_the_reference() {
+    // The path tracer tests the same alpha at every candidate hit (camera and shadow rays);
+    // interior pixels (one triangle in the 3×3 neighbourhood) agree as tightly as the
+    // unmasked case.
+    let (w, h) = (160, 90);
+    let (compared, worst, mean) = punctual_agreement(cutout_scene(w, h), w, h);
+    println!("alpha mask punctual agreement: {compared} px, worst {worst:.2e}, mean {mean:.2e}");
+    assert!(compared > 8000, "only {compared} interior pixels");
+    assert!(mean < 1e-4, "mean relative error {mean}");
+    assert!(worst < 1e-3, "worst relative error {worst}");
+}

@@ -428,7 +428,12 @@ fn material_rows(scene: &Scene) -> Vec<[u32; 4]> {
             m.normal_scale,
             m.occlusion_strength,
         ]));
-        rows.push([m.double_sided as u32, 0, 0, 0]);
+        rows.push([
+            m.double_sided as u32,
+            m.alpha_cutoff.unwrap_or(-1.0).to_bits(),
+            m.alpha.to_bits(),
+            0,
+        ]);
         // Per texture slot, the uv transform (KHR_texture_transform): the 2×2 matrix's
         // columns, then the translation.
         for a in &m.uv_transforms {

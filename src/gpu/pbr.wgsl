@@ -59,7 +59,7 @@ struct Material {
     base_metallic: vec4<f32>,
     // x roughness (as authored), y reflectance, z normal_scale, w occlusion_strength
     factors: vec4<f32>,
-    // x double-sided (1) or not (0)
+    // x double-sided (1) or not (0); y alpha cutoff (f32 bits; < 0: opaque); z alpha factor
     flags: vec4<u32>,
     // per texture slot (base, metallic-roughness, normal, occlusion, emissive): the uv
     // transform's matrix columns (xy, zw), then its translation (xy)
@@ -522,8 +522,9 @@ fn fs_textured(in: TexVertexOut, @builtin(front_facing) front: bool) -> Fragment
     let x = m.uv_xform;
     let dx = dpdx(in.uv);
     let dy = dpdy(in.uv);
-    let base_texel = textureSampleGrad(base_color_tex, base_color_smp,
-        xform_uv(x[0], x[1], in.uv), xform_d(x[0], dx), xform_d(x[0], dy)).rgb;
+    let base_rgba = textureSampleGrad(base_color_tex, base_color_smp,
+        xform_uv(x[0], x[1], in.uv), xform_d(x[0], dx), xform_d(x[0], dy));
+    let base_texel = base_rgba.rgb;
     let mr_texel = textureSampleGrad(metallic_roughness_tex, metallic_roughness_smp,
         xform_uv(x[2], x[3], in.uv), xform_d(x[2], dx), xform_d(x[2], dy)).rgb;
     let normal_texel = textureSampleGrad(normal_tex, normal_smp,
@@ -532,6 +533,12 @@ fn fs_textured(in: TexVertexOut, @builtin(front_facing) front: bool) -> Fragment
         xform_uv(x[6], x[7], in.uv), xform_d(x[6], dx), xform_d(x[6], dy)).r;
     let emissive_texel = textureSampleGrad(emissive_tex, emissive_smp,
         xform_uv(x[8], x[9], in.uv), xform_d(x[8], dx), xform_d(x[8], dy)).rgb;
+
+    // Alpha masking (after every sample: derivatives need the whole quad).
+    let cutoff = bitcast<f32>(m.flags.y);
+    if cutoff >= 0.0 && !(bitcast<f32>(m.flags.z) * base_rgba.a >= cutoff) {
+        discard;
+    }
 
     let ray = camera_ray(in.clip.xy);
     let p = world_position(in.clip, ray);

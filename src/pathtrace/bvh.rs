@@ -139,10 +139,24 @@ impl Bvh {
     /// The closest hit with t in (t_min, t_max) along `origin + t·dir` (`dir` need not be
     /// unit; t is in its units).
     pub fn intersect(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
+        self.intersect_with(origin, dir, t_min, t_max, |_, _, _| true)
+    }
+
+    /// [`Self::intersect`] counting only hits that `accept(prim, b1, b2)` (alpha masks).
+    pub fn intersect_with(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+        accept: impl Fn(u32, f32, f32) -> bool,
+    ) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let mut t_far = t_max;
         self.traverse(origin, dir, t_min, &mut t_far, |bvh, slot, ray, t_far| {
-            if let Some((t, b1, b2)) = ray.hit(&bvh.tris[slot], t_min, *t_far) {
+            if let Some((t, b1, b2)) = ray.hit(&bvh.tris[slot], t_min, *t_far)
+                && accept(bvh.ids[slot], b1, b2)
+            {
                 *t_far = t;
                 best = Some(Hit {
                     t,
@@ -158,10 +172,24 @@ impl Bvh {
 
     /// True when anything is hit with t in (t_min, t_max).
     pub fn occluded(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> bool {
+        self.occluded_with(origin, dir, t_min, t_max, |_, _, _| true)
+    }
+
+    /// [`Self::occluded`] counting only hits that `accept(prim, b1, b2)` (alpha masks).
+    pub fn occluded_with(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        t_min: f32,
+        t_max: f32,
+        accept: impl Fn(u32, f32, f32) -> bool,
+    ) -> bool {
         let mut t_far = t_max;
         let mut hit = false;
         self.traverse(origin, dir, t_min, &mut t_far, |bvh, slot, ray, t_far| {
-            hit = ray.hit(&bvh.tris[slot], t_min, *t_far).is_some();
+            hit = ray
+                .hit(&bvh.tris[slot], t_min, *t_far)
+                .is_some_and(|(_, b1, b2)| accept(bvh.ids[slot], b1, b2));
             hit
         });
         hit

@@ -40,6 +40,8 @@ pub struct Prepared<'a> {
     material: Vec<u32>,
     /// Per triangle, when the scene is textured: vertex uvs and world tangents.
     tex: Vec<TexTri>,
+    /// Some material is alpha-masked (rays then test alpha at every candidate hit).
+    masked_any: bool,
     materials: Vec<Material>,
     textures: Arc<TextureSet>,
     brdf: Vec<BrdfParams>,
@@ -129,6 +131,7 @@ impl<'a> Prepared<'a> {
             normals,
             material,
             tex,
+            masked_any: scene.has_alpha_masks(),
             materials: scene.materials.clone(),
             textures: scene.textures.clone(),
             brdf,
@@ -148,7 +151,12 @@ impl<'a> Prepared<'a> {
     pub fn radiance(&self, dir: Vec3, rng: &mut Rng) -> Vec3 {
         // The rasterizer clips at the near plane (view depth = near): start there.
         let t_min = self.near / dir.dot(self.forward).max(1e-6);
-        let Some(hit) = self.bvh.intersect(self.eye, dir, t_min, f32::INFINITY) else {
+        let Some(hit) =
+            self.bvh
+                .intersect_with(self.eye, dir, t_min, f32::INFINITY, |p, b1, b2| {
+                    self.covers(p, b1, b2)
+                })
+        else {
             return if self.background {
                 self.env.radiance(dir)
             } else {
@@ -211,7 +219,12 @@ impl<'a> Prepared<'a> {
                 } else {
                     f32::INFINITY
                 };
-                if self.bvh.occluded(origin(inc.l), inc.l, 0.0, t_max) {
+                if self
+                    .bvh
+                    .occluded_with(origin(inc.l), inc.l, 0.0, t_max, |p, b1, b2| {
+                        self.covers(p, b1, b2)
+                    })
+                {
                     continue;
                 }
             }
@@ -221,8 +234,14 @@ impl<'a> Prepared<'a> {
         if let Some(dist) = &self.env_dist {
             let frame = Frame::new(n);
             let lobes = BrdfLobes::new(frame.to_local(v), params.alpha, params.f0, params.diffuse);
-            let visible =
-                |l: Vec3| !self.visibility || !self.bvh.occluded(origin(l), l, 0.0, f32::INFINITY);
+            let visible = |l: Vec3| {
+                !self.visibility
+                    || !self
+                        .bvh
+                        .occluded_with(origin(l), l, 0.0, f32::INFINITY, |p, b1, b2| {
+                            self.covers(p, b1, b2)
+                        })
+            };
             // Environment sample.
             if let Some((l, pdf_env)) = dist.sample((rng.next_f64(), rng.next_f64())) {
                 let f = eval_cos(params, n, v, l, KMode::Ibl);
@@ -255,6 +274,35 @@ impl<'a> Prepared<'a> {
             );
         }
         l_out
+    }
+}
+
+impl Prepared<'_> {
+    /// True when triangle `prim` is there at barycentrics (1 − b1 − b2, b1, b2): always,
+    /// unless its material is alpha-masked and the alpha there (factor × the base colour
+    /// map's alpha, level 0, through the slot's uv transform) is below the cutoff — the
+    /// rasterizer's test, for camera and shadow rays alike.
+    #[inline]
+    fn covers(&self, prim: u32, b1: f32, b2: f32) -> bool {
+        if !self.masked_any {
+            return true;
+        }
+        let prim = prim as usize;
+        let Some(m) = self.materials.get(self.material[prim] as usize) else {
+            return true;
+        };
+        let Some(cutoff) = m.alpha_cutoff else {
+            return true;
+        };
+        let tt = &self.tex[prim];
+        let uv = tt.uv[0] * (1.0 - b1 - b2) + tt.uv[1] * b1 + tt.uv[2] * b2;
+        let uv = m.uv_transforms[crate::scene::slot::BASE_COLOR].transform_point2(uv);
+        let tex = m.textures.base_color.unwrap_or(TextureSet::WHITE);
+        m.alpha
+            * self
+                .textures
+                .sample_alpha_grad(tex, uv, Vec2::ZERO, Vec2::ZERO)
+            >= cutoff
     }
 }
 

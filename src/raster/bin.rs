@@ -128,6 +128,8 @@ pub struct FrontOptions<'a> {
     /// Per material: drawn from both sides (never culled; back faces get reversed normals
     /// and tangents). Materials past the end are single-sided.
     pub double_sided: &'a [bool],
+    /// Per material: alpha-masked ([`RasterTri::masked`]). Past the end: opaque.
+    pub masked: &'a [bool],
 }
 
 impl Default for FrontOptions<'_> {
@@ -136,6 +138,7 @@ impl Default for FrontOptions<'_> {
             cull_backfaces: true,
             textured: false,
             double_sided: &[],
+            masked: &[],
         }
     }
 }
@@ -304,6 +307,11 @@ fn process_chunk(
         .copied()
         .unwrap_or(false);
     let cull_back = opts.cull_backfaces && !double_sided;
+    let masked = opts
+        .masked
+        .get(mesh.material as usize)
+        .copied()
+        .unwrap_or(false);
     let mut tris = Vec::with_capacity(w.end - w.start);
     let mut poly = [Vec4::ZERO; MAX_POLY + 1];
     for (slot, t) in (w.start..w.end).enumerate() {
@@ -322,7 +330,7 @@ fn process_chunk(
         let mut zero = false;
         let mut back = false;
         let mut push = |s: Setup, tris: &mut Vec<RasterTri>| match s {
-            Setup::Tri(r) => tris.push(r),
+            Setup::Tri(r) => tris.push(RasterTri { masked, ..r }),
             Setup::BackFace => back = true,
             Setup::ZeroArea => zero = true,
             Setup::Empty => {}

@@ -44,6 +44,9 @@ pub struct RasterTri {
     pub zy: f32,
     /// Index of the source triangle (its [`ShadeTri`] slot).
     pub id: u32,
+    /// Its material is alpha-masked: coverage also needs the alpha test, and a block it
+    /// covers is not known to be hidden behind it (no hierarchical-depth update).
+    pub masked: bool,
 }
 
 /// Everything the shader needs about a source triangle, independent of clipping.
@@ -164,6 +167,7 @@ pub fn setup(v: [(i64, i64, f32); 3], width: u32, height: u32, id: u32, cull_bac
         zx: zx as f32,
         zy: zy as f32,
         id,
+        masked: false,
     })
 }
 

@@ -142,7 +142,7 @@ pub fn raster_tri(
                     continue;
                 }
                 // A block this triangle covers completely now holds depths ≥ its farthest.
-                if full && xmask == 0xFF && ys == by && ye == by + BLOCK {
+                if full && !t.masked && xmask == 0xFF && ys == by && ye == by + BLOCK {
                     h.zfar[b] = h.zfar[b].max(zfar - zfar.abs() * HIZ_MARGIN);
                 }
             }

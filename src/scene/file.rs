@@ -139,6 +139,11 @@ struct FileMaterial {
     wrap: String,
     #[serde(default)]
     double_sided: bool,
+    /// Alpha factor (times the base colour map's alpha; read only with `alpha_cutoff`).
+    #[serde(default = "one")]
+    alpha: f32,
+    /// Alpha masking: covered only where alpha >= this (cut-out leaves, fences).
+    alpha_cutoff: Option<f32>,
 }
 fn default_wrap() -> String {
     "repeat".into()
@@ -368,6 +373,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
             ));
         }
         finite(path, &what, &[m.normal_scale])?;
+        non_negative(path, &what, &[m.alpha, m.alpha_cutoff.unwrap_or(0.0)])?;
         non_negative(path, &what, &[m.occlusion_strength])?;
         if m.occlusion_strength > 1.0 {
             return Err(Error::file(
@@ -412,6 +418,8 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
             occlusion_strength: m.occlusion_strength,
             double_sided: m.double_sided,
             uv_transforms: [glam::Affine2::IDENTITY; 5],
+            alpha: m.alpha.min(1.0),
+            alpha_cutoff: m.alpha_cutoff,
         });
     }
 

@@ -697,12 +697,21 @@ impl Ctx<'_> {
     fn material(&mut self, m: &gltf::Material) -> Res<Material> {
         let name = named("material", m.index().unwrap_or(0), m.name());
         let pbr = m.pbr_metallic_roughness();
-        match m.alpha_mode() {
-            gltf::material::AlphaMode::Opaque => {}
-            mode => self
-                .warnings
-                .push(format!("{name}: alphaMode {mode:?} ignored (drawn opaque)")),
-        }
+        let alpha_cutoff = match m.alpha_mode() {
+            gltf::material::AlphaMode::Opaque => None,
+            gltf::material::AlphaMode::Mask => {
+                let c = m.alpha_cutoff().unwrap_or(0.5);
+                if !c.is_finite() || c < 0.0 {
+                    return Err(format!("{name}: alphaCutoff = {c} must be finite and >= 0"));
+                }
+                Some(c)
+            }
+            mode => {
+                self.warnings
+                    .push(format!("{name}: alphaMode {mode:?} ignored (drawn opaque)"));
+                None
+            }
+        };
         let bc = pbr.base_color_factor();
         let strength = m.emissive_strength().unwrap_or(1.0);
         let emissive = Vec3::from_array(m.emissive_factor()) * strength;
@@ -786,6 +795,8 @@ impl Ctx<'_> {
             occlusion_strength,
             double_sided: m.double_sided(),
             uv_transforms,
+            alpha: pbr.base_color_factor()[3].clamp(0.0, 1.0),
+            alpha_cutoff,
         })
     }
 

@@ -233,6 +233,11 @@ pub struct Material {
     /// order of [`MaterialTextures`]' fields): the affine map applied to the mesh's uvs
     /// before that slot is sampled (glTF `KHR_texture_transform`; identity by default).
     pub uv_transforms: [glam::Affine2; 5],
+    /// Alpha factor (glTF `baseColorFactor.a`); times the base colour map's alpha.
+    pub alpha: f32,
+    /// Alpha masking (glTF `alphaMode: MASK`): a pixel is covered only where the alpha is
+    /// at least this. `None`: opaque (alpha is not read).
+    pub alpha_cutoff: Option<f32>,
 }
 
 /// Index of each texture slot in [`Material::uv_transforms`].
@@ -287,6 +292,8 @@ impl Default for Material {
             occlusion_strength: 1.0,
             double_sided: false,
             uv_transforms: [glam::Affine2::IDENTITY; 5],
+            alpha: 1.0,
+            alpha_cutoff: None,
         }
     }
 }
@@ -393,11 +400,21 @@ impl Scene {
     /// that code runs).
     pub fn is_textured(&self) -> bool {
         self.has_vertex_colors()
+            || self.has_alpha_masks()
             || self.meshes.iter().any(|m| {
                 self.materials
                     .get(m.material as usize)
                     .is_some_and(|mat| mat.textures.any())
             })
+    }
+
+    /// True when some mesh's material is alpha-masked.
+    pub fn has_alpha_masks(&self) -> bool {
+        self.meshes.iter().any(|m| {
+            self.materials
+                .get(m.material as usize)
+                .is_some_and(|mat| mat.alpha_cutoff.is_some())
+        })
     }
 
     /// True when some mesh has vertex colours.

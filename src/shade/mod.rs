@@ -117,6 +117,9 @@ pub struct MaterialTable {
     pub uv_xform: [Vec<[f32; 6]>; 5],
     /// Per slot: some material's transform is not the identity.
     pub uv_xform_any: [bool; 5],
+    /// Alpha factor and mask cutoff per material (cutoff < 0: not masked).
+    pub opacity: Vec<f32>,
+    pub alpha_cutoff: Vec<f32>,
 }
 
 /// [`MaterialTable::uv_xform`] of the identity map.
@@ -154,6 +157,8 @@ impl MaterialTable {
             t.tex[TEX_NORMAL].push(tx.normal.unwrap_or(TextureSet::FLAT_NORMAL));
             t.tex[TEX_OCCLUSION].push(white(tx.occlusion));
             t.tex[TEX_EMISSIVE].push(white(tx.emissive));
+            t.opacity.push(m.alpha);
+            t.alpha_cutoff.push(m.alpha_cutoff.unwrap_or(-1.0));
             for (k, a) in m.uv_transforms.iter().enumerate() {
                 let (c0, c1, tr) = (a.matrix2.x_axis, a.matrix2.y_axis, a.translation);
                 t.uv_xform[k].push([c0.x, c0.y, c1.x, c1.y, tr.x, tr.y]);
@@ -455,6 +460,56 @@ impl<'a> ShadeCtx<'a> {
             return V3x8::select(bg_mask, self.background8(ray), c);
         }
         c
+    }
+}
+
+impl ShadeCtx<'_> {
+    /// Alpha masking of one alpha-masked triangle over the 8 pixels (x..x+8, y): bit i set
+    /// where lane i's alpha (factor × the base colour map's alpha at that pixel's uv, the
+    /// level from the same analytic derivatives as shading) is at least the cutoff. Runs in
+    /// the raster loop, before the depth test, so a cut-out pixel never hides what is
+    /// behind it. Per lane in scalar code: only masked triangles pay for it.
+    pub fn alpha_pass8(&self, tri: &ShadeTri, tex: &TexTri, x: u32, y: u32) -> u32 {
+        let m = &self.materials;
+        let mat = tri.material as usize;
+        let cutoff = m.alpha_cutoff[mat];
+        let base_tex = m.tex[TEX_BASE][mat];
+        let xf = m.uv_xform[TEX_BASE][mat];
+        let map = |u: f32, v: f32, tu: f32, tv: f32| {
+            glam::Vec2::new(
+                xf[0].mul_add(u, xf[2].mul_add(v, tu)),
+                xf[1].mul_add(u, xf[3].mul_add(v, tv)),
+            )
+        };
+        let sy = y as f32 + 0.5;
+        let mut bits = 0;
+        for lane in 0..8 {
+            let sx = (x + lane) as f32 + 0.5;
+            let u = tri.m.map(|r| r.x.mul_add(sx, r.y.mul_add(sy, r.z)));
+            let inv = 1.0 / (u[0] + u[1] + u[2]);
+            let b = u.map(|v| v * inv);
+            let (sum_x, sum_y) = (
+                tri.m[0].x + tri.m[1].x + tri.m[2].x,
+                tri.m[0].y + tri.m[1].y + tri.m[2].y,
+            );
+            let db = |k: usize, mk: f32, s: f32| (mk - b[k] * s) * inv;
+            let at = |w: [f32; 3]| tex.uv[0] * w[0] + tex.uv[1] * w[1] + tex.uv[2] * w[2];
+            let uv = at(b);
+            let dx = at(std::array::from_fn(|k| db(k, tri.m[k].x, sum_x)));
+            let dy = at(std::array::from_fn(|k| db(k, tri.m[k].y, sum_y)));
+            let a = m.opacity[mat]
+                * self.textures.sample_alpha_grad(
+                    base_tex,
+                    map(uv.x, uv.y, xf[4], xf[5]),
+                    map(dx.x, dx.y, 0.0, 0.0),
+                    map(dy.x, dy.y, 0.0, 0.0),
+                );
+            // NaN alpha (a degenerate lane) is not covered.
+            if a >= cutoff {
+                bits |= 1 << lane;
+            }
+        }
+        bits
     }
 }
 
