@@ -495,8 +495,12 @@ fn render_tile(
             let h = opts.hiz.then_some(&mut hiz);
             tile::raster_tri(tri, rect, &mut tt.counters, h, |y, x, mask, z| {
                 let off = ((y - rect.y0) * TILE + (x - rect.x0)) as usize;
-                // Alpha-masked triangles cover only where their alpha passes.
-                let mask = if tri.masked {
+                let d: &mut [f32; 8] = (&mut depth[off..off + 8]).try_into().expect("span of 8");
+                let old = F8::from(*d);
+                let nearer = z.simd_gt(old);
+                // Alpha-masked triangles cover only where their alpha passes; the alpha is
+                // fetched only when some lane is nearer (or overdraw is being counted).
+                let mask = if tri.masked && (count_overdraw || mask & nearer.to_bitmask() != 0) {
                     let id = tri.id as usize;
                     mask & ctx.alpha_pass8(&binned.shade[id], &binned.tex[id], x, y)
                 } else {
@@ -507,9 +511,7 @@ fn render_tile(
                         overdraw[off + lane] += mask >> lane & 1;
                     }
                 }
-                let d: &mut [f32; 8] = (&mut depth[off..off + 8]).try_into().expect("span of 8");
-                let old = F8::from(*d);
-                let pass = mask_from_bits(mask) & z.simd_gt(old);
+                let pass = mask_from_bits(mask) & nearer;
                 *d = select(pass, z, old).to_array();
                 let mut bits = pass.to_bitmask();
                 while bits != 0 {

@@ -162,30 +162,28 @@ fn settings_for(config: &Config, has_ibl: bool) -> Vec<Setting> {
     let o = RenderOptions::ALL_SKIPS;
     let k = &config.knobs;
     let mut v = Vec::new();
+    let mut add = |knob: &'static str, value: String, ibl: IblSettings, opts: RenderOptions| {
+        v.push(Setting {
+            knob,
+            value,
+            ibl,
+            opts,
+        })
+    };
     if has_ibl {
         for &f in &k.face_size {
             let ibl = IblSettings {
                 face_size: f,
                 ..d.clone()
             };
-            v.push(Setting {
-                knob: "face_size",
-                value: f.to_string(),
-                ibl,
-                opts: o,
-            });
+            add("face_size", f.to_string(), ibl, o);
         }
         for &n in &k.prefilter_samples {
             let ibl = IblSettings {
                 prefilter_samples: n,
                 ..d.clone()
             };
-            v.push(Setting {
-                knob: "prefilter_samples",
-                value: n.to_string(),
-                ibl,
-                opts: o,
-            });
+            add("prefilter_samples", n.to_string(), ibl, o);
         }
         for m in &k.diffuse {
             let ibl = IblSettings {
@@ -196,45 +194,31 @@ fn settings_for(config: &Config, has_ibl: bool) -> Vec<Setting> {
                 DiffuseMode::Sh9 => "sh9",
                 DiffuseMode::Cubemap => "cubemap",
             };
-            v.push(Setting {
-                knob: "diffuse",
-                value: value.into(),
-                ibl,
-                opts: o,
-            });
+            add("diffuse", value.into(), ibl, o);
         }
         for &m in &k.multiscatter {
             let ibl = IblSettings {
                 multiscatter: m,
                 ..d.clone()
             };
-            v.push(Setting {
-                knob: "multiscatter",
-                value: if m { "on" } else { "off" }.into(),
-                ibl,
-                opts: o,
-            });
+            add("multiscatter", if m { "on" } else { "off" }.into(), ibl, o);
         }
     }
     for &s in &k.ssaa {
-        v.push(Setting {
-            knob: "ssaa",
-            value: s.to_string(),
-            ibl: d.clone(),
-            opts: RenderOptions { ssaa: s, ..o },
-        });
+        add(
+            "ssaa",
+            s.to_string(),
+            d.clone(),
+            RenderOptions { ssaa: s, ..o },
+        );
     }
     if has_ibl {
         for &n in &k.ibl_mc_samples {
-            v.push(Setting {
-                knob: "ibl_mc_samples",
-                value: n.to_string(),
-                ibl: d.clone(),
-                opts: RenderOptions {
-                    ibl_mc_samples: n,
-                    ..o
-                },
-            });
+            let opts = RenderOptions {
+                ibl_mc_samples: n,
+                ..o
+            };
+            add("ibl_mc_samples", n.to_string(), d.clone(), opts);
         }
     }
     v

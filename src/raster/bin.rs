@@ -106,16 +106,35 @@ pub struct Binned {
     pub stats: FrontStats,
 }
 
-/// The last frame's shade table, handed back by [`Binned`]'s drop.
+/// The last frame's shade and texture tables, handed back by [`Binned`]'s drop.
 static SHADE_POOL: std::sync::Mutex<Vec<ShadeTri>> = std::sync::Mutex::new(Vec::new());
+static TEX_POOL: std::sync::Mutex<Vec<TexTri>> = std::sync::Mutex::new(Vec::new());
+
+/// Keep the larger of `table` and what `pool` holds, for the next frame.
+fn give_back<T>(pool: &std::sync::Mutex<Vec<T>>, table: &mut Vec<T>) {
+    if let Ok(mut p) = pool.lock()
+        && p.capacity() < table.capacity()
+    {
+        *p = std::mem::take(table);
+    }
+}
+
+/// A table of `len` entries from `pool` (last frame's, not cleared: every slot is written
+/// before it is read, since only triangles set up this frame appear in the visibility
+/// buffer), or a fresh one.
+fn take_from<T: Clone + Default>(pool: &std::sync::Mutex<Vec<T>>, len: usize) -> Vec<T> {
+    let mut v = pool
+        .lock()
+        .map(|mut p| std::mem::take(&mut *p))
+        .unwrap_or_default();
+    v.resize(len, T::default());
+    v
+}
 
 impl Drop for Binned {
     fn drop(&mut self) {
-        if let Ok(mut p) = SHADE_POOL.lock()
-            && p.capacity() < self.shade.capacity()
-        {
-            *p = std::mem::take(&mut self.shade);
-        }
+        give_back(&SHADE_POOL, &mut self.shade);
+        give_back(&TEX_POOL, &mut self.tex);
     }
 }
 
@@ -187,14 +206,9 @@ pub fn front_end(
     opts: FrontOptions,
 ) -> Binned {
     let total: usize = meshes.iter().map(|m| m.indices.len()).sum();
-    // The shade table is reused from the previous frame (no zeroing, no fresh pages): a
-    // slot is always written before it is read, since only triangles set up this frame
-    // appear in the visibility buffer.
-    let mut shade = SHADE_POOL
-        .lock()
-        .map(|mut p| std::mem::take(&mut *p))
-        .unwrap_or_default();
-    shade.resize(total, ShadeTri::default());
+    // The shade (and texture) tables are reused from the previous frame: no zeroing, no
+    // fresh pages.
+    let mut shade = take_from(&SHADE_POOL, total);
     let mut work = Vec::new();
     let mut stats = FrontStats::default();
     for (mi, m) in meshes.iter().enumerate() {
@@ -215,7 +229,7 @@ pub fn front_end(
         }
     }
     let mut tex = if opts.textured {
-        vec![TexTri::default(); total]
+        take_from(&TEX_POOL, total)
     } else {
         Vec::new()
     };

@@ -482,16 +482,16 @@ impl ShadeCtx<'_> {
             )
         };
         let sy = y as f32 + 0.5;
+        let (sum_x, sum_y) = (
+            tri.m[0].x + tri.m[1].x + tri.m[2].x,
+            tri.m[0].y + tri.m[1].y + tri.m[2].y,
+        );
         let mut bits = 0;
         for lane in 0..8 {
             let sx = (x + lane) as f32 + 0.5;
             let u = tri.m.map(|r| r.x.mul_add(sx, r.y.mul_add(sy, r.z)));
             let inv = 1.0 / (u[0] + u[1] + u[2]);
             let b = u.map(|v| v * inv);
-            let (sum_x, sum_y) = (
-                tri.m[0].x + tri.m[1].x + tri.m[2].x,
-                tri.m[0].y + tri.m[1].y + tri.m[2].y,
-            );
             let db = |k: usize, mk: f32, s: f32| (mk - b[k] * s) * inv;
             let at = |w: [f32; 3]| tex.uv[0] * w[0] + tex.uv[1] * w[1] + tex.uv[2] * w[2];
             let uv = at(b);
