@@ -716,6 +716,13 @@ fn material_groups(
     Ok((layout, groups))
 }
 
+/// Bind group entries from (binding, resource) pairs.
+fn bind_entries<'a, const N: usize>(
+    pairs: [(u32, wgpu::BindingResource<'a>); N],
+) -> [wgpu::BindGroupEntry<'a>; N] {
+    pairs.map(|(binding, resource)| wgpu::BindGroupEntry { binding, resource })
+}
+
 /// One uploaded material texture as the device holds it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct GpuTextureInfo {
@@ -901,51 +908,22 @@ impl GpuRenderer {
             ..Default::default()
         });
         let lut_view = lut_tex.create_view(&Default::default());
+        use wgpu::BindingResource::{Sampler, TextureView};
         let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("pbr"),
             layout: &layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: uniform.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: mvp_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: mat_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: light_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 4,
-                    resource: wgpu::BindingResource::TextureView(&spec_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 5,
-                    resource: wgpu::BindingResource::TextureView(&rad_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 6,
-                    resource: wgpu::BindingResource::TextureView(&irr_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 7,
-                    resource: wgpu::BindingResource::TextureView(&lut_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 9,
-                    resource: wgpu::BindingResource::Sampler(&env_sampler),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 8,
-                    resource: wgpu::BindingResource::Sampler(&sampler),
-                },
-            ],
+            entries: &bind_entries([
+                (0, uniform.as_entire_binding()),
+                (1, mvp_buf.as_entire_binding()),
+                (2, mat_buf.as_entire_binding()),
+                (3, light_buf.as_entire_binding()),
+                (4, TextureView(&spec_view)),
+                (5, TextureView(&rad_view)),
+                (6, TextureView(&irr_view)),
+                (7, TextureView(&lut_view)),
+                (8, Sampler(&sampler)),
+                (9, Sampler(&env_sampler)),
+            ]),
         });
         let (material_layout, material_groups) = if textured {
             let (l, g) = material_groups(&gpu, scene, &textures)?;
