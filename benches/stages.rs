@@ -6,13 +6,13 @@
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use glam::Vec3;
+use specula::brdf::lights::incident8;
+use specula::brdf::{BrdfParams, BrdfParams8, Surface8, eval_cos8};
 use specula::env::ibl::{Ibl, IblSettings};
 use specula::raster::bin::{self, FrontOptions, Grid};
 use specula::raster::transform;
 use specula::render::{self, RenderOptions};
 use specula::scene::{self, Light, LightKind, Scene};
-use specula::shade::brdf::{BrdfParams, BrdfParams8, Surface8, eval_cos8};
-use specula::shade::lights::incident8;
 use specula::simd::{F8, V3x8, splat};
 use std::time::Duration;
 
@@ -169,9 +169,58 @@ fn config() -> Criterion {
         .measurement_time(Duration::from_secs(2))
 }
 
+/// The stored cube texel format: f32 RGBA (what the renderer uses) against shared-exponent
+/// RGB9E5 for trilinear 8-lane lookups at random directions and levels (the measurement
+/// behind the choice recorded in `env/cubemap.rs`; it was an ignored test before).
+fn cube_texel_format(c: &mut Criterion) {
+    use specula::env::cubemap::{CubeMips, Faces, Rgb9e5, Rgba32f, Texel};
+    use specula::env::{ibl::environment, load};
+    use specula::scene::EnvSource;
+    let path = specula::assets::root().join("env/studio.exr");
+    let env = load::load_environment(&environment(EnvSource::Map(path), 1.0, 0.0))
+        .expect("studio map")
+        .0;
+    let chain = Faces::from_env(&env, 128).mip_chain();
+    let f32c: CubeMips<Rgba32f> = CubeMips::from_levels(&chain);
+    let e5c: CubeMips<Rgb9e5> = CubeMips::from_levels(&chain);
+    let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = move || {
+        seed ^= seed >> 12;
+        seed ^= seed << 25;
+        seed ^= seed >> 27;
+        (seed.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let n = 4096;
+    let dirs: Vec<V3x8> = (0..n)
+        .map(|_| {
+            V3x8::from_lanes(std::array::from_fn(|_| {
+                let (z, phi) = (1.0 - 2.0 * next(), std::f32::consts::TAU * next());
+                let r = (1.0 - z * z).max(0.0).sqrt();
+                Vec3::new(r * phi.cos(), r * phi.sin(), z)
+            }))
+        })
+        .collect();
+    let lods: Vec<F8> = (0..n)
+        .map(|_| F8::from(std::array::from_fn(|_| next() * 7.0)))
+        .collect();
+    fn run<T: Texel>(cube: &CubeMips<T>, dirs: &[V3x8], lods: &[F8]) -> V3x8 {
+        let mut acc = V3x8::zero();
+        for (d, l) in dirs.iter().zip(lods) {
+            acc += cube.sample8(*d, *l);
+        }
+        acc
+    }
+    c.bench_function("cube lookups rgba32f (32768)", |b| {
+        b.iter(|| black_box(run(&f32c, &dirs, &lods)))
+    });
+    c.bench_function("cube lookups rgb9e5 (32768)", |b| {
+        b.iter(|| black_box(run(&e5c, &dirs, &lods)))
+    });
+}
+
 criterion_group! {
     name = stages;
     config = config();
-    targets = front, tiles, shade, resolve_and_frame
+    targets = front, tiles, shade, resolve_and_frame, cube_texel_format
 }
 criterion_main!(stages);

@@ -15,11 +15,15 @@
 //! Every stage is a module named after it; [`render::render`] runs them in order and
 //! reports the time of each.
 
+#![deny(unsafe_code)]
+
 pub mod assets;
 pub mod bench;
+pub mod brdf;
 pub mod compare;
 pub mod env;
 pub mod error;
+pub mod frame;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 pub mod output;
@@ -29,6 +33,8 @@ pub mod render;
 pub mod resolve;
 pub mod scene;
 pub mod shade;
+// The one module allowed `unsafe` (unchecked gather loads, each with a `// SAFETY:` line).
+#[allow(unsafe_code)]
 pub mod simd;
 pub mod texture;
 #[cfg(feature = "window")]

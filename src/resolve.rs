@@ -7,8 +7,8 @@
 //! value (in [0, 1]) quantised to 16 bits: the table's worst error is 0.05 of an 8-bit
 //! level (at the steepest, darkest end), and it replaces 3 `powf` per pixel.
 
+use crate::frame::Frame;
 use crate::raster::tile::TILE;
-use crate::render::Frame;
 use crate::scene::Tonemap;
 use crate::simd::{F8, select, splat};
 use glam::Vec3;

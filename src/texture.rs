@@ -28,6 +28,18 @@
 use crate::simd::{F8, I8, V3x8, f8_bits_to_i8, gather_rgba8, i8_bits_to_f8, select, splat};
 use glam::{Vec2, Vec3};
 
+/// Texture inputs of a source triangle (in the rasterizer, a table parallel to its `ShadeTri`s, filled only
+/// when the scene is textured, so untextured frames carry none of it).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TexTri {
+    /// Texture coordinates (set 0) of the three vertices.
+    pub uv: [glam::Vec2; 3],
+    /// World-space tangents (xyz, bitangent sign in w); zero where the mesh has none.
+    pub t: [glam::Vec4; 3],
+    /// Vertex colours (linear RGB); white where the mesh has none.
+    pub color: [Vec3; 3],
+}
+
 /// Largest texture side accepted (a 16384² RGBA f32 texture is 4 GiB before mips).
 pub const MAX_TEXTURE_DIM: u32 = 8192;
 
@@ -51,7 +63,7 @@ pub enum ColorSpace {
 
 /// One mip level's place in the pool.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Level {
+pub struct MipLevel {
     pub offset: u32,
     pub width: u32,
     pub height: u32,
@@ -61,7 +73,7 @@ pub struct Level {
 #[derive(Clone, Debug, PartialEq)]
 pub struct TexInfo {
     pub name: String,
-    pub levels: Vec<Level>,
+    pub levels: Vec<MipLevel>,
     pub wrap: [Wrap; 2],
 }
 
@@ -252,7 +264,7 @@ impl TextureSet {
         let mut levels = Vec::with_capacity(dims.len());
         for (i, &(w, h)) in dims.iter().enumerate() {
             let offset = self.texels.len();
-            levels.push(Level {
+            levels.push(MipLevel {
                 offset: offset as u32,
                 width: w,
                 height: h,
@@ -260,7 +272,7 @@ impl TextureSet {
             if i == 0 {
                 self.texels.extend_from_slice(&texels);
             } else {
-                let prev: Level = levels[i - 1];
+                let prev: MipLevel = levels[i - 1];
                 let src = &self.texels[prev.offset as usize..offset];
                 let next = downsample(src, prev.width, prev.height, w, h);
                 self.texels.extend_from_slice(&next);

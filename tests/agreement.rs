@@ -8,7 +8,8 @@ use glam::Vec3;
 use specula::env::ibl::{Ibl, IblSettings};
 use specula::pathtrace::{ReferenceSettings, render_reference};
 use specula::render::{self, RenderOptions};
-use specula::shade::{ImageLight, NO_TRIANGLE};
+use specula::scene::NO_TRIANGLE;
+use specula::shade::ImageLight;
 
 #[test]
 fn punctual_lights_agree_with_the_reference_to_1e_3_inside_triangles() {

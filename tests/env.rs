@@ -3,14 +3,12 @@
 //! its number comes from.
 
 use glam::{DVec3, Vec3};
+use specula::brdf::{BrdfParams, BrdfParams8, oracle, shading_nv8};
 use specula::env::cache::{self, CacheStatus};
-use specula::env::cubemap::{
-    CubeMips, Faces, Rgb9e5, Rgba32f, Texel, dir_to_face, face_to_dir_f64,
-};
+use specula::env::cubemap::{Faces, dir_to_face, face_to_dir_f64};
 use specula::env::ibl::{DiffuseMode, Ibl, IblSettings, environment};
 use specula::env::{EnvMap, load, prefilter, sh, uv_to_dir};
 use specula::scene::EnvSource;
-use specula::shade::brdf::{BrdfParams, BrdfParams8, oracle, shading_nv8};
 use specula::simd::{F8, V3x8};
 use std::path::PathBuf;
 use std::sync::OnceLock;
@@ -205,7 +203,7 @@ fn mc_albedo(p: &oracle::Params, nv: f64, samples: usize, seed: u64) -> (f64, f6
     let alpha = p.roughness * p.roughness;
     let (mut s, mut s2) = (0.0, 0.0);
     for _ in 0..samples {
-        let h = specula::env::dfg::sample_ggx_h((rng.f64(), rng.f64()), alpha);
+        let h = specula::brdf::sampling::sample_ggx_h((rng.f64(), rng.f64()), alpha);
         let vh = v.dot(h);
         let l = h * (2.0 * vh) - v;
         let x = if vh > 0.0 && l.z > 0.0 {
@@ -924,61 +922,6 @@ fn bad_settings_are_errors() {
     ] {
         assert!(Ibl::prepare_with_cache(&env, &s, None).is_err(), "{s:?}");
     }
-}
-
-// ---------------------------------------------------------------------------------------
-// texel format measurement (run explicitly: cargo test --release texel_format -- --ignored --nocapture)
-
-fn time_sampler<T: Texel>(cube: &CubeMips<T>, dirs: &[V3x8], lods: &[F8]) -> f64 {
-    let mut times = Vec::new();
-    for _ in 0..5 {
-        let t0 = std::time::Instant::now();
-        let mut acc = V3x8::zero();
-        for (d, l) in dirs.iter().zip(lods) {
-            acc += cube.sample8(*d, *l);
-        }
-        std::hint::black_box(acc);
-        times.push(t0.elapsed().as_secs_f64() / (dirs.len() * 8) as f64);
-    }
-    times.sort_by(f64::total_cmp);
-    times[2]
-}
-
-#[test]
-#[ignore]
-fn texel_format_timing() {
-    let env = load::load_environment(&environment(EnvSource::Map(asset("studio.exr")), 1.0, 0.0))
-        .unwrap()
-        .0;
-    let chain = Faces::from_env(&env, 128).mip_chain();
-    let f32c: CubeMips<Rgba32f> = CubeMips::from_levels(&chain);
-    let e5c: CubeMips<Rgb9e5> = CubeMips::from_levels(&chain);
-    let mut rng = Pcg::new(99);
-    let n = (4 << 20) / 8;
-    let dirs: Vec<V3x8> = (0..n)
-        .map(|_| V3x8::from_lanes(std::array::from_fn(|_| rng.dir().as_vec3())))
-        .collect();
-    let lods: Vec<F8> = (0..n)
-        .map(|_| F8::from(std::array::from_fn(|_| (rng.f64() * 7.0) as f32)))
-        .collect();
-    let t32 = time_sampler(&f32c, &dirs, &lods);
-    let t95 = time_sampler(&e5c, &dirs, &lods);
-    let err = f32c
-        .texels
-        .iter()
-        .zip(&e5c.texels)
-        .map(|(a, b)| {
-            let (a, b) = (a.decode(), b.decode());
-            ((a - b).abs().max_element() / a.max_element().max(1e-12)) as f64
-        })
-        .fold(0.0, f64::max);
-    eprintln!(
-        "rgba32f: {:.2} ns/lookup, {} KiB; rgb9e5: {:.2} ns/lookup, {} KiB, max rel err {err:.2e}",
-        t32 * 1e9,
-        f32c.bytes() / 1024,
-        t95 * 1e9,
-        e5c.bytes() / 1024
-    );
 }
 
 /// SH9 is exact for radiance of band ≤ 2: irradiance from the coefficients equals the

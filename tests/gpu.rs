@@ -5,13 +5,13 @@
 //! installs lavapipe (`scripts/install-test-deps`); by hand, `apt-get install
 //! mesa-vulkan-drivers`.
 
+use specula::brdf::{self, BrdfParams, KMode};
 use specula::compare;
 use specula::env::ibl::{Ibl, IblSettings};
 use specula::gpu::{self, BrdfCase};
 use specula::render::{self, RenderOptions};
 use specula::scene::Scene;
 use specula::shade::ImageLight;
-use specula::shade::brdf::{self, BrdfParams, KMode};
 
 use crate::common;
 use glam::Vec3;

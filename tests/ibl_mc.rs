@@ -4,11 +4,11 @@
 
 use crate::common::{Rng, builtin};
 use glam::Vec3;
+use specula::brdf::{BrdfParams, BrdfParams8};
+use specula::env::EnvDistribution;
 use specula::env::ibl::{Ibl, IblSettings};
-use specula::pathtrace::sampling::EnvDistribution;
 use specula::pathtrace::{ReferenceSettings, render_reference};
 use specula::render::{self, RenderOptions};
-use specula::shade::brdf::{BrdfParams, BrdfParams8};
 use specula::shade::ibl_mc::McIbl;
 use specula::simd::V3x8;
 

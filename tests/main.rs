@@ -12,6 +12,7 @@ mod gltf_gen;
 #[cfg(feature = "gpu")]
 mod gpu;
 mod ibl_mc;
+mod layers;
 mod pathtrace;
 mod raster;
 mod render;

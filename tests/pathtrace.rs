@@ -6,13 +6,15 @@
 //! plus a small relative allowance that each test justifies where it is used.
 
 use glam::{DVec3, Mat4, Vec3};
+use specula::brdf::oracle;
+use specula::brdf::sampling::*;
+use specula::env::EnvDistribution;
 use specula::env::{EnvMap, uv_to_dir};
 use specula::pathtrace::bvh::Bvh;
-use specula::pathtrace::sampling::*;
+use specula::pathtrace::rng::Rng;
 use specula::pathtrace::{ReferenceImage, ReferenceSettings, render_reference, run_reference};
 use specula::scene::primitives::{plane, uv_sphere};
 use specula::scene::*;
-use specula::shade::brdf::oracle;
 use std::f64::consts::PI;
 
 // ---------------------------------------------------------------------------------------

@@ -5,10 +5,45 @@
 
 use crate::common::Rng;
 use glam::{Vec2, Vec3, Vec4};
-use specula::raster::bin::{FrontOptions, Grid};
-use specula::raster::coverage_counts;
+use specula::raster::bin::{self, FrontOptions, Grid};
+use specula::raster::tile;
 use specula::raster::transform::Vertices;
 use specula::scene::{Mesh, primitives};
+
+/// How many triangles cover each pixel (row-major), with no depth test: the same front end
+/// (clip, cull, setup, bin) and tile rasterizer as a frame, with a counting sink. Used by
+/// the fill-rule and watertightness tests.
+fn coverage_counts(
+    meshes: &[Mesh],
+    verts: &[Option<Vertices>],
+    grid: Grid,
+    opts: FrontOptions,
+) -> Vec<u32> {
+    let binned = bin::front_end(meshes, verts, grid, opts);
+    let mut counts = vec![0u32; (grid.width * grid.height) as usize];
+    let mut ctr = tile::RasterCounters::default();
+    for t in 0..grid.tiles() {
+        let rect = grid.rect(t);
+        for chunk in &binned.chunks {
+            for &i in chunk.tile_items(t) {
+                tile::raster_tri(
+                    &chunk.tris[i as usize],
+                    rect,
+                    &mut ctr,
+                    None,
+                    |y, x, mask, _| {
+                        for lane in 0..8 {
+                            if mask >> lane & 1 == 1 {
+                                counts[(y * grid.width + x + lane) as usize] += 1;
+                            }
+                        }
+                    },
+                );
+            }
+        }
+    }
+    counts
+}
 
 const W: u32 = 96;
 const H: u32 = 80;

@@ -67,7 +67,7 @@ fn each_pixel_is_shaded_once() {
         let visible = f
             .id_rows()
             .iter()
-            .filter(|&&i| i != specula::shade::NO_TRIANGLE)
+            .filter(|&&i| i != specula::scene::NO_TRIANGLE)
             .count() as u64;
         assert_eq!(stats.visible_pixels, visible);
         let lanes_per_pixel = stats.shaded_lanes as f64 / visible as f64;
@@ -155,7 +155,7 @@ fn white_furnace_renders_one() {
     for y in 0..60 {
         for x in 0..120 {
             let id = ids[y * 120 + x];
-            if id == specula::shade::NO_TRIANGLE {
+            if id == specula::scene::NO_TRIANGLE {
                 continue;
             }
             let c = f.pixel(x as u32, y as u32);

@@ -5,10 +5,10 @@
 
 use crate::common::{Rng, builtin};
 use glam::{DVec3, Vec3};
+use specula::brdf::lights;
+use specula::brdf::{self, BrdfParams, BrdfParams8, KMode, Surface8, oracle};
 use specula::render::{self, RenderOptions};
 use specula::scene::{Camera, Light, LightKind, Material, Mesh, Scene, primitives};
-use specula::shade::brdf::{self, BrdfParams, BrdfParams8, KMode, Surface8, oracle};
-use specula::shade::lights;
 use specula::simd::V3x8;
 
 /// A random unit vector; one in 8 is an axis or a nearly-opposite pair's partner so exact
@@ -246,7 +246,7 @@ fn render_clean(s: &Scene, w: u32, h: u32, opts: RenderOptions) -> (Vec<Vec3>, V
 
 fn covered(ids: &[u32]) -> usize {
     ids.iter()
-        .filter(|&&i| i != specula::shade::NO_TRIANGLE)
+        .filter(|&&i| i != specula::scene::NO_TRIANGLE)
         .count()
 }
 
@@ -271,7 +271,7 @@ fn huge_and_tiny_scales_render_the_same_picture() {
             .iter()
             .zip(&ids1)
             .filter(|(a, b)| {
-                (**a == specula::shade::NO_TRIANGLE) == (**b == specula::shade::NO_TRIANGLE)
+                (**a == specula::scene::NO_TRIANGLE) == (**b == specula::scene::NO_TRIANGLE)
             })
             .count();
         assert!(
@@ -345,7 +345,7 @@ fn grazing_near_plane_crossings_leave_no_holes() {
         for x in 0..64 {
             assert_ne!(
                 ids[y * 64 + x],
-                specula::shade::NO_TRIANGLE,
+                specula::scene::NO_TRIANGLE,
                 "hole at ({x},{y})"
             );
         }
@@ -371,7 +371,7 @@ fn a_million_subpixel_triangles_and_slivers() {
         .iter()
         .zip(&coarse)
         .filter(|(a, b)| {
-            (**a == specula::shade::NO_TRIANGLE) != (**b == specula::shade::NO_TRIANGLE)
+            (**a == specula::scene::NO_TRIANGLE) != (**b == specula::scene::NO_TRIANGLE)
         })
         .count();
     assert!(differ < 20, "{differ} pixels differ");
@@ -407,7 +407,7 @@ fn a_million_subpixel_triangles_and_slivers() {
         for x in 28..36 {
             assert_ne!(
                 ids[y * 64 + x],
-                specula::shade::NO_TRIANGLE,
+                specula::scene::NO_TRIANGLE,
                 "hole at ({x},{y})"
             );
         }

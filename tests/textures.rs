@@ -4,10 +4,10 @@
 
 use crate::common::{Rng, builtin};
 use glam::{DVec3, Vec2, Vec3};
+use specula::brdf::surface::{normal_map, normal_map8};
+use specula::brdf::{BrdfParams, BrdfParams8};
 use specula::render::{self, RenderOptions};
 use specula::scene::procedural;
-use specula::shade::brdf::{BrdfParams, BrdfParams8};
-use specula::shade::{normal_map, normal_map8};
 use specula::simd::{F8, V3x8};
 use specula::texture::{TextureSet, Wrap, wrap_index};
 
@@ -334,7 +334,7 @@ fn punctual_agreement(mut s: specula::scene::Scene, w: u32, h: u32) -> (usize, f
     for y in 1..h as usize - 1 {
         for x in 1..wu - 1 {
             let id = ids[y * wu + x];
-            let interior = id != specula::shade::NO_TRIANGLE
+            let interior = id != specula::scene::NO_TRIANGLE
                 && (0..9).all(|k| ids[(y + k / 3 - 1) * wu + x + k % 3 - 1] == id);
             if !interior {
                 continue;
@@ -683,7 +683,7 @@ fn textured_sphere_shows_its_checker_without_a_seam_gap() {
         .linear()
         .into_iter()
         .zip(ids)
-        .filter(|(_, id)| *id != specula::shade::NO_TRIANGLE)
+        .filter(|(_, id)| *id != specula::scene::NO_TRIANGLE)
         .map(|(c, _)| c)
         .collect();
     let near = |c: &Vec3, t: Vec3| (*c - t).abs().max_element() < 0.02;

@@ -21,7 +21,7 @@
 //! the settings is ignored (with a warning) and rebuilt, never a panic. Files are written
 //! to a temporary name and renamed, so a crash mid-write leaves no half file under the key.
 
-use super::cubemap::{CubeMips, Level, Texel};
+use super::cubemap::{CubeLevel, CubeMips, Texel};
 use super::dfg::DfgLut;
 use super::ibl::{CubeTexel, DiffuseMode, IblCubes, IblData, IblSettings};
 use super::sh::Sh9;
@@ -207,7 +207,7 @@ impl<'a> Reader<'a> {
         }
         let mut levels = Vec::with_capacity(count);
         for _ in 0..count {
-            levels.push(Level {
+            levels.push(CubeLevel {
                 size: self.u32()?,
                 offset: self.u32()?,
             });

@@ -33,8 +33,8 @@
 //! values are continuous across edges; a border corner is the mean of the three texels that
 //! meet there (continuous to within that average at the 8 cube corners).
 //!
-//! Texel layout: one load per texel; chosen by measurement (`texel_format_timing` in
-//! `tests/env.rs`, 4 Mi random trilinear lookups of the 8-lane sampler on a 128² studio cube,
+//! Texel layout: one load per texel; chosen by measurement (then an ignored test, now the
+//! `cube lookups` benches in `benches/stages.rs`; at the time 4 Mi random trilinear lookups of the 8-lane sampler on a 128² studio cube,
 //! release build, x86-64-v3, this 2-core shared machine, median of 5 runs):
 //!
 //! ```text
@@ -363,7 +363,7 @@ impl Texel for Rgb9e5 {
 
 /// One mip level: face size and the index of its first texel in [`CubeMips::texels`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Level {
+pub struct CubeLevel {
     pub size: u32,
     pub offset: u32,
 }
@@ -371,7 +371,7 @@ pub struct Level {
 /// A cubemap with mips, faces stored (size+2)² with a one-texel border.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CubeMips<T: Texel> {
-    pub levels: Vec<Level>,
+    pub levels: Vec<CubeLevel>,
     pub texels: Vec<T>,
     /// Per level (size as f32, offset as f32 bits): gathered per lane by the sampler.
     lane_info: Vec<[f32; 2]>,
@@ -385,7 +385,7 @@ impl<T: Texel> CubeMips<T> {
         for f in levels {
             let n = f.size;
             let s = n + 2;
-            infos.push(Level {
+            infos.push(CubeLevel {
                 size: n as u32,
                 offset: out.len() as u32,
             });
@@ -404,7 +404,7 @@ impl<T: Texel> CubeMips<T> {
     }
 
     /// Rebuild from stored parts (the cache). `None` if the layout does not add up.
-    pub fn try_from_parts(levels: Vec<Level>, texels: Vec<T>) -> Option<Self> {
+    pub fn try_from_parts(levels: Vec<CubeLevel>, texels: Vec<T>) -> Option<Self> {
         let mut off = 0u64;
         for l in &levels {
             if l.offset as u64 != off || l.size == 0 {
@@ -415,7 +415,7 @@ impl<T: Texel> CubeMips<T> {
         (off == texels.len() as u64 && !levels.is_empty()).then(|| Self::from_parts(levels, texels))
     }
 
-    fn from_parts(levels: Vec<Level>, texels: Vec<T>) -> Self {
+    fn from_parts(levels: Vec<CubeLevel>, texels: Vec<T>) -> Self {
         let lane_info = levels
             .iter()
             .map(|l| [l.size as f32, f32::from_bits(l.offset)])

@@ -8,7 +8,7 @@
 //! A = ∫ (1 − Fc) · f_spec/F · (n·l) dl,   B = ∫ Fc · f_spec/F · (n·l) dl,   Fc = (1 − v·h)⁵
 //! ```
 //! so the specular directional albedo is F0·A + B (Karis 2013). The geometry term is Smith
-//! Schlick-GGX with k = α/2, the image-light `k` of the BRDF ([`crate::shade::brdf::KMode::Ibl`]),
+//! Schlick-GGX with k = α/2, the image-light `k` of the BRDF ([`crate::brdf::KMode::Ibl`]),
 //! so the table is the exact directional albedo of the BRDF the path tracer uses for
 //! environment light. Each texel is estimated in f64 with `samples` GGX-importance-sampled
 //! half vectors on a Hammersley set (weight G·(v·h)/((n·h)(n·v)), no noise from random seeds).
@@ -22,39 +22,17 @@
 //! series (within about 1% of it for F0 ≥ 0.5 per Filament's notes); we take Filament's form
 //! because it needs only A and B, already in the table.
 
+use crate::brdf::sampling::{hammersley, sample_ggx_h};
 use crate::simd::{F8, gather_with, splat, to_u32_lanes};
 use glam::DVec3;
 use rayon::prelude::*;
-use std::f64::consts::PI;
-
-/// Radical inverse in base 2 (the Hammersley set's second coordinate).
-#[inline]
-pub fn radical_inverse(i: u32) -> f64 {
-    i.reverse_bits() as f64 / 4_294_967_296.0
-}
-
-/// The i-th of n Hammersley points in [0, 1)².
-#[inline]
-pub fn hammersley(i: u32, n: u32) -> (f64, f64) {
-    ((i as f64 + 0.5) / n as f64, radical_inverse(i))
-}
-
-/// GGX-distributed half vector around +Z for (ξ1, ξ2): pdf(h) = D(h)·(n·h).
-#[inline]
-pub fn sample_ggx_h(xi: (f64, f64), alpha: f64) -> DVec3 {
-    let phi = 2.0 * PI * xi.0;
-    let a2 = alpha * alpha;
-    let cos_t = ((1.0 - xi.1) / (1.0 + (a2 - 1.0) * xi.1)).max(0.0).sqrt();
-    let sin_t = (1.0 - cos_t * cos_t).max(0.0).sqrt();
-    DVec3::new(sin_t * phi.cos(), sin_t * phi.sin(), cos_t)
-}
 
 /// (A, B) at one (n·v, roughness) by importance sampling, f64.
 pub fn integrate_dfg(nv: f64, roughness: f64, samples: u32) -> (f64, f64) {
-    let nv = nv.clamp(crate::shade::brdf::MIN_NV as f64, 1.0);
+    let nv = nv.clamp(crate::brdf::MIN_NV as f64, 1.0);
     let alpha = roughness * roughness;
     // The BRDF's own image-light k (α/2), so table and path tracer share one model.
-    let k = crate::shade::brdf::oracle::k(roughness, true);
+    let k = crate::brdf::oracle::k(roughness, true);
     let v = DVec3::new((1.0 - nv * nv).max(0.0).sqrt(), 0.0, nv);
     let g1 = |x: f64| x / (x * (1.0 - k) + k);
     let (mut a, mut b) = (0.0, 0.0);

@@ -18,13 +18,17 @@
 pub mod cache;
 pub mod cubemap;
 pub mod dfg;
+pub mod distribution;
 pub mod ibl;
 pub mod load;
 pub mod prefilter;
+pub mod prepare;
 pub mod sh;
 
-pub use ibl::{DiffuseMode, Ibl, IblSettings, PrepareReport};
+pub use distribution::EnvDistribution;
+pub use ibl::{DiffuseMode, Ibl, IblSettings};
 pub use load::load_environment;
+pub use prepare::PrepareReport;
 
 use crate::simd::{F8, I8, V3x8, gather_with, splat};
 use glam::Vec3;

@@ -26,7 +26,7 @@
 //! (`prefiltered_texels_match_brute_force`).
 
 use super::cubemap::{CubeMips, Faces, Texel, texel_dir};
-use super::dfg::{hammersley, sample_ggx_h};
+use crate::brdf::sampling::{hammersley, sample_ggx_h};
 use crate::simd::{F8, V3x8};
 use glam::{DVec3, Vec3};
 
@@ -71,7 +71,7 @@ pub fn level_samples(
             if l.z <= 0.0 {
                 return None;
             }
-            let d = crate::shade::brdf::oracle::ggx_d(h.z, alpha);
+            let d = crate::brdf::oracle::ggx_d(h.z, alpha);
             let pdf = d / 4.0;
             let omega_s = 1.0 / (samples as f64 * pdf);
             let lod = (0.5 * (omega_s / omega_p).log2() + 1.0).clamp(0.0, top_lod as f64);
@@ -154,7 +154,7 @@ pub fn convolve_brute(src: &Faces, n: DVec3, roughness: f64) -> DVec3 {
                     continue;
                 }
                 let h = (n + l).normalize();
-                let w = crate::shade::brdf::oracle::ggx_d(n.dot(h), alpha)
+                let w = crate::brdf::oracle::ggx_d(n.dot(h), alpha)
                     * nl
                     * super::cubemap::texel_solid_angle(m, i, j);
                 sum += src.at(f, i, j).as_dvec3() * w;

@@ -20,12 +20,14 @@
 //! as in the rasterizer; v = −ray direction. Back faces are not culled.
 
 use super::bvh::Bvh;
-use super::sampling::{BrdfLobes, EnvDistribution, Frame, Rng, pdf_brdf, sample_brdf};
+use super::rng::Rng;
+use crate::brdf::lights;
+use crate::brdf::sampling::{BrdfLobes, Onb, pdf_brdf, sample_brdf};
+use crate::brdf::{BrdfParams, KMode, eval_cos};
+use crate::env::EnvDistribution;
 use crate::env::EnvMap;
-use crate::raster::setup::TexTri;
 use crate::scene::{Light, Material, Scene};
-use crate::shade::brdf::{BrdfParams, KMode, eval_cos};
-use crate::shade::lights;
+use crate::texture::TexTri;
 use crate::texture::TextureSet;
 use glam::{Mat3, Vec2, Vec3, Vec4};
 use std::sync::Arc;
@@ -117,7 +119,7 @@ impl<'a> Prepared<'a> {
         let (brdf, emissive) = scene
             .materials
             .iter()
-            .map(|m| (m.brdf(), m.emissive.max(Vec3::ZERO)))
+            .map(|m| (BrdfParams::from_material(m), m.emissive.max(Vec3::ZERO)))
             .unzip();
         let env_dist = if scene.environment.lighting {
             EnvDistribution::new(env)
@@ -232,7 +234,7 @@ impl<'a> Prepared<'a> {
         }
 
         if let Some(dist) = &self.env_dist {
-            let frame = Frame::new(n);
+            let frame = Onb::new(n);
             let lobes = BrdfLobes::new(frame.to_local(v), params.alpha, params.f0, params.diffuse);
             let visible = |l: Vec3| {
                 !self.visibility
@@ -346,7 +348,7 @@ impl Prepared<'_> {
                     t.y.mul_add(2.0, -1.0) * m.normal_scale,
                     t.z.mul_add(2.0, -1.0),
                 );
-                crate::shade::normal_map(n, tw.truncate(), sign, tn)
+                crate::brdf::surface::normal_map(n, tw.truncate(), sign, tn)
             }
         };
         TexturedHit {

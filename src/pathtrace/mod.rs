@@ -25,8 +25,9 @@
 
 pub mod bvh;
 pub mod integrator;
-pub mod sampling;
+pub mod rng;
 
+use crate::brdf::sampling::luminance;
 use crate::env::EnvMap;
 use crate::error::{Error, Result};
 use crate::scene::{Scene, validate_size};
@@ -34,7 +35,7 @@ use glam::{DVec3, Vec2, Vec3};
 use indicatif::{ProgressBar, ProgressStyle};
 use integrator::Prepared;
 use rayon::prelude::*;
-use sampling::{Rng, luminance};
+use rng::Rng;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;

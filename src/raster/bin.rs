@@ -12,10 +12,11 @@
 //! tile), so a screen-filling triangle does not visit empty tiles.
 
 use super::clip::{self, MAX_POLY};
-use super::setup::{self, RasterTri, Setup, ShadeTri, TexTri};
+use super::setup::{self, RasterTri, Setup, ShadeTri};
 use super::tile::TILE;
 use super::transform::Vertices;
 use crate::scene::Mesh;
+use crate::texture::TexTri;
 use glam::Vec4;
 use rayon::prelude::*;
 

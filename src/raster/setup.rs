@@ -61,18 +61,6 @@ pub struct ShadeTri {
     pub material: u32,
 }
 
-/// Texture inputs of a source triangle (a table parallel to the [`ShadeTri`]s, filled only
-/// when the scene is textured, so untextured frames carry none of it).
-#[derive(Clone, Copy, Debug, Default)]
-pub struct TexTri {
-    /// Texture coordinates (set 0) of the three vertices.
-    pub uv: [glam::Vec2; 3],
-    /// World-space tangents (xyz, bitangent sign in w); zero where the mesh has none.
-    pub t: [Vec4; 3],
-    /// Vertex colours (linear RGB); white where the mesh has none.
-    pub color: [Vec3; 3],
-}
-
 /// True when the triangle with clip-space vertices `c` is front-facing (counter-clockwise
 /// in NDC, y up). The sign of det[(x, y, w) columns] is the orientation of the projected
 /// triangle, also for triangles that cross the near plane (no division by w).

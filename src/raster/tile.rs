@@ -15,6 +15,8 @@ use crate::simd::{EdgeSteps8, F8, edge_mask8, iota8, splat};
 /// Tile side in pixels. 64: 16 KiB of depth + 16 KiB of ids + 48 KiB of colour per tile
 /// stay in L2 while the tile is rasterized and shaded.
 pub const TILE: u32 = 64;
+/// Pixels of a tile (its buffers hold this many, row stride [`TILE`]).
+pub const TILE_PIXELS: usize = (TILE * TILE) as usize;
 /// Block side in pixels (hierarchical coverage level; a block row is one 8-lane span).
 pub const BLOCK: u32 = 8;
 

@@ -9,7 +9,7 @@
 
 use super::{
     Camera, EnvSource, Environment, ImageSettings, Light, LightKind, Material, MaterialTextures,
-    Scene, Tonemap, obj, primitives,
+    Mesh, Scene, Tonemap, obj, primitives,
 };
 use crate::error::{Error, Result};
 use crate::texture::{ColorSpace, TextureSet, Wrap};
@@ -290,7 +290,37 @@ fn non_negative(path: &Path, what: &str, vals: &[f32]) -> Result<()> {
 }
 
 fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
-    let c = &fs.camera;
+    let camera = file_camera(&fs.camera, path)?;
+    let image = file_image(&fs.image, path)?;
+    let environment = file_environment(fs.environment, path, base)?;
+    let mut textures = TextureSet::new();
+    let mut materials = file_materials(&fs.materials, path, base, &mut textures)?;
+    let (meshes, gltf_lights, warnings) =
+        file_meshes(&fs.meshes, path, base, &mut materials, &mut textures)?;
+    lights_from_gltf_limit(path, fs.lights.len() + gltf_lights.len())?;
+    let mut lights = Vec::with_capacity(fs.lights.len() + gltf_lights.len());
+    for (i, l) in fs.lights.iter().enumerate() {
+        lights.push(file_light(l, path, i)?);
+    }
+    lights.extend(gltf_lights);
+
+    let mut scene = Scene {
+        name: name.to_string(),
+        base_dir: base.to_path_buf(),
+        camera,
+        image,
+        environment,
+        materials,
+        meshes,
+        lights,
+        textures: std::sync::Arc::new(textures),
+        warnings,
+    };
+    super::complete_textured_meshes(&mut scene);
+    Ok(scene)
+}
+
+fn file_camera(c: &FileCamera, path: &Path) -> Result<Camera> {
     let camera = Camera {
         eye: v3(c.eye),
         target: v3(c.target),
@@ -299,26 +329,32 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         near: c.near,
     };
     camera.validate().map_err(|m| Error::file(path, m))?;
+    Ok(camera)
+}
 
-    let tonemap = Tonemap::parse(&fs.image.tonemap).ok_or_else(|| {
+fn file_image(fi: &FileImage, path: &Path) -> Result<ImageSettings> {
+    let tonemap = Tonemap::parse(&fi.tonemap).ok_or_else(|| {
         Error::file(
             path,
             format!(
                 "unknown tonemap '{}' (one of: {})",
-                fs.image.tonemap,
+                fi.tonemap,
                 Tonemap::NAMES
             ),
         )
     })?;
     let image = ImageSettings {
-        width: fs.image.width,
-        height: fs.image.height,
-        exposure: fs.image.exposure,
+        width: fi.width,
+        height: fi.height,
+        exposure: fi.exposure,
         tonemap,
     };
     image.validate().map_err(|m| Error::file(path, m))?;
+    Ok(image)
+}
 
-    let environment = match fs.environment {
+fn file_environment(fe: Option<FileEnv>, path: &Path, base: &Path) -> Result<Environment> {
+    Ok(match fe {
         None => Environment {
             source: EnvSource::Color(Vec3::ZERO),
             intensity: 1.0,
@@ -351,11 +387,17 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
                 lighting: e.lighting,
             }
         }
-    };
+    })
+}
 
-    let mut textures = TextureSet::new();
-    let mut materials = Vec::with_capacity(fs.materials.len());
-    for m in &fs.materials {
+fn file_materials(
+    fms: &[FileMaterial],
+    path: &Path,
+    base: &Path,
+    textures: &mut TextureSet,
+) -> Result<Vec<Material>> {
+    let mut materials = Vec::with_capacity(fms.len());
+    for m in fms {
         let what = format!("material '{}'", m.name);
         non_negative(path, &what, &m.base_color)?;
         non_negative(path, &what, &m.emissive)?;
@@ -422,15 +464,26 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
             alpha_cutoff: m.alpha_cutoff,
         });
     }
+    Ok(materials)
+}
 
+/// The meshes of the `[[mesh]]` entries, the lights their glTF files bring (placed by the
+/// entries' transforms) and the loaders' warnings. `materials` grows by the imported ones.
+fn file_meshes(
+    entries: &[FileMesh],
+    path: &Path,
+    base: &Path,
+    materials: &mut Vec<Material>,
+    textures: &mut TextureSet,
+) -> Result<(Vec<Mesh>, Vec<Light>, Vec<String>)> {
     let mut warnings = Vec::new();
-    let mut meshes = Vec::with_capacity(fs.meshes.len());
+    let mut meshes = Vec::with_capacity(entries.len());
     // Lights that come with glTF meshes, placed by their entries.
     let mut gltf_lights = Vec::new();
     // `material = "…"` names one of the scene file's own materials, never an imported one.
     let defined = materials.len();
     let mut default_id: Option<u32> = None;
-    for (i, m) in fs.meshes.iter().enumerate() {
+    for (i, m) in entries.iter().enumerate() {
         let sources = [
             m.obj.is_some(),
             m.gltf.is_some(),
@@ -474,7 +527,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         let transform = entry_transform(m, path, i)?;
         if let Some(g) = &m.gltf {
             let p = crate::assets::normalize(&base.join(g));
-            let imp = super::gltf::import(&p, &mut textures, materials.len() as u32)?;
+            let imp = super::gltf::import(&p, textures, materials.len() as u32)?;
             materials.extend(imp.materials);
             warnings.extend(imp.warnings);
             let mirrored = transform.determinant() < 0.0;
@@ -491,7 +544,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         if let (Some(o), None) = (&m.obj, material) {
             // No material given: the OBJ's MTL materials, when it has any.
             let p: PathBuf = crate::assets::normalize(&base.join(o));
-            let imp = obj::load_with_materials(&p, &mut textures)?;
+            let imp = obj::load_with_materials(&p, textures)?;
             warnings.extend(imp.warnings);
             let offset = materials.len() as u32;
             let has_mtl = !imp.materials.is_empty();
@@ -499,7 +552,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
             for (mut mesh, id) in imp.meshes {
                 mesh.material = match id {
                     Some(id) if has_mtl => offset + id as u32,
-                    _ => default_material(&mut materials, defined, &mut default_id),
+                    _ => default_material(materials, defined, &mut default_id),
                 };
                 mesh.transform = transform;
                 meshes.push(mesh);
@@ -508,155 +561,148 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         }
         let material = match material {
             Some(id) => id,
-            None => default_material(&mut materials, defined, &mut default_id),
+            None => default_material(materials, defined, &mut default_id),
         };
-        let mut mesh = if let Some(o) = &m.obj {
-            let p: PathBuf = crate::assets::normalize(&base.join(o));
-            let (mesh, w) = obj::load(&p)?;
-            warnings.extend(w);
-            mesh
-        } else if let Some(s) = &m.sphere {
-            if !(s.radius.is_finite() && s.radius > 0.0) {
-                return Err(Error::file(
-                    path,
-                    format!("mesh {}: sphere radius must be > 0", i + 1),
-                ));
-            }
-            if !(3..=4096).contains(&s.segments) || !(2..=4096).contains(&s.rings) {
-                return Err(Error::file(
-                    path,
-                    format!(
-                        "mesh {}: sphere needs 3..=4096 segments and 2..=4096 rings",
-                        i + 1
-                    ),
-                ));
-            }
-            primitives::uv_sphere(s.radius, s.segments, s.rings)
-        } else {
-            let pl = m.plane.as_ref().expect("one source is given");
-            if pl.size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-                return Err(Error::file(
-                    path,
-                    format!("mesh {}: plane size must be > 0", i + 1),
-                ));
-            }
-            finite(
-                path,
-                &format!("mesh {}: plane uv_scale", i + 1),
-                &pl.uv_scale,
-            )?;
-            let mut m = primitives::plane(pl.size[0], pl.size[1]);
-            for uv in &mut m.uvs {
-                *uv *= glam::Vec2::from_array(pl.uv_scale);
-            }
-            m
-        };
+        let mut mesh = entry_mesh(m, path, base, i, &mut warnings)?;
         mesh.transform = transform;
         mesh.material = material;
         meshes.push(mesh);
     }
-    lights_from_gltf_limit(path, fs.lights.len() + gltf_lights.len())?;
+    Ok((meshes, gltf_lights, warnings))
+}
 
-    let mut lights = Vec::with_capacity(fs.lights.len() + gltf_lights.len());
-    for (i, l) in fs.lights.iter().enumerate() {
-        let what = format!("light {} ({})", i + 1, l.kind);
-        non_negative(path, &what, &l.color)?;
-        non_negative(path, &what, &[l.intensity, l.range])?;
-        let need = |v: Option<[f32; 3]>, key: &str| -> Result<Vec3> {
-            let v = v.ok_or_else(|| Error::file(path, format!("{what} needs `{key}`")))?;
-            finite(path, &what, &v)?;
-            Ok(v3(v))
-        };
-        let dir = |v: Option<[f32; 3]>| -> Result<Vec3> {
-            let d = need(v, "direction")?;
-            if d.length() == 0.0 {
-                return Err(Error::file(path, format!("{what}: direction is zero")));
+/// The mesh of one entry that is an OBJ with a given material, a sphere or a plane.
+fn entry_mesh(
+    m: &FileMesh,
+    path: &Path,
+    base: &Path,
+    i: usize,
+    warnings: &mut Vec<String>,
+) -> Result<Mesh> {
+    Ok(if let Some(o) = &m.obj {
+        let p: PathBuf = crate::assets::normalize(&base.join(o));
+        let (mesh, w) = obj::load(&p)?;
+        warnings.extend(w);
+        mesh
+    } else if let Some(s) = &m.sphere {
+        if !(s.radius.is_finite() && s.radius > 0.0) {
+            return Err(Error::file(
+                path,
+                format!("mesh {}: sphere radius must be > 0", i + 1),
+            ));
+        }
+        if !(3..=4096).contains(&s.segments) || !(2..=4096).contains(&s.rings) {
+            return Err(Error::file(
+                path,
+                format!(
+                    "mesh {}: sphere needs 3..=4096 segments and 2..=4096 rings",
+                    i + 1
+                ),
+            ));
+        }
+        primitives::uv_sphere(s.radius, s.segments, s.rings)
+    } else {
+        let pl = m.plane.as_ref().expect("one source is given");
+        if pl.size.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(Error::file(
+                path,
+                format!("mesh {}: plane size must be > 0", i + 1),
+            ));
+        }
+        finite(
+            path,
+            &format!("mesh {}: plane uv_scale", i + 1),
+            &pl.uv_scale,
+        )?;
+        let mut m = primitives::plane(pl.size[0], pl.size[1]);
+        for uv in &mut m.uvs {
+            *uv *= glam::Vec2::from_array(pl.uv_scale);
+        }
+        m
+    })
+}
+
+fn file_light(l: &FileLight, path: &Path, i: usize) -> Result<Light> {
+    let what = format!("light {} ({})", i + 1, l.kind);
+    non_negative(path, &what, &l.color)?;
+    non_negative(path, &what, &[l.intensity, l.range])?;
+    let need = |v: Option<[f32; 3]>, key: &str| -> Result<Vec3> {
+        let v = v.ok_or_else(|| Error::file(path, format!("{what} needs `{key}`")))?;
+        finite(path, &what, &v)?;
+        Ok(v3(v))
+    };
+    let dir = |v: Option<[f32; 3]>| -> Result<Vec3> {
+        let d = need(v, "direction")?;
+        if d.length() == 0.0 {
+            return Err(Error::file(path, format!("{what}: direction is zero")));
+        }
+        Ok(d.normalize())
+    };
+    let deny = |v: bool, key: &str| -> Result<()> {
+        if v {
+            Err(Error::file(
+                path,
+                format!("{what}: `{key}` does not apply to this type"),
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    let kind = match l.kind.as_str() {
+        "directional" => {
+            deny(l.position.is_some(), "position")?;
+            deny(l.range != 0.0, "range")?;
+            deny(
+                l.inner_angle.is_some() || l.outer_angle.is_some(),
+                "inner_angle/outer_angle",
+            )?;
+            LightKind::Directional {
+                direction: dir(l.direction)?,
             }
-            Ok(d.normalize())
-        };
-        let deny = |v: bool, key: &str| -> Result<()> {
-            if v {
-                Err(Error::file(
-                    path,
-                    format!("{what}: `{key}` does not apply to this type"),
-                ))
-            } else {
-                Ok(())
+        }
+        "point" => {
+            deny(l.direction.is_some(), "direction")?;
+            deny(
+                l.inner_angle.is_some() || l.outer_angle.is_some(),
+                "inner_angle/outer_angle",
+            )?;
+            LightKind::Point {
+                position: need(l.position, "position")?,
+                range: l.range,
             }
-        };
-        let kind = match l.kind.as_str() {
-            "directional" => {
-                deny(l.position.is_some(), "position")?;
-                deny(l.range != 0.0, "range")?;
-                deny(
-                    l.inner_angle.is_some() || l.outer_angle.is_some(),
-                    "inner_angle/outer_angle",
-                )?;
-                LightKind::Directional {
-                    direction: dir(l.direction)?,
-                }
-            }
-            "point" => {
-                deny(l.direction.is_some(), "direction")?;
-                deny(
-                    l.inner_angle.is_some() || l.outer_angle.is_some(),
-                    "inner_angle/outer_angle",
-                )?;
-                LightKind::Point {
-                    position: need(l.position, "position")?,
-                    range: l.range,
-                }
-            }
-            "spot" => {
-                let outer = l.outer_angle.unwrap_or(45.0);
-                let inner = l.inner_angle.unwrap_or(0.0);
-                finite(path, &what, &[inner, outer])?;
-                if !(0.0..=90.0).contains(&outer) || !(0.0..=outer).contains(&inner) {
-                    return Err(Error::file(
-                        path,
-                        format!("{what}: need 0 <= inner_angle <= outer_angle <= 90"),
-                    ));
-                }
-                LightKind::Spot {
-                    position: need(l.position, "position")?,
-                    direction: dir(l.direction)?,
-                    range: l.range,
-                    cos_inner: inner.to_radians().cos(),
-                    cos_outer: outer.to_radians().cos(),
-                }
-            }
-            other => {
+        }
+        "spot" => {
+            let outer = l.outer_angle.unwrap_or(45.0);
+            let inner = l.inner_angle.unwrap_or(0.0);
+            finite(path, &what, &[inner, outer])?;
+            if !(0.0..=90.0).contains(&outer) || !(0.0..=outer).contains(&inner) {
                 return Err(Error::file(
                     path,
-                    format!(
-                        "light {}: unknown type '{other}' (one of: directional, point, spot)",
-                        i + 1
-                    ),
+                    format!("{what}: need 0 <= inner_angle <= outer_angle <= 90"),
                 ));
             }
-        };
-        lights.push(Light {
-            kind,
-            radiance: v3(l.color) * l.intensity,
-        });
-    }
-
-    lights.extend(gltf_lights);
-
-    let mut scene = Scene {
-        name: name.to_string(),
-        base_dir: base.to_path_buf(),
-        camera,
-        image,
-        environment,
-        materials,
-        meshes,
-        lights,
-        textures: std::sync::Arc::new(textures),
-        warnings,
+            LightKind::Spot {
+                position: need(l.position, "position")?,
+                direction: dir(l.direction)?,
+                range: l.range,
+                cos_inner: inner.to_radians().cos(),
+                cos_outer: outer.to_radians().cos(),
+            }
+        }
+        other => {
+            return Err(Error::file(
+                path,
+                format!(
+                    "light {}: unknown type '{other}' (one of: directional, point, spot)",
+                    i + 1
+                ),
+            ));
+        }
     };
-    super::complete_textured_meshes(&mut scene);
-    Ok(scene)
+    Ok(Light {
+        kind,
+        radiance: v3(l.color) * l.intensity,
+    })
 }
 
 /// Refuse more lights than the renderers index (u16).

@@ -18,7 +18,6 @@ pub mod procedural;
 pub mod tangents;
 
 use crate::error::{Error, Result};
-use crate::shade::brdf::BrdfParams;
 use glam::{Mat3, Mat4, Vec2, Vec3, Vec4};
 use std::path::{Path, PathBuf};
 
@@ -267,17 +266,6 @@ impl MaterialTextures {
     }
 }
 
-impl Material {
-    pub fn brdf(&self) -> BrdfParams {
-        BrdfParams::new(
-            self.base_color,
-            self.metallic,
-            self.roughness,
-            self.reflectance,
-        )
-    }
-}
-
 impl Default for Material {
     fn default() -> Self {
         Self {
@@ -297,6 +285,10 @@ impl Default for Material {
         }
     }
 }
+
+/// Marks a pixel no triangle covers, in every renderer's id buffer (triangle ids are global:
+/// mesh-major indices into the scene's triangles).
+pub const NO_TRIANGLE: u32 = u32::MAX;
 
 /// An indexed triangle mesh in object space.
 #[derive(Clone, Debug, Default)]

@@ -17,9 +17,10 @@
 //! (pixel, sample, seed): deterministic and independent of the thread count.
 //! [`McIbl::shade`] is the scalar twin, sample for sample.
 
+use crate::brdf::sampling::{BrdfLobes, Onb, pdf_brdf, sample_brdf};
+use crate::brdf::{self, BrdfParams, BrdfParams8, KMode, Surface8};
+use crate::env::EnvDistribution;
 use crate::env::EnvMap;
-use crate::pathtrace::sampling::{BrdfLobes, EnvDistribution, Frame, pdf_brdf, sample_brdf};
-use crate::shade::brdf::{self, BrdfParams, BrdfParams8, KMode, Surface8};
 use crate::simd::{F8, V3x8, select, splat};
 use glam::{Vec2, Vec3};
 use wide::u32x8;
@@ -94,7 +95,7 @@ impl McIbl<'_> {
     /// Outgoing radiance towards `v` from the environment, estimated with `samples`
     /// samples, for pixel index `pixel` (y·width + x). Scalar twin of [`Self::shade8`].
     pub fn shade(&self, p: &BrdfParams, n: Vec3, v: Vec3, pixel: u32) -> Vec3 {
-        let frame = Frame::new(n);
+        let frame = Onb::new(n);
         let lobes = BrdfLobes::new(frame.to_local(v), p.alpha, p.f0, p.diffuse);
         let pdf_env = |l: Vec3| self.dist.as_ref().map_or(0.0, |d| d.pdf(l));
         let mut sum = Vec3::ZERO;
@@ -125,7 +126,7 @@ impl McIbl<'_> {
         let lanes = |x: V3x8| -> [Vec3; 8] { std::array::from_fn(|i| x.lane(i)) };
         let (nl, vl, f0, diff) = (lanes(n), lanes(v), lanes(p.f0), lanes(p.diffuse));
         let alpha = p.alpha.to_array();
-        let frames: [Frame; 8] = std::array::from_fn(|i| Frame::new(nl[i]));
+        let frames: [Onb; 8] = std::array::from_fn(|i| Onb::new(nl[i]));
         let lobes: [BrdfLobes; 8] = std::array::from_fn(|i| {
             BrdfLobes::new(frames[i].to_local(vl[i]), alpha[i], f0[i], diff[i])
         });

@@ -13,195 +13,32 @@
 //! No NaN or Inf leaves this module: a lane whose result is not finite is written as 0
 //! (and counted by the stress tests, which expect the count to stay 0).
 
-pub mod brdf;
+pub mod debug;
+pub mod ibl;
 pub mod ibl_mc;
-pub mod lights;
+pub mod materials;
+pub mod tile;
 pub mod tile_lights;
 
-use crate::raster::setup::{ShadeTri, TexTri};
-use crate::scene::{Light, Material};
-use crate::simd::{F8, V3x8, gather_with, gather8, iota8, select, splat};
-use crate::texture::TextureSet;
-use brdf::{BrdfParams8, Surface8};
-use glam::Vec3;
+pub use debug::DebugView;
+pub use materials::MaterialTable;
 
-/// Marks a pixel no triangle covers.
-pub const NO_TRIANGLE: u32 = u32::MAX;
-
-/// What the shader writes: the lit image, or one of the debug views (false colours in
-/// [0, 1], to be resolved without exposure or tone mapping).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum DebugView {
-    #[default]
-    Off,
-    /// World normal × ½ + ½.
-    Normals,
-    BaseColor,
-    Roughness,
-    Metallic,
-    /// 1 / (1 + distance / 4): near is bright.
-    Depth,
-    /// Fragments rasterized per pixel (before the depth test): 0 black, 1 blue, 2 green,
-    /// 3 yellow, 4 and more red.
-    Overdraw,
-    /// The lit image with the 64×64 tile grid drawn over it; tiles no triangle touches
-    /// are tinted.
-    Tiles,
-}
-
-impl DebugView {
-    pub const ALL: [DebugView; 8] = [
-        DebugView::Off,
-        DebugView::Normals,
-        DebugView::BaseColor,
-        DebugView::Roughness,
-        DebugView::Metallic,
-        DebugView::Depth,
-        DebugView::Overdraw,
-        DebugView::Tiles,
-    ];
-    pub fn name(self) -> &'static str {
-        match self {
-            DebugView::Off => "off",
-            DebugView::Normals => "normals",
-            DebugView::BaseColor => "base-color",
-            DebugView::Roughness => "roughness",
-            DebugView::Metallic => "metallic",
-            DebugView::Depth => "depth",
-            DebugView::Overdraw => "overdraw",
-            DebugView::Tiles => "tiles",
-        }
-    }
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|d| d.name() == s)
-    }
-    /// True for the false-colour views (resolved without exposure and tone mapping).
-    pub fn is_false_colour(self) -> bool {
-        !matches!(self, DebugView::Off | DebugView::Tiles)
-    }
-    /// Colour of an overdraw count.
-    pub fn overdraw_colour(count: u32) -> Vec3 {
-        match count {
-            0 => Vec3::ZERO,
-            1 => Vec3::new(0.1, 0.2, 1.0),
-            2 => Vec3::new(0.1, 0.9, 0.2),
-            3 => Vec3::new(1.0, 0.9, 0.1),
-            _ => Vec3::new(1.0, 0.1, 0.1),
-        }
-    }
-}
-
-/// Materials as structure-of-arrays, for per-lane gathers.
-#[derive(Clone, Debug, Default)]
-pub struct MaterialTable {
-    /// Base colour and metallic as authored (debug views only).
-    pub base: [Vec<f32>; 3],
-    pub metallic: Vec<f32>,
-    pub f0: [Vec<f32>; 3],
-    pub f90: Vec<f32>,
-    pub diffuse: [Vec<f32>; 3],
-    pub emissive: [Vec<f32>; 3],
-    pub roughness: Vec<f32>,
-    pub alpha: Vec<f32>,
-    /// The authored factors the textured path multiplies per pixel.
-    pub roughness_factor: Vec<f32>,
-    pub reflectance: Vec<f32>,
-    pub normal_scale: Vec<f32>,
-    pub occlusion_strength: Vec<f32>,
-    /// Texture ids per slot (untextured slots read [`TextureSet::WHITE`], the normal slot
-    /// [`TextureSet::FLAT_NORMAL`]): base colour, metallic-roughness, normal, occlusion,
-    /// emissive.
-    pub tex: [Vec<u32>; 5],
-    /// Per slot and material: the uv transform (`Material::uv_transforms`) as
-    /// [m00, m10, m01, m11, tx, ty] (u' = m00·u + m01·v + tx, v' = m10·u + m11·v + ty).
-    pub uv_xform: [Vec<[f32; 6]>; 5],
-    /// Per slot: some material's transform is not the identity.
-    pub uv_xform_any: [bool; 5],
-    /// Alpha factor and mask cutoff per material (cutoff < 0: not masked).
-    pub opacity: Vec<f32>,
-    pub alpha_cutoff: Vec<f32>,
-}
-
-/// [`MaterialTable::uv_xform`] of the identity map.
-const IDENTITY_XFORM: [f32; 6] = [1.0, 0.0, 0.0, 1.0, 0.0, 0.0];
-
-/// Slots of [`MaterialTable::tex`].
+use crate::scene::NO_TRIANGLE;
 use crate::scene::slot::{
     BASE_COLOR as TEX_BASE, EMISSIVE as TEX_EMISSIVE, METALLIC_ROUGHNESS as TEX_MR,
     NORMAL as TEX_NORMAL, OCCLUSION as TEX_OCCLUSION,
 };
+use materials::IDENTITY_XFORM;
 
-impl MaterialTable {
-    pub fn new(materials: &[Material]) -> Self {
-        let mut t = Self::default();
-        for m in materials {
-            let p = m.brdf();
-            t.metallic.push(m.metallic);
-            for c in 0..3 {
-                t.base[c].push(m.base_color[c]);
-                t.f0[c].push(p.f0[c]);
-                t.diffuse[c].push(p.diffuse[c]);
-                t.emissive[c].push(m.emissive[c]);
-            }
-            t.f90.push(p.f90);
-            t.roughness.push(p.roughness);
-            t.alpha.push(p.alpha);
-            t.roughness_factor.push(m.roughness);
-            t.reflectance.push(m.reflectance);
-            t.normal_scale.push(m.normal_scale);
-            t.occlusion_strength.push(m.occlusion_strength);
-            let tx = &m.textures;
-            let white = |o: Option<u32>| o.unwrap_or(TextureSet::WHITE);
-            t.tex[TEX_BASE].push(white(tx.base_color));
-            t.tex[TEX_MR].push(white(tx.metallic_roughness));
-            t.tex[TEX_NORMAL].push(tx.normal.unwrap_or(TextureSet::FLAT_NORMAL));
-            t.tex[TEX_OCCLUSION].push(white(tx.occlusion));
-            t.tex[TEX_EMISSIVE].push(white(tx.emissive));
-            t.opacity.push(m.alpha);
-            t.alpha_cutoff.push(m.alpha_cutoff.unwrap_or(-1.0));
-            for (k, a) in m.uv_transforms.iter().enumerate() {
-                let (c0, c1, tr) = (a.matrix2.x_axis, a.matrix2.y_axis, a.translation);
-                t.uv_xform[k].push([c0.x, c0.y, c1.x, c1.y, tr.x, tr.y]);
-                t.uv_xform_any[k] |= *a != glam::Affine2::IDENTITY;
-            }
-        }
-        t
-    }
-
-    /// Per-lane material constants. When all 8 lanes share one material (most spans: a
-    /// material covers whole objects) the constants are broadcast instead of gathered —
-    /// 11 broadcasts instead of 11 × 8 loads.
-    #[inline(always)]
-    fn gather(&self, idx: [u32; 8]) -> (BrdfParams8, V3x8) {
-        if idx.iter().all(|&i| i == idx[0]) {
-            let i = idx[0] as usize;
-            let v = |a: &[Vec<f32>; 3]| V3x8::new(splat(a[0][i]), splat(a[1][i]), splat(a[2][i]));
-            let p = BrdfParams8 {
-                f0: v(&self.f0),
-                f90: splat(self.f90[i]),
-                diffuse: v(&self.diffuse),
-                roughness: splat(self.roughness[i]),
-                alpha: splat(self.alpha[i]),
-            };
-            return (p, v(&self.emissive));
-        }
-        let v = |a: &[Vec<f32>; 3]| {
-            V3x8::new(
-                gather8(&a[0], idx),
-                gather8(&a[1], idx),
-                gather8(&a[2], idx),
-            )
-        };
-        let p = BrdfParams8 {
-            f0: v(&self.f0),
-            f90: gather8(&self.f90, idx),
-            diffuse: v(&self.diffuse),
-            roughness: gather8(&self.roughness, idx),
-            alpha: gather8(&self.alpha, idx),
-        };
-        (p, v(&self.emissive))
-    }
-}
+use crate::brdf::lights;
+use crate::brdf::surface::normal_map8;
+use crate::brdf::{self as brdf, BrdfParams8, Surface8};
+use crate::raster::setup::ShadeTri;
+use crate::scene::Light;
+use crate::simd::{F8, V3x8, gather_with, gather8, iota8, select, splat};
+use crate::texture::TexTri;
+use crate::texture::TextureSet;
+use glam::Vec3;
 
 /// Image-based lighting as the shader sees it (implemented by `env::ibl::Ibl`).
 pub trait ImageLight: Sync {
@@ -721,35 +558,6 @@ impl ShadeCtx<'_> {
         let metal = gather8(&m.metallic, mat);
         self.debug_values(n, base, rough, metal, dist)
     }
-}
-
-/// Tangent-space normal mapping (scalar twin: [`normal_map`]): with unit normal `n`,
-/// interpolated tangent `t` (any length), bitangent sign `sign` (±1) and the decoded,
-/// scaled map normal `tn`: T = normalize(t − n (n·t)), B = sign · n × T,
-/// result = normalize(tn.x T + tn.y B + tn.z n). Where t has no component off n (no
-/// tangent frame) the result is `n`.
-#[inline(always)]
-pub fn normal_map8(n: V3x8, t: V3x8, sign: F8, tn: V3x8) -> V3x8 {
-    let t = t - n * n.dot(t);
-    let ok = t.length_squared().simd_gt(splat(1e-12));
-    let t = t.normalize_or_zero();
-    let b = n.cross(t) * sign;
-    let mapped = (t * tn.x + b * tn.y + n * tn.z).normalize_or_zero();
-    // A map normal that cancels to zero keeps the mesh normal too.
-    let ok = ok & mapped.length_squared().simd_gt(F8::ZERO);
-    V3x8::select(ok, mapped, n)
-}
-
-/// Scalar twin of [`normal_map8`].
-pub fn normal_map(n: Vec3, t: Vec3, sign: f32, tn: Vec3) -> Vec3 {
-    let t = t - n * n.dot(t);
-    if t.length_squared() <= 1e-12 {
-        return n;
-    }
-    let t = t.normalize();
-    let b = n.cross(t) * sign;
-    let mapped = (t * tn.x + b * tn.y + n * tn.z).normalize_or_zero();
-    if mapped == Vec3::ZERO { n } else { mapped }
 }
 
 /// Make radiance safe to store: NaN → 0, negative → 0, +Inf → f32::MAX (an overflowing

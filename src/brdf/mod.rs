@@ -24,10 +24,21 @@
 //! into `Vis`, so there is no 0/0 at grazing angles; h = normalize(l + v) is zero when
 //! l = −v (no NaN; n·l ≤ 0 there, so it contributes nothing).
 //!
+//! This module is the shared physics below every renderer: the BRDF terms here, the punctual
+//! lights' attenuation in [`lights`], the samplers with their densities in [`sampling`] and
+//! tangent-space normal mapping in [`surface`]. The rasterizer's shader, the image-light
+//! preparation, the path tracer and the GPU packing import it; it imports only `scene` (for
+//! [`BrdfParams::from_material`]) and `simd`.
+//!
 //! Three versions of every term live side by side: scalar f32 (`ggx_d`), 8 lanes
 //! (`ggx_d8`), and the f64 test oracle in [`oracle`], written from the textbook form
 //! (unfolded G and denominator) so that it is an independent check, not a copy.
 
+pub mod lights;
+pub mod sampling;
+pub mod surface;
+
+use crate::scene::Material;
 use crate::simd::{F8, V3x8, pow5_8, select, splat};
 use glam::Vec3;
 use std::f32::consts::PI;
@@ -100,6 +111,12 @@ impl BrdfParams {
             roughness: r,
             alpha: r * r,
         }
+    }
+
+    /// The constants of a scene material (its authored factors; textures multiply them per
+    /// pixel in the shaders).
+    pub fn from_material(m: &Material) -> Self {
+        Self::new(m.base_color, m.metallic, m.roughness, m.reflectance)
     }
 }
 

@@ -1,0 +1,139 @@
+//! Image-light preparation: load and clean the environment, then build (or read from the
+//! on-disk cache) the cubes and tables of [`IblData`].
+//!
+//! Takes: a scene [`Environment`] and [`IblSettings`]. Produces: an [`Ibl`] and a
+//! [`PrepareReport`] (time, cache hit or miss, warnings). Built once per scene: the
+//! prefilter dominates (~0.4 s for the default settings on a 512×256 map on 2 cores), the
+//! cache read ~30 ms.
+
+use super::cache::{self, CacheStatus};
+use super::cubemap::{CubeMips, Faces, radiance_cube};
+use super::dfg::DfgLut;
+use super::ibl::{CubeTexel, DFG_SAMPLES, DiffuseMode, Ibl, IblCubes, IblData, IblSettings};
+use super::sh::{self, Sh9};
+use super::{EnvMap, load, prefilter};
+use crate::error::Result;
+use crate::scene::Environment;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What [`Ibl::prepare`] did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PrepareReport {
+    /// Wall time of the whole prepare (load, cache, build), seconds.
+    pub seconds: f64,
+    pub cache: CacheStatus,
+    /// The cache file read or written, if any.
+    pub cache_file: Option<PathBuf>,
+    /// Repairs (cleaned texels) and cache problems (unwritable directory, corrupt file).
+    pub warnings: Vec<String>,
+}
+
+impl IblData {
+    /// Build from a cleaned map.
+    pub fn build(env: &EnvMap, s: &IblSettings) -> Self {
+        let lut = DfgLut::new(s.lut_size as usize, DFG_SAMPLES);
+        let sh = Sh9::from_env(env);
+        if env.is_uniform() {
+            return Self {
+                cubes: None,
+                sh,
+                lut,
+            };
+        }
+        let n = s.face_size as usize;
+        let (chain, radiance) = radiance_cube::<CubeTexel>(env, n);
+        let spec = prefilter::prefilter(
+            &radiance,
+            &chain[0],
+            s.specular_mips as usize,
+            n,
+            s.prefilter_samples,
+        );
+        let specular = CubeMips::from_levels(&spec);
+        let irradiance = (s.diffuse == DiffuseMode::Cubemap).then(|| {
+            let src: &Faces = chain
+                .iter()
+                .find(|f| f.size <= 32)
+                .unwrap_or(&chain[chain.len() - 1]);
+            CubeMips::from_levels(&[sh::irradiance_faces(src, s.irradiance_face_size as usize)])
+        });
+        Self {
+            cubes: Some(IblCubes {
+                radiance,
+                specular,
+                irradiance,
+            }),
+            sh,
+            lut,
+        }
+    }
+}
+
+impl Ibl {
+    /// Load, clean and prepare the scene's environment, using the on-disk cache in
+    /// [`cache::default_dir`].
+    pub fn prepare(env: &Environment, settings: &IblSettings) -> Result<(Ibl, PrepareReport)> {
+        Self::prepare_with_cache(env, settings, cache::default_dir().as_deref())
+    }
+
+    /// [`Self::prepare`] with an explicit cache directory (`None`: no cache).
+    pub fn prepare_with_cache(
+        env: &Environment,
+        settings: &IblSettings,
+        cache_dir: Option<&Path>,
+    ) -> Result<(Ibl, PrepareReport)> {
+        let t0 = Instant::now();
+        settings.validate()?;
+        let (map, mut warnings, bytes) = load::load_with_bytes(env)?;
+        let mut status = CacheStatus::NotUsed;
+        let mut cache_file = None;
+        let data = match (&bytes, cache_dir) {
+            (Some(bytes), Some(dir)) if !map.is_uniform() => {
+                let key = cache::key(bytes, env, settings);
+                let path = cache::file_path(dir, key);
+                match cache::read(&path, key, settings) {
+                    Ok(Some(d)) => {
+                        status = CacheStatus::Hit;
+                        cache_file = Some(path);
+                        d
+                    }
+                    other => {
+                        if let Err(msg) = other {
+                            warnings.push(msg);
+                        }
+                        let d = IblData::build(&map, settings);
+                        status = CacheStatus::Miss;
+                        match cache::write(&path, key, &d) {
+                            Ok(()) => cache_file = Some(path),
+                            Err(msg) => warnings.push(msg),
+                        }
+                        d
+                    }
+                }
+            }
+            _ => IblData::build(&map, settings),
+        };
+        let ibl = Self::from_parts(map, settings.clone(), data);
+        let report = PrepareReport {
+            seconds: t0.elapsed().as_secs_f64(),
+            cache: status,
+            cache_file,
+            warnings,
+        };
+        Ok((ibl, report))
+    }
+
+    /// Prepare from an already cleaned map (no cache).
+    pub fn from_env_map(env: EnvMap, settings: &IblSettings) -> Result<Ibl> {
+        settings.validate()?;
+        let data = IblData::build(&env, settings);
+        Ok(Self::from_parts(env, settings.clone(), data))
+    }
+
+    /// Build the IBL of an [`Environment`] whose source is a colour or map, without cache.
+    pub fn uncached(env: &Environment, settings: &IblSettings) -> Result<Ibl> {
+        let (map, _) = load::load_environment(env)?;
+        Self::from_env_map(map, settings)
+    }
+}

@@ -1,0 +1,87 @@
+//! The visibility buffer of one tile: for every pixel, the nearest triangle that covers it.
+//!
+//! Takes: the tile's triangles from the bins ([`Binned`]), in bin order (= triangle-id
+//! order within each chunk, chunks in order), and an alpha test for masked triangles.
+//! Produces: per pixel the triangle id (`scene::NO_TRIANGLE` where none) and the reversed-Z
+//! depth z/w, optionally the number of fragments (the overdraw debug view), and whether any
+//! triangle touched the tile at all.
+//!
+//! The depth test is strict (`z > stored`): of two fragments at the same depth the earlier
+//! triangle stays, the same tie rule as the GPU's `Greater` with draw order = id order.
+//! Alpha-masked triangles cover only where their alpha passes; the alpha is fetched only
+//! when some lane of the span is nearer than what is stored (or overdraw is being counted),
+//! and a masked triangle never lowers the hierarchical depth ([`HiZ`] tracks only what
+//! [`tile::raster_tri`] is told is opaque). Shading reads this buffer afterwards, so every
+//! pixel is shaded exactly once whatever the overdraw.
+
+use super::bin::Binned;
+use super::tile::{self, HiZ, RasterCounters, TILE, TILE_PIXELS};
+use crate::simd::{F8, mask_from_bits, select};
+
+/// Switches of the visibility pass.
+#[derive(Clone, Copy, Debug)]
+pub struct VisibilityOptions {
+    /// Hierarchical depth: reject 8×8 blocks behind everything already drawn there.
+    pub hiz: bool,
+    /// Count fragments per pixel before the depth test (the overdraw view).
+    pub count_overdraw: bool,
+}
+
+/// One tile's buffers, row stride [`TILE`]. `ids` and `depth` must be cleared
+/// (`NO_TRIANGLE`, 0.0) before [`raster_tile`]; `overdraw` is empty unless counting.
+pub struct TileBuffers<'a> {
+    pub ids: &'a mut [u32],
+    pub depth: &'a mut [f32; TILE_PIXELS],
+    pub overdraw: &'a mut [u32],
+}
+
+/// Rasterize every triangle binned to tile `ti` into `buf`; `alpha_pass8(id, x, y)` gives
+/// the lanes of the span at (x, y) where masked triangle `id` is opaque. Returns whether
+/// any triangle was binned to the tile.
+pub fn raster_tile(
+    ti: usize,
+    binned: &Binned,
+    opts: VisibilityOptions,
+    alpha_pass8: impl Fn(usize, u32, u32) -> u32,
+    buf: &mut TileBuffers,
+    counters: &mut RasterCounters,
+) -> bool {
+    let rect = binned.grid.rect(ti);
+    let mut any = false;
+    let mut hiz = HiZ::default();
+    for chunk in &binned.chunks {
+        for &i in chunk.tile_items(ti) {
+            any = true;
+            let tri = &chunk.tris[i as usize];
+            let h = opts.hiz.then_some(&mut hiz);
+            tile::raster_tri(tri, rect, counters, h, |y, x, mask, z| {
+                let off = ((y - rect.y0) * TILE + (x - rect.x0)) as usize;
+                let d: &mut [f32; 8] = (&mut buf.depth[off..off + 8])
+                    .try_into()
+                    .expect("span of 8");
+                let old = F8::from(*d);
+                let nearer = z.simd_gt(old);
+                let mask = if tri.masked && (opts.count_overdraw || mask & nearer.to_bitmask() != 0)
+                {
+                    mask & alpha_pass8(tri.id as usize, x, y)
+                } else {
+                    mask
+                };
+                if opts.count_overdraw {
+                    for lane in 0..8 {
+                        buf.overdraw[off + lane] += mask >> lane & 1;
+                    }
+                }
+                let pass = mask_from_bits(mask) & nearer;
+                *d = select(pass, z, old).to_array();
+                let mut bits = pass.to_bitmask();
+                while bits != 0 {
+                    let lane = bits.trailing_zeros() as usize;
+                    buf.ids[off + lane] = tri.id;
+                    bits &= bits - 1;
+                }
+            });
+        }
+    }
+    any
+}

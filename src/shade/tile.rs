@@ -1,0 +1,194 @@
+//! The shade half of a tile: every pixel of the visibility buffer, 8 at a time.
+//!
+//! Takes: one tile's visibility buffer (triangle ids and depths from
+//! `raster::visibility`), the frame's [`ShadeCtx`] and the triangles' shading data from the
+//! bins. Produces: the tile's linear radiance (row stride 64) and counters of the work done
+//! and skipped.
+//!
+//! Before shading, the tile's light list is built: the world-space box around every point
+//! the tile sees ([`visible_bounds`]) against each light's range ([`tile_lights`]), so a
+//! light that cannot reach the tile costs nothing here. Spans of 8 background pixels either
+//! run the background shader or, when the background is black and the frame starts black,
+//! are skipped. The debug views that need the whole tile (overdraw counts, the tile grid)
+//! are drawn last.
+
+use super::{DebugView, ShadeCtx, tile_lights};
+use crate::raster::bin::Binned;
+use crate::raster::tile::{TILE, TILE_PIXELS, TileRect};
+use crate::scene::NO_TRIANGLE;
+use crate::simd::F8;
+use glam::Vec3;
+
+/// What the shade half of a tile did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ShadeCounters {
+    /// Pixels covered by a triangle.
+    pub visible: u64,
+    /// 8-lane shader calls with at least one covered pixel, × 8.
+    pub lanes: u64,
+    /// Punctual-light evaluations (8 lanes each).
+    pub light_evals: u64,
+    /// Spans of black background not written.
+    pub bg_skipped: u64,
+}
+
+impl ShadeCounters {
+    pub fn add(&mut self, o: &ShadeCounters) {
+        self.visible += o.visible;
+        self.lanes += o.lanes;
+        self.light_evals += o.light_evals;
+        self.bg_skipped += o.bg_skipped;
+    }
+}
+
+/// Switches of the shade half.
+#[derive(Clone, Copy, Debug)]
+pub struct TileShadeOptions {
+    /// Per-tile light lists (off: every light everywhere).
+    pub light_culling: bool,
+    /// Leave black background spans unwritten (the frame was cleared to black).
+    pub skip_black_background: bool,
+}
+
+/// The visibility buffer of one tile, as the shade half reads it.
+pub struct TileVisible<'a> {
+    pub rect: TileRect,
+    pub ids: &'a [u32],
+    pub depth: &'a [f32; TILE_PIXELS],
+    /// Fragments per pixel (empty unless the overdraw view is on).
+    pub overdraw: &'a [u32],
+    /// Some triangle was binned to the tile.
+    pub any: bool,
+}
+
+/// Shade every pixel of tile `vis` into `color` (cleared to black by the caller).
+pub fn shade_tile(
+    ctx: &ShadeCtx,
+    binned: &Binned,
+    vis: &TileVisible,
+    opts: TileShadeOptions,
+    color: &mut [Vec3],
+) -> ShadeCounters {
+    let mut sc = ShadeCounters::default();
+    let (rect, ids, depth) = (vis.rect, vis.ids, vis.depth);
+    let mut lights: Vec<u16> = Vec::new();
+    if ctx.variant.lights && vis.any {
+        match (opts.light_culling, visible_bounds(ctx, rect, ids, depth)) {
+            (true, Some((lo, hi))) => tile_lights::cull(ctx.lights, lo, hi, &mut lights),
+            (true, None) => {}
+            (false, _) => tile_lights::all(ctx.lights, &mut lights),
+        }
+    }
+    let skip_bg = opts.skip_black_background && ctx.background_is_black();
+    for y in rect.y0..rect.y1 {
+        let row = ((y - rect.y0) * TILE) as usize;
+        let mut x = rect.x0;
+        while x < rect.x1 {
+            let off = row + (x - rect.x0) as usize;
+            let lane_ids: [u32; 8] = ids[off..off + 8].try_into().expect("span of 8");
+            let covered = lane_ids.iter().filter(|&&i| i != NO_TRIANGLE).count() as u64;
+            let c = if covered == 0 {
+                if skip_bg {
+                    // The frame starts black: nothing to write.
+                    sc.bg_skipped += 1;
+                    x += 8;
+                    continue;
+                }
+                ctx.background8(ctx.ray8(x, y))
+            } else {
+                sc.visible += covered;
+                sc.lanes += 8;
+                sc.light_evals += lights.len() as u64;
+                let d = F8::from(<[f32; 8]>::try_from(&depth[off..off + 8]).expect("span of 8"));
+                ctx.shade8(&binned.shade, &binned.tex, lane_ids, d, x, y, &lights)
+            };
+            let n = ((rect.x1 - x) as usize).min(8);
+            let (r, g, b) = (c.x.to_array(), c.y.to_array(), c.z.to_array());
+            for (lane, px) in color[off..off + n].iter_mut().enumerate() {
+                *px = Vec3::new(r[lane], g[lane], b[lane]);
+            }
+            x += 8;
+        }
+    }
+    draw_debug_overlay(ctx.debug, vis, color);
+    sc
+}
+
+/// The debug views drawn over the whole tile: overdraw counts and the tile grid.
+fn draw_debug_overlay(debug: DebugView, vis: &TileVisible, color: &mut [Vec3]) {
+    let rect = vis.rect;
+    match debug {
+        DebugView::Overdraw => {
+            for (px, n) in color.iter_mut().zip(vis.overdraw) {
+                *px = DebugView::overdraw_colour(*n);
+            }
+        }
+        DebugView::Tiles => {
+            let tint = if vis.any {
+                Vec3::ONE
+            } else {
+                Vec3::new(0.6, 0.6, 1.0)
+            };
+            for y in 0..(rect.y1 - rect.y0) {
+                for x in 0..(rect.x1 - rect.x0) {
+                    let px = &mut color[(y * TILE + x) as usize];
+                    *px = if x == 0 || y == 0 {
+                        Vec3::new(1.0, 0.0, 1.0)
+                    } else {
+                        *px * tint
+                    };
+                }
+            }
+        }
+        _ => {}
+    }
+}
+
+/// World-space box around every visible point of a tile: the tile's pixel rectangle
+/// swept over the depth range its visibility buffer holds (`None`: nothing visible).
+fn visible_bounds(
+    ctx: &ShadeCtx,
+    rect: TileRect,
+    ids: &[u32],
+    depth: &[f32],
+) -> Option<(Vec3, Vec3)> {
+    let (mut zmin, mut zmax) = (f32::INFINITY, 0.0f32);
+    for y in 0..(rect.y1 - rect.y0) {
+        for x in 0..(rect.x1 - rect.x0) {
+            let o = (y * TILE + x) as usize;
+            if ids[o] != NO_TRIANGLE {
+                zmin = zmin.min(depth[o]);
+                zmax = zmax.max(depth[o]);
+            }
+        }
+    }
+    if zmax <= 0.0 {
+        return None;
+    }
+    // Reversed depth: distance = near / z.
+    let (d_near, d_far) = (ctx.near / zmax, ctx.near / zmin.max(1e-30));
+    let ndc = |px: u32, py: u32| {
+        (
+            2.0 * px as f32 / ctx.width as f32 - 1.0,
+            1.0 - 2.0 * py as f32 / ctx.height as f32,
+        )
+    };
+    let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+    for (px, py) in [
+        (rect.x0, rect.y0),
+        (rect.x1, rect.y0),
+        (rect.x0, rect.y1),
+        (rect.x1, rect.y1),
+    ] {
+        let (nx, ny) = ndc(px, py);
+        let dir = ctx.forward + ctx.right * nx + ctx.up * ny;
+        for d in [d_near, d_far] {
+            let p = ctx.eye + dir * d;
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+    }
+    // Pad by more than the rounding of positions rebuilt from depth.
+    let pad = (hi - lo).max_element() * 1e-4 + (lo.abs().max(hi.abs())).max_element() * 1e-5;
+    Some((lo - Vec3::splat(pad), hi + Vec3::splat(pad)))
+}
