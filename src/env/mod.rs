@@ -28,7 +28,7 @@ pub mod sh;
 pub use distribution::EnvDistribution;
 pub use ibl::{DiffuseMode, Ibl, IblSettings};
 pub use load::load_environment;
-pub use prepare::PrepareReport;
+pub use prepare::{PrepareReport, prepare_scene_light};
 
 use crate::simd::{F8, I8, V3x8, gather_with, splat};
 use glam::Vec3;

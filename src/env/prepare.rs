@@ -137,3 +137,18 @@ impl Ibl {
         Self::from_env_map(map, settings)
     }
 }
+
+/// The one "prepare the image light of a scene" path (CLI, viewer, bench, library API):
+/// `None` when the environment gives neither light nor background
+/// ([`super::needs_preparing`]: the whole image-light code path is then skipped), else the
+/// prepared [`Ibl`] from the disk cache when possible, with its report. Warnings are in
+/// the report for the caller to show its own way.
+pub fn prepare_scene_light(
+    env: &Environment,
+    settings: &IblSettings,
+) -> Result<Option<(Ibl, PrepareReport)>> {
+    if !super::needs_preparing(env) {
+        return Ok(None);
+    }
+    Ibl::prepare(env, settings).map(Some)
+}
