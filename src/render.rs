@@ -1,5 +1,11 @@
-//! One frame, stage by stage: transform → clip/cull/setup/bin → per tile (in parallel)
-//! raster into a visibility buffer, then shade each visible pixel once → resolve.
+//! One frame, stage by stage — this file only sequences them:
+//!
+//! ```text
+//! raster::transform (per mesh, frustum-culled)  →  raster::bin::front_end (clip, cull, setup,
+//! bin; parallel)  →  per 64×64 tile, in parallel:  raster::visibility::raster_tile (nearest
+//! triangle id + depth per pixel)  →  shade::tile::shade_tile (each visible pixel once, 8 at a
+//! time)  →  Frame (frame.rs); a supersampled frame is box-filtered down (Frame::downsample)
+//! ```
 //!
 //! Takes: a [`Scene`] and, when the scene has one, its prepared image light. Produces: a
 //! [`Frame`] (linear radiance and the triangle id of every pixel) and [`Stats`] with the

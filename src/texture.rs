@@ -331,7 +331,7 @@ impl TextureSet {
     }
 
     /// 8-lane twin of [`Self::sample_grad`]: lane i samples texture `tex[i]` at
-    /// (u, v)[i] with derivatives (dudx, dvdx), (dudy, dvdy). Equal to the scalar path lane
+    /// (u, v)\[i\] with derivatives (dudx, dvdx), (dudy, dvdy). Equal to the scalar path lane
     /// for lane (the same f32 operations in the same order).
     #[allow(clippy::too_many_arguments)]
     pub fn sample_grad8(

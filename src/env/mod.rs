@@ -4,6 +4,14 @@
 //! [`EnvMap`] of cleaned linear radiance with the scene's intensity and rotation applied,
 //! which every renderer samples the same way.
 //!
+//! The files, in data-flow order: [`load`] (EXR/HDR decode and cleaning) → [`cubemap`]
+//! (equirect → bordered cube faces, mips, 8-lane seamless sampling) → [`prefilter`]
+//! (GGX-prefiltered specular levels), [`sh`] (SH9 and the irradiance cube), [`dfg`] (the
+//! split sum's scale/bias table) → [`prepare`] (builds them, through the on-disk [`cache`])
+//! → [`ibl`] (the prepared data and its lookups). [`distribution`] importance-samples the
+//! map for the path tracer and the Monte Carlo image light. The split-sum shader itself is
+//! `shade::ibl`.
+//!
 //! Orientation (fixed by a test with a sun map): row 0 is the zenith (+Y), the last row the
 //! nadir; the map's centre column (u = 0.5) looks along −Z (the default view direction), and
 //! u increases towards +X, so a camera looking along −Z sees the map unmirrored:

@@ -38,6 +38,11 @@ struct Node {
     axis: u16,
 }
 
+// Two nodes per 64-byte cache line: traversal reads one node per step, and the layout
+// (two Vec3 bounds, a u32 and two u16) must not grow by accident.
+const _: () = assert!(std::mem::size_of::<Node>() == 32);
+const _: () = assert!(std::mem::align_of::<Node>() == 4);
+
 /// A closest hit: distance along the ray, barycentrics of the second and third vertex
 /// (the first has 1 − b1 − b2), and the index of the triangle in the list given to
 /// [`Bvh::build`].

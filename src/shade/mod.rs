@@ -10,6 +10,11 @@
 //! light. Lanes of a span may belong to different triangles and materials: attributes are
 //! gathered per lane, so all 8 lanes do useful work except at background pixels.
 //!
+//! The files: [`tile`] runs this shader over a tile's visibility buffer (light lists,
+//! background spans, debug overlays); [`materials`] holds the material table it gathers
+//! from; [`ibl`] is the split-sum image light and [`ibl_mc`] the importance-sampled one;
+//! [`tile_lights`] culls lights per tile; [`debug`] names the debug views.
+//!
 //! No NaN or Inf leaves this module: a lane whose result is not finite is written as 0
 //! (and counted by the stress tests, which expect the count to stay 0).
 

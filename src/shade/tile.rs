@@ -6,7 +6,7 @@
 //! and skipped.
 //!
 //! Before shading, the tile's light list is built: the world-space box around every point
-//! the tile sees ([`visible_bounds`]) against each light's range ([`tile_lights`]), so a
+//! the tile sees (`visible_bounds`) against each light's range ([`tile_lights`]), so a
 //! light that cannot reach the tile costs nothing here. Spans of 8 background pixels either
 //! run the background shader or, when the background is black and the frame starts black,
 //! are skipped. The debug views that need the whole tile (overdraw counts, the tile grid)
