@@ -12,6 +12,12 @@
 //   fs_background       compare Equal, so it fills exactly the pixels no triangle covered
 //   cs_brdf             eval_cos over a buffer of inputs (the BRDF test against Rust)
 //   cs_sample           textureSampleLevel of one material texture (the sampler test)
+//
+// Layouts shared with Rust: the counts below declared as `const NAME: u32 = <n>u;` (at the
+// start of a line, spelled exactly so: SH_COEFFS, FRAME_ROWS, TEXTURE_SLOTS, MATERIAL_ROWS,
+// LIGHT_WORDS, VERTEX_WORDS, TEXTURED_VERTEX_WORDS) are read out of this file at compile time
+// by src/gpu/pack.rs and asserted equal to the Rust side's, so the two cannot drift apart;
+// the const_asserts next to them tie each count to the struct it describes.
 
 const PI: f32 = 3.14159265358979323846;
 const INV_PI: f32 = 0.31830988618379067154;
@@ -28,7 +34,13 @@ const LIGHT_DIRECTIONAL: u32 = 0u;
 const LIGHT_POINT: u32 = 1u;
 const LIGHT_SPOT: u32 = 2u;
 
-// Per-frame constants (Rust: gpu::FrameUniform).
+// SH9 coefficients in FrameU.sh (Rust: gpu::pack::SH_COEFFS).
+const SH_COEFFS: u32 = 9u;
+// vec4 rows of FrameU: seven named rows, then the SH9 coefficients (gpu::pack::FRAME_ROWS).
+const FRAME_ROWS: u32 = 16u;
+const_assert FRAME_ROWS == 7u + SH_COEFFS;
+
+// Per-frame constants (Rust: gpu::pack::frame_uniform).
 struct FrameU {
     // xyz eye, w near
     eye: vec4<f32>,
@@ -45,10 +57,17 @@ struct FrameU {
     // x multiscatter, y DFG table size
     flags2: vec4<u32>,
     // premultiplied SH9 irradiance coefficients (env::sh::Sh9::c), rgb
-    sh: array<vec4<f32>, 9>,
+    sh: array<vec4<f32>, SH_COEFFS>,
 }
 
-// Material constants (Rust: gpu::material_rows). The first three rows are
+// Texture slots per material (base, metallic-roughness, normal, occlusion, emissive): group 1
+// binds texture k at binding k and its sampler at TEXTURE_SLOTS + k (gpu::pack::TEXTURE_SLOTS).
+const TEXTURE_SLOTS: u32 = 5u;
+// vec4 rows of Material: six named rows, then two per texture slot (gpu::pack::MATERIAL_ROWS).
+const MATERIAL_ROWS: u32 = 16u;
+const_assert MATERIAL_ROWS == 6u + 2u * TEXTURE_SLOTS;
+
+// Material constants (Rust: gpu::pack::material_rows). The first three rows are
 // shade::brdf::BrdfParams + emission (the untextured path); the textured path multiplies the
 // factors of the next two rows by its texels and derives BrdfParams per fragment.
 struct Material {
@@ -63,7 +82,7 @@ struct Material {
     flags: vec4<u32>,
     // per texture slot (base, metallic-roughness, normal, occlusion, emissive): the uv
     // transform's matrix columns (xy, zw), then its translation (xy)
-    uv_xform: array<vec4<f32>, 10>,
+    uv_xform: array<vec4<f32>, 2u * TEXTURE_SLOTS>,
 }
 
 // A slot's uv after its transform (KHR_texture_transform; identity when absent): `a` holds
@@ -77,6 +96,12 @@ fn xform_d(a: vec4<f32>, d: vec2<f32>) -> vec2<f32> {
     return vec2<f32>(a.x * d.x + a.z * d.y, a.y * d.x + a.w * d.y);
 }
 
+// Words of Light: four scalars, then three vec4s (gpu::pack::LIGHT_WORDS); a multiple of
+// the struct's 16-byte alignment, so it is also the array stride.
+const LIGHT_WORDS: u32 = 16u;
+const_assert LIGHT_WORDS == 4u + 3u * 4u;
+
+// Rust: gpu::pack::light_words.
 struct Light {
     kind: u32,
     range: f32,
@@ -106,11 +131,11 @@ struct Light {
 @group(1) @binding(2) var normal_tex: texture_2d<f32>;
 @group(1) @binding(3) var occlusion_tex: texture_2d<f32>;
 @group(1) @binding(4) var emissive_tex: texture_2d<f32>;
-@group(1) @binding(5) var base_color_smp: sampler;
-@group(1) @binding(6) var metallic_roughness_smp: sampler;
-@group(1) @binding(7) var normal_smp: sampler;
-@group(1) @binding(8) var occlusion_smp: sampler;
-@group(1) @binding(9) var emissive_smp: sampler;
+@group(1) @binding(TEXTURE_SLOTS) var base_color_smp: sampler;
+@group(1) @binding(TEXTURE_SLOTS + 1u) var metallic_roughness_smp: sampler;
+@group(1) @binding(TEXTURE_SLOTS + 2u) var normal_smp: sampler;
+@group(1) @binding(TEXTURE_SLOTS + 3u) var occlusion_smp: sampler;
+@group(1) @binding(TEXTURE_SLOTS + 4u) var emissive_smp: sampler;
 
 // ---------------------------------------------------------------------------------------
 // helpers
@@ -304,9 +329,10 @@ fn sh9_irradiance(n: vec3<f32>) -> vec3<f32> {
     let x = n.x;
     let y = n.y;
     let z = n.z;
-    var b = array<f32, 9>(1.0, y, z, x, x * y, y * z, 3.0 * z * z - 1.0, x * z, x * x - y * y);
+    var b = array<f32, SH_COEFFS>(1.0, y, z, x, x * y, y * z, 3.0 * z * z - 1.0, x * z,
+        x * x - y * y);
     var e = vec3<f32>(0.0);
-    for (var k = 0; k < 9; k++) {
+    for (var k = 0; k < i32(SH_COEFFS); k++) {
         e = fma(frame.sh[k].xyz, vec3<f32>(b[k]), e);
     }
     return max(e, vec3<f32>(0.0));
@@ -376,6 +402,11 @@ fn background(ray: vec3<f32>) -> vec3<f32> {
 
 // ---------------------------------------------------------------------------------------
 // geometry pass
+
+// Vertex stride in words of VertexIn: position 3, normal 3, triangle 1, mesh + material 2
+// (gpu::pack::VERTEX_WORDS, the stride of the vertex buffer).
+const VERTEX_WORDS: u32 = 9u;
+const_assert VERTEX_WORDS == 3u + 3u + 1u + 2u;
 
 struct VertexIn {
     @location(0) position: vec3<f32>,
@@ -452,6 +483,10 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> FragmentOut {
 
 // ---------------------------------------------------------------------------------------
 // textured geometry pass (/tmp/texspec.md's per-point model; Rust: shade's textured path)
+
+// TexVertexIn adds uv 2, tangent 4 and colour 3 (gpu::pack::TEXTURED_VERTEX_WORDS).
+const TEXTURED_VERTEX_WORDS: u32 = 18u;
+const_assert TEXTURED_VERTEX_WORDS == VERTEX_WORDS + 2u + 4u + 3u;
 
 struct TexVertexIn {
     @location(0) position: vec3<f32>,

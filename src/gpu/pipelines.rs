@@ -1,0 +1,430 @@
+//! Bind groups, render pipelines and the render pass.
+//!
+//! Takes: the uploads of [`super::device`] (scene buffers, image light, material textures)
+//! and the shader module. Produces: the bind-group layouts and groups (group 0 for the frame,
+//! group 1 per material in textured scenes), the geometry pipelines (back faces culled, and
+//! one without culling when a material is double-sided), the background pipeline, and
+//! [`GpuRenderer::draw_frame`], which records and runs the frame's one render pass.
+//!
+//! Why here: these are the places where the binding numbers, vertex layouts and depth rules
+//! of `pbr.wgsl` meet the Rust side; the depth conventions (reversed-Z, compare Greater for
+//! geometry, Equal for the background, draw order = triangle-id order) are all in this file.
+
+use super::device::{Gpu, ImageLight, SceneBuffers};
+use super::pack::{
+    PLAIN_ATTRIBUTES, TEXTURE_SLOTS, TEXTURED_ATTRIBUTES, TEXTURED_VERTEX_WORDS, VERTEX_WORDS,
+};
+use super::{GpuRenderer, NO_TRIANGLE};
+use crate::error::{Error, Result};
+use crate::scene::Scene;
+use crate::texture::TextureSet;
+
+pub(super) const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+pub(super) const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
+pub(super) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// The material textures' slots, in pbr.wgsl's group 1 order (texture `k` at binding `k`,
+/// its sampler at `k + SLOTS`).
+const SLOTS: u32 = TEXTURE_SLOTS as u32;
+
+pub(super) fn storage_entry(
+    binding: u32,
+    visibility: wgpu::ShaderStages,
+    read_only: bool,
+) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+pub(super) fn texture_entry(
+    binding: u32,
+    dim: wgpu::TextureViewDimension,
+    filterable: bool,
+) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::FRAGMENT,
+        ty: wgpu::BindingType::Texture {
+            sample_type: wgpu::TextureSampleType::Float { filterable },
+            view_dimension: dim,
+            multisampled: false,
+        },
+        count: None,
+    }
+}
+
+pub(super) fn sampler_entry(
+    binding: u32,
+    visibility: wgpu::ShaderStages,
+) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility,
+        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+        count: None,
+    }
+}
+
+/// Bind group entries from (binding, resource) pairs.
+fn bind_entries<'a, const N: usize>(
+    pairs: [(u32, wgpu::BindingResource<'a>); N],
+) -> [wgpu::BindGroupEntry<'a>; N] {
+    pairs.map(|(binding, resource)| wgpu::BindGroupEntry { binding, resource })
+}
+
+/// Group 0's layout: the frame uniform, MVPs, materials, lights, the image light's textures
+/// and its two samplers.
+pub(super) fn frame_layout(dev: &wgpu::Device) -> wgpu::BindGroupLayout {
+    let fv = wgpu::ShaderStages::FRAGMENT;
+    dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("pbr"),
+        entries: &[
+            wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            },
+            storage_entry(1, wgpu::ShaderStages::VERTEX, true),
+            storage_entry(2, fv, true),
+            storage_entry(3, fv, true),
+            texture_entry(4, wgpu::TextureViewDimension::Cube, true),
+            texture_entry(5, wgpu::TextureViewDimension::D2, true),
+            texture_entry(6, wgpu::TextureViewDimension::Cube, true),
+            texture_entry(7, wgpu::TextureViewDimension::D2, false),
+            sampler_entry(8, fv),
+            sampler_entry(9, fv),
+        ],
+    })
+}
+
+/// Group 0 itself, in [`frame_layout`].
+pub(super) fn frame_bind_group(
+    dev: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    buffers: &SceneBuffers,
+    light: &ImageLight,
+) -> wgpu::BindGroup {
+    let cube_view = |t: &wgpu::Texture| {
+        t.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::Cube),
+            ..Default::default()
+        })
+    };
+    let (spec_view, irr_view) = (cube_view(&light.specular), cube_view(&light.irradiance));
+    let rad_view = light.environment.create_view(&Default::default());
+    let lut_view = light.dfg.create_view(&Default::default());
+    use wgpu::BindingResource::{Sampler, TextureView};
+    dev.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("pbr"),
+        layout,
+        entries: &bind_entries([
+            (0, buffers.frame.as_entire_binding()),
+            (1, buffers.mvps.as_entire_binding()),
+            (2, buffers.materials.as_entire_binding()),
+            (3, buffers.lights.as_entire_binding()),
+            (4, TextureView(&spec_view)),
+            (5, TextureView(&rad_view)),
+            (6, TextureView(&irr_view)),
+            (7, TextureView(&lut_view)),
+            (8, Sampler(&light.cube_sampler)),
+            (9, Sampler(&light.env_sampler)),
+        ]),
+    })
+}
+
+/// Group 1: one bind group per material holding its five textures (base colour,
+/// metallic-roughness, normal, occlusion, emissive; an empty slot binds the built-in white,
+/// or flat normal, texture) with each texture's own sampler.
+pub(super) fn material_groups(
+    gpu: &Gpu,
+    scene: &Scene,
+    textures: &[wgpu::Texture],
+) -> Result<(wgpu::BindGroupLayout, Vec<wgpu::BindGroup>)> {
+    let dev = &gpu.device;
+    let mut entries: Vec<wgpu::BindGroupLayoutEntry> = (0..SLOTS)
+        .map(|k| texture_entry(k, wgpu::TextureViewDimension::D2, true))
+        .collect();
+    entries.extend((0..SLOTS).map(|k| sampler_entry(SLOTS + k, wgpu::ShaderStages::FRAGMENT)));
+    let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("material"),
+        entries: &entries,
+    });
+    let set = &scene.textures;
+    let views: Vec<wgpu::TextureView> = textures
+        .iter()
+        .map(|t| t.create_view(&Default::default()))
+        .collect();
+    let samplers: Vec<wgpu::Sampler> = set
+        .textures
+        .iter()
+        .map(|t| gpu.material_sampler(t.wrap))
+        .collect();
+    let mut groups = Vec::with_capacity(scene.materials.len());
+    for m in &scene.materials {
+        let t = &m.textures;
+        let white = TextureSet::WHITE;
+        let slots: [u32; TEXTURE_SLOTS] = [
+            t.base_color.unwrap_or(white),
+            t.metallic_roughness.unwrap_or(white),
+            t.normal.unwrap_or(TextureSet::FLAT_NORMAL),
+            t.occlusion.unwrap_or(white),
+            t.emissive.unwrap_or(white),
+        ];
+        if let Some(bad) = slots.iter().find(|&&i| i as usize >= views.len()) {
+            return Err(Error::invalid(format!(
+                "material '{}' reads texture {bad}, but the scene has {}",
+                m.name,
+                views.len()
+            )));
+        }
+        let mut entries: Vec<wgpu::BindGroupEntry> = Vec::with_capacity(2 * SLOTS as usize);
+        for (k, &i) in slots.iter().enumerate() {
+            entries.push(wgpu::BindGroupEntry {
+                binding: k as u32,
+                resource: wgpu::BindingResource::TextureView(&views[i as usize]),
+            });
+        }
+        for (k, &i) in slots.iter().enumerate() {
+            entries.push(wgpu::BindGroupEntry {
+                binding: SLOTS + k as u32,
+                resource: wgpu::BindingResource::Sampler(&samplers[i as usize]),
+            });
+        }
+        groups.push(dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(&m.name),
+            layout: &layout,
+            entries: &entries,
+        }));
+    }
+    Ok((layout, groups))
+}
+
+/// The frame's pipelines.
+pub(super) struct Pipelines {
+    /// Back faces culled (single-sided materials).
+    pub geometry: wgpu::RenderPipeline,
+    /// No culling (double-sided materials); only when the scene has some.
+    pub geometry_two_sided: Option<wgpu::RenderPipeline>,
+    pub background: wgpu::RenderPipeline,
+}
+
+/// The two colour targets every pass writes: radiance and triangle id.
+fn color_targets() -> [Option<wgpu::ColorTargetState>; 2] {
+    [COLOR_FORMAT, ID_FORMAT].map(|format| {
+        Some(wgpu::ColorTargetState {
+            format,
+            blend: None,
+            write_mask: wgpu::ColorWrites::ALL,
+        })
+    })
+}
+
+impl Pipelines {
+    /// The pipelines over group 0 (`frame`) and, for textured scenes, group 1 (`material`);
+    /// the culling-free geometry pipeline only when `two_sided`.
+    pub fn new(
+        gpu: &Gpu,
+        frame: &wgpu::BindGroupLayout,
+        material: Option<&wgpu::BindGroupLayout>,
+        two_sided: bool,
+    ) -> Self {
+        let dev = &gpu.device;
+        let shader = gpu.shader();
+        let pipeline_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("pbr"),
+            bind_group_layouts: &[Some(frame)],
+            immediate_size: 0,
+        });
+        let textured_layout = material.map(|ml| {
+            dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("pbr textured"),
+                bind_group_layouts: &[Some(frame), Some(ml)],
+                immediate_size: 0,
+            })
+        });
+        let geometry_layout = textured_layout.as_ref().unwrap_or(&pipeline_layout);
+        let textured = textured_layout.is_some();
+        let geometry = |cull| geometry_pipeline(dev, &shader, geometry_layout, textured, cull);
+        Self {
+            geometry: geometry(Some(wgpu::Face::Back)),
+            geometry_two_sided: two_sided.then(|| geometry(None)),
+            background: background_pipeline(dev, &shader, &pipeline_layout),
+        }
+    }
+}
+
+/// The geometry pipeline: `vs_main`/`fs_main` on [`VERTEX_WORDS`]-word vertices, or
+/// `vs_textured`/`fs_textured` on [`TEXTURED_VERTEX_WORDS`]-word ones; depth compare Greater
+/// (reversed-Z, ties kept by the earlier triangle), counter-clockwise front faces.
+fn geometry_pipeline(
+    dev: &wgpu::Device,
+    shader: &wgpu::ShaderModule,
+    layout: &wgpu::PipelineLayout,
+    textured: bool,
+    cull: Option<wgpu::Face>,
+) -> wgpu::RenderPipeline {
+    let (vs, fs, stride, attributes): (_, _, _, &[wgpu::VertexAttribute]) = if textured {
+        (
+            "vs_textured",
+            "fs_textured",
+            TEXTURED_VERTEX_WORDS,
+            &TEXTURED_ATTRIBUTES,
+        )
+    } else {
+        ("vs_main", "fs_main", VERTEX_WORDS, &PLAIN_ATTRIBUTES)
+    };
+    dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(fs),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module: shader,
+            entry_point: Some(vs),
+            compilation_options: Default::default(),
+            buffers: &[Some(wgpu::VertexBufferLayout {
+                array_stride: (stride * 4) as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes,
+            })],
+        },
+        primitive: wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            front_face: wgpu::FrontFace::Ccw,
+            cull_mode: cull,
+            ..Default::default()
+        },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Greater),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: shader,
+            entry_point: Some(fs),
+            compilation_options: Default::default(),
+            targets: &color_targets(),
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+/// The background pipeline: a full-screen triangle at depth 0, compare Equal, no depth
+/// writes, so only the pixels no triangle covered run `fs_background`.
+fn background_pipeline(
+    dev: &wgpu::Device,
+    shader: &wgpu::ShaderModule,
+    layout: &wgpu::PipelineLayout,
+) -> wgpu::RenderPipeline {
+    dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("background"),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module: shader,
+            entry_point: Some("vs_background"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        primitive: Default::default(),
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(false),
+            depth_compare: Some(wgpu::CompareFunction::Equal),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: shader,
+            entry_point: Some("fs_background"),
+            compilation_options: Default::default(),
+            targets: &color_targets(),
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+/// A colour attachment cleared to `clear` and stored.
+fn attachment(view: &wgpu::TextureView, clear: wgpu::Color) -> wgpu::RenderPassColorAttachment<'_> {
+    wgpu::RenderPassColorAttachment {
+        view,
+        depth_slice: None,
+        resolve_target: None,
+        ops: wgpu::Operations {
+            load: wgpu::LoadOp::Clear(clear),
+            store: wgpu::StoreOp::Store,
+        },
+    }
+}
+
+impl GpuRenderer {
+    /// Record the frame's render pass (geometry draws in mesh order, then the background),
+    /// submit it and wait until the GPU has finished.
+    pub(super) fn draw_frame(&self) -> Result<()> {
+        let dev = &self.gpu.device;
+        let t = &self.targets;
+        let color_view = t.color.create_view(&Default::default());
+        let id_view = t.ids.create_view(&Default::default());
+        let no_triangle = wgpu::Color {
+            r: NO_TRIANGLE as f64,
+            g: 0.0,
+            b: 0.0,
+            a: 0.0,
+        };
+        let mut enc = dev.create_command_encoder(&Default::default());
+        {
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("frame"),
+                color_attachments: &[
+                    Some(attachment(&color_view, wgpu::Color::TRANSPARENT)),
+                    Some(attachment(&id_view, no_triangle)),
+                ],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &t.depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(0.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            pass.set_vertex_buffer(0, self.vertices.slice(..));
+            let p = &self.pipelines;
+            for d in &self.draws {
+                let pipeline = match (&p.geometry_two_sided, d.double_sided) {
+                    (Some(two_sided), true) => two_sided,
+                    _ => &p.geometry,
+                };
+                pass.set_pipeline(pipeline);
+                if let Some(g) = self.material_groups.get(d.material) {
+                    pass.set_bind_group(1, g, &[]);
+                }
+                pass.draw(d.first..d.first + d.count, 0..1);
+            }
+            pass.set_pipeline(&p.background);
+            pass.draw(0..3, 0..1);
+        }
+        self.gpu.queue.submit([enc.finish()]);
+        self.gpu.wait("render")
+    }
+}
