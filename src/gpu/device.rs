@@ -4,20 +4,22 @@
 //! packed words of [`super::pack`], the image light's cubes and equirectangular map, the
 //! scene's texture pool. Produces: the device and queue with its capability flags (f32
 //! filtering, largest texture), the shader module, and the buffers, textures and samplers
-//! the pipelines bind ([`SceneBuffers`], [`ImageLight`], the material textures).
+//! the pipelines bind ([`SceneBuffers`], [`IblTextures`], the material textures).
 //!
 //! Why here: every texel-format decision (Rgba32Float where the adapter filters f32, else
 //! Rgba16Float clamped at 65504) and every `create_*_with_data` lives in one place, shared by
 //! the renderer and the compute kernels, so both see the very same uploads.
 
-use super::pack::{self, Draw, TEXTURED_VERTEX_WORDS};
-use super::{INSTALL_HINT, SHADER};
+use super::pack::{self, Draw, SHADER, TEXTURED_VERTEX_WORDS};
 use crate::env::ibl::Ibl;
 use crate::error::{Error, Result};
 use crate::scene::Scene;
 use crate::texture::{TextureSet, Wrap};
 use glam::Vec3;
 use wgpu::util::DeviceExt;
+
+/// What to tell a user with no Vulkan adapter.
+pub const INSTALL_HINT: &str = "install a Vulkan driver, e.g. Mesa's software lavapipe (Debian/Ubuntu: apt-get install mesa-vulkan-drivers)";
 
 /// A Vulkan device and what it can do.
 pub(super) struct Gpu {
@@ -258,7 +260,7 @@ impl Gpu {
 }
 
 /// The image light on the device (group 0, bindings 4–9).
-pub(super) struct ImageLight {
+pub(super) struct IblTextures {
     /// The prefiltered specular cube, all levels.
     pub specular: wgpu::Texture,
     /// The equirectangular map itself: the background, as on the CPU.
@@ -274,7 +276,7 @@ pub(super) struct ImageLight {
 
 impl Gpu {
     /// Upload the image light (black 1×1 stand-ins without one).
-    pub fn image_light(&self, ibl: Option<&Ibl>) -> Result<ImageLight> {
+    pub fn image_light(&self, ibl: Option<&Ibl>) -> Result<IblTextures> {
         let ((spec_size, spec_levels), (irr_size, irr_levels)) = pack::image_light_cubes(ibl)?;
         let specular = self.cube("specular", spec_size, &spec_levels);
         let environment = match ibl {
@@ -305,7 +307,7 @@ impl Gpu {
             min_filter: wgpu::FilterMode::Linear,
             ..Default::default()
         });
-        Ok(ImageLight {
+        Ok(IblTextures {
             specular,
             environment,
             irradiance,

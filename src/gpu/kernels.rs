@@ -13,8 +13,8 @@ use super::device::Gpu;
 use super::pack::v4;
 use super::pipelines::{sampler_entry, storage_entry, texture_entry};
 use super::readback::{map_read, rgb_of_rgba};
+use crate::brdf::{self, BrdfParams, KMode};
 use crate::error::{Error, Result};
-use crate::shade::brdf::{self, BrdfParams, KMode};
 use crate::texture::TextureSet;
 use glam::Vec3;
 

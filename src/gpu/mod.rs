@@ -3,7 +3,7 @@
 //!
 //! Takes: a [`Scene`] and the prepared [`Ibl`] the CPU renderer uses. Produces: a
 //! [`GpuFrame`] — row-major linear radiance and triangle ids, like
-//! [`crate::render::Frame::linear`] and [`crate::render::Frame::id_rows`] — plus the adapter
+//! [`crate::frame::Frame::linear`] and [`crate::frame::Frame::id_rows`] — plus the adapter
 //! name and the time of the render (submit + wait) and of the readback (copy + map).
 //!
 //! What is uploaded, once, by [`GpuRenderer::new`]:
@@ -60,9 +60,9 @@
 //! Vulkan's (see [`crate::env::cubemap`]); the driver filters seamlessly across faces, where
 //! the CPU uses bordered faces: the two agree except within a texel of the 8 cube corners.
 //!
-//! The WGSL ([`SHADER`], `pbr.wgsl`) is a term-by-term port of `shade::brdf`,
-//! `shade::lights` and `Ibl::shade8`; [`eval_cos_gpu`] runs its `eval_cos` in a compute pass
-//! so the tests can compare it with [`crate::shade::brdf::eval_cos`] directly.
+//! The WGSL ([`SHADER`], `pbr.wgsl`) is a term-by-term port of `brdf`,
+//! `brdf::lights` and `Ibl::shade8`; [`eval_cos_gpu`] runs its `eval_cos` in a compute pass
+//! so the tests can compare it with [`crate::brdf::eval_cos`] directly.
 //!
 //! Conventions that match the CPU rasterizer by construction: Vulkan's pixel centres at
 //! +½ and top-left fill rule, counter-clockwise front faces in NDC (y up) with back faces
@@ -91,26 +91,21 @@ mod pack;
 mod pipelines;
 mod readback;
 
+pub use device::INSTALL_HINT;
 pub use kernels::{BrdfCase, eval_cos_gpu, sample_texture_gpu};
+pub use pack::SHADER;
 
 use crate::env::ibl::Ibl;
 use crate::error::{Error, Result};
 use crate::scene::Scene;
 use device::Gpu;
 use glam::Vec3;
-use pack::Draw;
-use pipelines::Pipelines;
+use pipelines::{Drawables, Pipelines};
 use readback::Targets;
 use std::time::Instant;
 
-/// The WGSL source of every pass (geometry, background, BRDF kernel).
-pub const SHADER: &str = include_str!("pbr.wgsl");
-
-/// What to tell a user with no Vulkan adapter.
-pub const INSTALL_HINT: &str = "install a Vulkan driver, e.g. Mesa's software lavapipe (Debian/Ubuntu: apt-get install mesa-vulkan-drivers)";
-
-/// Marks a pixel no triangle covers (as [`crate::shade::NO_TRIANGLE`]).
-pub const NO_TRIANGLE: u32 = crate::shade::NO_TRIANGLE;
+/// Marks a pixel no triangle covers (as [`crate::scene::NO_TRIANGLE`]).
+pub const NO_TRIANGLE: u32 = crate::scene::NO_TRIANGLE;
 
 /// A frame read back from the GPU.
 #[derive(Clone, Debug)]
@@ -145,13 +140,9 @@ pub struct GpuRenderer {
     width: u32,
     height: u32,
     pipelines: Pipelines,
-    bind_group: wgpu::BindGroup,
-    /// Group 1 per material (its five textures and samplers); textured scenes only.
-    material_groups: Vec<wgpu::BindGroup>,
+    drawables: Drawables,
     /// Every texture of `scene.textures`, in pool order.
     textures: Vec<wgpu::Texture>,
-    vertices: wgpu::Buffer,
-    draws: Vec<Draw>,
     targets: Targets,
 }
 
@@ -189,11 +180,13 @@ impl GpuRenderer {
             width,
             height,
             pipelines,
-            bind_group,
-            material_groups,
+            drawables: Drawables {
+                bind_group,
+                material_groups,
+                vertices: buffers.vertices,
+                draws: buffers.draws,
+            },
             textures,
-            vertices: buffers.vertices,
-            draws: buffers.draws,
             targets,
         })
     }
@@ -221,13 +214,26 @@ impl GpuRenderer {
             .collect()
     }
 
+    /// Read level `level` of material texture `tex` back from the device, row 0 first, as
+    /// RGBA f32 (f16 texels widened).
+    pub fn read_texture_level(&self, tex: usize, level: u32) -> Result<Vec<[f32; 4]>> {
+        let t = self
+            .textures
+            .get(tex)
+            .ok_or_else(|| Error::invalid(format!("no texture {tex}")))?;
+        readback::read_texture_level(&self.gpu, t, tex, level)
+    }
+
     /// Draw the frame and read it back.
     pub fn render(&self) -> Result<GpuFrame> {
         let t0 = Instant::now();
-        self.draw_frame()?;
+        self.pipelines
+            .draw_frame(&self.gpu, &self.drawables, &self.targets)?;
         let render_ms = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = Instant::now();
-        let (radiance, ids) = self.read_frame()?;
+        let (radiance, ids) = self
+            .targets
+            .read_frame(&self.gpu, self.width, self.height)?;
         let readback_ms = t1.elapsed().as_secs_f64() * 1e3;
         Ok(GpuFrame {
             width: self.width,

@@ -11,11 +11,15 @@
 //! assertions at the end of this file read the WGSL's values out of [`SHADER`] at compile
 //! time, so a layout changed on one side only does not build.
 
-use super::SHADER;
+use crate::brdf::BrdfParams;
 use crate::env::ibl::{DiffuseMode, Ibl};
 use crate::error::{Error, Result};
 use crate::scene::{EnvSource, LightKind, Scene};
 use glam::{Mat3, Vec3};
+
+/// The WGSL source of every pass (geometry, background, BRDF kernel): the layouts below
+/// are what it reads.
+pub const SHADER: &str = include_str!("pbr.wgsl");
 
 /// One WGSL `vec4<f32>` or `vec4<u32>` of a uniform or storage struct, as four words.
 pub(super) type Row = [u32; 4];
@@ -183,7 +187,7 @@ pub(super) fn material_rows(scene: &Scene) -> Vec<Row> {
     let f = |a: [f32; 4]| a.map(f32::to_bits);
     let mut rows = Vec::new();
     for m in &scene.materials {
-        let p = m.brdf();
+        let p = BrdfParams::from_material(m);
         rows.push(f(v4(p.f0, p.f90)));
         rows.push(f(v4(p.diffuse, p.roughness)));
         rows.push(f(v4(m.emissive, p.alpha)));
@@ -576,7 +580,7 @@ mod tests {
         assert_eq!(rows.len(), s.materials.len() * MATERIAL_ROWS);
         let bits = |a: [f32; 4]| a.map(f32::to_bits);
         for (m, r) in s.materials.iter().zip(rows.chunks_exact(MATERIAL_ROWS)) {
-            let p = m.brdf();
+            let p = BrdfParams::from_material(m);
             assert_eq!(r[0], bits([p.f0.x, p.f0.y, p.f0.z, p.f90]), "{}", m.name);
             assert_eq!(
                 r[1],

@@ -10,18 +10,15 @@
 //! of `pbr.wgsl` meet the Rust side; the depth conventions (reversed-Z, compare Greater for
 //! geometry, Equal for the background, draw order = triangle-id order) are all in this file.
 
-use super::device::{Gpu, ImageLight, SceneBuffers};
+use super::device::{Gpu, IblTextures, SceneBuffers};
 use super::pack::{
-    PLAIN_ATTRIBUTES, TEXTURE_SLOTS, TEXTURED_ATTRIBUTES, TEXTURED_VERTEX_WORDS, VERTEX_WORDS,
+    Draw, PLAIN_ATTRIBUTES, TEXTURE_SLOTS, TEXTURED_ATTRIBUTES, TEXTURED_VERTEX_WORDS, VERTEX_WORDS,
 };
-use super::{GpuRenderer, NO_TRIANGLE};
+use super::readback::{COLOR_FORMAT, DEPTH_FORMAT, ID_FORMAT, Targets};
 use crate::error::{Error, Result};
+use crate::scene::NO_TRIANGLE;
 use crate::scene::Scene;
 use crate::texture::TextureSet;
-
-pub(super) const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
-pub(super) const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
-pub(super) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// The material textures' slots, in pbr.wgsl's group 1 order (texture `k` at binding `k`,
 /// its sampler at `k + SLOTS`).
@@ -115,7 +112,7 @@ pub(super) fn frame_bind_group(
     dev: &wgpu::Device,
     layout: &wgpu::BindGroupLayout,
     buffers: &SceneBuffers,
-    light: &ImageLight,
+    light: &IblTextures,
 ) -> wgpu::BindGroup {
     let cube_view = |t: &wgpu::Texture| {
         t.create_view(&wgpu::TextureViewDescriptor {
@@ -373,12 +370,20 @@ fn attachment(view: &wgpu::TextureView, clear: wgpu::Color) -> wgpu::RenderPassC
     }
 }
 
-impl GpuRenderer {
+/// What one frame binds and draws: the frame's bind group, group 1 per material (its five
+/// textures and samplers; textured scenes only), the vertex buffer and the draw list.
+pub(super) struct Drawables {
+    pub bind_group: wgpu::BindGroup,
+    pub material_groups: Vec<wgpu::BindGroup>,
+    pub vertices: wgpu::Buffer,
+    pub draws: Vec<Draw>,
+}
+
+impl Pipelines {
     /// Record the frame's render pass (geometry draws in mesh order, then the background),
     /// submit it and wait until the GPU has finished.
-    pub(super) fn draw_frame(&self) -> Result<()> {
-        let dev = &self.gpu.device;
-        let t = &self.targets;
+    pub(super) fn draw_frame(&self, gpu: &Gpu, d: &Drawables, t: &Targets) -> Result<()> {
+        let dev = &gpu.device;
         let color_view = t.color.create_view(&Default::default());
         let id_view = t.ids.create_view(&Default::default());
         let no_triangle = wgpu::Color {
@@ -407,24 +412,23 @@ impl GpuRenderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_bind_group(0, &self.bind_group, &[]);
-            pass.set_vertex_buffer(0, self.vertices.slice(..));
-            let p = &self.pipelines;
-            for d in &self.draws {
-                let pipeline = match (&p.geometry_two_sided, d.double_sided) {
+            pass.set_bind_group(0, &d.bind_group, &[]);
+            pass.set_vertex_buffer(0, d.vertices.slice(..));
+            for draw in &d.draws {
+                let pipeline = match (&self.geometry_two_sided, draw.double_sided) {
                     (Some(two_sided), true) => two_sided,
-                    _ => &p.geometry,
+                    _ => &self.geometry,
                 };
                 pass.set_pipeline(pipeline);
-                if let Some(g) = self.material_groups.get(d.material) {
+                if let Some(g) = d.material_groups.get(draw.material) {
                     pass.set_bind_group(1, g, &[]);
                 }
-                pass.draw(d.first..d.first + d.count, 0..1);
+                pass.draw(draw.first..draw.first + draw.count, 0..1);
             }
-            pass.set_pipeline(&p.background);
+            pass.set_pipeline(&self.background);
             pass.draw(0..3, 0..1);
         }
-        self.gpu.queue.submit([enc.finish()]);
-        self.gpu.wait("render")
+        gpu.queue.submit([enc.finish()]);
+        gpu.wait("render")
     }
 }

@@ -9,13 +9,15 @@
 //! ([`super::pack::padded_row`]) and maps them asynchronously; the render targets, their
 //! readback buffers and all the un-padding live together so the sizes agree by construction.
 
-use super::GpuRenderer;
-use super::device::gpu_error;
+use super::device::{Gpu, gpu_error};
 use super::pack::padded_row;
-use super::pipelines::{COLOR_FORMAT, DEPTH_FORMAT, ID_FORMAT};
 use crate::error::{Error, Result};
 use glam::Vec3;
 use std::sync::mpsc;
+
+pub(super) const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+pub(super) const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
+pub(super) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// The render targets of one frame size and the buffers they are copied to.
 pub(super) struct Targets {
@@ -156,40 +158,58 @@ pub(super) fn rgba_texels(words: &[u32], bytes_per_texel: u32) -> Vec<[f32; 4]> 
     }
 }
 
-impl GpuRenderer {
-    /// Copy both targets of the last frame to their buffers, map them and unpack: the
-    /// radiance and the triangle ids, row-major, y = 0 at the top.
-    pub(super) fn read_frame(&self) -> Result<(Vec<Vec3>, Vec<u32>)> {
-        let t = &self.targets;
-        let size = (self.width, self.height);
-        let mut enc = self.gpu.device.create_command_encoder(&Default::default());
+impl Targets {
+    /// Copy both targets of the last frame (`width × height`) to their buffers, map them
+    /// and unpack: the radiance and the triangle ids, row-major, y = 0 at the top.
+    pub(super) fn read_frame(
+        &self,
+        gpu: &Gpu,
+        width: u32,
+        height: u32,
+    ) -> Result<(Vec<Vec3>, Vec<u32>)> {
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
         for (tex, buf, bpp) in [
-            (&t.color, &t.color_readback, COLOR_BYTES),
-            (&t.ids, &t.id_readback, ID_BYTES),
+            (&self.color, &self.color_readback, COLOR_BYTES),
+            (&self.ids, &self.id_readback, ID_BYTES),
         ] {
-            copy_to_buffer(&mut enc, (tex, 0), buf, padded_row(self.width * bpp), size);
+            copy_to_buffer(
+                &mut enc,
+                (tex, 0),
+                buf,
+                padded_row(width * bpp),
+                (width, height),
+            );
         }
-        self.gpu.queue.submit([enc.finish()]);
-        let color_words = self.map_rows(&t.color_readback, COLOR_BYTES)?;
-        let id_words = self.map_rows(&t.id_readback, ID_BYTES)?;
+        gpu.queue.submit([enc.finish()]);
+        let color_words = map_rows(gpu, &self.color_readback, COLOR_BYTES, width, height)?;
+        let id_words = map_rows(gpu, &self.id_readback, ID_BYTES, width, height)?;
         Ok((rgb_of_rgba(&color_words), id_words))
     }
+}
 
-    /// Map a readback buffer and return its rows without the alignment padding, as words.
-    fn map_rows(&self, buf: &wgpu::Buffer, bytes_per_pixel: u32) -> Result<Vec<u32>> {
-        let words = map_read(&self.gpu.device, buf)?;
-        let row_words = (padded_row(self.width * bytes_per_pixel) / 4) as usize;
-        let used = (self.width * bytes_per_pixel / 4) as usize;
-        Ok(unpad_rows(&words, row_words, used, self.height as usize))
-    }
+/// Map a readback buffer and return its rows without the alignment padding, as words.
+fn map_rows(
+    gpu: &Gpu,
+    buf: &wgpu::Buffer,
+    bytes_per_pixel: u32,
+    width: u32,
+    height: u32,
+) -> Result<Vec<u32>> {
+    let words = map_read(&gpu.device, buf)?;
+    let row_words = (padded_row(width * bytes_per_pixel) / 4) as usize;
+    let used = (width * bytes_per_pixel / 4) as usize;
+    Ok(unpad_rows(&words, row_words, used, height as usize))
+}
 
-    /// Read level `level` of material texture `tex` back from the device, row 0 first, as
-    /// RGBA f32 (f16 texels widened).
-    pub fn read_texture_level(&self, tex: usize, level: u32) -> Result<Vec<[f32; 4]>> {
-        let t = self
-            .textures
-            .get(tex)
-            .ok_or_else(|| Error::invalid(format!("no texture {tex}")))?;
+/// Read level `level` of material texture `t` (number `tex`, for messages) back from the
+/// device, row 0 first, as RGBA f32 (f16 texels widened).
+pub(super) fn read_texture_level(
+    gpu: &Gpu,
+    t: &wgpu::Texture,
+    tex: usize,
+    level: u32,
+) -> Result<Vec<[f32; 4]>> {
+    {
         if level >= t.mip_level_count() {
             return Err(Error::invalid(format!(
                 "texture {tex} has no level {level}"
@@ -198,11 +218,11 @@ impl GpuRenderer {
         let (w, h) = ((t.width() >> level).max(1), (t.height() >> level).max(1));
         let bpp = t.format().block_copy_size(None).unwrap_or(16);
         let row = padded_row(w * bpp);
-        let dev = &self.gpu.device;
+        let dev = &gpu.device;
         let buf = readback_buffer(dev, "texture readback", row, h);
         let mut enc = dev.create_command_encoder(&Default::default());
         copy_to_buffer(&mut enc, (t, level), &buf, row, (w, h));
-        self.gpu.queue.submit([enc.finish()]);
+        gpu.queue.submit([enc.finish()]);
         let words = map_read(dev, &buf)?;
         let used = (w * bpp / 4) as usize;
         let texels = unpad_rows(&words, (row / 4) as usize, used, h as usize);
