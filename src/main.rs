@@ -1,14 +1,17 @@
 //! The `specula` command line: `main` parses, `run` does the job, errors become one line on
 //! stderr and exit code 2.
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
+use specula::bench::median_min_max;
+use specula::env::PrepareReport;
 use specula::env::ibl::{DiffuseMode, Ibl, IblSettings};
 use specula::error::{Error, Result};
 use specula::render::{RenderOptions, Stats};
 use specula::scene::{self, Scene};
 use specula::shade::{DebugView, ImageLight};
 use specula::{output, render, resolve};
-use std::path::PathBuf;
+use std::fmt;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -50,19 +53,54 @@ struct BenchArgs {
     replot: bool,
 }
 
+/// The scene and how it is run, shared by `render`, `reference` and `view`.
 #[derive(clap::Args)]
-struct ViewArgs {
-    /// Scene file (.toml) or built-in scene name.
+struct SceneArgs {
+    /// Scene file (.toml) or built-in scene name (see `specula scenes`).
     scene: String,
-    /// Window width (default: the scene's image width).
+    /// Image width in pixels (overrides the scene's).
     #[arg(long)]
     width: Option<u32>,
-    /// Window height (default: the scene's image height).
+    /// Image height in pixels (overrides the scene's).
     #[arg(long)]
     height: Option<u32>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+}
+
+/// `on` or `off`.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum OnOff {
+    On,
+    Off,
+}
+
+impl OnOff {
+    fn is_on(self) -> bool {
+        self == OnOff::On
+    }
+    fn name(self) -> &'static str {
+        if self.is_on() { "on" } else { "off" }
+    }
+}
+
+/// `render --backend`.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Backend {
+    Cpu,
+    Wgpu,
+}
+
+/// The window is the image: `view` says so in the help of `--width` and `--height`.
+#[derive(clap::Args)]
+#[command(
+    mut_arg("width", |a| a.help("Window width (default: the scene's image width)")),
+    mut_arg("height", |a| a.help("Window height (default: the scene's image height)"))
+)]
+struct ViewArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
     /// Render N frames (the last at full quality), then exit.
     #[arg(long)]
     frames: Option<u32>,
@@ -73,8 +111,6 @@ struct ViewArgs {
 
 #[derive(clap::Args)]
 struct ReferenceArgs {
-    /// Scene file (.toml) or built-in scene name.
-    scene: String,
     /// Output EXR (linear radiance); the noise estimate goes next to it as .noise.json.
     #[arg(short, long, default_value = "reference.exr")]
     output: PathBuf,
@@ -83,8 +119,8 @@ struct ReferenceArgs {
     spp: u32,
     /// Shadow rays for light and environment (`on`: the true one-bounce image) or none
     /// (`off`: exactly the integral the rasterizer approximates).
-    #[arg(long, default_value = "on", value_parser = ["on", "off"])]
-    visibility: String,
+    #[arg(long, value_enum, default_value_t = OnOff::On)]
+    visibility: OnOff,
     /// Sample each pixel at its centre only (the rasterizer's sample point) instead of
     /// integrating its area: isolates shading error from edge aliasing.
     #[arg(long)]
@@ -92,12 +128,8 @@ struct ReferenceArgs {
     /// Random seed (the image is the same for a seed whatever the thread count).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    #[arg(long)]
-    width: Option<u32>,
-    #[arg(long)]
-    height: Option<u32>,
-    #[arg(long)]
-    threads: Option<usize>,
+    #[command(flatten)]
+    scene: SceneArgs,
     /// No progress bar.
     #[arg(short, long)]
     quiet: bool,
@@ -130,11 +162,11 @@ struct IblArgs {
     #[arg(long)]
     ibl_mips: Option<u32>,
     /// Diffuse irradiance representation.
-    #[arg(long, value_parser = ["sh9", "cubemap"])]
-    ibl_diffuse: Option<String>,
+    #[arg(long, value_enum)]
+    ibl_diffuse: Option<DiffuseMode>,
     /// Multiple-scattering energy compensation.
-    #[arg(long, value_parser = ["on", "off"])]
-    ibl_multiscatter: Option<String>,
+    #[arg(long, value_enum)]
+    ibl_multiscatter: Option<OnOff>,
 }
 
 impl IblArgs {
@@ -150,14 +182,10 @@ impl IblArgs {
             s.specular_mips = v;
         }
         if let Some(v) = &self.ibl_diffuse {
-            s.diffuse = if v == "cubemap" {
-                DiffuseMode::Cubemap
-            } else {
-                DiffuseMode::Sh9
-            };
+            s.diffuse = v.clone();
         }
-        if let Some(v) = &self.ibl_multiscatter {
-            s.multiscatter = v == "on";
+        if let Some(v) = self.ibl_multiscatter {
+            s.multiscatter = v.is_on();
         }
         s
     }
@@ -165,20 +193,12 @@ impl IblArgs {
 
 #[derive(clap::Args)]
 struct RenderArgs {
-    /// Scene file (.toml) or built-in scene name (see `specula scenes`).
-    scene: String,
     /// Output image; .png (8-bit sRGB, tone mapped) or .exr (linear radiance, f32).
     #[arg(short, long, default_value = "out.png")]
     output: PathBuf,
-    /// Image width in pixels (overrides the scene's).
-    #[arg(long)]
-    width: Option<u32>,
-    /// Image height in pixels (overrides the scene's).
-    #[arg(long)]
-    height: Option<u32>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    // After `output`: `--help` lists the options in the order they always had.
+    #[command(flatten)]
+    scene: SceneArgs,
     /// Render the frame N times after loading and preparing once; print the median.
     #[arg(long, default_value_t = 1)]
     repeat: u32,
@@ -200,11 +220,11 @@ struct RenderArgs {
     #[arg(long)]
     no_skips: bool,
     /// Debug view: normals, base-color, roughness, metallic, depth, overdraw, tiles.
-    #[arg(long, value_parser = ["off", "normals", "base-color", "roughness", "metallic", "depth", "overdraw", "tiles"], default_value = "off")]
-    debug: String,
+    #[arg(long, value_enum, default_value_t = DebugView::Off)]
+    debug: DebugView,
     /// Renderer: the CPU rasterizer, or wgpu on a Vulkan driver (needs `--features gpu`).
-    #[arg(long, default_value = "cpu", value_parser = ["cpu", "wgpu"])]
-    backend: String,
+    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    backend: Backend,
     #[command(flatten)]
     ibl: IblArgs,
 }
@@ -245,10 +265,10 @@ fn run(cli: Cli) -> Result<()> {
 #[cfg(feature = "window")]
 fn view_cmd(a: ViewArgs) -> Result<()> {
     specula::view::run(&specula::view::ViewConfig {
-        scene: a.scene,
-        width: a.width,
-        height: a.height,
-        threads: a.threads,
+        scene: a.scene.scene,
+        width: a.scene.width,
+        height: a.scene.height,
+        threads: a.scene.threads,
         frames: a.frames,
         screenshot: a.screenshot,
     })
@@ -261,56 +281,90 @@ fn view_cmd(_: ViewArgs) -> Result<()> {
     ))
 }
 
-fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
-    if threads == Some(0) {
-        return Err(Error::invalid("--threads must be at least 1"));
-    }
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0))
-        .build()
-        .map_err(|e| Error::invalid(format!("cannot start threads: {e}")))
+/// A warning on stderr, one line, as every command prints them.
+fn warn(msg: impl fmt::Display) {
+    eprintln!("specula: warning: {msg}");
 }
 
-fn ms(d: Duration) -> String {
-    format!("{:.2} ms", d.as_secs_f64() * 1e3)
+fn warn_all(warnings: &[String]) {
+    warnings.iter().for_each(warn);
 }
 
-fn load_scene(name: &str, width: Option<u32>, height: Option<u32>) -> Result<Scene> {
-    let mut scene = scene::load(name)?;
-    if let Some(w) = width {
-        scene.image.width = w;
+impl SceneArgs {
+    /// The worker threads of `--threads`.
+    fn thread_pool(&self) -> Result<rayon::ThreadPool> {
+        if self.threads == Some(0) {
+            return Err(Error::invalid("--threads must be at least 1"));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(self.threads.unwrap_or(0))
+            .build()
+            .map_err(|e| Error::invalid(format!("cannot start threads: {e}")))
     }
-    if let Some(h) = height {
-        scene.image.height = h;
+
+    /// The scene at the size asked for; its warnings are printed.
+    fn load(&self) -> Result<Scene> {
+        let mut scene = scene::load(&self.scene)?;
+        if let Some(w) = self.width {
+            scene.image.width = w;
+        }
+        if let Some(h) = self.height {
+            scene.image.height = h;
+        }
+        scene::validate_size(scene.image.width, scene.image.height).map_err(Error::invalid)?;
+        warn_all(&scene.warnings);
+        Ok(scene)
     }
-    scene::validate_size(scene.image.width, scene.image.height).map_err(Error::invalid)?;
-    for w in &scene.warnings {
-        eprintln!("specula: warning: {w}");
-    }
-    Ok(scene)
 }
 
-/// Prepare the scene's image light (from the disk cache when possible). Returns it and a
-/// line for the report; `None` when the environment gives no light and no background.
-fn prepare_ibl(scene: &Scene, settings: &IblSettings) -> Result<(Option<Ibl>, String)> {
-    if !specula::env::needs_preparing(&scene.environment) {
-        return Ok((None, "skipped (no environment light or background)".into()));
+/// Milliseconds, printed as `12.34 ms`.
+struct Ms(f64);
+
+impl fmt::Display for Ms {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(f, "{:.2} ms", self.0)
     }
-    let (ibl, report) = Ibl::prepare(&scene.environment, settings)?;
-    for w in &report.warnings {
-        eprintln!("specula: warning: {w}");
+}
+
+fn ms(d: Duration) -> Ms {
+    Ms(d.as_secs_f64() * 1e3)
+}
+
+/// How the image light was prepared: the `prepare` line of the stage reports.
+struct Prepared {
+    /// `None`: nothing to prepare (no environment light or background).
+    report: Option<PrepareReport>,
+    settings: IblSettings,
+}
+
+impl fmt::Display for Prepared {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        let Some(report) = &self.report else {
+            return write!(f, "skipped (no environment light or background)");
+        };
+        let s = &self.settings;
+        write!(
+            f,
+            "{} (image light, {:?}; cubemap {}², {} roughness levels, {} samples, {:?} diffuse, multiscatter {})",
+            ms(Duration::from_secs_f64(report.seconds)),
+            report.cache,
+            s.face_size,
+            s.specular_mips,
+            s.prefilter_samples,
+            s.diffuse,
+            if s.multiscatter { "on" } else { "off" }
+        )
     }
-    let line = format!(
-        "{} (image light, {:?}; cubemap {}², {} roughness levels, {} samples, {:?} diffuse, multiscatter {})",
-        ms(Duration::from_secs_f64(report.seconds)),
-        report.cache,
-        settings.face_size,
-        settings.specular_mips,
-        settings.prefilter_samples,
-        settings.diffuse,
-        if settings.multiscatter { "on" } else { "off" }
-    );
-    Ok((Some(ibl), line))
+}
+
+/// Prepare the scene's image light (from the disk cache when possible) and print its
+/// warnings; `None` when the environment gives no light and no background.
+fn prepare_light(scene: &Scene, settings: IblSettings) -> Result<(Option<Ibl>, Prepared)> {
+    let (ibl, report) = specula::env::prepare_scene_light(&scene.environment, &settings)?.unzip();
+    if let Some(r) = &report {
+        warn_all(&r.warnings);
+    }
+    Ok((ibl, Prepared { report, settings }))
 }
 
 fn reference_cmd(a: ReferenceArgs) -> Result<()> {
@@ -327,14 +381,12 @@ fn reference_cmd(a: ReferenceArgs) -> Result<()> {
             ))
         }
     })?;
-    let pool = thread_pool(a.threads)?;
-    let scene = load_scene(&a.scene, a.width, a.height)?;
+    let pool = a.scene.thread_pool()?;
+    let scene = a.scene.load()?;
     let (env, warnings) = specula::env::load::load_environment(&scene.environment)?;
-    for w in &warnings {
-        eprintln!("specula: warning: {w}");
-    }
+    warn_all(&warnings);
     let mut settings = specula::pathtrace::ReferenceSettings::for_scene(&scene, a.spp);
-    settings.visibility = a.visibility == "on";
+    settings.visibility = a.visibility.is_on();
     settings.seed = a.seed;
     settings.pixel_centres = a.pixel_centres;
     let img = pool.install(|| {
@@ -346,7 +398,7 @@ fn reference_cmd(a: ReferenceArgs) -> Result<()> {
         img.width,
         img.height,
         img.spp,
-        a.visibility,
+        a.visibility.name(),
         img.seconds,
         img.samples_per_sec / 1e6,
         img.bvh_seconds * 1e3,
@@ -355,10 +407,10 @@ fn reference_cmd(a: ReferenceArgs) -> Result<()> {
         specula::pathtrace::noise_path(&a.output).display()
     );
     if img.rejected_samples > 0 {
-        eprintln!(
-            "specula: warning: {} non-finite or negative samples were replaced by 0",
+        warn(format_args!(
+            "{} non-finite or negative samples were replaced by 0",
             img.rejected_samples
-        );
+        ));
     }
     Ok(())
 }
@@ -389,140 +441,179 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     if a.repeat == 0 {
         return Err(Error::invalid("--repeat must be at least 1"));
     }
-    let pool = thread_pool(a.threads)?;
+    let pool = a.scene.thread_pool()?;
     let t_load = Instant::now();
-    let scene = load_scene(&a.scene, a.width, a.height)?;
-    let load_time = t_load.elapsed();
-    let (ibl, prep) = prepare_ibl(&scene, &a.ibl.settings())?;
+    let scene = a.scene.load()?;
+    let load = t_load.elapsed();
+    let (ibl, prepared) = prepare_light(&scene, a.ibl.settings())?;
     let (w, h) = (scene.image.width, scene.image.height);
     let exposure = a.exposure.unwrap_or(scene.image.exposure);
     if !exposure.is_finite() {
         return Err(Error::invalid("--exposure must be finite"));
     }
-    if a.backend == "wgpu" {
+    if a.backend == Backend::Wgpu {
         #[cfg(feature = "gpu")]
-        return render_with_wgpu(&scene, ibl.as_ref(), &prep, &a, format, exposure);
+        return render_with_wgpu(&scene, ibl.as_ref(), &prepared, &a, format, exposure);
         #[cfg(not(feature = "gpu"))]
         return Err(Error::invalid(
             "--backend wgpu: built without the `gpu` feature: cargo build --features gpu",
         ));
     }
 
-    let debug = DebugView::parse(&a.debug).unwrap_or_default();
     // False-colour debug views are shown as they are: no exposure, no tone curve.
-    let (exposure, tonemap) = if debug.is_false_colour() {
+    let (exposure, tonemap) = if a.debug.is_false_colour() {
         (0.0, scene::Tonemap::None)
     } else {
         (exposure, scene.image.tonemap)
     };
-    let mut frames: Vec<(render::Frame, Stats)> = Vec::new();
-    let mut totals_all: Vec<Duration> = Vec::new();
+    let base = if a.no_skips {
+        RenderOptions::NO_SKIPS
+    } else {
+        RenderOptions::ALL_SKIPS
+    };
+    let opts = RenderOptions {
+        debug: a.debug,
+        ssaa: a.ssaa,
+        ibl_mc_samples: a.ibl_mc,
+        ..base
+    };
+    let light = ibl.as_ref().map(|i| i as &dyn ImageLight);
+    let mut last: Option<(render::Frame, Stats)> = None;
+    let mut totals_ms = Vec::new();
     pool.install(|| {
         for _ in 0..a.repeat {
-            let light = ibl.as_ref().map(|i| i as &dyn ImageLight);
-            let base = if a.no_skips {
-                RenderOptions::NO_SKIPS
-            } else {
-                RenderOptions::ALL_SKIPS
-            };
-            let opts = RenderOptions {
-                debug,
-                ssaa: a.ssaa,
-                ibl_mc_samples: a.ibl_mc,
-                ..base
-            };
             // Keep only the last frame: a dropped frame's buffers are reused by the next.
-            frames.clear();
+            drop(last.take());
             let (f, st) = render::render(&scene, w, h, light, opts);
-            totals_all.push(st.total());
-            frames.push((f, st));
+            totals_ms.push(st.total().as_secs_f64() * 1e3);
+            last = Some((f, st));
         }
     });
-    let mut totals = totals_all;
-    totals.sort();
-    let median = totals[totals.len() / 2];
-    let (frame, stats) = frames.pop().expect("at least one frame");
+    let (frame, stats) = last.expect("at least one frame");
 
     let t_out = Instant::now();
-    let resolve_t;
-    match format {
+    let t = Instant::now();
+    let resolve_t = match format {
         output::Format::Png => {
-            let t = Instant::now();
             let rgb = pool.install(|| resolve::resolve(&frame, exposure, tonemap));
-            resolve_t = t.elapsed();
+            let resolve_t = t.elapsed();
             output::write_png_rgb8(&a.output, w, h, &rgb)?;
+            resolve_t
         }
         output::Format::Exr => {
-            let t = Instant::now();
             let lin = frame.linear();
-            resolve_t = t.elapsed();
+            let resolve_t = t.elapsed();
             output::write_exr(&a.output, w, h, &lin)?;
+            resolve_t
         }
-    }
+    };
     let out_time = t_out.elapsed();
 
     if !a.quiet {
-        println!(
-            "rendered '{}' {}x{}: {} triangles, {} lights, {} threads -> {}",
-            scene.name,
-            w,
-            h,
-            scene.triangle_count(),
-            scene.lights.len(),
-            pool.current_num_threads(),
-            a.output.display()
-        );
-        println!("  load       {}", ms(load_time));
-        println!("  prepare    {prep}");
-        println!("  transform  {}", ms(stats.transform));
-        println!(
-            "  setup+bin  {}  ({} set up, {} culled: {} frustum, {} back-face, {} zero-area; {} clipped)",
-            ms(stats.front_end),
-            stats.front.raster_tris,
-            stats.front.culled_frustum + stats.front.culled_backface + stats.front.culled_zero_area,
-            stats.front.culled_frustum,
-            stats.front.culled_backface,
-            stats.front.culled_zero_area,
-            stats.front.clipped
-        );
-        println!(
-            "  tiles      {}  (raster {} + shade {} CPU time; {} empty tiles)",
-            ms(stats.tiles),
-            ms(stats.raster_cpu),
-            ms(stats.shade_cpu),
-            stats.tiles_empty
-        );
-        let lanes_per_px = stats.shaded_lanes as f64 / stats.visible_pixels.max(1) as f64;
-        println!(
-            "  shading    {} visible pixels, {:.3} shader lanes per visible pixel (1 + helper lanes)",
-            stats.visible_pixels, lanes_per_px
-        );
-        println!(
-            "  skips      shader variant '{}'; {:.2} lights evaluated per visible pixel (of {}); 8x8 blocks: {} full, {} partial, {} rejected by edges, {} by hierarchical depth; {} black background spans not written",
-            stats.variant.map(|v| v.name()).unwrap_or("-"),
-            stats.lights_per_pixel(),
-            scene.lights.len(),
-            stats.raster.blocks_full,
-            stats.raster.blocks_partial,
-            stats.raster.blocks_rejected,
-            stats.raster.blocks_hiz_rejected,
-            stats.background_spans_skipped
-        );
-        println!("  resolve    {}", ms(resolve_t));
-        println!("  write      {}", ms(out_time.saturating_sub(resolve_t)));
-        if a.repeat > 1 {
-            println!(
-                "  frame      median {} of {} runs (min {}, max {})",
-                ms(median),
-                a.repeat,
-                ms(totals[0]),
-                ms(totals[totals.len() - 1])
-            );
-        } else {
-            println!("  frame      {}", ms(median));
-        }
+        let report = StageReport {
+            scene: &scene,
+            threads: pool.current_num_threads(),
+            output: &a.output,
+            load,
+            prepared: &prepared,
+            stats: &stats,
+            resolve: resolve_t,
+            write: out_time.saturating_sub(resolve_t),
+            frame_ms: median_min_max(&mut totals_ms),
+            runs: a.repeat,
+        };
+        print!("{report}");
     }
     Ok(())
+}
+
+/// What `specula render` (CPU) prints: one line per stage of the last frame.
+struct StageReport<'a> {
+    scene: &'a Scene,
+    threads: usize,
+    output: &'a Path,
+    load: Duration,
+    prepared: &'a Prepared,
+    stats: &'a Stats,
+    resolve: Duration,
+    /// Writing the file, without the resolve.
+    write: Duration,
+    /// Median, min and max frame time over `runs` frames.
+    frame_ms: (f64, f64, f64),
+    runs: u32,
+}
+
+impl fmt::Display for StageReport<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        let (scene, st) = (self.scene, self.stats);
+        let (fr, raster) = (&st.front, &st.raster);
+        writeln!(
+            f,
+            "rendered '{}' {}x{}: {} triangles, {} lights, {} threads -> {}",
+            scene.name,
+            scene.image.width,
+            scene.image.height,
+            scene.triangle_count(),
+            scene.lights.len(),
+            self.threads,
+            self.output.display()
+        )?;
+        writeln!(f, "  load       {}", ms(self.load))?;
+        writeln!(f, "  prepare    {}", self.prepared)?;
+        writeln!(f, "  transform  {}", ms(st.transform))?;
+        writeln!(
+            f,
+            "  setup+bin  {}  ({} set up, {} culled: {} frustum, {} back-face, {} zero-area; {} clipped)",
+            ms(st.front_end),
+            fr.raster_tris,
+            fr.culled_frustum + fr.culled_backface + fr.culled_zero_area,
+            fr.culled_frustum,
+            fr.culled_backface,
+            fr.culled_zero_area,
+            fr.clipped
+        )?;
+        writeln!(
+            f,
+            "  tiles      {}  (raster {} + shade {} CPU time; {} empty tiles)",
+            ms(st.tiles),
+            ms(st.raster_cpu),
+            ms(st.shade_cpu),
+            st.tiles_empty
+        )?;
+        writeln!(
+            f,
+            "  shading    {} visible pixels, {:.3} shader lanes per visible pixel (1 + helper lanes)",
+            st.visible_pixels,
+            st.shaded_lanes as f64 / st.visible_pixels.max(1) as f64
+        )?;
+        writeln!(
+            f,
+            "  skips      shader variant '{}'; {:.2} lights evaluated per visible pixel (of {}); 8x8 blocks: {} full, {} partial, {} rejected by edges, {} by hierarchical depth; {} black background spans not written",
+            st.variant.map(|v| v.name()).unwrap_or("-"),
+            st.lights_per_pixel(),
+            scene.lights.len(),
+            raster.blocks_full,
+            raster.blocks_partial,
+            raster.blocks_rejected,
+            raster.blocks_hiz_rejected,
+            st.background_spans_skipped
+        )?;
+        writeln!(f, "  resolve    {}", ms(self.resolve))?;
+        writeln!(f, "  write      {}", ms(self.write))?;
+        let (median, min, max) = self.frame_ms;
+        if self.runs > 1 {
+            writeln!(
+                f,
+                "  frame      median {} of {} runs (min {}, max {})",
+                Ms(median),
+                self.runs,
+                Ms(min),
+                Ms(max)
+            )
+        } else {
+            writeln!(f, "  frame      {}", Ms(median))
+        }
+    }
 }
 
 /// `render --backend wgpu`: upload once, render `--repeat` times on the Vulkan adapter,
@@ -531,7 +622,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
 fn render_with_wgpu(
     scene: &Scene,
     ibl: Option<&Ibl>,
-    prep: &str,
+    prepared: &Prepared,
     a: &RenderArgs,
     format: output::Format,
     exposure: f32,
@@ -544,12 +635,10 @@ fn render_with_wgpu(
     for _ in 0..a.repeat {
         frames.push(renderer.render()?);
     }
-    let median = |f: fn(&specula::gpu::GpuFrame) -> f64| {
-        let mut v: Vec<f64> = frames.iter().map(f).collect();
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    let (render_ms, readback_ms) = (median(|f| f.render_ms), median(|f| f.readback_ms));
+    let mut render: Vec<f64> = frames.iter().map(|f| f.render_ms).collect();
+    let mut readback: Vec<f64> = frames.iter().map(|f| f.readback_ms).collect();
+    let (render_ms, _, _) = median_min_max(&mut render);
+    let (readback_ms, _, _) = median_min_max(&mut readback);
     let frame = frames.pop().expect("at least one frame");
     match format {
         output::Format::Png => {
@@ -569,7 +658,7 @@ fn render_with_wgpu(
             scene.lights.len(),
             a.output.display()
         );
-        println!("  prepare    {prep}");
+        println!("  prepare    {prepared}");
         println!(
             "  upload     {} (device, pipelines, buffers, textures)",
             ms(upload)

@@ -504,3 +504,123 @@ fn the_stress_scene_renders_clean() {
     let (_, _, px) = read_exr(&r);
     assert!(px.iter().all(|c| c.is_finite() && c.min_element() >= 0.0));
 }
+
+#[test]
+fn the_stage_report_has_its_lines_in_order() {
+    let d = temp_dir("cli_report");
+    let out = d.join("r.png");
+    let o = specula(&[
+        "render",
+        "lights",
+        "-o",
+        out.to_str().unwrap(),
+        "--width",
+        "32",
+        "--height",
+        "18",
+        "--repeat",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    let starts = [
+        "rendered 'lights' 32x18: ",
+        "  load       ",
+        "  prepare    skipped (no environment light or background)",
+        "  transform  ",
+        "  setup+bin  ",
+        "  tiles      ",
+        "  shading    ",
+        "  skips      shader variant '",
+        "  resolve    ",
+        "  write      ",
+        "  frame      median ",
+    ];
+    assert_eq!(lines.len(), starts.len(), "{text}");
+    for (l, s) in lines.iter().zip(starts) {
+        assert!(l.starts_with(s), "{l:?} does not start with {s:?}\n{text}");
+    }
+    assert!(
+        lines[10].contains(" of 2 runs (min ") && text.ends_with(" ms)\n"),
+        "{text:?}"
+    );
+}
+
+#[test]
+fn option_values_keep_their_spellings() {
+    let d = temp_dir("cli_values");
+    let out = d.join("v.png");
+    let out = out.to_str().unwrap();
+    let small = ["--width", "16", "--height", "9", "-q", "-o", out];
+    let mut runs: Vec<Vec<&str>> = [
+        "off",
+        "normals",
+        "base-color",
+        "roughness",
+        "metallic",
+        "depth",
+        "overdraw",
+        "tiles",
+    ]
+    .iter()
+    .map(|v| vec!["--debug", v])
+    .collect();
+    runs.extend([
+        vec!["--backend", "cpu"],
+        vec!["--ibl-diffuse", "sh9", "--ibl-multiscatter", "on"],
+        vec!["--ibl-diffuse", "cubemap", "--ibl-multiscatter", "off"],
+    ]);
+    for r in &runs {
+        let args: Vec<&str> = ["render", "lights"]
+            .iter()
+            .chain(&small)
+            .chain(r)
+            .copied()
+            .collect();
+        let o = specula(&args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+    }
+    let exr = d.join("v.exr");
+    for vis in ["on", "off"] {
+        let o = specula(&[
+            "reference",
+            "lights",
+            "-q",
+            "--spp",
+            "1",
+            "--width",
+            "8",
+            "--height",
+            "8",
+            "--visibility",
+            vis,
+            "-o",
+            exr.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let t = String::from_utf8_lossy(&o.stdout);
+        assert!(t.contains(&format!("visibility {vis}:")), "{t}");
+    }
+    let o = specula(&["render", "lights", "--debug", "Normals"]);
+    assert_error(&o, &["'Normals'", "--debug"]);
+    assert!(
+        stderr(&o).contains(
+            "[possible values: off, normals, base-color, roughness, metallic, depth, overdraw, tiles]"
+        ),
+        "{}",
+        stderr(&o)
+    );
+    for (flag, bad, values) in [
+        ("--backend", "gpu", "[possible values: cpu, wgpu]"),
+        ("--ibl-diffuse", "sh", "[possible values: sh9, cubemap]"),
+        ("--ibl-multiscatter", "yes", "[possible values: on, off]"),
+    ] {
+        let o = specula(&["render", "lights", flag, bad]);
+        assert_error(&o, &[bad, flag]);
+        assert!(stderr(&o).contains(values), "{}", stderr(&o));
+    }
+    let o = specula(&["reference", "lights", "--visibility", "maybe"]);
+    assert_error(&o, &["'maybe'", "--visibility"]);
+    assert!(stderr(&o).contains("[possible values: on, off]"));
+}

@@ -26,7 +26,6 @@ use crate::env::ibl::DiffuseMode;
 use crate::error::{Error, Result};
 use crate::scene::{self, EnvSource, Scene};
 use std::path::{Path, PathBuf};
-use std::time::Duration;
 
 #[cfg(doc)]
 use crate::render::RenderOptions;
@@ -277,14 +276,17 @@ pub struct Results {
     pub notes: Vec<String>,
 }
 
-/// Median, min and max of durations in milliseconds (`v` not empty).
-pub fn median_ms(v: &[Duration]) -> (f64, f64, f64) {
-    let mut ms: Vec<f64> = v.iter().map(|d| d.as_secs_f64() * 1e3).collect();
-    median_min_max(&mut ms)
-}
-
-/// Median (upper middle), min and max of `v` (not empty); sorts `v`.
+/// Median, min and max of `v`: the one median of the bench and the CLI (`render
+/// --repeat`, `--backend wgpu`). Sorts `v` in place. The median of an even count is the
+/// upper of the two middle values (a measured value, not a mean of two).
+///
+/// Contract: `v` is not empty (panics otherwise) and holds no NaN (times are never NaN; a
+/// NaN would sort to an end and come back as min or max).
 pub fn median_min_max(v: &mut [f64]) -> (f64, f64, f64) {
+    debug_assert!(
+        !v.iter().any(|x| x.is_nan()),
+        "median_min_max: NaN in {v:?}"
+    );
     v.sort_by(f64::total_cmp);
     (v[v.len() / 2], v[0], v[v.len() - 1])
 }
@@ -338,4 +340,30 @@ pub fn run_config(config: &Config, out: &Path, command_line: &str) -> Result<Res
     }
     report::write_all(config, out, command_line, &res)?;
     Ok(res)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::median_min_max;
+
+    #[test]
+    fn median_of_odd_and_even_unsorted_lengths() {
+        assert_eq!(median_min_max(&mut [7.0]), (7.0, 7.0, 7.0));
+        let mut odd = [3.0, 1.0, 2.0];
+        assert_eq!(median_min_max(&mut odd), (2.0, 1.0, 3.0));
+        assert_eq!(odd, [1.0, 2.0, 3.0], "sorted in place");
+        // Even: the upper middle value.
+        assert_eq!(median_min_max(&mut [4.0, 1.0, 3.0, 2.0]), (3.0, 1.0, 4.0));
+        assert_eq!(median_min_max(&mut [0.5, 0.25]), (0.5, 0.25, 0.5));
+        assert_eq!(
+            median_min_max(&mut [5.0, 9.0, 1.0, 5.0, 2.0]),
+            (5.0, 1.0, 9.0)
+        );
+    }
+
+    #[test]
+    #[should_panic]
+    fn median_of_nothing_panics() {
+        median_min_max(&mut []);
+    }
 }

@@ -2,7 +2,7 @@
 //! quality sweep, the skip on/off timings, and the lavapipe comparison with the 1080p
 //! headline.
 
-use super::{Config, RefInfo, Results, Row, SceneSpec, median_ms};
+use super::{Config, RefInfo, Results, Row, SceneSpec, median_min_max};
 use crate::compare::compare;
 use crate::env::ibl::{DiffuseMode, Ibl, IblSettings};
 use crate::error::{Error, Result};
@@ -84,20 +84,21 @@ pub fn reference(
 }
 
 /// Prepare the image light for `settings` (None when the environment gives no light).
-/// Returns it with the preparation time in ms and the cache status.
+/// Returns it with the preparation time in ms and the cache status; its warnings are not
+/// shown (the bench draws progress bars, and every setting would repeat them).
 pub fn prepare(
     scene: &Scene,
     settings: &IblSettings,
 ) -> Result<(Option<Ibl>, Option<f64>, String)> {
-    if !crate::env::needs_preparing(&scene.environment) {
-        return Ok((None, None, String::new()));
-    }
-    let (ibl, report) = Ibl::prepare(&scene.environment, settings)?;
-    Ok((
-        Some(ibl),
-        Some(report.seconds * 1e3),
-        format!("prepare {:?}", report.cache).to_lowercase(),
-    ))
+    let prepared = crate::env::prepare_scene_light(&scene.environment, settings)?;
+    Ok(match prepared {
+        None => (None, None, String::new()),
+        Some((ibl, report)) => (
+            Some(ibl),
+            Some(report.seconds * 1e3),
+            format!("prepare {:?}", report.cache).to_lowercase(),
+        ),
+    })
 }
 
 /// Render one untimed frame, then `runs` frames of `scene` at its image size; the median of
@@ -118,10 +119,10 @@ pub fn measure_cpu(
     let mut last = None;
     for _ in 0..runs.max(1) {
         let (frame, stats) = render::render(scene, w, h, light, opts);
-        times.push(stats.total());
+        times.push(stats.total().as_secs_f64() * 1e3);
         last = Some(frame);
     }
-    let (median, min, max) = median_ms(&times);
+    let (median, min, max) = median_min_max(&mut times);
     let mut row = Row {
         backend: "cpu".into(),
         width: w,
@@ -416,7 +417,6 @@ fn measure_gpu(
     let mut total: Vec<f64> = frames.iter().map(|f| f.render_ms + f.readback_ms).collect();
     let mut render: Vec<f64> = frames.iter().map(|f| f.render_ms).collect();
     let mut readback: Vec<f64> = frames.iter().map(|f| f.readback_ms).collect();
-    use super::median_min_max;
     let (median, min, max) = median_min_max(&mut total);
     let mut row = Row {
         backend: "lavapipe".into(),

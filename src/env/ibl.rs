@@ -46,6 +46,20 @@ pub enum DiffuseMode {
     Cubemap,
 }
 
+/// `--ibl-diffuse sh9|cubemap`. Written out rather than derived: the derive would show the
+/// variants' doc comments in `--help`.
+impl clap::ValueEnum for DiffuseMode {
+    fn value_variants<'a>() -> &'a [Self] {
+        &[Self::Sh9, Self::Cubemap]
+    }
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(match self {
+            Self::Sh9 => "sh9",
+            Self::Cubemap => "cubemap",
+        }))
+    }
+}
+
 /// The quality knobs of image lighting.
 #[derive(Clone, Debug, PartialEq)]
 pub struct IblSettings {

@@ -1,7 +1,7 @@
 //! The debug views: false-colour images of what the shader reads (normals, material
 //! inputs, depth) and of what the rasterizer did (overdraw, the tile grid).
 //!
-//! Takes: nothing but a name (the CLI's `--debug`). Produces: the [`DebugView`] the tile
+//! Takes: nothing but a name (the CLI's `--debug`, through [`clap::ValueEnum`]). Produces: the [`DebugView`] the tile
 //! shader switches on, and the colour scale of the overdraw view.
 
 use glam::Vec3;
@@ -66,5 +66,17 @@ impl DebugView {
             3 => Vec3::new(1.0, 0.9, 0.1),
             _ => Vec3::new(1.0, 0.1, 0.1),
         }
+    }
+}
+
+/// `--debug` takes the names of [`DebugView::name`]. Written out rather than derived: the
+/// derive would show the variants' doc comments in `--help`, and spell the names a second
+/// time.
+impl clap::ValueEnum for DebugView {
+    fn value_variants<'a>() -> &'a [Self] {
+        &Self::ALL
+    }
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()))
     }
 }

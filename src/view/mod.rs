@@ -89,9 +89,7 @@ pub fn run(cfg: &ViewConfig) -> Result<()> {
     let width = cfg.width.unwrap_or(scene.image.width);
     let height = cfg.height.unwrap_or(scene.image.height);
     scene::validate_size(width, height).map_err(Error::invalid)?;
-    for w in &scene.warnings {
-        eprintln!("specula: warning: {w}");
-    }
+    warn_all(&scene.warnings);
     let pool = Arc::new(
         rayon::ThreadPoolBuilder::new()
             .num_threads(cfg.threads.unwrap_or(0))
@@ -156,14 +154,18 @@ pub fn run(cfg: &ViewConfig) -> Result<()> {
 /// Prepare the image light of `env` (disk cache), or `None` when it gives no light and no
 /// background.
 fn prepare(env: &Environment) -> Result<Option<Ibl>> {
-    if !crate::env::needs_preparing(env) {
-        return Ok(None);
-    }
-    let (ibl, report) = Ibl::prepare(env, &IblSettings::default())?;
-    for w in &report.warnings {
+    let prepared = crate::env::prepare_scene_light(env, &IblSettings::default())?;
+    Ok(prepared.map(|(ibl, report)| {
+        warn_all(&report.warnings);
+        ibl
+    }))
+}
+
+/// Warnings on stderr, one line each, as the `specula` command prints them.
+fn warn_all(warnings: &[String]) {
+    for w in warnings {
         eprintln!("specula: warning: {w}");
     }
-    Ok(Some(ibl))
 }
 
 fn window_error(display: &str, msg: &str) -> Error {
