@@ -14,9 +14,47 @@
 //!
 //! Every stage is a module named after it; [`render::render`] runs them in order and
 //! reports the time of each.
+//!
+//! # Using the library
+//!
+//! The crate root is the API (every type it names is re-exported here):
+//!
+//! - [`load`] a scene: a built-in name, a TOML scene file, or a glTF (`.gltf`, `.glb`) or
+//!   OBJ model; adjust the [`Scene`] (size, exposure, camera, …) as you like;
+//! - [`Prepared::new`] (or [`Prepared::with_settings`], [`IblSettings`]) prepares its image
+//!   light once — from the disk cache when it can;
+//! - [`Prepared::render`] (or [`Prepared::render_size`]) renders a frame with
+//!   [`RenderOptions`] on all cores, giving an [`Image`]: linear pixels
+//!   ([`Image::pixel`], [`Image::linear`]), 8-bit sRGB ([`Image::to_srgb8`]), or a PNG or
+//!   EXR file ([`Image::write`]);
+//! - [`compare()`] measures how far an image is from a reference ([`Metrics`]).
+//!
+//! The pixels and files are those of `specula render` for the same scene and options.
+//! Failures are an [`Error`] whose message is one line.
+//!
+//! ```
+//! let mut scene = specula::load("spheres")?; // or "model.glb", "scene.toml", …
+//! scene.image.width = 64;
+//! scene.image.height = 36;
+//! let prepared = specula::Prepared::new(scene)?;
+//! let image = prepared.render(&specula::RenderOptions::default())?;
+//!
+//! let centre = image.pixel(32, 18); // linear RGB radiance
+//! assert!(centre.is_finite() && centre.max_element() > 0.0);
+//!
+//! // A PNG: the scene's exposure and tone map, then sRGB (EXR: the linear pixels).
+//! let path = std::env::temp_dir().join("specula-doc-spheres.png");
+//! image.write(&path)?;
+//! # std::fs::remove_file(&path).ok();
+//! # Ok::<(), specula::Error>(())
+//! ```
+//!
+//! `examples/render_gltf.rs` renders a glTF model to a PNG with these calls:
+//! `cargo run --release --example render_gltf -- model.glb out.png`.
 
 #![deny(unsafe_code)]
 
+mod api;
 pub mod assets;
 pub mod bench;
 pub mod brdf;
@@ -40,4 +78,11 @@ pub mod texture;
 #[cfg(feature = "window")]
 pub mod view;
 
+pub use api::{Image, Prepared, compare, load};
+pub use compare::Metrics;
+pub use env::{DiffuseMode, IblSettings};
 pub use error::{Error, Result};
+pub use glam::Vec3;
+pub use render::{RenderOptions, Stats};
+pub use scene::{ImageSettings, Scene, Tonemap};
+pub use shade::DebugView;
