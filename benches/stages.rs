@@ -6,14 +6,14 @@
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use glam::Vec3;
-use specula::brdf::lights::incident8;
-use specula::brdf::{BrdfParams, BrdfParams8, Surface8, eval_cos8};
-use specula::env::ibl::{Ibl, IblSettings};
-use specula::raster::bin::{self, FrontOptions, Grid};
-use specula::raster::transform;
-use specula::render::{self, RenderOptions};
-use specula::scene::{self, Light, LightKind, Scene};
-use specula::simd::{F8, V3x8, splat};
+use specula::internals::brdf::lights::incident8;
+use specula::internals::brdf::{BrdfParams, BrdfParams8, Surface8, eval_cos8};
+use specula::internals::env::ibl::{Ibl, IblSettings};
+use specula::internals::raster::bin::{self, FrontOptions, Grid};
+use specula::internals::raster::transform;
+use specula::internals::render::{self, RenderOptions};
+use specula::internals::scene::{self, Light, LightKind, Scene};
+use specula::internals::simd::{F8, V3x8, splat};
 use std::time::Duration;
 
 fn load(name: &str, w: u32, h: u32) -> Scene {
@@ -142,7 +142,7 @@ fn resolve_and_frame(c: &mut Criterion) {
     let (frame, _) = render::render(&s, w, h, Some(&ibl), RenderOptions::ALL_SKIPS);
     c.bench_function("resolve (480x270)", |b| {
         b.iter(|| {
-            black_box(specula::resolve::resolve(
+            black_box(specula::internals::resolve::resolve(
                 &frame,
                 s.image.exposure,
                 s.image.tonemap,
@@ -173,10 +173,10 @@ fn config() -> Criterion {
 /// RGB9E5 for trilinear 8-lane lookups at random directions and levels (the measurement
 /// behind the choice recorded in `env/cubemap.rs`; it was an ignored test before).
 fn cube_texel_format(c: &mut Criterion) {
-    use specula::env::cubemap::{CubeMips, Faces, Rgb9e5, Rgba32f, Texel};
-    use specula::env::{ibl::environment, load};
-    use specula::scene::EnvSource;
-    let path = specula::assets::root().join("env/studio.exr");
+    use specula::internals::env::cubemap::{CubeMips, Faces, Rgb9e5, Rgba32f, Texel};
+    use specula::internals::env::{ibl::environment, load};
+    use specula::internals::scene::EnvSource;
+    let path = specula::internals::assets::root().join("env/studio.exr");
     let env = load::load_environment(&environment(EnvSource::Map(path), 1.0, 0.0))
         .expect("studio map")
         .0;

@@ -12,8 +12,9 @@
 //!                                           └─► live window (feature `window`)     view/
 //! ```
 //!
-//! Every stage is a module named after it; [`render::render`] runs them in order and
-//! reports the time of each.
+//! Every stage is a module named after it (`src/<stage>`); `render.rs` runs them in order
+//! and reports the time of each. The stages are private to the crate; [`internals`] shows
+//! them to the project's own CLI, benches and tests.
 //!
 //! # Using the library
 //!
@@ -55,28 +56,109 @@
 #![deny(unsafe_code)]
 
 mod api;
-pub mod assets;
-pub mod bench;
-pub mod brdf;
-pub mod compare;
-pub mod env;
-pub mod error;
-pub mod frame;
+mod assets;
+mod bench;
+mod brdf;
+mod compare;
+mod env;
+mod error;
+mod frame;
 #[cfg(feature = "gpu")]
-pub mod gpu;
-pub mod output;
-pub mod pathtrace;
-pub mod raster;
-pub mod render;
-pub mod resolve;
-pub mod scene;
-pub mod shade;
+mod gpu;
+mod output;
+mod pathtrace;
+mod raster;
+mod render;
+mod resolve;
+mod scene;
+mod shade;
 // The one module allowed `unsafe` (unchecked gather loads, each with a `// SAFETY:` line).
 #[allow(unsafe_code)]
-pub mod simd;
-pub mod texture;
+mod simd;
+mod texture;
 #[cfg(feature = "window")]
-pub mod view;
+mod view;
+
+/// The pipeline's stages themselves, for the project's own CLI, benches, tests and fuzz
+/// targets: every stage module as it is inside the crate (`internals::raster::bin`, …).
+/// Not a stable interface — embed through the crate-root API above, which keeps its
+/// signatures while these change with the renderer.
+pub mod internals {
+    pub mod assets {
+        //! See the crate-internal module of the same name.
+        pub use crate::assets::*;
+    }
+    pub mod bench {
+        //! See the crate-internal module of the same name.
+        pub use crate::bench::*;
+    }
+    pub mod brdf {
+        //! See the crate-internal module of the same name.
+        pub use crate::brdf::*;
+    }
+    pub mod compare {
+        //! See the crate-internal module of the same name.
+        pub use crate::compare::*;
+    }
+    pub mod env {
+        //! See the crate-internal module of the same name.
+        pub use crate::env::*;
+    }
+    pub mod error {
+        //! See the crate-internal module of the same name.
+        pub use crate::error::*;
+    }
+    pub mod frame {
+        //! See the crate-internal module of the same name.
+        pub use crate::frame::*;
+    }
+    #[cfg(feature = "gpu")]
+    pub mod gpu {
+        //! See the crate-internal module of the same name.
+        pub use crate::gpu::*;
+    }
+    pub mod output {
+        //! See the crate-internal module of the same name.
+        pub use crate::output::*;
+    }
+    pub mod pathtrace {
+        //! See the crate-internal module of the same name.
+        pub use crate::pathtrace::*;
+    }
+    pub mod raster {
+        //! See the crate-internal module of the same name.
+        pub use crate::raster::*;
+    }
+    pub mod render {
+        //! See the crate-internal module of the same name.
+        pub use crate::render::*;
+    }
+    pub mod resolve {
+        //! See the crate-internal module of the same name.
+        pub use crate::resolve::*;
+    }
+    pub mod scene {
+        //! See the crate-internal module of the same name.
+        pub use crate::scene::*;
+    }
+    pub mod shade {
+        //! See the crate-internal module of the same name.
+        pub use crate::shade::*;
+    }
+    pub mod simd {
+        //! See the crate-internal module of the same name.
+        pub use crate::simd::*;
+    }
+    pub mod texture {
+        //! See the crate-internal module of the same name.
+        pub use crate::texture::*;
+    }
+    #[cfg(feature = "window")]
+    pub mod view {
+        //! See the crate-internal module of the same name.
+        pub use crate::view::*;
+    }
+}
 
 pub use api::{Image, Prepared, compare, load};
 pub use compare::Metrics;

@@ -2,14 +2,14 @@
 //! stderr and exit code 2.
 
 use clap::{Parser, Subcommand, ValueEnum};
-use specula::bench::median_min_max;
-use specula::env::PrepareReport;
-use specula::env::ibl::{DiffuseMode, Ibl, IblSettings};
-use specula::error::{Error, Result};
-use specula::render::{RenderOptions, Stats};
-use specula::scene::{self, Scene};
-use specula::shade::{DebugView, ImageLight};
-use specula::{output, render, resolve};
+use specula::internals::bench::median_min_max;
+use specula::internals::env::PrepareReport;
+use specula::internals::env::ibl::{DiffuseMode, Ibl, IblSettings};
+use specula::internals::error::{Error, Result};
+use specula::internals::render::{RenderOptions, Stats};
+use specula::internals::scene::{self, Scene};
+use specula::internals::shade::{DebugView, ImageLight};
+use specula::internals::{output, render, resolve};
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -252,19 +252,21 @@ fn run(cli: Cli) -> Result<()> {
         Command::Reference(args) => reference_cmd(args),
         Command::Compare(args) => compare_cmd(args),
         Command::View(args) => view_cmd(args),
-        Command::Bench(a) => specula::bench::run(&specula::bench::BenchOptions {
-            quick: a.quick,
-            out: a.out,
-            command_line: std::env::args().collect::<Vec<_>>().join(" "),
-            replot: a.replot,
-        })
-        .map(|_| ()),
+        Command::Bench(a) => {
+            specula::internals::bench::run(&specula::internals::bench::BenchOptions {
+                quick: a.quick,
+                out: a.out,
+                command_line: std::env::args().collect::<Vec<_>>().join(" "),
+                replot: a.replot,
+            })
+            .map(|_| ())
+        }
     }
 }
 
 #[cfg(feature = "window")]
 fn view_cmd(a: ViewArgs) -> Result<()> {
-    specula::view::run(&specula::view::ViewConfig {
+    specula::internals::view::run(&specula::internals::view::ViewConfig {
         scene: a.scene.scene,
         width: a.scene.width,
         height: a.scene.height,
@@ -360,7 +362,8 @@ impl fmt::Display for Prepared {
 /// Prepare the scene's image light (from the disk cache when possible) and print its
 /// warnings; `None` when the environment gives no light and no background.
 fn prepare_light(scene: &Scene, settings: IblSettings) -> Result<(Option<Ibl>, Prepared)> {
-    let (ibl, report) = specula::env::prepare_scene_light(&scene.environment, &settings)?.unzip();
+    let (ibl, report) =
+        specula::internals::env::prepare_scene_light(&scene.environment, &settings)?.unzip();
     if let Some(r) = &report {
         warn_all(&r.warnings);
     }
@@ -383,14 +386,14 @@ fn reference_cmd(a: ReferenceArgs) -> Result<()> {
     })?;
     let pool = a.scene.thread_pool()?;
     let scene = a.scene.load()?;
-    let (env, warnings) = specula::env::load::load_environment(&scene.environment)?;
+    let (env, warnings) = specula::internals::env::load::load_environment(&scene.environment)?;
     warn_all(&warnings);
-    let mut settings = specula::pathtrace::ReferenceSettings::for_scene(&scene, a.spp);
+    let mut settings = specula::internals::pathtrace::ReferenceSettings::for_scene(&scene, a.spp);
     settings.visibility = a.visibility.is_on();
     settings.seed = a.seed;
     settings.pixel_centres = a.pixel_centres;
     let img = pool.install(|| {
-        specula::pathtrace::run_reference(&scene, &env, &settings, &a.output, !a.quiet)
+        specula::internals::pathtrace::run_reference(&scene, &env, &settings, &a.output, !a.quiet)
     })?;
     println!(
         "reference '{}' {}x{}, {} spp, visibility {}: {:.2} s ({:.2} M samples/s, BVH {:.0} ms), mean relative standard error {:.4} -> {} (+ {})",
@@ -404,7 +407,7 @@ fn reference_cmd(a: ReferenceArgs) -> Result<()> {
         img.bvh_seconds * 1e3,
         img.mean_rel_std_error,
         a.output.display(),
-        specula::pathtrace::noise_path(&a.output).display()
+        specula::internals::pathtrace::noise_path(&a.output).display()
     );
     if img.rejected_samples > 0 {
         warn(format_args!(
@@ -416,9 +419,9 @@ fn reference_cmd(a: ReferenceArgs) -> Result<()> {
 }
 
 fn compare_cmd(a: CompareArgs) -> Result<()> {
-    let (m, map, w, h) = specula::compare::compare_files(&a.reference, &a.test)?;
+    let (m, map, w, h) = specula::internals::compare::compare_files(&a.reference, &a.test)?;
     if let Some(p) = &a.heatmap {
-        specula::compare::heatmap_png(p, &map, w, h)?;
+        specula::internals::compare::heatmap_png(p, &map, w, h)?;
     }
     if a.json {
         println!("{}", m.to_json());
@@ -629,7 +632,7 @@ fn render_with_wgpu(
 ) -> Result<()> {
     let (w, h) = (scene.image.width, scene.image.height);
     let t_up = Instant::now();
-    let renderer = specula::gpu::GpuRenderer::new(scene, ibl, w, h)?;
+    let renderer = specula::internals::gpu::GpuRenderer::new(scene, ibl, w, h)?;
     let upload = t_up.elapsed();
     let mut frames = Vec::new();
     for _ in 0..a.repeat {

@@ -5,18 +5,18 @@
 
 use crate::common::builtin;
 use glam::Vec3;
-use specula::env::ibl::{Ibl, IblSettings};
-use specula::pathtrace::{ReferenceSettings, render_reference};
-use specula::render::{self, RenderOptions};
-use specula::scene::NO_TRIANGLE;
-use specula::shade::ImageLight;
+use specula::internals::env::ibl::{Ibl, IblSettings};
+use specula::internals::pathtrace::{ReferenceSettings, render_reference};
+use specula::internals::render::{self, RenderOptions};
+use specula::internals::scene::NO_TRIANGLE;
+use specula::internals::shade::ImageLight;
 
 #[test]
 fn punctual_lights_agree_with_the_reference_to_1e_3_inside_triangles() {
     let (w, h) = (160, 90);
     let s = builtin("lights", w, h);
     let (frame, _) = render::render(&s, w, h, None, RenderOptions::default());
-    let (env, _) = specula::env::load::load_environment(&s.environment).unwrap();
+    let (env, _) = specula::internals::env::load::load_environment(&s.environment).unwrap();
     let set = ReferenceSettings {
         visibility: false,
         pixel_centres: true,
@@ -76,7 +76,8 @@ fn image_light_error_on_spheres_is_bounded() {
         ..ReferenceSettings::for_scene(&s, 64)
     };
     let reference = render_reference(&s, ibl.env_map(), &set, false).unwrap();
-    let (m, _) = specula::compare::compare(&reference.radiance, &frame.linear(), w, h).unwrap();
+    let (m, _) =
+        specula::internals::compare::compare(&reference.radiance, &frame.linear(), w, h).unwrap();
     println!(
         "spheres, default IBL vs 64 spp reference (visibility off): {}",
         m.report()

@@ -25,12 +25,13 @@ fn bits(px: &[Vec3]) -> Vec<[u32; 3]> {
 /// `Frame::linear` / `resolve::resolve`.
 fn internal(scene: &Scene, opts: RenderOptions) -> (Vec<Vec3>, Vec<u8>) {
     let prepared =
-        specula::env::prepare_scene_light(&scene.environment, &IblSettings::default()).unwrap();
+        specula::internals::env::prepare_scene_light(&scene.environment, &IblSettings::default())
+            .unwrap();
     let light = prepared
         .as_ref()
-        .map(|(ibl, _)| ibl as &dyn specula::shade::ImageLight);
+        .map(|(ibl, _)| ibl as &dyn specula::internals::shade::ImageLight);
     let (w, h) = (scene.image.width, scene.image.height);
-    let (frame, _) = specula::render::render(scene, w, h, light, opts);
+    let (frame, _) = specula::internals::render::render(scene, w, h, light, opts);
     let (exposure, tonemap) = if opts.debug.is_false_colour() {
         (0.0, Tonemap::None)
     } else {
@@ -38,7 +39,7 @@ fn internal(scene: &Scene, opts: RenderOptions) -> (Vec<Vec3>, Vec<u8>) {
     };
     (
         frame.linear(),
-        specula::resolve::resolve(&frame, exposure, tonemap),
+        specula::internals::resolve::resolve(&frame, exposure, tonemap),
     )
 }
 
@@ -226,7 +227,8 @@ fn compare_sees_no_error_in_an_image_and_its_copy_and_sees_a_change() {
     assert!(m.rmse > 0.0 && m.relmse > 0.0 && m.flip_mean > 0.0, "{m:?}");
     assert!(m.psnr.is_finite());
     // The same numbers as the internal metric.
-    let (internal, _) = specula::compare::compare(img.linear(), changed.linear(), 64, 36).unwrap();
+    let (internal, _) =
+        specula::internals::compare::compare(img.linear(), changed.linear(), 64, 36).unwrap();
     assert_eq!(m, internal);
 }
 
@@ -272,7 +274,7 @@ fn bad_input_is_a_one_line_error_not_a_panic() {
     }
     // A missing environment map.
     let mut s = scene("spheres", 64, 36);
-    s.environment.source = specula::scene::EnvSource::Map(d.join("gone.exr"));
+    s.environment.source = specula::internals::scene::EnvSource::Map(d.join("gone.exr"));
     assert_err(Prepared::new(s), "gone.exr");
     // Scenes built by hand that the renderer could not index.
     let mut s = scene("lights", 64, 36);

@@ -2,8 +2,8 @@
 //! run): the report files are written and parse; the Pareto front is right on hand-made
 //! points. CI never runs the real benchmark.
 
-use specula::bench::plot::pareto_front;
-use specula::bench::{Config, Knobs, SceneSpec, run_config};
+use specula::internals::bench::plot::pareto_front;
+use specula::internals::bench::{Config, Knobs, SceneSpec, run_config};
 
 fn tiny() -> Config {
     Config {
@@ -48,7 +48,7 @@ fn tiny_bench_writes_csv_md_and_json() {
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     assert_eq!(
         header,
-        specula::bench::report::CSV_HEADER
+        specula::internals::bench::report::CSV_HEADER
             .split(',')
             .collect::<Vec<_>>()
     );

@@ -1,8 +1,8 @@
 //! Every BRDF term, scalar f32 and each of the 8 lanes, against the f64 oracle.
 
 use glam::{DVec3, Vec3};
-use specula::brdf::{self, BrdfParams, BrdfParams8, KMode, Surface8, oracle};
-use specula::simd::{F8, V3x8};
+use specula::internals::brdf::{self, BrdfParams, BrdfParams8, KMode, Surface8, oracle};
+use specula::internals::simd::{F8, V3x8};
 
 const ROUGH: [f32; 8] = [0.0, 1e-8, 0.045, 0.1, 0.3, 0.5, 0.8, 1.0];
 const COS: [f32; 9] = [0.0, 1e-4, 0.01, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0];

@@ -101,7 +101,7 @@ fn help_lists_commands_and_flags() {
     }
     let o = specula(&["scenes"]);
     let t = String::from_utf8_lossy(&o.stdout);
-    for b in specula::scene::builtin::NAMES {
+    for b in specula::internals::scene::builtin::NAMES {
         assert!(t.contains(b), "scenes lacks {b}");
     }
 }
@@ -360,7 +360,7 @@ fn empty_and_truncated_files() {
     let s = scene_with(&d, "");
     assert_error(&specula(&["render", &s]), &["scene.toml", "camera"]);
     // A truncated HDR and EXR environment map.
-    let exr = std::fs::read(specula::assets::root().join("env/studio.exr")).unwrap();
+    let exr = std::fs::read(specula::internals::assets::root().join("env/studio.exr")).unwrap();
     std::fs::write(d.join("cut.exr"), &exr[..exr.len() / 3]).unwrap();
     std::fs::write(
         d.join("cut.hdr"),
@@ -410,7 +410,7 @@ fn obj_polygons_are_triangulated_and_missing_normals_generated() {
         "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nv 0 2 0\nf 1 2 3 4\nf 4 3 5\n",
     )
     .unwrap();
-    let (mesh, warnings) = specula::scene::obj::load(&d.join("poly.obj")).unwrap();
+    let (mesh, warnings) = specula::internals::scene::obj::load(&d.join("poly.obj")).unwrap();
     assert_eq!(mesh.indices.len(), 3, "quad → 2 triangles, triangle → 1");
     assert!(warnings.is_empty(), "{warnings:?}");
     for n in &mesh.normals {

@@ -1,6 +1,6 @@
 //! Helpers shared by the integration tests.
 
-use specula::scene::{self, Scene};
+use specula::internals::scene::{self, Scene};
 use std::path::PathBuf;
 
 /// A fresh empty directory under the target dir, unique per test name.

@@ -1,8 +1,10 @@
 //! Image comparison: metrics on known differences, errors on bad input, the heat map.
 
 use glam::Vec3;
-use specula::compare::{Metrics, RELMSE_EPS, compare, compare_files, heatmap_png, tonemap_srgb8};
-use specula::output::{read_image, write_exr, write_png_rgb8};
+use specula::internals::compare::{
+    Metrics, RELMSE_EPS, compare, compare_files, heatmap_png, tonemap_srgb8,
+};
+use specula::internals::output::{read_image, write_exr, write_png_rgb8};
 
 /// A 64×48 image with structure: a gradient, a bright square and some HDR values.
 fn test_image() -> (u32, u32, Vec<Vec3>) {
@@ -171,7 +173,7 @@ fn compare_files_exr_and_png_round_trip() {
     let bytes: Vec<u8> = ldr
         .iter()
         .flat_map(|c| [c.x, c.y, c.z])
-        .map(|x| (specula::output::linear_to_srgb(x) * 255.0).round() as u8)
+        .map(|x| (specula::internals::output::linear_to_srgb(x) * 255.0).round() as u8)
         .collect();
     let png = tmp("r.png");
     write_png_rgb8(&png, w, h, &bytes).unwrap();

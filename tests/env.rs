@@ -3,13 +3,13 @@
 //! its number comes from.
 
 use glam::{DVec3, Vec3};
-use specula::brdf::{BrdfParams, BrdfParams8, oracle, shading_nv8};
-use specula::env::cache::{self, CacheStatus};
-use specula::env::cubemap::{Faces, dir_to_face, face_to_dir_f64};
-use specula::env::ibl::{DiffuseMode, Ibl, IblSettings, environment};
-use specula::env::{EnvMap, load, prefilter, sh, uv_to_dir};
-use specula::scene::EnvSource;
-use specula::simd::{F8, V3x8};
+use specula::internals::brdf::{BrdfParams, BrdfParams8, oracle, shading_nv8};
+use specula::internals::env::cache::{self, CacheStatus};
+use specula::internals::env::cubemap::{Faces, dir_to_face, face_to_dir_f64};
+use specula::internals::env::ibl::{DiffuseMode, Ibl, IblSettings, environment};
+use specula::internals::env::{EnvMap, load, prefilter, sh, uv_to_dir};
+use specula::internals::scene::EnvSource;
+use specula::internals::simd::{F8, V3x8};
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
@@ -43,7 +43,7 @@ impl Pcg {
 }
 
 fn asset(name: &str) -> PathBuf {
-    specula::assets::root().join("env").join(name)
+    specula::internals::assets::root().join("env").join(name)
 }
 
 fn tmp_dir(name: &str) -> PathBuf {
@@ -203,7 +203,7 @@ fn mc_albedo(p: &oracle::Params, nv: f64, samples: usize, seed: u64) -> (f64, f6
     let alpha = p.roughness * p.roughness;
     let (mut s, mut s2) = (0.0, 0.0);
     for _ in 0..samples {
-        let h = specula::brdf::sampling::sample_ggx_h((rng.f64(), rng.f64()), alpha);
+        let h = specula::internals::brdf::sampling::sample_ggx_h((rng.f64(), rng.f64()), alpha);
         let vh = v.dot(h);
         let l = h * (2.0 * vh) - v;
         let x = if vh > 0.0 && l.z > 0.0 {
@@ -561,7 +561,8 @@ fn prefiltered_texels_match_brute_force() {
                 (rng.next() % lvl.size) as usize,
                 (rng.next() % lvl.size) as usize,
             );
-            let d = specula::env::cubemap::texel_dir(f, lvl.size as usize, i, j).as_dvec3();
+            let d =
+                specula::internals::env::cubemap::texel_dir(f, lvl.size as usize, i, j).as_dvec3();
             let want = prefilter::convolve_brute(&mip0, d, r);
             let got = cubes.specular.texel(m, f, i, j).as_dvec3();
             // Relative to the texel, or to a tenth of the map's mean for dark texels (an
@@ -734,9 +735,9 @@ fn sun_lights_the_side_that_faces_it_and_rotation_moves_it() {
             for f in 0..6 {
                 for jj in 0..n {
                     for ii in 0..n {
-                        if cone(specula::env::cubemap::texel_dir(f, n, ii, jj)) {
+                        if cone(specula::internals::env::cubemap::texel_dir(f, n, ii, jj)) {
                             p += c.texel(0, f, ii, jj).x as f64
-                                * specula::env::cubemap::texel_solid_angle(n, ii, jj);
+                                * specula::internals::env::cubemap::texel_solid_angle(n, ii, jj);
                         }
                     }
                 }

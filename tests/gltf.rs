@@ -6,8 +6,8 @@ use crate::common::temp_dir;
 use crate::gltf_gen::{self, GenOptions, Shape};
 use glam::{Vec2, Vec3, Vec4};
 use serde_json::json;
-use specula::scene::{self, EnvSource, LightKind, Scene};
-use specula::texture::{Wrap, srgb_to_linear};
+use specula::internals::scene::{self, EnvSource, LightKind, Scene};
+use specula::internals::texture::{Wrap, srgb_to_linear};
 use std::path::Path;
 
 fn load(p: &Path) -> Scene {
@@ -415,7 +415,7 @@ fn gltf_alpha_mask_is_read() {
 
 #[test]
 fn gltf_texture_transforms_are_read_per_slot() {
-    use specula::scene::slot;
+    use specula::internals::scene::slot;
     let d = temp_dir("gltf_uv_transform");
     let mut g = gltf_gen::build(&GenOptions::default());
     let j = &mut g.json;
@@ -468,7 +468,7 @@ fn malformed_transform_is_an_error(d: &std::path::Path, g: &gltf_gen::Generated)
     g.json["materials"][0]["normalTexture"]["extensions"] =
         json!({"KHR_texture_transform": {"scale": [1.0, "two"]}});
     let p = gltf_gen::write_gltf_parts(d, "xform_bad", &g, false);
-    let e = specula::scene::load(p.to_str().unwrap())
+    let e = specula::internals::scene::load(p.to_str().unwrap())
         .unwrap_err()
         .to_string();
     assert!(
@@ -594,7 +594,7 @@ fn broken_gltf_files_are_one_line_errors_naming_the_file() {
 /// line, never a panic (a deterministic miniature of `scripts/fuzz` target `gltf`).
 #[test]
 fn damaged_gltf_bytes_never_panic() {
-    use specula::texture::TextureSet;
+    use specula::internals::texture::TextureSet;
     let o = GenOptions {
         camera: true,
         lights: true,

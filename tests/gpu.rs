@@ -5,18 +5,18 @@
 //! installs lavapipe (`scripts/install-test-deps`); by hand, `apt-get install
 //! mesa-vulkan-drivers`.
 
-use specula::brdf::{self, BrdfParams, KMode};
-use specula::compare;
-use specula::env::ibl::{Ibl, IblSettings};
-use specula::gpu::{self, BrdfCase};
-use specula::render::{self, RenderOptions};
-use specula::scene::Scene;
-use specula::shade::ImageLight;
+use specula::internals::brdf::{self, BrdfParams, KMode};
+use specula::internals::compare;
+use specula::internals::env::ibl::{Ibl, IblSettings};
+use specula::internals::gpu::{self, BrdfCase};
+use specula::internals::render::{self, RenderOptions};
+use specula::internals::scene::Scene;
+use specula::internals::shade::ImageLight;
 
 use crate::common;
 use glam::Vec3;
-use specula::scene::MaterialTextures;
-use specula::texture::{TextureSet, Wrap};
+use specula::internals::scene::MaterialTextures;
+use specula::internals::texture::{TextureSet, Wrap};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -64,7 +64,7 @@ fn settings() -> IblSettings {
 }
 
 fn prepare(scene: &Scene) -> Option<Ibl> {
-    specula::env::needs_preparing(&scene.environment)
+    specula::internals::env::needs_preparing(&scene.environment)
         .then(|| Ibl::uncached(&scene.environment, &settings()).expect("prepare IBL"))
 }
 
@@ -454,7 +454,7 @@ fn textured_scene(test: &str) -> Scene {
     let dir = common::temp_dir(test);
     write_test_textures(&dir);
     let path = dir.join("textured.toml");
-    let scene = specula::scene::file::parse_str(TEXTURED_TOML, &path, &dir, "textured")
+    let scene = specula::internals::scene::file::parse_str(TEXTURED_TOML, &path, &dir, "textured")
         .expect("the textured test scene parses");
     assert!(scene.is_textured());
     // 2 built-ins + 5 files per material that uses them (each material loads its own).
@@ -690,7 +690,8 @@ fn gpu_matches_cpu_textured_gltf() {
         ..GenOptions::default()
     };
     let path = gltf_gen::write_textured_gltf(&dir, &opts);
-    let mut scene = specula::scene::load(path.to_str().unwrap()).unwrap_or_else(|e| panic!("{e}"));
+    let mut scene =
+        specula::internals::scene::load(path.to_str().unwrap()).unwrap_or_else(|e| panic!("{e}"));
     assert!(scene.is_textured());
     let (lo, hi) = scene.meshes[0].bounds();
     let c = scene.meshes[0].transform.transform_point3((lo + hi) * 0.5);

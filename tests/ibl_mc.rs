@@ -4,17 +4,17 @@
 
 use crate::common::{Rng, builtin};
 use glam::Vec3;
-use specula::brdf::{BrdfParams, BrdfParams8};
-use specula::env::EnvDistribution;
-use specula::env::ibl::{Ibl, IblSettings};
-use specula::pathtrace::{ReferenceSettings, render_reference};
-use specula::render::{self, RenderOptions};
-use specula::shade::ibl_mc::McIbl;
-use specula::simd::V3x8;
+use specula::internals::brdf::{BrdfParams, BrdfParams8};
+use specula::internals::env::EnvDistribution;
+use specula::internals::env::ibl::{Ibl, IblSettings};
+use specula::internals::pathtrace::{ReferenceSettings, render_reference};
+use specula::internals::render::{self, RenderOptions};
+use specula::internals::shade::ibl_mc::McIbl;
+use specula::internals::simd::V3x8;
 
-fn esplanade() -> specula::env::EnvMap {
+fn esplanade() -> specula::internals::env::EnvMap {
     let s = builtin("bunny", 8, 8);
-    specula::env::load::load_environment(&s.environment)
+    specula::internals::env::load::load_environment(&s.environment)
         .unwrap()
         .0
 }
@@ -130,7 +130,8 @@ fn converges_to_the_reference() {
             ..Default::default()
         };
         let (f, _) = render::render(&no_lights, w, h, Some(&ibl), opts);
-        let (m, _) = specula::compare::compare(&reference.radiance, &f.linear(), w, h).unwrap();
+        let (m, _) =
+            specula::internals::compare::compare(&reference.radiance, &f.linear(), w, h).unwrap();
         errors.push(m.flip_mean);
         relmse.push(m.relmse);
     }

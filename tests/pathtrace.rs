@@ -6,15 +6,17 @@
 //! plus a small relative allowance that each test justifies where it is used.
 
 use glam::{DVec3, Mat4, Vec3};
-use specula::brdf::oracle;
-use specula::brdf::sampling::*;
-use specula::env::EnvDistribution;
-use specula::env::{EnvMap, uv_to_dir};
-use specula::pathtrace::bvh::Bvh;
-use specula::pathtrace::rng::Rng;
-use specula::pathtrace::{ReferenceImage, ReferenceSettings, render_reference, run_reference};
-use specula::scene::primitives::{plane, uv_sphere};
-use specula::scene::*;
+use specula::internals::brdf::oracle;
+use specula::internals::brdf::sampling::*;
+use specula::internals::env::EnvDistribution;
+use specula::internals::env::{EnvMap, uv_to_dir};
+use specula::internals::pathtrace::bvh::Bvh;
+use specula::internals::pathtrace::rng::Rng;
+use specula::internals::pathtrace::{
+    ReferenceImage, ReferenceSettings, render_reference, run_reference,
+};
+use specula::internals::scene::primitives::{plane, uv_sphere};
+use specula::internals::scene::*;
 use std::f64::consts::PI;
 
 // ---------------------------------------------------------------------------------------
@@ -1064,7 +1066,7 @@ fn output_pathtrace_run_reference_writes_exr_and_noise() {
         false,
     )
     .unwrap();
-    let (w, h, px, linear) = specula::output::read_image(&out).unwrap();
+    let (w, h, px, linear) = specula::internals::output::read_image(&out).unwrap();
     assert_eq!((w, h, linear), (20, 12, true));
     assert_eq!(px, img.radiance);
     let noise = std::fs::read_to_string(dir.join("ref.noise.json")).unwrap();
@@ -1097,7 +1099,7 @@ fn output_pathtrace_run_reference_writes_exr_and_noise() {
 fn speed_pathtrace_spheres_scene_samples_per_second() {
     // The built-in 194k-triangle scene at a small size with a synthetic environment: prints
     // the numbers the report quotes; asserts only that the image is sane.
-    let s = specula::scene::load("spheres").unwrap();
+    let s = specula::internals::scene::load("spheres").unwrap();
     let env = hot_spot_env();
     let set = ReferenceSettings {
         spp: 4,

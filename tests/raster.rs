@@ -5,10 +5,10 @@
 
 use crate::common::Rng;
 use glam::{Vec2, Vec3, Vec4};
-use specula::raster::bin::{self, FrontOptions, Grid};
-use specula::raster::tile;
-use specula::raster::transform::Vertices;
-use specula::scene::{Mesh, primitives};
+use specula::internals::raster::bin::{self, FrontOptions, Grid};
+use specula::internals::raster::tile;
+use specula::internals::raster::transform::Vertices;
+use specula::internals::scene::{Mesh, primitives};
 
 /// How many triangles cover each pixel (row-major), with no depth test: the same front end
 /// (clip, cull, setup, bin) and tile rasterizer as a frame, with a counting sink. Used by
@@ -316,7 +316,7 @@ fn triangles_far_outside_the_screen_are_clipped_not_overflowed() {
 
 #[test]
 fn triangle_crossing_the_near_plane_is_clipped_not_dropped() {
-    use specula::scene::Camera;
+    use specula::internals::scene::Camera;
     // A floor quad running from behind the camera to far in front of it.
     let cam = Camera {
         eye: Vec3::new(0.0, 1.0, 0.0),

@@ -1,8 +1,8 @@
 //! Whole frames: determinism across thread counts, finiteness, and the visibility buffer.
 
 use crate::common::builtin;
-use specula::render::{self, Frame, RenderOptions};
-use specula::scene::Scene;
+use specula::internals::render::{self, Frame, RenderOptions};
+use specula::internals::scene::Scene;
 
 fn render_with_threads(scene: &Scene, threads: usize) -> Frame {
     let pool = rayon::ThreadPoolBuilder::new()
@@ -43,7 +43,7 @@ fn image_is_bit_identical_with_one_and_two_threads() {
 
 #[test]
 fn every_builtin_renders_finite_non_negative_pixels() {
-    for b in specula::scene::builtin::ALL {
+    for b in specula::internals::scene::builtin::ALL {
         let s = builtin(b.name, 96, 54);
         let (f, stats) = render::render(&s, 96, 54, None, RenderOptions::default());
         assert!(
@@ -67,7 +67,7 @@ fn each_pixel_is_shaded_once() {
         let visible = f
             .id_rows()
             .iter()
-            .filter(|&&i| i != specula::scene::NO_TRIANGLE)
+            .filter(|&&i| i != specula::internals::scene::NO_TRIANGLE)
             .count() as u64;
         assert_eq!(stats.visible_pixels, visible);
         let lanes_per_pixel = stats.shaded_lanes as f64 / visible as f64;
@@ -100,7 +100,7 @@ fn culling_changes_no_pixel() {
 
 #[test]
 fn debug_views_show_what_they_name() {
-    use specula::shade::DebugView;
+    use specula::internals::shade::DebugView;
     let s = builtin("furnace", 96, 48);
     let opts = |debug| RenderOptions {
         debug,
@@ -138,7 +138,7 @@ fn debug_views_show_what_they_name() {
 
 #[test]
 fn white_furnace_renders_one() {
-    use specula::env::ibl::{Ibl, IblSettings};
+    use specula::internals::env::ibl::{Ibl, IblSettings};
     // Uniform environment of radiance 1, no other light: the white Lambert sphere
     // (reflectance 0, so no specular lobe at all) must render exactly 1, and the F0 = 1
     // metal with multiscatter compensation 1 within 1%.
@@ -155,7 +155,7 @@ fn white_furnace_renders_one() {
     for y in 0..60 {
         for x in 0..120 {
             let id = ids[y * 120 + x];
-            if id == specula::scene::NO_TRIANGLE {
+            if id == specula::internals::scene::NO_TRIANGLE {
                 continue;
             }
             let c = f.pixel(x as u32, y as u32);

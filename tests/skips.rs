@@ -3,10 +3,10 @@
 
 use crate::common::builtin;
 use glam::{Mat4, Vec3};
-use specula::env::ibl::{Ibl, IblSettings};
-use specula::render::{self, RenderOptions, Stats};
-use specula::scene::{Scene, primitives};
-use specula::shade::ImageLight;
+use specula::internals::env::ibl::{Ibl, IblSettings};
+use specula::internals::render::{self, RenderOptions, Stats};
+use specula::internals::scene::{Scene, primitives};
+use specula::internals::shade::ImageLight;
 
 fn run(s: &Scene, ibl: Option<&Ibl>, opts: RenderOptions) -> (Vec<u32>, Vec<u32>, Stats) {
     let (w, h) = (s.image.width, s.image.height);
@@ -30,7 +30,7 @@ fn all_skips_on_equal_all_skips_off_bit_for_bit() {
         "textured",
     ] {
         let s = builtin(name, 192, 108);
-        let ibl = specula::env::needs_preparing(&s.environment).then(|| {
+        let ibl = specula::internals::env::needs_preparing(&s.environment).then(|| {
             Ibl::uncached(
                 &s.environment,
                 &IblSettings {

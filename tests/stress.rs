@@ -5,11 +5,11 @@
 
 use crate::common::{Rng, builtin};
 use glam::{DVec3, Vec3};
-use specula::brdf::lights;
-use specula::brdf::{self, BrdfParams, BrdfParams8, KMode, Surface8, oracle};
-use specula::render::{self, RenderOptions};
-use specula::scene::{Camera, Light, LightKind, Material, Mesh, Scene, primitives};
-use specula::simd::V3x8;
+use specula::internals::brdf::lights;
+use specula::internals::brdf::{self, BrdfParams, BrdfParams8, KMode, Surface8, oracle};
+use specula::internals::render::{self, RenderOptions};
+use specula::internals::scene::{Camera, Light, LightKind, Material, Mesh, Scene, primitives};
+use specula::internals::simd::V3x8;
 
 /// A random unit vector; one in 8 is an axis or a nearly-opposite pair's partner so exact
 /// zeros and ±1 dot products occur.
@@ -246,7 +246,7 @@ fn render_clean(s: &Scene, w: u32, h: u32, opts: RenderOptions) -> (Vec<Vec3>, V
 
 fn covered(ids: &[u32]) -> usize {
     ids.iter()
-        .filter(|&&i| i != specula::scene::NO_TRIANGLE)
+        .filter(|&&i| i != specula::internals::scene::NO_TRIANGLE)
         .count()
 }
 
@@ -271,7 +271,8 @@ fn huge_and_tiny_scales_render_the_same_picture() {
             .iter()
             .zip(&ids1)
             .filter(|(a, b)| {
-                (**a == specula::scene::NO_TRIANGLE) == (**b == specula::scene::NO_TRIANGLE)
+                (**a == specula::internals::scene::NO_TRIANGLE)
+                    == (**b == specula::internals::scene::NO_TRIANGLE)
             })
             .count();
         assert!(
@@ -345,7 +346,7 @@ fn grazing_near_plane_crossings_leave_no_holes() {
         for x in 0..64 {
             assert_ne!(
                 ids[y * 64 + x],
-                specula::scene::NO_TRIANGLE,
+                specula::internals::scene::NO_TRIANGLE,
                 "hole at ({x},{y})"
             );
         }
@@ -371,7 +372,8 @@ fn a_million_subpixel_triangles_and_slivers() {
         .iter()
         .zip(&coarse)
         .filter(|(a, b)| {
-            (**a == specula::scene::NO_TRIANGLE) != (**b == specula::scene::NO_TRIANGLE)
+            (**a == specula::internals::scene::NO_TRIANGLE)
+                != (**b == specula::internals::scene::NO_TRIANGLE)
         })
         .count();
     assert!(differ < 20, "{differ} pixels differ");
@@ -407,7 +409,7 @@ fn a_million_subpixel_triangles_and_slivers() {
         for x in 28..36 {
             assert_ne!(
                 ids[y * 64 + x],
-                specula::scene::NO_TRIANGLE,
+                specula::internals::scene::NO_TRIANGLE,
                 "hole at ({x},{y})"
             );
         }

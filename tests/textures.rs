@@ -4,16 +4,16 @@
 
 use crate::common::{Rng, builtin};
 use glam::{DVec3, Vec2, Vec3};
-use specula::brdf::surface::{normal_map, normal_map8};
-use specula::brdf::{BrdfParams, BrdfParams8};
-use specula::render::{self, RenderOptions};
-use specula::scene::procedural;
-use specula::simd::{F8, V3x8};
-use specula::texture::{TextureSet, Wrap, wrap_index};
+use specula::internals::brdf::surface::{normal_map, normal_map8};
+use specula::internals::brdf::{BrdfParams, BrdfParams8};
+use specula::internals::render::{self, RenderOptions};
+use specula::internals::scene::procedural;
+use specula::internals::simd::{F8, V3x8};
+use specula::internals::texture::{TextureSet, Wrap, wrap_index};
 
 #[test]
 fn builtin_textures_are_what_the_generator_makes() {
-    let dir = specula::assets::root().join("textures");
+    let dir = specula::internals::assets::root().join("textures");
     for img in procedural::textures() {
         let png = procedural::png(&img);
         let path = dir.join(img.name);
@@ -138,7 +138,7 @@ fn sampler_lanes_equal_scalar_and_match_the_f64_oracle() {
 
 #[test]
 fn log2_approx_is_within_2_5e_5_and_its_lanes_equal_scalar() {
-    use specula::texture::{log2_approx, log2_approx8};
+    use specula::internals::texture::{log2_approx, log2_approx8};
     let mut worst = 0.0f64;
     let mut x = 1e-30f32;
     while x < 1e30 {
@@ -249,10 +249,11 @@ normal_map = "n.png"
 plane = { size = [4.0, 4.0] }
 material = "m"
 "#;
-    let s = specula::scene::file::parse_str(toml, &dir.join("s.toml"), &dir, "s").unwrap();
+    let s =
+        specula::internals::scene::file::parse_str(toml, &dir.join("s.toml"), &dir, "s").unwrap();
     assert!(s.is_textured());
     let opts = RenderOptions {
-        debug: specula::shade::DebugView::Normals,
+        debug: specula::internals::shade::DebugView::Normals,
         ..RenderOptions::default()
     };
     let (frame, _) = render::render(&s, 32, 32, None, opts);
@@ -298,7 +299,7 @@ fn textured_builtin_uses_its_textures() {
 /// the path tracer does. (At × 0.15 the back of the floor is minified — lod > 0 mixes gold
 /// and white squares there, worst error 58× — and at × 0.06 a few grazing pixels still
 /// are: worst 1.6e-2, mean 1.9e-5. That is the mip filter at work, tested elsewhere.)
-fn magnified_textured(w: u32, h: u32) -> specula::scene::Scene {
+fn magnified_textured(w: u32, h: u32) -> specula::internals::scene::Scene {
     let mut s = builtin("textured", w, h);
     for m in &mut s.meshes {
         for uv in &mut m.uvs {
@@ -311,17 +312,21 @@ fn magnified_textured(w: u32, h: u32) -> specula::scene::Scene {
 /// Rasterizer against the pixel-centre reference with punctual lights only, over interior
 /// pixels (the 3×3 neighbourhood shows one triangle): (pixels compared, worst, mean relative
 /// error).
-fn punctual_agreement(mut s: specula::scene::Scene, w: u32, h: u32) -> (usize, f32, f64) {
+fn punctual_agreement(
+    mut s: specula::internals::scene::Scene,
+    w: u32,
+    h: u32,
+) -> (usize, f32, f64) {
     s.environment.lighting = false;
     s.environment.background = false;
     let (frame, _) = render::render(&s, w, h, None, RenderOptions::default());
-    let (env, _) = specula::env::load::load_environment(&s.environment).unwrap();
-    let set = specula::pathtrace::ReferenceSettings {
+    let (env, _) = specula::internals::env::load::load_environment(&s.environment).unwrap();
+    let set = specula::internals::pathtrace::ReferenceSettings {
         visibility: false,
         pixel_centres: true,
-        ..specula::pathtrace::ReferenceSettings::for_scene(&s, 1)
+        ..specula::internals::pathtrace::ReferenceSettings::for_scene(&s, 1)
     };
-    let reference = specula::pathtrace::render_reference(&s, &env, &set, false).unwrap();
+    let reference = specula::internals::pathtrace::render_reference(&s, &env, &set, false).unwrap();
     let ids = frame.id_rows();
     let raster = frame.linear();
     let peak = reference
@@ -334,7 +339,7 @@ fn punctual_agreement(mut s: specula::scene::Scene, w: u32, h: u32) -> (usize, f
     for y in 1..h as usize - 1 {
         for x in 1..wu - 1 {
             let id = ids[y * wu + x];
-            let interior = id != specula::scene::NO_TRIANGLE
+            let interior = id != specula::internals::scene::NO_TRIANGLE
                 && (0..9).all(|k| ids[(y + k / 3 - 1) * wu + x + k % 3 - 1] == id);
             if !interior {
                 continue;
@@ -365,7 +370,9 @@ fn textured_punctual_lights_agree_with_the_reference_inside_triangles() {
 }
 
 /// The magnified textured scene with a different colour at every vertex.
-pub fn with_vertex_colours(mut s: specula::scene::Scene) -> specula::scene::Scene {
+pub fn with_vertex_colours(
+    mut s: specula::internals::scene::Scene,
+) -> specula::internals::scene::Scene {
     let palette = [
         Vec3::new(1.0, 0.4, 0.2),
         Vec3::new(0.2, 1.0, 0.5),
@@ -379,8 +386,10 @@ pub fn with_vertex_colours(mut s: specula::scene::Scene) -> specula::scene::Scen
 }
 
 /// The scene with a different uv transform (KHR_texture_transform) on every texture slot.
-pub fn with_uv_transforms(mut s: specula::scene::Scene) -> specula::scene::Scene {
-    use specula::texture::khr_uv_transform;
+pub fn with_uv_transforms(
+    mut s: specula::internals::scene::Scene,
+) -> specula::internals::scene::Scene {
+    use specula::internals::texture::khr_uv_transform;
     for m in &mut s.materials {
         for (k, t) in m.uv_transforms.iter_mut().enumerate() {
             let k = k as f32;
@@ -398,7 +407,11 @@ pub fn with_uv_transforms(mut s: specula::scene::Scene) -> specula::scene::Scene
 /// plain one (the bounds of `textured_punctual_lights_agree…`: the variant's inputs are
 /// interpolated or mapped exactly alike on both sides), and changes more than
 /// `min_changed` of the frame against the plain scene (so the feature is really used).
-fn assert_variant_agrees_and_changes(label: &str, s: specula::scene::Scene, min_changed: f64) {
+fn assert_variant_agrees_and_changes(
+    label: &str,
+    s: specula::internals::scene::Scene,
+    min_changed: f64,
+) {
     let (w, h) = (s.image.width, s.image.height);
     let (compared, worst, mean) = punctual_agreement(s.clone(), w, h);
     println!("{label} punctual agreement: {compared} px, worst {worst:.2e}, mean {mean:.2e}");
@@ -431,17 +444,19 @@ fn uv_transform_scales_the_mip_level() {
     let (w, h) = (32, 32);
     let dir = crate::common::temp_dir("uv_transform_lod");
     let base =
-        std::fs::canonicalize(specula::assets::root().join("textures/checker_base.png")).unwrap();
+        std::fs::canonicalize(specula::internals::assets::root().join("textures/checker_base.png"))
+            .unwrap();
     let toml = format!(
         "[camera]\neye = [0.0, 10.0, 0.0001]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 0.0, -1.0]\nfov_y = 10.0\n[[material]]\nname = \"m\"\nbase_color = [1.0, 1.0, 1.0]\nbase_color_map = \"{}\"\n[[mesh]]\nplane = {{ size = [2.0, 2.0], uv_scale = [32.0, 32.0] }}\nmaterial = \"m\"\n",
         base.display()
     );
-    let mut s = specula::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap();
+    let mut s =
+        specula::internals::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap();
     let opts = RenderOptions {
-        debug: specula::shade::DebugView::BaseColor,
+        debug: specula::internals::shade::DebugView::BaseColor,
         ..RenderOptions::default()
     };
-    let spread = |s: &specula::scene::Scene| {
+    let spread = |s: &specula::internals::scene::Scene| {
         let (f, _) = render::render(s, w, h, None, opts);
         // Blue: the channel in which the two squares differ most (0.67 against 0.12).
         let l: Vec<f32> = f.linear().iter().map(|c| c.z).collect();
@@ -449,8 +464,8 @@ fn uv_transform_scales_the_mip_level() {
     };
     // 32 tiles: ~112 texels a pixel, already near the mean.
     let plain = spread(&s);
-    s.materials[0].uv_transforms[specula::scene::slot::BASE_COLOR] =
-        specula::texture::khr_uv_transform([0.0, 0.0], 0.0, [1.0 / 64.0, 1.0 / 64.0]);
+    s.materials[0].uv_transforms[specula::internals::scene::slot::BASE_COLOR] =
+        specula::internals::texture::khr_uv_transform([0.0, 0.0], 0.0, [1.0 / 64.0, 1.0 / 64.0]);
     // Scaled down 64×: 1.75 texels a pixel, the squares (16 texels) visible again.
     let scaled = spread(&s);
     assert!(
@@ -469,8 +484,8 @@ fn vertex_colours_agree_with_the_reference_and_change_the_image() {
 
 #[test]
 fn textured_image_light_error_is_bounded() {
-    use specula::env::ibl::{Ibl, IblSettings};
-    use specula::shade::ImageLight;
+    use specula::internals::env::ibl::{Ibl, IblSettings};
+    use specula::internals::shade::ImageLight;
     let (w, h) = (96, 54);
     let s = builtin("textured", w, h);
     let ibl = Ibl::uncached(&s.environment, &IblSettings::default()).unwrap();
@@ -481,12 +496,14 @@ fn textured_image_light_error_is_bounded() {
         Some(&ibl as &dyn ImageLight),
         RenderOptions::default(),
     );
-    let set = specula::pathtrace::ReferenceSettings {
+    let set = specula::internals::pathtrace::ReferenceSettings {
         visibility: false,
-        ..specula::pathtrace::ReferenceSettings::for_scene(&s, 64)
+        ..specula::internals::pathtrace::ReferenceSettings::for_scene(&s, 64)
     };
-    let reference = specula::pathtrace::render_reference(&s, ibl.env_map(), &set, false).unwrap();
-    let (m, _) = specula::compare::compare(&reference.radiance, &frame.linear(), w, h).unwrap();
+    let reference =
+        specula::internals::pathtrace::render_reference(&s, ibl.env_map(), &set, false).unwrap();
+    let (m, _) =
+        specula::internals::compare::compare(&reference.radiance, &frame.linear(), w, h).unwrap();
     println!("textured, default IBL vs 64 spp reference: {}", m.report());
     // Measured: FLIP mean 0.132, relMSE 0.141 (96×54). Besides the split-sum error of the
     // untextured case (0.171 on spheres), the floor's checker is minified many times: the
@@ -505,7 +522,8 @@ fn minified_texture_reads_its_mean_and_magnified_its_texels() {
     // levels); with ¼ tile (0.875 texel a pixel: level 0) the two square colours themselves.
     let dir = crate::common::temp_dir("minified_checker");
     let base =
-        std::fs::canonicalize(specula::assets::root().join("textures/checker_base.png")).unwrap();
+        std::fs::canonicalize(specula::internals::assets::root().join("textures/checker_base.png"))
+            .unwrap();
     let run = |tiles: f32| {
         let toml = format!(
             r#"
@@ -524,16 +542,17 @@ material = "m"
 "#,
             base.display()
         );
-        let s = specula::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap();
+        let s = specula::internals::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s")
+            .unwrap();
         let opts = RenderOptions {
-            debug: specula::shade::DebugView::BaseColor,
+            debug: specula::internals::shade::DebugView::BaseColor,
             ..RenderOptions::default()
         };
         let (frame, _) = render::render(&s, 32, 32, None, opts);
         frame.linear()
     };
     let lin = |c: [u8; 3]| {
-        Vec3::from_array(c.map(|v| specula::texture::srgb_to_linear(v as f32 / 255.0)))
+        Vec3::from_array(c.map(|v| specula::internals::texture::srgb_to_linear(v as f32 / 255.0)))
     };
     let (a, b) = (lin([230, 226, 214]), lin([214, 178, 96]));
     let mean = (a + b) * 0.5;
@@ -566,7 +585,7 @@ fn bad_texture_files_are_one_line_errors_naming_the_file() {
         )
     };
     let load = |text: String| {
-        specula::scene::file::parse_str(&text, &dir.join("s.toml"), &dir, "s")
+        specula::internals::scene::file::parse_str(&text, &dir.join("s.toml"), &dir, "s")
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default()
@@ -605,7 +624,7 @@ fn bad_texture_files_are_one_line_errors_naming_the_file() {
 #[test]
 fn oversized_textures_are_refused_before_decoding_them_all() {
     let mut set = TextureSet::new();
-    let big = image::RgbaImage::new(specula::texture::MAX_TEXTURE_DIM + 1, 1);
+    let big = image::RgbaImage::new(specula::internals::texture::MAX_TEXTURE_DIM + 1, 1);
     let mut png = Vec::new();
     image::DynamicImage::ImageRgba8(big)
         .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
@@ -614,7 +633,7 @@ fn oversized_textures_are_refused_before_decoding_them_all() {
         .add_encoded(
             &png,
             std::path::Path::new("wide.png"),
-            specula::texture::ColorSpace::Srgb,
+            specula::internals::texture::ColorSpace::Srgb,
             [Wrap::Repeat; 2],
         )
         .unwrap_err()
@@ -633,12 +652,14 @@ fn textured_mesh_without_uvs_warns() {
     )
     .unwrap();
     let base =
-        std::fs::canonicalize(specula::assets::root().join("textures/checker_base.png")).unwrap();
+        std::fs::canonicalize(specula::internals::assets::root().join("textures/checker_base.png"))
+            .unwrap();
     let toml = format!(
         "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n[[material]]\nname = \"m\"\nbase_color_map = \"{}\"\n[[mesh]]\nobj = \"tri.obj\"\nmaterial = \"m\"\n",
         base.display()
     );
-    let s = specula::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap();
+    let s =
+        specula::internals::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap();
     assert!(
         s.warnings
             .iter()
@@ -657,33 +678,35 @@ fn textured_sphere_shows_its_checker_without_a_seam_gap() {
     // one texel everywhere, with a wrapped seam the mean colour along it).
     let dir = crate::common::temp_dir("textured_sphere");
     let base =
-        std::fs::canonicalize(specula::assets::root().join("textures/checker_base.png")).unwrap();
+        std::fs::canonicalize(specula::internals::assets::root().join("textures/checker_base.png"))
+            .unwrap();
     let toml = format!(
         "[camera]\neye = [3.0, 0.0, 0.0]\ntarget = [0.0, 0.0, 0.0]\nfov_y = 50.0\n[[material]]\nname = \"m\"\nbase_color = [1.0, 1.0, 1.0]\nbase_color_map = \"{}\"\nwrap = \"clamp\"\n[[mesh]]\nsphere = {{ radius = 1.0 }}\nmaterial = \"m\"\n",
         base.display()
     );
-    let s = specula::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap();
+    let s =
+        specula::internals::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap();
     assert!(
         s.warnings
             .iter()
             .all(|w| !w.contains("texture coordinates"))
     );
     let opts = RenderOptions {
-        debug: specula::shade::DebugView::BaseColor,
+        debug: specula::internals::shade::DebugView::BaseColor,
         ..RenderOptions::default()
     };
     // Looking along −X at the seam (u = 0 | 1 faces +X).
     let (frame, _) = render::render(&s, 64, 64, None, opts);
     let ids = frame.id_rows();
     let lin = |c: [u8; 3]| {
-        Vec3::from_array(c.map(|v| specula::texture::srgb_to_linear(v as f32 / 255.0)))
+        Vec3::from_array(c.map(|v| specula::internals::texture::srgb_to_linear(v as f32 / 255.0)))
     };
     let (a, b) = (lin([230, 226, 214]), lin([214, 178, 96]));
     let px: Vec<Vec3> = frame
         .linear()
         .into_iter()
         .zip(ids)
-        .filter(|(_, id)| *id != specula::scene::NO_TRIANGLE)
+        .filter(|(_, id)| *id != specula::internals::scene::NO_TRIANGLE)
         .map(|(c, _)| c)
         .collect();
     let near = |c: &Vec3, t: Vec3| (*c - t).abs().max_element() < 0.02;
@@ -702,7 +725,7 @@ fn textured_sphere_shows_its_checker_without_a_seam_gap() {
 /// cutoff ½) in front of a grey wall, the quad first in mesh order so that a wrong
 /// hierarchical-depth update would hide the wall behind the quad's transparent corners.
 /// Triangle ids: 0, 1 the quad, 2, 3 the wall.
-pub fn cutout_scene(w: u32, h: u32) -> specula::scene::Scene {
+pub fn cutout_scene(w: u32, h: u32) -> specula::internals::scene::Scene {
     let dir = crate::common::temp_dir(&format!("cutout_{w}x{h}"));
     let img = image::RgbaImage::from_fn(64, 64, |x, y| {
         let (dx, dy) = (x as f32 + 0.5 - 32.0, y as f32 + 0.5 - 32.0);
@@ -753,7 +776,7 @@ position = [0.8, 0.6, 1.5]
 intensity = 1.5
 "#
     );
-    specula::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap()
+    specula::internals::scene::file::parse_str(&toml, &dir.join("s.toml"), &dir, "s").unwrap()
 }
 
 #[test]

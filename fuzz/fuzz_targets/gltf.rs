@@ -3,12 +3,12 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use specula::texture::TextureSet;
+use specula::internals::texture::TextureSet;
 use std::path::Path;
 
 fuzz_target!(|data: &[u8]| {
     let mut textures = TextureSet::new();
-    match specula::scene::gltf::import_bytes(data, Path::new("fuzz.glb"), &mut textures, 0) {
+    match specula::internals::scene::gltf::import_bytes(data, Path::new("fuzz.glb"), &mut textures, 0) {
         Ok(imp) => {
             for mesh in &imp.meshes {
                 let n = mesh.positions.len() as u32;

@@ -6,7 +6,7 @@ use libfuzzer_sys::fuzz_target;
 use std::path::Path;
 
 fuzz_target!(|data: &[u8]| {
-    match specula::scene::obj::parse(data, Path::new("fuzz.obj")) {
+    match specula::internals::scene::obj::parse(data, Path::new("fuzz.obj")) {
         Ok((mesh, _warnings)) => {
             let n = mesh.positions.len() as u32;
             assert_eq!(mesh.normals.len(), mesh.positions.len());

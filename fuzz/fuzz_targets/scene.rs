@@ -8,7 +8,7 @@ use std::path::Path;
 
 fuzz_target!(|data: &[u8]| {
     if let Ok(text) = std::str::from_utf8(data) {
-        let r = specula::scene::file::parse_str(text, Path::new("fuzz.toml"), Path::new("/nonexistent-fuzz-dir"), "fuzz");
+        let r = specula::internals::scene::file::parse_str(text, Path::new("fuzz.toml"), Path::new("/nonexistent-fuzz-dir"), "fuzz");
         if let Err(e) = r {
             assert!(!e.to_string().contains('\n'), "multi-line error: {e}");
         }

@@ -1,5 +1,5 @@
 //! Built-in scenes: TOML files under `assets/scenes/`, compiled into the binary (see
-//! [`crate::assets`]) so that `specula render spheres` works anywhere. Users copy and edit
+//! [`crate::internals::assets`]) so that `specula render spheres` works anywhere. Users copy and edit
 //! the same files.
 
 use std::path::PathBuf;
