@@ -1,15 +1,18 @@
 //! Specula: a GPU-free physically based renderer.
 //!
 //! ```text
-//! scene file (TOML) ──► Scene { camera, meshes, materials, lights, environment }   scene/
-//!     │ prepare once, cache: env map ─► cubemap ─► prefiltered mips, SH9, DFG LUT   env/
+//! scene file (TOML), glTF, OBJ ──► Scene { camera, meshes, materials, lights, environment } scene/
+//!     │ prepare once, cache: env map ─► cubemap ─► prefiltered mips, SH9, DFG LUT   env/prepare.rs
 //!     ▼
 //! vertex transform ─► clip (near plane, guard band) + cull ─► setup (fixed point)   raster/
-//!     ─► bin triangles into 64×64 tiles ─► per tile, in parallel (rayon):
-//!           rasterize 8-pixel blocks (coverage mask, depth) ─► visibility buffer
-//!           ─► shade visible pixels 8 at a time (PBR: lights + IBL)                 shade/
-//!     ─► resolve (exposure, tone map, sRGB) ─► PNG / EXR                            resolve.rs, output.rs
-//!                                           └─► live window (feature `window`)     view/
+//!     ─► bin triangles into 64×64 tiles ─► per tile, in parallel (rayon):           render.rs
+//!           rasterize 8-pixel blocks (coverage mask, depth) ─► visibility buffer    raster/visibility.rs
+//!           ─► shade visible pixels 8 at a time (PBR: lights + IBL)                 shade/tile.rs
+//!     ─► frame (tile-major radiance + ids) ─► resolve (exposure, tone map, sRGB)    frame.rs, resolve.rs
+//!     ─► PNG / EXR                                                                  output.rs
+//!     └─► live window (feature `window`)                                            view/
+//! shared physics below every renderer (BRDF, lights, samplers)                      brdf/
+//! references: one-bounce path tracer, wgpu on Vulkan (feature `gpu`)                pathtrace/, gpu/
 //! ```
 //!
 //! Every stage is a module named after it (`src/<stage>`); `render.rs` runs them in order
