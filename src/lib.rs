@@ -18,6 +18,7 @@
 #![deny(unsafe_code)]
 
 pub mod assets;
+pub mod batch;
 pub mod bench;
 pub mod brdf;
 pub mod compare;

@@ -35,6 +35,35 @@ enum Command {
     /// Benchmark: frame time against error per quality knob, skips, scaling, and the CPU
     /// against lavapipe (with `--features gpu`); CSV, Markdown, JSON and PNG plots.
     Bench(BenchArgs),
+    /// Render many frames from a job file (turntables, camera paths, scene lists), sharded
+    /// across a job array; manifest with content hashes, resume, previews (docs/batch.md).
+    Batch(BatchArgs),
+}
+
+#[derive(clap::Args)]
+struct BatchArgs {
+    /// Job file (TOML): [[job]] tables with a scene or scene list, an optional orbit or
+    /// camera path and size, format, quality and environment overrides.
+    jobs: PathBuf,
+    /// Output folder: DIR/<job>/<frame:05>.png|.exr, DIR/manifest.json, previews.
+    #[arg(long)]
+    out: PathBuf,
+    /// Render only shard I of N (frames i with i mod N = I): `I/N`, `auto` (Slurm array
+    /// variables) or `auto/N` (index from JOB_COMPLETION_INDEX or Slurm, count N).
+    #[arg(long)]
+    shard: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bar, no report.
+    #[arg(short, long)]
+    quiet: bool,
+    /// Print this shard's frames (job, frame, file, done/todo) and render nothing.
+    #[arg(long)]
+    list: bool,
+    /// Do not write the contact sheet and animated previews.
+    #[arg(long)]
+    no_previews: bool,
 }
 
 #[derive(clap::Args)]
@@ -237,6 +266,16 @@ fn run(cli: Cli) -> Result<()> {
             out: a.out,
             command_line: std::env::args().collect::<Vec<_>>().join(" "),
             replot: a.replot,
+        })
+        .map(|_| ()),
+        Command::Batch(a) => specula::batch::run(&specula::batch::BatchOptions {
+            jobs: a.jobs,
+            out: a.out,
+            shard: a.shard,
+            threads: a.threads,
+            quiet: a.quiet,
+            list: a.list,
+            previews: !a.no_previews,
         })
         .map(|_| ()),
     }

@@ -5,6 +5,15 @@
 //! output is never left half-overwritten by a failed or interrupted write. Reading gives
 //! linear RGB back: EXR and Radiance HDR as stored, 8-bit PNG decoded from sRGB, with a flag
 //! saying whether the file was linear to begin with.
+//!
+//! Reproducible bytes: the same pixels always give the same file, so that `cmp`, content
+//! hashes (`specula batch`'s manifest) and caches agree run after run. PNG is so by nature.
+//! EXR is compressed in 64×64 RLE tiles on a thread pool; with the exr crate's default
+//! line order (`Unspecified`) each tile was stored in the order its compression finished,
+//! and four runs of one render gave files that differed in 133 315 bytes. The tiles are
+//! now declared `Increasing`, which makes the crate's writer put them back in index order
+//! before they are stored (still compressed in parallel); `tests/batch.rs` writes one image
+//! many times, also from several threads at once, and compares the bytes.
 
 use crate::error::{Error, Result};
 use glam::Vec3;
@@ -36,13 +45,23 @@ impl Format {
     }
 }
 
-/// A temporary path beside `path` (same directory, so the rename stays on one file system).
-fn temp_path(path: &Path) -> PathBuf {
+/// A temporary path beside `path` (same directory, so the rename stays on one file system):
+/// `.NAME.tmp` then the process id, a counter and the clock's nanoseconds, so that threads of
+/// one process, and processes of different hosts writing to a shared folder (the shards of a
+/// batch), never write the same temporary file.
+pub fn temp_path(path: &Path) -> PathBuf {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
-    path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
+    path.with_file_name(format!(".{name}.tmp{}.{n}.{nanos:x}", std::process::id()))
 }
 
 /// Run `write` on a temporary file beside `path`, then rename it over `path`.
@@ -91,35 +110,55 @@ fn check_len(path: &Path, width: u32, height: u32, n: usize) -> Result<()> {
     Ok(())
 }
 
-/// Write a linear f32 RGB EXR.
-pub fn write_exr(path: impl AsRef<Path>, width: u32, height: u32, rgb: &[Vec3]) -> Result<()> {
-    let path = path.as_ref();
+/// Encode a linear f32 RGB EXR in memory: RLE-compressed 64×64 tiles, stored in increasing
+/// order whatever order the threads compress them in, so equal pixels give equal bytes.
+/// `path` only names the file in errors.
+pub fn encode_exr(path: &Path, width: u32, height: u32, rgb: &[Vec3]) -> Result<Vec<u8>> {
+    use exr::prelude::*;
     check_len(path, width, height, rgb.len())?;
     let w = width as usize;
-    atomically(path, |tmp| {
-        exr::prelude::write_rgb_file(tmp, w, height as usize, |x, y| {
-            let c = rgb[y * w + x];
-            (c.x, c.y, c.z)
-        })
-        .map_err(|e| e.to_string())
-    })
+    let channels = SpecificChannels::rgb(|Vec2(x, y): Vec2<usize>| {
+        let c = rgb[y * w + x];
+        (c.x, c.y, c.z)
+    });
+    let encoding = Encoding {
+        line_order: LineOrder::Increasing,
+        ..Encoding::FAST_LOSSLESS
+    };
+    let image = Image::from_encoded_channels((w, height as usize), encoding, channels);
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    image
+        .write()
+        .to_buffered(&mut bytes)
+        .map_err(|e| crate::error::Error::file(path, format!("cannot encode EXR: {e}")))?;
+    Ok(bytes.into_inner())
 }
 
-/// Write an 8-bit RGB PNG (already encoded values, row-major).
+/// Write a linear f32 RGB EXR ([`encode_exr`], then [`write_atomic`]).
+pub fn write_exr(path: impl AsRef<Path>, width: u32, height: u32, rgb: &[Vec3]) -> Result<()> {
+    let path = path.as_ref();
+    let bytes = encode_exr(path, width, height, rgb)?;
+    write_atomic(path, &bytes)
+}
+
+/// Encode an 8-bit RGB PNG in memory (already encoded values, row-major; the `image`
+/// crate's default compression and filter). `path` only names the file in errors.
+pub fn encode_png_rgb8(path: &Path, width: u32, height: u32, rgb8: &[u8]) -> Result<Vec<u8>> {
+    use image::ImageEncoder;
+    check_len(path, width, height, rgb8.len() / 3)?;
+    let mut bytes = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut bytes)
+        .write_image(rgb8, width, height, image::ExtendedColorType::Rgb8)
+        .map_err(|e| Error::file(path, format!("cannot encode PNG: {e}")))?;
+    Ok(bytes)
+}
+
+/// Write an 8-bit RGB PNG (already encoded values, row-major; [`encode_png_rgb8`], then
+/// [`write_atomic`]).
 pub fn write_png_rgb8(path: impl AsRef<Path>, width: u32, height: u32, rgb8: &[u8]) -> Result<()> {
     let path = path.as_ref();
-    check_len(path, width, height, rgb8.len() / 3)?;
-    atomically(path, |tmp| {
-        image::save_buffer_with_format(
-            tmp,
-            rgb8,
-            width,
-            height,
-            image::ExtendedColorType::Rgb8,
-            image::ImageFormat::Png,
-        )
-        .map_err(|e| e.to_string())
-    })
+    let bytes = encode_png_rgb8(path, width, height, rgb8)?;
+    write_atomic(path, &bytes)
 }
 
 /// sRGB transfer function, encoded [0, 1] → linear.

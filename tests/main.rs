@@ -1,6 +1,7 @@
 //! The one integration-test binary. Each module tests one stage or one promise.
 
 mod agreement;
+mod batch;
 mod bench;
 mod brdf;
 mod cli;
