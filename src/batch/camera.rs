@@ -163,8 +163,9 @@ mod tests {
         let (d0, d1) = (c.eye - c.target, q.eye - q.target);
         assert!((d0.length() - d1.length()).abs() < 1e-5);
         assert_eq!(q.eye.y, c.eye.y);
-        // Eye on +Z of the target turns to +X after 90° counter-clockwise from above.
-        assert!(d1.x > 4.0 && d1.z.abs() < 1e-5, "{d1}");
+        // Counter-clockwise from above by 90°: +Z turns to +X, +X to −Z.
+        let want = Vec3::new(d0.z, d0.y, -d0.x);
+        assert!((d1 - want).length() < 1e-5, "{d1} vs {want}");
         let full = orbit(&c, 360.0);
         assert!((full.eye - c.eye).length() < 1e-5);
     }

@@ -181,6 +181,8 @@ pub fn read_known(out: &Path) -> Known {
 pub struct Journal {
     path: PathBuf,
     file: std::fs::File,
+    /// The file ended in the middle of a line (a kill cut it short): end that line first.
+    torn: bool,
 }
 
 impl Journal {
@@ -194,16 +196,15 @@ impl Journal {
             .append(true)
             .open(&path)
             .map_err(|e| Error::file(&path, format!("cannot open the journal: {e}")))?;
-        Ok(Journal { path, file })
+        let torn = !ends_with_newline(&path);
+        Ok(Journal { path, file, torn })
     }
 
     /// Append one line in one write (appends of one line are not interleaved).
     pub fn append(&mut self, line: &JournalLine) -> Result<()> {
         let mut buf = serde_json::to_vec(line).expect("a journal line serialises");
         buf.push(b'\n');
-        // A line cut short by an earlier kill is ended first, so that this one parses.
-        let len = self.file.metadata().map(|m| m.len()).unwrap_or(0);
-        if len > 0 && !ends_with_newline(&self.path) {
+        if std::mem::take(&mut self.torn) {
             buf.insert(0, b'\n');
         }
         self.file
@@ -212,6 +213,7 @@ impl Journal {
     }
 }
 
+/// True for an empty file too.
 fn ends_with_newline(path: &Path) -> bool {
     use std::io::{Read, Seek, SeekFrom};
     let Ok(mut f) = std::fs::File::open(path) else {

@@ -206,6 +206,15 @@ pub fn run(o: &BatchOptions) -> Result<BatchReport> {
     Ok(report)
 }
 
+/// "1 job", "2 jobs".
+fn count(n: usize, what: &str) -> String {
+    if n == 1 {
+        format!("1 {what}")
+    } else {
+        format!("{n} {what}s")
+    }
+}
+
 fn print_report(
     jobs_path: &std::path::Path,
     out: &std::path::Path,
@@ -214,11 +223,11 @@ fn print_report(
 ) {
     let t = &r.totals;
     println!(
-        "batch '{}' shard {}: {} frames in {} jobs; this shard owns {}: {} rendered, {} already complete",
+        "batch '{}' shard {}: {} in {}; this shard owns {}: {} rendered, {} already complete",
         jobs_path.display(),
         r.shard.label(),
-        r.frames,
-        batch.jobs.len(),
+        count(r.frames, "frame"),
+        count(batch.jobs.len(), "job"),
         r.owned,
         t.rendered,
         r.skipped
@@ -226,24 +235,31 @@ fn print_report(
     if t.rendered > 0 {
         let n = t.rendered as f64;
         let cores = r.threads.max(1) as f64;
-        println!("  load       {} ({} scenes)", ms(t.load), t.scenes);
+        println!("  load       {} ({})", ms(t.load), count(t.scenes, "scene"));
+        let reused = if t.prepares_reused > 0 {
+            format!(
+                "; {} reused the previous scene's",
+                count(t.prepares_reused, "scene")
+            )
+        } else {
+            String::new()
+        };
         println!(
-            "  prepare    {} ({} image lights: {} from the cache, {} built; {} scenes reused the previous one)",
+            "  prepare    {} ({}: {} from the cache, {} built{reused})",
             ms(t.prepare),
-            t.prepares,
+            count(t.prepares, "image light"),
             t.cache_hits,
             t.cache_misses,
-            t.prepares_reused
         );
         let fps = n / t.render.as_secs_f64().max(1e-9);
         println!(
-            "  render     {} ({} frames, {:.2} ms each: {:.2} frames/s, {:.2} per core on {} threads)",
+            "  render     {} ({}, {:.2} ms each: {:.2} frames/s, {:.2} per core on {})",
             ms(t.render),
-            t.rendered,
+            count(t.rendered, "frame"),
             t.render.as_secs_f64() * 1e3 / n,
             fps,
             fps / cores,
-            r.threads
+            count(r.threads, "thread")
         );
         println!(
             "  write      {} (encode, hash, rename, journal)",

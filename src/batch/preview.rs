@@ -15,6 +15,8 @@ use super::manifest::{Entry, Manifest};
 use crate::error::{Error, Result};
 use crate::scene::Tonemap;
 use image::RgbImage;
+use image::imageops::FilterType;
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 /// Thumbnail box of the contact sheet.
@@ -45,14 +47,6 @@ pub fn animation_path(out: &Path, job: &str) -> PathBuf {
     out.join("previews").join(format!("{job}.png"))
 }
 
-/// Evenly pick at most `max` of `items`, keeping their order.
-fn sample<T>(items: &[T], max: usize) -> Vec<&T> {
-    if items.len() <= max {
-        return items.iter().collect();
-    }
-    (0..max).map(|i| &items[i * items.len() / max]).collect()
-}
-
 /// The frame's file as 8-bit sRGB.
 fn read_rgb8(out: &Path, e: &Entry) -> Result<RgbImage> {
     let path = out.join(&e.spec.file);
@@ -78,16 +72,11 @@ fn fit(img: &RgbImage, w_box: u32, h_box: u32) -> RgbImage {
     if (w, h) == img.dimensions() {
         return img.clone();
     }
-    image::imageops::resize(img, w, h, image::imageops::FilterType::Triangle)
+    image::imageops::resize(img, w, h, FilterType::Triangle)
 }
 
-/// The contact sheet of `entries` as PNG bytes.
-pub fn contact_sheet(out: &Path, entries: &[Entry]) -> Result<Vec<u8>> {
-    let picked = sample(entries, SHEET_MAX);
-    let mut thumbs = Vec::with_capacity(picked.len());
-    for e in &picked {
-        thumbs.push(fit(&read_rgb8(out, e)?, SHEET_THUMB, SHEET_THUMB));
-    }
+/// Compose the contact sheet of `thumbs` (in order, 12 to a row) as PNG bytes.
+fn contact_sheet(out: &Path, thumbs: &[RgbImage]) -> Result<Vec<u8>> {
     let cell_w = thumbs.iter().map(|t| t.width()).max().unwrap_or(1);
     let cell_h = thumbs.iter().map(|t| t.height()).max().unwrap_or(1);
     let gap = 2;
@@ -107,60 +96,145 @@ pub fn contact_sheet(out: &Path, entries: &[Entry]) -> Result<Vec<u8>> {
     crate::output::encode_png_rgb8(&sheet_path(out), w, h, sheet.as_raw())
 }
 
-/// An animated PNG of `entries` (all frames the size of the first) as bytes.
-pub fn animation(out: &Path, entries: &[Entry]) -> Result<Vec<u8>> {
-    let picked = sample(entries, ANIMATION_MAX);
-    let first = fit(&read_rgb8(out, picked[0])?, ANIMATION_BOX, ANIMATION_BOX);
-    let (w, h) = first.dimensions();
-    let target = animation_path(out, &picked[0].spec.job);
-    let png_err = |e: png::EncodingError| Error::file(&target, format!("cannot encode APNG: {e}"));
-    let mut bytes = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut bytes, w, h);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        enc.set_animated(picked.len() as u32, 0).map_err(png_err)?;
-        enc.set_frame_delay(1, ANIMATION_FPS).map_err(png_err)?;
-        let mut writer = enc.write_header().map_err(png_err)?;
-        writer.write_image_data(first.as_raw()).map_err(png_err)?;
-        for e in &picked[1..] {
-            let mut img = fit(&read_rgb8(out, e)?, ANIMATION_BOX, ANIMATION_BOX);
-            if img.dimensions() != (w, h) {
-                img = image::imageops::resize(&img, w, h, image::imageops::FilterType::Triangle);
-            }
-            writer.write_image_data(img.as_raw()).map_err(png_err)?;
-        }
-        writer.finish().map_err(png_err)?;
+/// Positions `i * n / max` (all of `0..n` when `n <= max`): an even pick, in order.
+fn picks(n: usize, max: usize) -> BTreeSet<usize> {
+    if n <= max {
+        (0..n).collect()
+    } else {
+        (0..max).map(|i| i * n / max).collect()
     }
-    Ok(bytes)
 }
 
-/// Write the contact sheet and the animations of the jobs named in `animated`.
-pub fn write(out: &Path, manifest: &Manifest, animated: &[&str]) -> Result<Written> {
-    let mut written = Written::default();
-    if manifest.frames.is_empty() {
-        return Ok(written);
+/// An animated PNG being encoded into a buffer.
+struct Apng<'a> {
+    writer: png::Writer<&'a mut Vec<u8>>,
+    size: (u32, u32),
+}
+
+impl<'a> Apng<'a> {
+    fn new(
+        sink: &'a mut Vec<u8>,
+        size: (u32, u32),
+        frames: u32,
+    ) -> Result<Self, png::EncodingError> {
+        let mut enc = png::Encoder::new(sink, size.0, size.1);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        // fdeflate: the default (miniz) took 60% of a 120-frame preview's time.
+        enc.set_compression(png::Compression::Fast);
+        enc.set_animated(frames, 0)?;
+        enc.set_frame_delay(1, ANIMATION_FPS)?;
+        Ok(Apng {
+            writer: enc.write_header()?,
+            size,
+        })
     }
-    let sheet = sheet_path(out);
-    crate::output::write_atomic(&sheet, &contact_sheet(out, &manifest.frames)?)?;
-    written.sheet = Some(sheet);
-    for job in animated {
-        let entries: Vec<Entry> = manifest
-            .frames
-            .iter()
-            .filter(|e| e.spec.job == *job)
-            .cloned()
-            .collect();
-        if entries.len() < 2 {
+
+    /// Add a frame (resized to the first frame's size if it differs).
+    fn add(&mut self, img: &RgbImage) -> Result<(), png::EncodingError> {
+        let (w, h) = self.size;
+        if img.dimensions() == (w, h) {
+            self.writer.write_image_data(img.as_raw())
+        } else {
+            let img = image::imageops::resize(img, w, h, FilterType::Triangle);
+            self.writer.write_image_data(img.as_raw())
+        }
+    }
+}
+
+/// Thumbnails of one job's entries: the contact-sheet ones pushed to `thumbs` (for the
+/// entries whose batch position is in `on_sheet`; the job starts at position `first`), and,
+/// when `animate`, its animation encoded into `apng_bytes`. Returns whether it animated.
+fn job_previews(
+    out: &Path,
+    entries: &[Entry],
+    first: usize,
+    on_sheet: &BTreeSet<usize>,
+    animate: bool,
+    thumbs: &mut Vec<RgbImage>,
+    apng_bytes: &mut Vec<u8>,
+) -> Result<bool> {
+    let path = animation_path(out, &entries[0].spec.job);
+    let png_err = |e: png::EncodingError| Error::file(&path, format!("cannot encode APNG: {e}"));
+    let in_animation = if animate {
+        picks(entries.len(), ANIMATION_MAX)
+    } else {
+        BTreeSet::new()
+    };
+    let mut sink = Some(apng_bytes);
+    let mut apng: Option<Apng> = None;
+    for (k, e) in entries.iter().enumerate() {
+        let (sheet, anim) = (on_sheet.contains(&(first + k)), in_animation.contains(&k));
+        if !sheet && !anim {
             continue;
         }
-        let path = animation_path(out, job);
-        if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir)
-                .map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
+        let full = read_rgb8(out, e)?;
+        let small = anim.then(|| fit(&full, ANIMATION_BOX, ANIMATION_BOX));
+        if let Some(img) = &small {
+            let a = match &mut apng {
+                Some(a) => a,
+                None => {
+                    let buf = sink.take().expect("one animation per job");
+                    let a = Apng::new(buf, img.dimensions(), in_animation.len() as u32);
+                    apng.insert(a.map_err(png_err)?)
+                }
+            };
+            a.add(img).map_err(png_err)?;
         }
-        crate::output::write_atomic(&path, &animation(out, &entries)?)?;
-        written.animations.push(path);
+        if sheet {
+            let src = small.as_ref().unwrap_or(&full);
+            thumbs.push(fit(src, SHEET_THUMB, SHEET_THUMB));
+        }
     }
+    match apng {
+        Some(a) => a.writer.finish().map_err(png_err).map(|()| true),
+        None => Ok(false),
+    }
+}
+
+/// Write the contact sheet and the animations of the jobs named in `animated`. Each frame
+/// file is decoded once: its animation thumbnail is made from it, and its contact-sheet
+/// thumbnail from that; an animation is encoded as its frames come (never all in memory).
+pub fn write(out: &Path, manifest: &Manifest, animated: &[&str]) -> Result<Written> {
+    let mut written = Written::default();
+    let frames = &manifest.frames;
+    if frames.is_empty() {
+        return Ok(written);
+    }
+    let on_sheet = picks(frames.len(), SHEET_MAX);
+    let mut thumbs = Vec::with_capacity(on_sheet.len());
+    let mut start = 0;
+    while start < frames.len() {
+        // The entries of one job are consecutive (the manifest is in batch order).
+        let job = frames[start].spec.job.as_str();
+        let n = frames[start..]
+            .iter()
+            .take_while(|e| e.spec.job == job)
+            .count();
+        let entries = &frames[start..start + n];
+        let animate = animated.contains(&job) && n >= 2;
+        let mut bytes = Vec::new();
+        if job_previews(
+            out,
+            entries,
+            start,
+            &on_sheet,
+            animate,
+            &mut thumbs,
+            &mut bytes,
+        )? {
+            let path = animation_path(out, job);
+            if let Some(dir) = path.parent() {
+                std::fs::create_dir_all(dir)
+                    .map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
+            }
+            crate::output::write_atomic(&path, &bytes)?;
+            written.animations.push(path);
+        }
+        start += n;
+    }
+    let sheet = sheet_path(out);
+    crate::output::write_atomic(&sheet, &contact_sheet(out, &thumbs)?)?;
+    written.sheet = Some(sheet);
     Ok(written)
 }
