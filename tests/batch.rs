@@ -602,6 +602,16 @@ fn bad_job_files_are_one_line_errors_with_exit_code_2() {
             "",
             &["job name '../up'"],
         ),
+        (
+            "[[job]]\nname = \"previews\"\nscene = \"lights\"\n",
+            "",
+            &["job 'previews'", "reserved"],
+        ),
+        (
+            "[[job]]\nname = \"j\"\nscene = \"lights\"\norbit = { frames = 2 }\n[job.path]\n",
+            "",
+            &["job 'j'", "either `orbit` or `path`"],
+        ),
         (good, "0/0", &["--shard 0/0", "at least 1"]),
         (good, "3/3", &["--shard 3/3", "less than the count 3"]),
         (good, "auto", &["--shard auto", "SLURM_ARRAY_TASK_ID"]),
@@ -792,4 +802,20 @@ fn exr_files_are_byte_reproducible_also_when_written_concurrently() {
         let ri = std::fs::read(d.join(format!("render{i}.exr"))).unwrap();
         assert!(ri == r0, "render{i}.exr differs from render0.exr");
     }
+}
+
+#[test]
+fn the_documented_example_job_file_is_valid() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/batch.toml");
+    let b = jobs::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    let counts: Vec<(&str, usize)> = b.jobs.iter().map(|j| (j.name.as_str(), j.count)).collect();
+    assert_eq!(
+        counts,
+        [
+            ("suzanne-turntable", 120),
+            ("spheres-flyby", 48),
+            ("models", 16)
+        ],
+        "docs/batch.toml says 120 + 48 + 16 frames"
+    );
 }

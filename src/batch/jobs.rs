@@ -27,8 +27,13 @@ use std::path::{Path, PathBuf};
 /// before a list of that size is built).
 pub const MAX_FRAMES: usize = 1_000_000;
 
-/// Folder names inside the output directory that a job may not take.
-pub const RESERVED_NAMES: [&str; 2] = ["manifest.d", "previews"];
+/// Names inside the output directory that a job may not take for its folder.
+pub const RESERVED_NAMES: [&str; 4] = [
+    "manifest.d",
+    "manifest.json",
+    "previews",
+    "contact-sheet.png",
+];
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
