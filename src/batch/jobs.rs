@@ -483,8 +483,7 @@ impl Expand<'_> {
         };
         let mut out = Vec::new();
         for entry in &list {
-            if builtin::find(entry).is_some() {
-                let b = builtin::find(entry).expect("found");
+            if let Some(b) = builtin::find(entry) {
                 let bytes = crate::assets::read(&b.path())?;
                 out.push(SceneEntry {
                     shown: entry.clone(),
@@ -507,6 +506,7 @@ impl Expand<'_> {
                 }
             } else {
                 let p = self.base.join(entry);
+                // A missing file (not one of the embedded assets either): say what was looked for.
                 if !p.exists() && crate::assets::read(&p).is_err() {
                     let hint = if Path::new(entry).extension().is_none() {
                         format!(
@@ -529,8 +529,13 @@ impl Expand<'_> {
 
     /// Files matching `pattern` (relative to the job file), sorted.
     fn glob(&self, job: &str, pattern: &str) -> Result<Vec<PathBuf>> {
-        let full = self.base.join(pattern);
-        let full = full.to_string_lossy();
+        // The job file's folder is literal (escaped), only the pattern is a pattern.
+        let base = self.base.to_string_lossy();
+        let full = if base.is_empty() || Path::new(pattern).is_absolute() {
+            pattern.to_string()
+        } else {
+            format!("{}/{pattern}", glob::Pattern::escape(&base))
+        };
         let paths = glob::glob(&full)
             .map_err(|e| self.err(job, format!("scenes pattern '{pattern}': {e}")))?;
         let mut out: Vec<PathBuf> = paths
