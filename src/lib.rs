@@ -60,6 +60,7 @@
 
 mod api;
 mod assets;
+mod batch;
 mod bench;
 mod brdf;
 mod compare;
@@ -90,6 +91,10 @@ pub mod internals {
     pub mod assets {
         //! See the crate-internal module of the same name.
         pub use crate::assets::*;
+    }
+    pub mod batch {
+        //! See the crate-internal module of the same name.
+        pub use crate::batch::*;
     }
     pub mod bench {
         //! See the crate-internal module of the same name.

@@ -2,6 +2,7 @@
 
 mod agreement;
 mod api;
+mod batch;
 mod bench;
 mod brdf;
 mod cli;
