@@ -7,7 +7,7 @@
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use glam::Vec3;
 use specula::internals::brdf::lights::incident8;
-use specula::internals::brdf::{BrdfParams, BrdfParams8, Surface8, eval_cos8};
+use specula::internals::brdf::{BrdfParams, BrdfParams8, Geometry, Surface8, eval_cos8};
 use specula::internals::env::ibl::{Ibl, IblSettings};
 use specula::internals::raster::bin::{self, FrontOptions, Grid};
 use specula::internals::raster::transform;
@@ -89,7 +89,7 @@ fn shade(c: &mut Criterion) {
     .normalize_or_zero();
     let v = V3x8::new(splat(0.0), splat(0.3), splat(1.0)).normalize_or_zero();
     let pos = V3x8::new(lane(|i| 0.1 * i as f32), splat(0.0), splat(0.0));
-    let surf = Surface8::new(n, v, &p8);
+    let surf = Surface8::new(n, v, &p8, Geometry::SchlickGgx);
     let lights = [
         (
             "directional",

@@ -72,7 +72,9 @@ impl Prepared {
     }
 
     /// Prepare `scene` with the given image-light settings (the CLI's `--ibl-*` flags). A
-    /// scene whose environment gives neither light nor background skips preparing.
+    /// scene whose environment gives neither light nor background skips preparing. The DFG
+    /// table is built for the scene's geometry term (`scene.geometry`, which replaces
+    /// `settings.geometry`), so every frame uses one BRDF.
     ///
     /// # Errors
     /// A zero or absurd image size or a non-finite exposure in `scene.image`, a camera that
@@ -83,7 +85,11 @@ impl Prepared {
         settings.validate()?;
         check_scene(&mut scene)?;
         let mut warnings = scene.warnings.clone();
-        let light = prepare_scene_light(&scene.environment, settings)?.map(|(ibl, report)| {
+        let settings = IblSettings {
+            geometry: scene.geometry,
+            ..settings.clone()
+        };
+        let light = prepare_scene_light(&scene.environment, &settings)?.map(|(ibl, report)| {
             warnings.extend(report.warnings);
             ibl
         });

@@ -7,7 +7,7 @@ use specula::internals::env::PrepareReport;
 use specula::internals::env::ibl::{DiffuseMode, Ibl, IblSettings};
 use specula::internals::error::{Error, Result};
 use specula::internals::render::{RenderOptions, Stats};
-use specula::internals::scene::{self, Scene};
+use specula::internals::scene::{self, Geometry, Scene};
 use specula::internals::shade::{DebugView, ImageLight};
 use specula::internals::{output, render, resolve};
 use std::fmt;
@@ -67,6 +67,11 @@ struct SceneArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Specular geometry term (overrides the scene's `[render] geometry`; default
+    /// schlick-ggx, the seed's; smith and smith-correlated are the exact Smith-GGX of pbrt
+    /// and Mitsuba, and of glTF and Filament).
+    #[arg(long, value_enum)]
+    geometry: Option<Geometry>,
 }
 
 /// `on` or `off`.
@@ -271,6 +276,7 @@ fn view_cmd(a: ViewArgs) -> Result<()> {
         width: a.scene.width,
         height: a.scene.height,
         threads: a.scene.threads,
+        geometry: a.scene.geometry,
         frames: a.frames,
         screenshot: a.screenshot,
     })
@@ -313,6 +319,9 @@ impl SceneArgs {
         if let Some(h) = self.height {
             scene.image.height = h;
         }
+        if let Some(g) = self.geometry {
+            scene.geometry = g;
+        }
         scene::validate_size(scene.image.width, scene.image.height).map_err(Error::invalid)?;
         warn_all(&scene.warnings);
         Ok(scene)
@@ -347,21 +356,27 @@ impl fmt::Display for Prepared {
         let s = &self.settings;
         write!(
             f,
-            "{} (image light, {:?}; cubemap {}², {} roughness levels, {} samples, {:?} diffuse, multiscatter {})",
+            "{} (image light, {:?}; cubemap {}², {} roughness levels, {} samples, {:?} diffuse, multiscatter {}, geometry {})",
             ms(Duration::from_secs_f64(report.seconds)),
             report.cache,
             s.face_size,
             s.specular_mips,
             s.prefilter_samples,
             s.diffuse,
-            if s.multiscatter { "on" } else { "off" }
+            if s.multiscatter { "on" } else { "off" },
+            s.geometry.name()
         )
     }
 }
 
-/// Prepare the scene's image light (from the disk cache when possible) and print its
-/// warnings; `None` when the environment gives no light and no background.
+/// Prepare the scene's image light (from the disk cache when possible; its DFG table for
+/// the scene's geometry term) and print its warnings; `None` when the environment gives no
+/// light and no background.
 fn prepare_light(scene: &Scene, settings: IblSettings) -> Result<(Option<Ibl>, Prepared)> {
+    let settings = IblSettings {
+        geometry: scene.geometry,
+        ..settings
+    };
     let (ibl, report) =
         specula::internals::env::prepare_scene_light(&scene.environment, &settings)?.unzip();
     if let Some(r) = &report {
@@ -396,11 +411,12 @@ fn reference_cmd(a: ReferenceArgs) -> Result<()> {
         specula::internals::pathtrace::run_reference(&scene, &env, &settings, &a.output, !a.quiet)
     })?;
     println!(
-        "reference '{}' {}x{}, {} spp, visibility {}: {:.2} s ({:.2} M samples/s, BVH {:.0} ms), mean relative standard error {:.4} -> {} (+ {})",
+        "reference '{}' {}x{}, {} spp, geometry {}, visibility {}: {:.2} s ({:.2} M samples/s, BVH {:.0} ms), mean relative standard error {:.4} -> {} (+ {})",
         scene.name,
         img.width,
         img.height,
         img.spp,
+        scene.geometry.name(),
         a.visibility.name(),
         img.seconds,
         img.samples_per_sec / 1e6,

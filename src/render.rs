@@ -132,6 +132,11 @@ impl RenderOptions {
 
 /// Render `scene` at `width × height` with the given image light (None: the environment
 /// gives no light; a uniform colour background is still drawn).
+///
+/// # Panics
+/// When `ibl` was prepared for another geometry term than `scene.geometry` (its DFG table
+/// would be another BRDF's): a caller's bug, which [`crate::env::IblSettings::geometry`]
+/// documents.
 pub fn render(
     scene: &Scene,
     width: u32,
@@ -139,6 +144,13 @@ pub fn render(
     ibl: Option<&dyn ImageLight>,
     opts: RenderOptions,
 ) -> (Frame, Stats) {
+    if let Some(l) = ibl {
+        assert_eq!(
+            l.geometry(),
+            scene.geometry,
+            "the image light was prepared for another geometry term than the scene's"
+        );
+    }
     let s = opts.ssaa.max(1);
     if s == 1 {
         return render_once(scene, width, height, ibl, opts);
@@ -220,6 +232,7 @@ fn render_once(
         textures: &scene.textures,
         vertex_colors: scene.has_vertex_colors(),
         lights: &scene.lights,
+        geometry: scene.geometry,
         environment: ibl,
         background: uniform_bg,
         env_background: env.background,
@@ -240,6 +253,7 @@ fn render_once(
                 dist: crate::env::EnvDistribution::new(l.env_map()),
                 samples: n,
                 seed: 0,
+                geometry: scene.geometry,
             }),
         },
     };

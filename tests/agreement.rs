@@ -8,13 +8,22 @@ use glam::Vec3;
 use specula::internals::env::ibl::{Ibl, IblSettings};
 use specula::internals::pathtrace::{ReferenceSettings, render_reference};
 use specula::internals::render::{self, RenderOptions};
-use specula::internals::scene::NO_TRIANGLE;
+use specula::internals::scene::{Geometry, NO_TRIANGLE};
 use specula::internals::shade::ImageLight;
 
 #[test]
 fn punctual_lights_agree_with_the_reference_to_1e_3_inside_triangles() {
+    // Each geometry term: the rasterizer and the tracer use the scene's, so what remains
+    // is the same closed form evaluated twice.
+    for g in Geometry::ALL {
+        punctual_agreement(g);
+    }
+}
+
+fn punctual_agreement(g: Geometry) {
     let (w, h) = (160, 90);
-    let s = builtin("lights", w, h);
+    let mut s = builtin("lights", w, h);
+    s.geometry = g;
     let (frame, _) = render::render(&s, w, h, None, RenderOptions::default());
     let (env, _) = specula::internals::env::load::load_environment(&s.environment).unwrap();
     let set = ReferenceSettings {
@@ -54,15 +63,31 @@ fn punctual_lights_agree_with_the_reference_to_1e_3_inside_triangles() {
     // Same BRDF, lights and geometry in f32 on both sides; what differs is the position
     // (from depth vs from the ray hit) and the barycentrics (matrix vs ray/triangle): the
     // issue's bound of 1e-3 holds with room (measured worst in the test's output).
-    println!("punctual agreement: {compared} interior pixels, worst relative error {worst:.2e}");
-    assert!(worst < 1e-3, "worst relative error {worst}");
+    println!(
+        "punctual agreement, {}: {compared} interior pixels, worst relative error {worst:.2e}",
+        g.name()
+    );
+    assert!(worst < 1e-3, "{g:?}: worst relative error {worst}");
 }
 
 #[test]
 fn image_light_error_on_spheres_is_bounded() {
+    image_light_error_on_spheres(Geometry::SchlickGgx);
+}
+
+/// The same comparison with each exact term on both sides: the split sum (its DFG table
+/// built for the term) against the reference with the term, within the same bounds.
+#[test]
+fn image_light_error_on_spheres_is_bounded_for_the_exact_terms() {
+    image_light_error_on_spheres(Geometry::Smith);
+    image_light_error_on_spheres(Geometry::SmithCorrelated);
+}
+
+fn image_light_error_on_spheres(g: Geometry) {
     let (w, h) = (96, 54);
-    let s = builtin("spheres", w, h);
-    let settings = IblSettings::default();
+    let mut s = builtin("spheres", w, h);
+    s.geometry = g;
+    let settings = IblSettings::for_geometry(g);
     let ibl = Ibl::uncached(&s.environment, &settings).unwrap();
     let (frame, _) = render::render(
         &s,
@@ -79,7 +104,8 @@ fn image_light_error_on_spheres_is_bounded() {
     let (m, _) =
         specula::internals::compare::compare(&reference.radiance, &frame.linear(), w, h).unwrap();
     println!(
-        "spheres, default IBL vs 64 spp reference (visibility off): {}",
+        "spheres, {}, default IBL vs 64 spp reference (visibility off): {}",
+        g.name(),
         m.report()
     );
     // Measured here (96×54, default IBL: 128² cube, irradiance cube, dominant direction, no
@@ -90,6 +116,6 @@ fn image_light_error_on_spheres_is_bounded() {
     // rough spheres), and the reference's own noise at 64 spp (mean relative standard
     // error 0.03). The bounds leave ~25% headroom; with multiscatter on, FLIP is 0.178 and
     // relMSE 0.225 (rough metals 3× too bright), which the relMSE bound rejects.
-    assert!(m.flip_mean < 0.21, "FLIP mean {}", m.flip_mean);
-    assert!(m.relmse < 0.18, "relMSE {}", m.relmse);
+    assert!(m.flip_mean < 0.21, "{g:?}: FLIP mean {}", m.flip_mean);
+    assert!(m.relmse < 0.18, "{g:?}: relMSE {}", m.relmse);
 }

@@ -624,3 +624,97 @@ fn option_values_keep_their_spellings() {
     assert_error(&o, &["'maybe'", "--visibility"]);
     assert!(stderr(&o).contains("[possible values: on, off]"));
 }
+
+#[test]
+fn geometry_term_from_the_flag_and_the_scene_file() {
+    let d = temp_dir("cli_geometry");
+    let exr = |name: &str| d.join(format!("{name}.exr"));
+    let small = ["--width", "24", "--height", "16", "-q"];
+    let render = |extra: &[&str], out: &Path| {
+        let mut args = vec!["render", "lights", "-o", out.to_str().unwrap()];
+        args.extend(small);
+        args.extend(extra);
+        let o = specula(&args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        read_exr(out).2
+    };
+    let default = render(&[], &exr("default"));
+    assert_eq!(
+        render(&["--geometry", "schlick-ggx"], &exr("schlick")),
+        default
+    );
+    let smith = render(&["--geometry", "smith"], &exr("smith"));
+    let correlated = render(&["--geometry", "smith-correlated"], &exr("correlated"));
+    assert!(
+        smith != default && correlated != smith,
+        "each term changes the image"
+    );
+    // The reference takes it too, and says which one it used.
+    let o = specula(&[
+        "reference",
+        "lights",
+        "--spp",
+        "1",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "-q",
+        "--geometry",
+        "smith-correlated",
+        "-o",
+        exr("ref").to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("geometry smith-correlated, visibility on:")
+    );
+    // TOML `[render] geometry`, overridden by the flag.
+    let s = scene_with(
+        &d,
+        &format!(
+            "{CAMERA}[render]\ngeometry = \"smith\"\n[[mesh]]\nsphere = {{ radius = 1.0 }}\n[[light]]\ntype = \"directional\"\ndirection = [-1.0, -1.0, -1.0]\n"
+        ),
+    );
+    let run = |extra: &[&str], out: &Path| {
+        let mut args = vec!["render", &s, "-o", out.to_str().unwrap()];
+        args.extend(small);
+        args.extend(extra);
+        let o = specula(&args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        read_exr(out).2
+    };
+    let file = run(&[], &exr("file"));
+    assert_eq!(run(&["--geometry", "smith"], &exr("file-smith")), file);
+    assert_ne!(
+        run(&["--geometry", "schlick-ggx"], &exr("file-schlick")),
+        file
+    );
+    // Bad values: one line, exit 2.
+    let o = specula(&["render", "lights", "--geometry", "ggx"]);
+    assert_error(&o, &["'ggx'", "--geometry"]);
+    assert!(
+        stderr(&o).contains("[possible values: schlick-ggx, smith, smith-correlated]"),
+        "{}",
+        stderr(&o)
+    );
+    let o = specula(&["reference", "lights", "--geometry", "Smith"]);
+    assert_error(&o, &["'Smith'", "--geometry"]);
+    let s = scene_with(&d, &format!("{CAMERA}[render]\ngeometry = \"exact\"\n"));
+    assert_error(
+        &specula(&["render", &s]),
+        &[
+            "scene.toml",
+            "line 5",
+            "unknown geometry 'exact'",
+            "smith-correlated",
+        ],
+    );
+    let s = scene_with(&d, &format!("{CAMERA}[render]\ngeometri = \"smith\"\n"));
+    assert_error(
+        &specula(&["render", &s]),
+        &["scene.toml", "line 5", "geometri"],
+    );
+    let s = scene_with(&d, &format!("{CAMERA}[render]\ngeometry = 1\n"));
+    assert_error(&specula(&["render", &s]), &["scene.toml", "line 5"]);
+}

@@ -3,9 +3,10 @@
 //! its number comes from.
 
 use glam::{DVec3, Vec3};
-use specula::internals::brdf::{BrdfParams, BrdfParams8, oracle, shading_nv8};
+use specula::internals::brdf::{BrdfParams, BrdfParams8, Geometry, oracle, shading_nv8};
 use specula::internals::env::cache::{self, CacheStatus};
 use specula::internals::env::cubemap::{Faces, dir_to_face, face_to_dir_f64};
+use specula::internals::env::dfg::integrate_dfg;
 use specula::internals::env::ibl::{DiffuseMode, Ibl, IblSettings, environment};
 use specula::internals::env::{EnvMap, load, prefilter, sh, uv_to_dir};
 use specula::internals::scene::EnvSource;
@@ -197,6 +198,11 @@ fn white_furnace_lambert_and_metal() {
 /// Monte Carlo directional albedo ∫ f(l, v) (n·l) dl of the oracle BRDF (k = α/2), GGX
 /// importance sampled with a seeded PCG; returns (mean, standard error) of the red channel.
 fn mc_albedo(p: &oracle::Params, nv: f64, samples: usize, seed: u64) -> (f64, f64) {
+    mc_albedo_g(p, nv, samples, seed, Geometry::SchlickGgx)
+}
+
+/// [`mc_albedo`] with geometry term `g` (Schlick-GGX with its image-light k).
+fn mc_albedo_g(p: &oracle::Params, nv: f64, samples: usize, seed: u64, g: Geometry) -> (f64, f64) {
     let mut rng = Pcg::new(seed);
     let n = DVec3::Z;
     let v = DVec3::new((1.0 - nv * nv).sqrt(), 0.0, nv);
@@ -208,7 +214,7 @@ fn mc_albedo(p: &oracle::Params, nv: f64, samples: usize, seed: u64) -> (f64, f6
         let l = h * (2.0 * vh) - v;
         let x = if vh > 0.0 && l.z > 0.0 {
             let pdf = oracle::ggx_d(h.z, alpha) * h.z / (4.0 * vh);
-            oracle::eval_cos(p, n, v, l, true).x / pdf
+            oracle::eval_cos_g(p, n, v, l, g, true).x / pdf
         } else {
             0.0
         };
@@ -243,6 +249,88 @@ fn furnace_loss_without_multiscatter_matches_monte_carlo() {
         }
     }
     eprintln!("furnace loss vs MC: worst abs error {worst:.5}");
+}
+
+/// The white furnace of a rough F = 1 conductor (white metal, uniform white light), for
+/// each geometry term: the split sum's A + B from the DFG table built for that term (the
+/// default 64² table, 1024 samples per texel) against an independent Monte Carlo estimate
+/// of the oracle BRDF's directional albedo with the same term; and with multiscatter on,
+/// exactly 1 for every term.
+#[test]
+fn white_conductor_furnace_matches_monte_carlo_for_every_geometry() {
+    let env = environment(EnvSource::Color(Vec3::ONE), 1.0, 0.0);
+    let mut albedo_at_quarter = Vec::new();
+    for g in Geometry::ALL {
+        let ibl = Ibl::uncached(&env, &IblSettings::for_geometry(g)).unwrap();
+        let ms = Ibl::uncached(
+            &env,
+            &IblSettings {
+                multiscatter: true,
+                ..IblSettings::for_geometry(g)
+            },
+        )
+        .unwrap();
+        let (mut worst, mut worst_at) = (0.0f64, (0.0, 0.0, 0.0));
+        let mut worst_point = 0.0f64;
+        let mut mean = 0.0f64;
+        for r in [0.3f32, 0.5, 0.8, 1.0] {
+            let p = BrdfParams::new(Vec3::ONE, 1.0, r, 0.5);
+            let po = oracle::Params::new(DVec3::ONE, 1.0, r as f64, 0.5);
+            for nv in [0.1f64, 0.3, 0.6, 0.9, 1.0] {
+                let n = Vec3::Z;
+                let v = Vec3::new((1.0 - nv * nv).sqrt() as f32, 0.0, nv as f32);
+                let got = ibl.shade(&p, n, v).x as f64;
+                let (mc, se) = mc_albedo_g(&po, nv, 200_000, 11, g);
+                let err = (got - mc).abs();
+                if err > worst {
+                    (worst, worst_at) = (err, (r, nv, se));
+                }
+                // As in the Schlick-GGX furnace above: 0.01 for the table's bilinear
+                // interpolation and quadrature, + 4σ of the estimate.
+                assert!(
+                    err < 0.01 + 4.0 * se,
+                    "{g:?} r={r} nv={nv}: split sum {got:.4} vs MC {mc:.4} ± {se:.4}"
+                );
+                // The table's own integrand at exactly this point (no interpolation):
+                // the Hammersley quadrature of the same G against the random estimate.
+                let (a, b) = integrate_dfg(nv, r as f64, 4096, g);
+                let e = (a + b - mc).abs();
+                worst_point = worst_point.max(e);
+                assert!(
+                    e < 2e-3 + 4.0 * se,
+                    "{g:?} r={r} nv={nv}: integrate_dfg {} vs MC {mc:.4} ± {se:.4}",
+                    a + b
+                );
+                // Compensated: the energy single scattering loses comes back, for F0 = 1
+                // exactly (f32 rounding of 1/E_ss).
+                let e = ms.shade(&p, n, v).x;
+                assert!(
+                    (e - 1.0).abs() < 1e-5,
+                    "{g:?} r={r} nv={nv}: multiscatter {e}"
+                );
+                if r == 0.5 {
+                    mean += mc / 5.0;
+                }
+            }
+        }
+        eprintln!(
+            "white conductor furnace, {}: worst |A+B − MC| {worst:.5} (roughness {}, n·v {}, σ {:.4}), at the point itself {worst_point:.5}; α = 0.25 albedo (mean over n·v = 0.1, 0.3, 0.6, 0.9, 1) {mean:.4}",
+            g.name(),
+            worst_at.0,
+            worst_at.1,
+            worst_at.2
+        );
+        albedo_at_quarter.push(mean);
+    }
+    // The exact terms keep more energy than Schlick-GGX with k = α/2, and the correlated
+    // one more than the separable one (G1·G1 ≤ G2 ≤ min G1).
+    let [schlick, smith, correlated] = albedo_at_quarter[..] else {
+        unreachable!()
+    };
+    assert!(
+        schlick < smith && smith < correlated,
+        "{albedo_at_quarter:?}"
+    );
 }
 
 #[test]
@@ -849,6 +937,34 @@ fn cache_hits_are_bit_identical_and_settings_miss() {
             .1
             .cache,
         CacheStatus::Miss
+    );
+    // Another geometry term: another DFG table, another key; the default's key is the one
+    // it was before the term was a setting (no hash input added for it).
+    let key = |s: &IblSettings| cache::key(b"map", &env, s);
+    let keys: Vec<u64> = Geometry::ALL
+        .iter()
+        .map(|&g| {
+            key(&IblSettings {
+                geometry: g,
+                ..s.clone()
+            })
+        })
+        .collect();
+    assert!(keys[0] != keys[1] && keys[1] != keys[2] && keys[0] != keys[2]);
+    let s3 = IblSettings {
+        geometry: Geometry::Smith,
+        ..s.clone()
+    };
+    let (d, rd) = Ibl::prepare_with_cache(&env, &s3, Some(&dir)).unwrap();
+    assert_eq!(rd.cache, CacheStatus::Miss);
+    assert_ne!(d.lut(), a.lut(), "the table follows the term");
+    assert_eq!(d.cubes(), a.cubes(), "the cubes do not depend on it");
+    assert_eq!(
+        Ibl::prepare_with_cache(&env, &s3, Some(&dir))
+            .unwrap()
+            .1
+            .cache,
+        CacheStatus::Hit
     );
     let env2 = environment(EnvSource::Map(asset("park.exr")), 1.5, 21.0);
     assert_eq!(

@@ -5,7 +5,7 @@
 //! installs lavapipe (`scripts/install-test-deps`); by hand, `apt-get install
 //! mesa-vulkan-drivers`.
 
-use specula::internals::brdf::{self, BrdfParams, KMode};
+use specula::internals::brdf::{self, BrdfParams, Geometry, KMode};
 use specula::internals::compare;
 use specula::internals::env::ibl::{Ibl, IblSettings};
 use specula::internals::gpu::{self, BrdfCase};
@@ -64,8 +64,12 @@ fn settings() -> IblSettings {
 }
 
 fn prepare(scene: &Scene) -> Option<Ibl> {
+    let s = IblSettings {
+        geometry: scene.geometry,
+        ..settings()
+    };
     specula::internals::env::needs_preparing(&scene.environment)
-        .then(|| Ibl::uncached(&scene.environment, &settings()).expect("prepare IBL"))
+        .then(|| Ibl::uncached(&scene.environment, &s).expect("prepare IBL"))
 }
 
 fn gpu_frame(scene: &Scene, ibl: Option<&Ibl>) -> gpu::GpuFrame {
@@ -146,6 +150,36 @@ fn gpu_matches_cpu_lights() {
     cpu_matches_gpu("lights");
 }
 
+/// `spheres` (the roughness × metallic grid under image light and three lights) with each
+/// exact geometry term: the WGSL's lights use it and its DFG table was built for it.
+fn cpu_matches_gpu_with(g: Geometry) {
+    let mut scene = common::builtin("spheres", W, H);
+    scene.geometry = g;
+    assert_cpu_matches_gpu(&format!("spheres-{}", g.name()), &scene, MAX_FLIP);
+}
+
+#[test]
+fn gpu_matches_cpu_spheres_smith() {
+    cpu_matches_gpu_with(Geometry::Smith);
+}
+
+#[test]
+fn gpu_matches_cpu_spheres_smith_correlated() {
+    cpu_matches_gpu_with(Geometry::SmithCorrelated);
+}
+
+/// An image light prepared for another term than the scene's is refused with one line.
+#[test]
+fn gpu_refuses_an_image_light_of_another_geometry() {
+    let mut scene = common::builtin("spheres", 16, 9);
+    let ibl = prepare(&scene);
+    scene.geometry = Geometry::Smith;
+    let e = gpu::GpuRenderer::new(&scene, ibl.as_ref(), 16, 9)
+        .err()
+        .expect("mismatch refused");
+    assert!(e.to_string().contains("geometry schlick-ggx"), "{e}");
+}
+
 /// Rendering twice with one [`gpu::GpuRenderer`] gives the same frame (nothing is consumed
 /// by a render), and the timings are measured.
 #[test]
@@ -163,7 +197,7 @@ fn gpu_renderer_renders_repeatedly() {
 /// The WGSL `eval_cos` (the function `fs_main` calls per light) against `brdf::eval_cos` on
 /// a grid of normals, view and light directions (down to 89.5° from the normal, and below
 /// the horizon) and materials (roughness from the 0.045 clamp to 1, dielectric to metal,
-/// reflectance 0 to 1), both Smith k remaps.
+/// reflectance 0 to 1), every geometry term (Schlick-GGX with both k remaps).
 #[test]
 fn gpu_wgsl_brdf_matches_rust() {
     let normals = [
@@ -182,6 +216,12 @@ fn gpu_wgsl_brdf_matches_rust() {
         (1.0, 0.5),
     ];
     let base = Vec3::new(0.9, 0.55, 0.25);
+    let terms = [
+        (Geometry::SchlickGgx, KMode::Punctual),
+        (Geometry::SchlickGgx, KMode::Ibl),
+        (Geometry::Smith, KMode::Punctual),
+        (Geometry::SmithCorrelated, KMode::Punctual),
+    ];
     let mut cases = Vec::new();
     for n in normals {
         let (t, b) = n.any_orthonormal_pair();
@@ -196,13 +236,14 @@ fn gpu_wgsl_brdf_matches_rust() {
                         let l = dir(tl, pl);
                         for &r in &roughness {
                             for &(m, refl) in &metal_refl {
-                                for mode in [KMode::Punctual, KMode::Ibl] {
+                                for (geometry, mode) in terms {
                                     cases.push(BrdfCase {
                                         n,
                                         v,
                                         l,
                                         params: BrdfParams::new(base, m, r, refl),
                                         mode,
+                                        geometry,
                                     });
                                 }
                             }
@@ -214,22 +255,26 @@ fn gpu_wgsl_brdf_matches_rust() {
     }
     // The mirror direction, where D peaks: the hardest case for f32.
     for &r in &roughness {
-        let n = Vec3::Z;
-        let v = Vec3::new(0.6, 0.0, 0.8);
-        let l = Vec3::new(-0.6, 0.0, 0.8);
-        cases.push(BrdfCase {
-            n,
-            v,
-            l,
-            params: BrdfParams::new(base, 1.0, r, 0.5),
-            mode: KMode::Punctual,
-        });
+        for geometry in Geometry::ALL {
+            let n = Vec3::Z;
+            let v = Vec3::new(0.6, 0.0, 0.8);
+            let l = Vec3::new(-0.6, 0.0, 0.8);
+            cases.push(BrdfCase {
+                n,
+                v,
+                l,
+                params: BrdfParams::new(base, 1.0, r, 0.5),
+                mode: KMode::Punctual,
+                geometry,
+            });
+        }
     }
     let (out, adapter) = gpu::eval_cos_gpu(&cases).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(out.len(), cases.len());
     let (mut worst, mut worst_at, mut nonzero) = (0.0f32, 0usize, 0usize);
+    let mut worst_per_term = [0.0f32; 3];
     for (i, (c, g)) in cases.iter().zip(&out).enumerate() {
-        let want = brdf::eval_cos(&c.params, c.n, c.v, c.l, c.mode);
+        let want = brdf::eval_cos(&c.params, c.n, c.v, c.l, c.geometry, c.mode);
         for k in 0..3 {
             let (w, got) = (want[k], g[k]);
             assert!(got.is_finite(), "case {i}: WGSL gave {got}");
@@ -239,14 +284,19 @@ fn gpu_wgsl_brdf_matches_rust() {
             }
             nonzero += 1;
             let rel = (got - w).abs() / w.abs();
+            let t = &mut worst_per_term[c.geometry as usize];
+            *t = t.max(rel);
             if rel > worst {
                 (worst, worst_at) = (rel, i);
             }
         }
     }
     eprintln!(
-        "WGSL eval_cos on {adapter}: {} cases ({nonzero} non-zero channels), worst relative difference {worst:.2e} at case {worst_at}",
-        cases.len()
+        "WGSL eval_cos on {adapter}: {} cases ({nonzero} non-zero channels), worst relative difference {worst:.2e} at case {worst_at}; per term (schlick-ggx, smith, smith-correlated) {:.2e} {:.2e} {:.2e}",
+        cases.len(),
+        worst_per_term[0],
+        worst_per_term[1],
+        worst_per_term[2]
     );
     assert!(nonzero > cases.len(), "the grid should be mostly lit");
     // Both sides are f32 with the same operations in the same order; what differs is the

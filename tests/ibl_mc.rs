@@ -4,7 +4,7 @@
 
 use crate::common::{Rng, builtin};
 use glam::Vec3;
-use specula::internals::brdf::{BrdfParams, BrdfParams8};
+use specula::internals::brdf::{BrdfParams, BrdfParams8, Geometry};
 use specula::internals::env::EnvDistribution;
 use specula::internals::env::ibl::{Ibl, IblSettings};
 use specula::internals::pathtrace::{ReferenceSettings, render_reference};
@@ -55,14 +55,17 @@ fn radiance8_lanes_match_the_f64_oracle() {
 #[test]
 fn lanes_equal_the_scalar_twin_sample_for_sample() {
     let env = esplanade();
-    let mc = McIbl {
+    let mut mc = McIbl {
         dist: EnvDistribution::new(&env),
         env: &env,
         samples: 8,
         seed: 3,
+        geometry: Geometry::SchlickGgx,
     };
     let mut rng = Rng(5);
-    for _ in 0..50 {
+    for case in 0..60 {
+        // Every geometry term in turn.
+        mc.geometry = Geometry::ALL[case % 3];
         let mats: [BrdfParams; 8] = std::array::from_fn(|_| {
             BrdfParams::new(
                 Vec3::new(rng.f32(), rng.f32(), rng.f32()),

@@ -547,6 +547,7 @@ fn scene(
         materials,
         meshes,
         lights: Vec::new(),
+        geometry: Default::default(),
         textures: Default::default(),
         warnings: Vec::new(),
     }
@@ -576,7 +577,8 @@ fn settings(w: u32, h: u32, spp: u32, visibility: bool) -> ReferenceSettings {
 
 /// ∫ f(l, v)(n·l) dl over the hemisphere by the midpoint rule in (θ, φ), n = +z, f64
 /// oracle. 400×400 cells: converged to ~1e-5 for the roughness used here.
-fn albedo(p: &oracle::Params, v: DVec3, ibl: bool) -> DVec3 {
+/// (`g`: the geometry term.)
+fn albedo_g(p: &oracle::Params, v: DVec3, g: Geometry, ibl: bool) -> DVec3 {
     let (nt, np) = (400, 400);
     let (dt, dp) = (PI / 2.0 / nt as f64, 2.0 * PI / np as f64);
     let n = DVec3::Z;
@@ -587,7 +589,7 @@ fn albedo(p: &oracle::Params, v: DVec3, ibl: bool) -> DVec3 {
         for j in 0..np {
             let ph = (j as f64 + 0.5) * dp;
             let l = DVec3::new(st * ph.cos(), st * ph.sin(), ct);
-            s += oracle::eval_cos(p, n, v, l, ibl) * st;
+            s += oracle::eval_cos_g(p, n, v, l, g, ibl) * st;
         }
     }
     s * dt * dp
@@ -657,9 +659,14 @@ fn interior_pixels(s: &Scene, step: usize) -> Vec<(usize, DVec3, DVec3)> {
 /// Expected radiance of a pixel lit by a uniform environment L: L · albedo(n, v), with v
 /// brought into the frame where n = +z.
 fn furnace_expected(m: &Material, l: Vec3, n: DVec3, v: DVec3) -> DVec3 {
+    furnace_expected_g(m, l, n, v, Geometry::SchlickGgx)
+}
+
+/// [`furnace_expected`] with geometry term `g`.
+fn furnace_expected_g(m: &Material, l: Vec3, n: DVec3, v: DVec3, g: Geometry) -> DVec3 {
     let (t, b) = n.any_orthonormal_pair();
     let v_local = DVec3::new(v.dot(t), v.dot(b), v.dot(n));
-    albedo(&oracle_params(m), v_local, true) * l.as_dvec3()
+    albedo_g(&oracle_params(m), v_local, g, true) * l.as_dvec3()
 }
 
 fn check_against(img: &ReferenceImage, expected: &[(usize, DVec3)], rel: f64, what: &str) {
@@ -739,15 +746,24 @@ fn furnace_pathtrace_metal_through_the_map_distribution() {
         texels: vec![l; 128],
         rotation_y: 1.1,
     };
-    let s = furnace(l, mat.clone());
+    let mut s = furnace(l, mat.clone());
     let pix = interior_pixels(&s, 4);
-    let expected: Vec<(usize, DVec3)> = pix
-        .iter()
-        .map(|&(i, n, v)| (i, furnace_expected(&mat, l, n, v)))
-        .collect();
-    let img = render_reference(&s, &env, &settings(48, 32, 128, false), false).unwrap();
-    // The GGX lobe at roughness 0.35 changes faster across a pixel than Lambert: 0.5%.
-    check_against(&img, &expected, 5e-3, "metal furnace");
+    // Every geometry term: the tracer's environment integral uses the scene's.
+    for g in Geometry::ALL {
+        s.geometry = g;
+        let expected: Vec<(usize, DVec3)> = pix
+            .iter()
+            .map(|&(i, n, v)| (i, furnace_expected_g(&mat, l, n, v, g)))
+            .collect();
+        let img = render_reference(&s, &env, &settings(48, 32, 128, false), false).unwrap();
+        // The GGX lobe at roughness 0.35 changes faster across a pixel than Lambert: 0.5%.
+        check_against(
+            &img,
+            &expected,
+            5e-3,
+            &format!("metal furnace, {}", g.name()),
+        );
+    }
 }
 
 #[test]

@@ -6,7 +6,7 @@
 use crate::common::{Rng, builtin};
 use glam::{DVec3, Vec3};
 use specula::internals::brdf::lights;
-use specula::internals::brdf::{self, BrdfParams, BrdfParams8, KMode, Surface8, oracle};
+use specula::internals::brdf::{self, BrdfParams, BrdfParams8, Geometry, KMode, Surface8, oracle};
 use specula::internals::render::{self, RenderOptions};
 use specula::internals::scene::{Camera, Light, LightKind, Material, Mesh, Scene, primitives};
 use specula::internals::simd::V3x8;
@@ -43,7 +43,9 @@ fn brdf_is_finite_reciprocal_and_lanes_equal_scalar_over_a_million_cases() {
     let mut rng = Rng(0x5eed_0001);
     let mut cases = 0u64;
     let mut worst_recip: f64 = 0.0;
-    for _ in 0..(1_000_000 / 8) {
+    for batch in 0..(1_000_000 / 8) {
+        // Every geometry term in turn (a third of the cases each).
+        let g = Geometry::ALL[batch % 3];
         let mut p = [BrdfParams::new(Vec3::ONE, 0.0, 0.5, 0.5); 8];
         let mut n = [Vec3::Z; 8];
         let mut v = [Vec3::Z; 8];
@@ -60,10 +62,10 @@ fn brdf_is_finite_reciprocal_and_lanes_equal_scalar_over_a_million_cases() {
             };
         }
         let p8 = BrdfParams8::from_lanes(&p);
-        let s8 = Surface8::new(V3x8::from_lanes(n), V3x8::from_lanes(v), &p8);
+        let s8 = Surface8::new(V3x8::from_lanes(n), V3x8::from_lanes(v), &p8, g);
         let out = brdf::eval_cos8(&p8, &s8, V3x8::from_lanes(l));
         for i in 0..8 {
-            let s = brdf::eval_cos(&p[i], n[i], v[i], l[i], KMode::Punctual);
+            let s = brdf::eval_cos(&p[i], n[i], v[i], l[i], g, KMode::Punctual);
             let lane = out.lane(i);
             assert!(
                 s.is_finite() && s.min_element() >= 0.0,
@@ -84,7 +86,7 @@ fn brdf_is_finite_reciprocal_and_lanes_equal_scalar_over_a_million_cases() {
             let (nl, nv) = (n[i].dot(l[i]), n[i].dot(v[i]));
             if nl > 1e-3 && nv > 1e-3 {
                 let a = s / nl;
-                let b = brdf::eval_cos(&p[i], n[i], l[i], v[i], KMode::Punctual) / nv;
+                let b = brdf::eval_cos(&p[i], n[i], l[i], v[i], g, KMode::Punctual) / nv;
                 let e = ((a - b).abs() / a.max(b).max(Vec3::splat(1e-3))).max_element() as f64;
                 worst_recip = worst_recip.max(e);
             }
@@ -97,60 +99,114 @@ fn brdf_is_finite_reciprocal_and_lanes_equal_scalar_over_a_million_cases() {
     assert!(worst_recip < 1e-3, "reciprocity violated by {worst_recip}");
 }
 
+/// ∫ f·(n·l) dω over the hemisphere by multiple importance sampling (GGX normals and
+/// cosine, balance heuristic, `m` samples each): a bounded estimator even for the sharpest
+/// lobe.
+fn directional_albedo(rng: &mut Rng, p: &oracle::Params, nv: f64, g: Geometry) -> DVec3 {
+    use std::f64::consts::{PI, TAU};
+    let n = DVec3::Z;
+    let v = DVec3::new((1.0 - nv * nv).sqrt(), 0.0, nv);
+    let alpha = p.roughness * p.roughness;
+    let a2 = alpha * alpha;
+    let pdf_ggx = |l: DVec3| {
+        let h = (l + v).normalize();
+        oracle::ggx_d(h.z, alpha) * h.z / (4.0 * v.dot(h).abs().max(1e-12))
+    };
+    let m = 4096;
+    let mut sum = DVec3::ZERO;
+    for k in 0..m {
+        let u1 = (k as f64 + rng.f32() as f64) / m as f64;
+        let u2 = rng.f32() as f64;
+        // GGX normals: cos²θh = (1 − u)/(1 + (α² − 1)u); l = reflect(−v, h).
+        let c2 = (1.0 - u1) / (1.0 + (a2 - 1.0) * u1);
+        let (ch, sh) = (c2.sqrt(), (1.0 - c2).max(0.0).sqrt());
+        let h = DVec3::new(sh * (TAU * u2).cos(), sh * (TAU * u2).sin(), ch);
+        let l_ggx = 2.0 * v.dot(h) * h - v;
+        // Cosine-weighted.
+        let r = u1.sqrt();
+        let l_cos = DVec3::new(
+            r * (TAU * u2).cos(),
+            r * (TAU * u2).sin(),
+            (1.0 - u1).max(0.0).sqrt(),
+        );
+        for l in [l_ggx, l_cos] {
+            if l.z > 1e-9 {
+                // Balance heuristic over both techniques (m samples each).
+                let pdf = m as f64 * (pdf_ggx(l) + l.z / PI);
+                sum += oracle::eval_cos_g(p, n, v, l, g, false) / pdf;
+            }
+        }
+    }
+    sum
+}
+
 #[test]
 fn directional_albedo_never_exceeds_one() {
-    // ∫ f·(n·l) dω over the hemisphere by multiple importance sampling (GGX normals and
-    // cosine, balance heuristic): a bounded estimator even for the sharpest lobe. The BRDF
-    // is single-scattering with a (1 − F)-weighted Lambert lobe: it may lose energy but
-    // never create it.
-    use std::f64::consts::{PI, TAU};
+    // The seed's BRDF (Schlick-GGX, punctual k) is single-scattering with a (1 − F)-weighted
+    // Lambert lobe: it may lose energy but never create it.
     let mut rng = Rng(0x5eed_0002);
-    let n = DVec3::Z;
     let mut worst: f64 = 0.0;
     for case in 0..400 {
         let base = DVec3::new(1.0, rng.f32() as f64, 1.0);
         let rough = (roughness(&mut rng) as f64).max(brdf::MIN_ROUGHNESS as f64);
         let p = oracle::Params::new(base, (case % 2) as f64, rough, 1.0);
         let nv = (rng.f32() as f64).max(1e-3);
-        let v = DVec3::new((1.0 - nv * nv).sqrt(), 0.0, nv);
-        let alpha = rough * rough;
-        let a2 = alpha * alpha;
-        let pdf_ggx = |l: DVec3| {
-            let h = (l + v).normalize();
-            oracle::ggx_d(h.z, alpha) * h.z / (4.0 * v.dot(h).abs().max(1e-12))
-        };
-        let m = 4096;
-        let mut sum = DVec3::ZERO;
-        for k in 0..m {
-            let u1 = (k as f64 + rng.f32() as f64) / m as f64;
-            let u2 = rng.f32() as f64;
-            // GGX normals: cos²θh = (1 − u)/(1 + (α² − 1)u); l = reflect(−v, h).
-            let c2 = (1.0 - u1) / (1.0 + (a2 - 1.0) * u1);
-            let (ch, sh) = (c2.sqrt(), (1.0 - c2).max(0.0).sqrt());
-            let h = DVec3::new(sh * (TAU * u2).cos(), sh * (TAU * u2).sin(), ch);
-            let l_ggx = 2.0 * v.dot(h) * h - v;
-            // Cosine-weighted.
-            let r = u1.sqrt();
-            let l_cos = DVec3::new(
-                r * (TAU * u2).cos(),
-                r * (TAU * u2).sin(),
-                (1.0 - u1).max(0.0).sqrt(),
-            );
-            for l in [l_ggx, l_cos] {
-                if l.z > 1e-9 {
-                    // Balance heuristic over both techniques (m samples each).
-                    let pdf = m as f64 * (pdf_ggx(l) + l.z / PI);
-                    sum += oracle::eval_cos(&p, n, v, l, false) / pdf;
-                }
-            }
-        }
-        worst = worst.max(sum.max_element());
+        let a = directional_albedo(&mut rng, &p, nv, Geometry::SchlickGgx);
+        worst = worst.max(a.max_element());
     }
     // Measured maximum 1.011 (reflectance 1, roughness 0.045, n·v = 0.23): the seed's
     // (1 − F(l·h)) weight on the diffuse lobe removes less energy than the specular lobe
     // reflects at grazing view, a property of that split, not integration noise (the
     // estimator is bounded; its spread is ±0.2%). 1.015 flags anything beyond it.
     assert!(worst <= 1.015, "albedo {worst}");
+}
+
+#[test]
+fn specular_albedo_of_the_exact_terms_never_exceeds_one() {
+    // Exact Smith masking conserves the projected area, so the specular lobe alone (F ≤ 1)
+    // reflects at most what arrives, for every roughness and view: metals, and the
+    // specular part of dielectrics (their diffuse lobe removed).
+    let mut rng = Rng(0x5eed_0004);
+    for g in [Geometry::Smith, Geometry::SmithCorrelated] {
+        let (mut worst_spec, mut worst_total) = (0.0f64, (0.0f64, 0.0, 0.0));
+        for case in 0..300 {
+            let base = DVec3::new(1.0, rng.f32() as f64, 1.0);
+            let rough = (roughness(&mut rng) as f64).max(brdf::MIN_ROUGHNESS as f64);
+            let metal = case % 2 == 1;
+            let p = oracle::Params::new(base, metal as u32 as f64, rough, 1.0);
+            let nv = (rng.f32() as f64).max(1e-3);
+            let spec = oracle::Params {
+                diffuse: DVec3::ZERO,
+                ..p
+            };
+            let a = directional_albedo(&mut rng, &spec, nv, g).max_element();
+            worst_spec = worst_spec.max(a);
+            if !metal {
+                let t = directional_albedo(&mut rng, &p, nv, g).max_element();
+                if t > worst_total.0 {
+                    worst_total = (t, rough, nv);
+                }
+            }
+        }
+        eprintln!(
+            "{}: worst specular albedo {worst_spec:.4}; dielectric total (with the (1 − F)-weighted Lambert lobe) up to {:.4} (roughness {:.3}, n·v {:.3})",
+            g.name(),
+            worst_total.0,
+            worst_total.1,
+            worst_total.2
+        );
+        // Above 1 only by the estimator's noise, which grows at grazing view (its weights
+        // go as G/(n·v): it samples normals, not visible normals): measured worst 1.0038
+        // (smith) and 1.0016 (smith-correlated); 1.01 flags a term that creates energy.
+        // The dielectric total is not bounded by 1: the seed's (1 − F(l·h)) weight on the
+        // Lambert lobe (glTF's `fresnel_mix` has the same) removes only what the specular
+        // lobe reflects in the direction of l, not what it reflects overall; at grazing
+        // view a smooth surface reflects nearly everything specularly (F → 1, and exact
+        // Smith hardly shadows it), and the diffuse lobe adds its ~(1 − F0)·base on top:
+        // measured 1.74 at roughness 0.045, n·v ≈ 0.014 (Schlick-GGX's punctual k ≥ 1/8
+        // shadows that lobe, hence its 1.011 above). A model property, printed, not bounded.
+        assert!(worst_spec <= 1.01, "{g:?}: specular albedo {worst_spec}");
+    }
 }
 
 #[test]

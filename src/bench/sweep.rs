@@ -83,14 +83,19 @@ pub fn reference(
     Ok((img.radiance, info))
 }
 
-/// Prepare the image light for `settings` (None when the environment gives no light).
-/// Returns it with the preparation time in ms and the cache status; its warnings are not
-/// shown (the bench draws progress bars, and every setting would repeat them).
+/// Prepare the image light for `settings` (None when the environment gives no light), its
+/// DFG table for the scene's geometry term. Returns it with the preparation time in ms and
+/// the cache status; its warnings are not shown (the bench draws progress bars, and every
+/// setting would repeat them).
 pub fn prepare(
     scene: &Scene,
     settings: &IblSettings,
 ) -> Result<(Option<Ibl>, Option<f64>, String)> {
-    let prepared = crate::env::prepare_scene_light(&scene.environment, settings)?;
+    let settings = IblSettings {
+        geometry: scene.geometry,
+        ..settings.clone()
+    };
+    let prepared = crate::env::prepare_scene_light(&scene.environment, &settings)?;
     Ok(match prepared {
         None => (None, None, String::new()),
         Some((ibl, report)) => (

@@ -8,9 +8,32 @@
 //! D   = α² / (π ((n·h)² (α² − 1) + 1)²)            α = r², r = max(roughness, 0.045)
 //! F   = F0 + (f90 − F0) (1 − l·h)⁵                 F0 = mix(0.16·reflectance², base, metallic)
 //!                                                  f90 = saturate(16.5 · (F0.r + F0.g + F0.b))
-//! G1  = n·x / ((n·x)(1 − k) + k)                   k = (r+1)²/8 punctual, α/2 image light
+//! G   = G1(l)·G1(v), G1 = n·x / ((n·x)(1 − k) + k)  k = (r+1)²/8 punctual, α/2 image light
 //! c_diff = base · (1 − metallic)
 //! ```
+//!
+//! G is the seed's Smith Schlick-GGX by default; a scene may choose another geometry term
+//! ([`Geometry`], TOML `[render] geometry`, `--geometry`), the same one in every renderer:
+//!
+//! ```text
+//! schlick-ggx       G = G1(l)·G1(v), Schlick's G1 above        Vis = 1/(4 ((n·l)(1−k)+k)((n·v)(1−k)+k))
+//! smith             G = G1(l)·G1(v), G1(x) = 2 n·x / (n·x + √(α² + (1−α²)(n·x)²))
+//!                                                              Vis = 1/((n·l + S_l)(n·v + S_v))
+//! smith-correlated  G = 1/(1 + Λ(l) + Λ(v)), Λ(x) = (√(1 + α² tan²θx) − 1)/2
+//!                                                              Vis = ½/((n·l) S_v + (n·v) S_l)
+//!                   with S_x = √(α² + (1−α²)(n·x)²)
+//! ```
+//! The exact terms (pbrt, Mitsuba; height-correlated: Heitz 2014, the glTF specification,
+//! Filament, the Khronos sample viewer) have no `k`: the same G for lights and image light.
+//! Schlick-GGX with k = α/2 shadows more than exact Smith at grazing angles (on a white
+//! F = 1 conductor at α = 0.25 under `studio` the path tracer was ~11% darker than a
+//! renderer using exact Smith), so users comparing with Blender, Mitsuba, pbrt or the glTF
+//! viewers pick `smith` or `smith-correlated`. The choice lives with the [`Scene`] (see
+//! [`Geometry`]) and is uniform over a frame: the rasterizer's light loop is written out
+//! once per term with the term a constant, so the branch in [`eval_cos8`] folds away and
+//! the default's frame costs what it did (DESIGN.md, "Geometry term").
+//!
+//! [`Scene`]: crate::scene::Scene
 //!
 //! f90 is Filament's: 1 for every grey F0 ≥ 0.0203 (reflectance ≥ 0.36: all real materials; there this is exactly the
 //! seed's Schlick, F0 + (1 − F0)(1 − l·h)⁵), and 0 at F0 = 0, so that `reflectance = 0`
@@ -38,6 +61,7 @@ pub mod lights;
 pub mod sampling;
 pub mod surface;
 
+pub use crate::scene::Geometry;
 use crate::scene::Material;
 use crate::simd::{F8, V3x8, pow5_8, select, splat};
 use glam::Vec3;
@@ -50,7 +74,7 @@ pub const MIN_ROUGHNESS: f32 = 0.045;
 pub const MIN_NV: f32 = 1e-4;
 
 /// Which Schlick-GGX `k` remap to use: punctual lights (the seed's choice) or image light
-/// (Karis 2013).
+/// (Karis 2013). Only [`Geometry::SchlickGgx`] has a `k`; the exact terms ignore the mode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum KMode {
     Punctual,
@@ -149,6 +173,53 @@ pub fn smith_vis(nv: f32, nl: f32, k: f32) -> f32 {
     0.25 / ((nl * (1.0 - k) + k) * (nv * (1.0 - k) + k))
 }
 
+/// S_x = √(α² + (1 − α²)(n·x)²), the square root both exact Smith terms share
+/// (S_x / n·x = √(1 + α² tan²θx) = 1 + 2Λ(x)).
+#[inline]
+pub fn smith_s(nx: f32, alpha: f32) -> f32 {
+    let a2 = alpha * alpha;
+    (nx * nx).mul_add(1.0 - a2, a2).sqrt()
+}
+
+/// Exact Smith-GGX masking, G1(x) = 2 n·x / (n·x + S_x) = 1 / (1 + Λ(x)).
+#[inline]
+pub fn smith_g1(nx: f32, alpha: f32) -> f32 {
+    2.0 * nx / (nx + smith_s(nx, alpha))
+}
+
+/// Schlick-GGX masking, G1(x) = n·x / ((n·x)(1 − k) + k) (the seed's; [`smith_vis`] is its
+/// product over l and v folded with the denominator).
+#[inline]
+pub fn schlick_g1(nx: f32, k: f32) -> f32 {
+    nx / nx.mul_add(1.0 - k, k)
+}
+
+/// Separable exact Smith-GGX visibility, G1(l)·G1(v) / (4 (n·l)(n·v)) with the n·x
+/// factors cancelled: 1 / ((n·l + S_l)(n·v + S_v)).
+#[inline]
+pub fn smith_vis_separable(nv: f32, nl: f32, alpha: f32) -> f32 {
+    1.0 / ((nl + smith_s(nl, alpha)) * (nv + smith_s(nv, alpha)))
+}
+
+/// Height-correlated Smith-GGX visibility, G2 / (4 (n·l)(n·v)) with
+/// G2 = 1 / (1 + Λ(l) + Λ(v)): ½ / ((n·l) S_v + (n·v) S_l) (Heitz 2014; Filament's
+/// `V_SmithGGXCorrelated`).
+#[inline]
+pub fn smith_vis_correlated(nv: f32, nl: f32, alpha: f32) -> f32 {
+    0.5 / nl.mul_add(smith_s(nv, alpha), nv * smith_s(nl, alpha))
+}
+
+/// The visibility Vis = G / (4 (n·l)(n·v)) of a geometry term; `mode` picks the
+/// Schlick-GGX `k` (ignored by the exact terms).
+#[inline]
+pub fn geometry_vis(g: Geometry, mode: KMode, nv: f32, nl: f32, roughness: f32, alpha: f32) -> f32 {
+    match g {
+        Geometry::SchlickGgx => smith_vis(nv, nl, smith_k(roughness, mode)),
+        Geometry::Smith => smith_vis_separable(nv, nl, alpha),
+        Geometry::SmithCorrelated => smith_vis_correlated(nv, nl, alpha),
+    }
+}
+
 /// Schlick's Fresnel, one channel: F0 + (f90 − F0)(1 − l·h)⁵.
 #[inline]
 pub fn schlick_f(f0: f32, f90: f32, lh: f32) -> f32 {
@@ -163,8 +234,9 @@ pub fn shading_nv(nv: f32) -> f32 {
 }
 
 /// The BRDF times n·l (the integrand of the reflectance equation per unit incident
-/// radiance), f32 RGB. Zero where n·l ≤ 0.
-pub fn eval_cos(p: &BrdfParams, n: Vec3, v: Vec3, l: Vec3, mode: KMode) -> Vec3 {
+/// radiance), f32 RGB, with geometry term `g` (`mode` picks Schlick-GGX's `k`). Zero where
+/// n·l ≤ 0.
+pub fn eval_cos(p: &BrdfParams, n: Vec3, v: Vec3, l: Vec3, g: Geometry, mode: KMode) -> Vec3 {
     let nl = n.dot(l);
     if nl.is_nan() || nl <= 0.0 {
         return Vec3::ZERO;
@@ -181,7 +253,7 @@ pub fn eval_cos(p: &BrdfParams, n: Vec3, v: Vec3, l: Vec3, mode: KMode) -> Vec3 
         n.cross(h).length_squared().min(1.0)
     };
     let d = ggx_d_cs(nh * nh, sin2, p.alpha);
-    let vis = smith_vis(nv, nl, smith_k(p.roughness, mode));
+    let vis = geometry_vis(g, mode, nv, nl, p.roughness, p.alpha);
     let f = Vec3::new(
         schlick_f(p.f0.x, p.f90, lh),
         schlick_f(p.f0.y, p.f90, lh),
@@ -214,6 +286,67 @@ pub fn ggx_d_cs8(cos2: F8, sin2: F8, alpha: F8) -> F8 {
 pub fn smith_vis8(nv: F8, nl: F8, k: F8) -> F8 {
     let omk = F8::ONE - k;
     splat(0.25) / (nl.mul_add(omk, k) * nv.mul_add(omk, k))
+}
+
+/// [`smith_s`], 8 lanes.
+#[inline(always)]
+pub fn smith_s8(nx: F8, alpha: F8) -> F8 {
+    let a2 = alpha * alpha;
+    (nx * nx).mul_add(F8::ONE - a2, a2).sqrt()
+}
+
+/// [`smith_g1`], 8 lanes.
+#[inline(always)]
+pub fn smith_g1_8(nx: F8, alpha: F8) -> F8 {
+    splat(2.0) * nx / (nx + smith_s8(nx, alpha))
+}
+
+/// [`schlick_g1`], 8 lanes.
+#[inline(always)]
+pub fn schlick_g1_8(nx: F8, k: F8) -> F8 {
+    nx / nx.mul_add(F8::ONE - k, k)
+}
+
+/// [`smith_vis_separable`], 8 lanes.
+#[inline(always)]
+pub fn smith_vis_separable8(nv: F8, nl: F8, alpha: F8) -> F8 {
+    F8::ONE / ((nl + smith_s8(nl, alpha)) * (nv + smith_s8(nv, alpha)))
+}
+
+/// [`smith_vis_correlated`], 8 lanes.
+#[inline(always)]
+pub fn smith_vis_correlated8(nv: F8, nl: F8, alpha: F8) -> F8 {
+    splat(0.5) / nl.mul_add(smith_s8(nv, alpha), nv * smith_s8(nl, alpha))
+}
+
+/// [`geometry_vis`], 8 lanes: `k` is Schlick-GGX's (used by that term only), `alpha` the
+/// exact terms'. Split in two as the shader uses it: [`geometry_view8`] once per pixel,
+/// then [`geometry_vis_view8`] per light — the same operations as the terms above, so the
+/// same bits. `g` is one value for every lane (and every pixel of a frame).
+#[inline(always)]
+pub fn geometry_vis8(g: Geometry, nv: F8, nl: F8, k: F8, alpha: F8) -> F8 {
+    geometry_vis_view8(g, geometry_view8(g, nv, k, alpha), nv, nl, k, alpha)
+}
+
+/// The factor of a geometry term's visibility that depends on v only (per pixel):
+/// (n·v)(1 − k) + k for Schlick-GGX, n·v + S_v for Smith, S_v for height-correlated Smith.
+#[inline(always)]
+pub fn geometry_view8(g: Geometry, nv: F8, k: F8, alpha: F8) -> F8 {
+    match g {
+        Geometry::SchlickGgx => nv.mul_add(F8::ONE - k, k),
+        Geometry::Smith => nv + smith_s8(nv, alpha),
+        Geometry::SmithCorrelated => smith_s8(nv, alpha),
+    }
+}
+
+/// [`geometry_vis8`] from the view factor `gv` ([`geometry_view8`]) and n·l (per light).
+#[inline(always)]
+pub fn geometry_vis_view8(g: Geometry, gv: F8, nv: F8, nl: F8, k: F8, alpha: F8) -> F8 {
+    match g {
+        Geometry::SchlickGgx => splat(0.25) / (nl.mul_add(F8::ONE - k, k) * gv),
+        Geometry::Smith => F8::ONE / ((nl + smith_s8(nl, alpha)) * gv),
+        Geometry::SmithCorrelated => splat(0.5) / nl.mul_add(gv, nv * smith_s8(nl, alpha)),
+    }
 }
 
 /// Schlick weight (1 − l·h)⁵, 8 lanes; F = F0 + (1 − F0)·w per channel.
@@ -293,31 +426,56 @@ impl BrdfParams8 {
 }
 
 /// Terms of the BRDF that depend only on n and v, computed once per pixel and reused for
-/// every light.
+/// every light, and the frame's geometry term.
 #[derive(Clone, Copy, Debug)]
 pub struct Surface8 {
     pub n: V3x8,
     pub v: V3x8,
     pub nv: F8,
-    /// Smith k for punctual lights.
+    /// Schlick-GGX k (punctual, or image light for [`Surface8::image_light`]); unused by
+    /// the exact geometry terms.
     pub k: F8,
+    pub geometry: Geometry,
+    /// The visibility's view factor, [`geometry_view8`] (reused for every light).
+    pub gv: F8,
 }
 
 impl Surface8 {
+    /// For punctual lights: k = (r+1)²/8.
     #[inline(always)]
-    pub fn new(n: V3x8, v: V3x8, p: &BrdfParams8) -> Self {
+    pub fn new(n: V3x8, v: V3x8, p: &BrdfParams8, geometry: Geometry) -> Self {
         let nv = shading_nv8(n.dot(v));
         let r1 = p.roughness + F8::ONE;
+        let k = r1 * r1 * splat(0.125);
         Self {
             n,
             v,
             nv,
-            k: r1 * r1 * splat(0.125),
+            k,
+            geometry,
+            gv: geometry_view8(geometry, nv, k, p.alpha),
+        }
+    }
+
+    /// For image light sampled direction by direction (the Monte Carlo image light):
+    /// k = α/2, as the reference uses for the environment.
+    #[inline(always)]
+    pub fn image_light(n: V3x8, v: V3x8, p: &BrdfParams8, geometry: Geometry) -> Self {
+        let nv = shading_nv8(n.dot(v));
+        let k = p.alpha * splat(0.5);
+        Self {
+            n,
+            v,
+            nv,
+            k,
+            geometry,
+            gv: geometry_view8(geometry, nv, k, p.alpha),
         }
     }
 }
 
-/// [`eval_cos`] for punctual lights, 8 lanes: the BRDF times n·l, zero where n·l ≤ 0.
+/// [`eval_cos`], 8 lanes (punctual lights, or image light with [`Surface8::image_light`]):
+/// the BRDF times n·l, zero where n·l ≤ 0.
 #[inline(always)]
 pub fn eval_cos8(p: &BrdfParams8, s: &Surface8, l: V3x8) -> V3x8 {
     let nl_raw = s.n.dot(l);
@@ -332,7 +490,8 @@ pub fn eval_cos8(p: &BrdfParams8, s: &Surface8, l: V3x8) -> V3x8 {
         s.n.cross(h).length_squared().min(F8::ONE),
         F8::ONE,
     );
-    let dv = ggx_d_cs8(nh * nh, sin2, p.alpha) * smith_vis8(s.nv, nl, s.k);
+    let vis = geometry_vis_view8(s.geometry, s.gv, s.nv, nl, s.k, p.alpha);
+    let dv = ggx_d_cs8(nh * nh, sin2, p.alpha) * vis;
     let w = schlick_w8(lh);
     let inv_pi = splat(1.0 / PI);
     let chan = |f0: F8, diff: F8| {
@@ -371,6 +530,30 @@ pub mod oracle {
 
     pub fn smith_g(nl: f64, nv: f64, k: f64) -> f64 {
         smith_g1(nl, k) * smith_g1(nv, k)
+    }
+
+    /// Smith's Λ for GGX in its textbook tan form, Λ = (√(1 + α² tan²θ) − 1)/2
+    /// (Walter et al. 2007; Heitz 2014, eq. 72).
+    pub fn ggx_lambda(nx: f64, alpha: f64) -> f64 {
+        let tan2 = (1.0 - nx * nx).max(0.0) / (nx * nx);
+        ((1.0 + alpha * alpha * tan2).sqrt() - 1.0) / 2.0
+    }
+
+    /// Exact Smith-GGX masking, 1 / (1 + Λ).
+    pub fn ggx_g1(nx: f64, alpha: f64) -> f64 {
+        1.0 / (1.0 + ggx_lambda(nx, alpha))
+    }
+
+    /// G(l, v) of a geometry term, from its definition (not folded with 4(n·l)(n·v)).
+    pub fn geometry_g(g: super::Geometry, nl: f64, nv: f64, roughness: f64, ibl: bool) -> f64 {
+        let alpha = roughness * roughness;
+        match g {
+            super::Geometry::SchlickGgx => smith_g(nl, nv, k(roughness, ibl)),
+            super::Geometry::Smith => ggx_g1(nl, alpha) * ggx_g1(nv, alpha),
+            super::Geometry::SmithCorrelated => {
+                1.0 / (1.0 + ggx_lambda(nl, alpha) + ggx_lambda(nv, alpha))
+            }
+        }
     }
 
     pub fn schlick_f(f0: f64, f90: f64, lh: f64) -> f64 {
@@ -415,8 +598,20 @@ pub mod oracle {
         }
     }
 
-    /// f(l, v) · (n·l), RGB; zero where n·l ≤ 0.
+    /// f(l, v) · (n·l), RGB, with the seed's Schlick-GGX; zero where n·l ≤ 0.
     pub fn eval_cos(p: &Params, n: DVec3, v: DVec3, l: DVec3, ibl: bool) -> DVec3 {
+        eval_cos_g(p, n, v, l, super::Geometry::SchlickGgx, ibl)
+    }
+
+    /// [`eval_cos`] with geometry term `g` (`ibl` picks Schlick-GGX's k).
+    pub fn eval_cos_g(
+        p: &Params,
+        n: DVec3,
+        v: DVec3,
+        l: DVec3,
+        g: super::Geometry,
+        ibl: bool,
+    ) -> DVec3 {
         let nl = n.dot(l);
         if nl <= 0.0 {
             return DVec3::ZERO;
@@ -433,7 +628,7 @@ pub mod oracle {
         let lh = l.dot(h).clamp(0.0, 1.0);
         let alpha = p.roughness * p.roughness;
         let d = ggx_d(nh, alpha);
-        let g = smith_g(nl, nv, k(p.roughness, ibl));
+        let g = geometry_g(g, nl, nv, p.roughness, ibl);
         let f = DVec3::new(
             schlick_f(p.f0.x, p.f90, lh),
             schlick_f(p.f0.y, p.f90, lh),

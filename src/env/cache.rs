@@ -5,7 +5,7 @@
 //! [`IblData`] read back bit-identical.
 //!
 //! Key: 64-bit FNV-1a over a format tag, the file content, intensity and rotation (bits),
-//! every setting and the texel format. FNV-1a is written out here, so keys are stable across
+//! every setting (the DFG table's geometry term included) and the texel format. FNV-1a is written out here, so keys are stable across
 //! Rust versions and platforms (std's `DefaultHasher` is not specified to be); it is not
 //! collision-resistant against an adversary, which a local cache does not need. Hashing
 //! the ~1 MB of a 512×256 EXR takes about a millisecond.
@@ -25,7 +25,7 @@ use super::cubemap::{CubeLevel, CubeMips, Texel};
 use super::dfg::DfgLut;
 use super::ibl::{CubeTexel, DiffuseMode, IblCubes, IblData, IblSettings};
 use super::sh::Sh9;
-use crate::scene::Environment;
+use crate::scene::{Environment, Geometry};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 
@@ -104,6 +104,13 @@ pub fn key(bytes: &[u8], env: &Environment, s: &IblSettings) -> u64 {
     h.u32(matches!(s.diffuse, DiffuseMode::Cubemap) as u32);
     h.u32(s.multiscatter as u32);
     h.u32(super::ibl::DFG_SAMPLES);
+    // The DFG table's geometry term. Hashed only when it is not the default, so the keys
+    // (and the files already cached) of the default settings are what they were before
+    // the choice existed.
+    if s.geometry != Geometry::SchlickGgx {
+        h.write(b"geometry");
+        h.write(s.geometry.name().as_bytes());
+    }
     h.0
 }
 

@@ -7,12 +7,15 @@
 //! ```text
 //! A = ∫ (1 − Fc) · f_spec/F · (n·l) dl,   B = ∫ Fc · f_spec/F · (n·l) dl,   Fc = (1 − v·h)⁵
 //! ```
-//! so the specular directional albedo is F0·A + B (Karis 2013). The geometry term is Smith
+//! so the specular directional albedo is F0·A + B (Karis 2013). The geometry term G is the
+//! scene's ([`Geometry`]; [`crate::env::IblSettings::geometry`]): by default Smith
 //! Schlick-GGX with k = α/2, the image-light `k` of the BRDF ([`crate::brdf::KMode::Ibl`]),
-//! so the table is the exact directional albedo of the BRDF the path tracer uses for
-//! environment light. Each texel is estimated in f64 with `samples` GGX-importance-sampled
-//! half vectors on a Hammersley set (weight G·(v·h)/((n·h)(n·v)), no noise from random seeds).
-//! Lookups are bilinear between texel centres, clamped at the edges.
+//! else exact separable or height-correlated Smith-GGX — in each case the f64 oracle's
+//! [`crate::brdf::oracle::geometry_g`], so the table is the exact directional albedo of the
+//! BRDF the path tracer uses for environment light. Each texel is estimated in f64 with
+//! `samples` GGX-importance-sampled half vectors on a Hammersley set (weight
+//! G·(v·h)/((n·h)(n·v)), no noise from random seeds). Lookups are bilinear between texel
+//! centres, clamped at the edges.
 //!
 //! Multiple scattering (Fdez-Agüera 2019 in Filament's form, documented in Filament's
 //! "Energy loss in specular reflectance"): the single-scattering albedo of a white (F0 = 1)
@@ -22,19 +25,20 @@
 //! series (within about 1% of it for F0 ≥ 0.5 per Filament's notes); we take Filament's form
 //! because it needs only A and B, already in the table.
 
+use crate::brdf::Geometry;
 use crate::brdf::sampling::{hammersley, sample_ggx_h};
 use crate::simd::{F8, gather_with, splat, to_u32_lanes};
 use glam::DVec3;
 use rayon::prelude::*;
 
-/// (A, B) at one (n·v, roughness) by importance sampling, f64.
-pub fn integrate_dfg(nv: f64, roughness: f64, samples: u32) -> (f64, f64) {
+/// (A, B) at one (n·v, roughness) by importance sampling, f64, for geometry term `g`.
+pub fn integrate_dfg(nv: f64, roughness: f64, samples: u32, g: Geometry) -> (f64, f64) {
     let nv = nv.clamp(crate::brdf::MIN_NV as f64, 1.0);
     let alpha = roughness * roughness;
-    // The BRDF's own image-light k (α/2), so table and path tracer share one model.
-    let k = crate::brdf::oracle::k(roughness, true);
+    // The BRDF's own G with the image-light k (α/2) for Schlick-GGX, so table and path
+    // tracer share one model.
     let v = DVec3::new((1.0 - nv * nv).max(0.0).sqrt(), 0.0, nv);
-    let g1 = |x: f64| x / (x * (1.0 - k) + k);
+    let geom = |nl: f64| crate::brdf::oracle::geometry_g(g, nl, nv, roughness, true);
     let (mut a, mut b) = (0.0, 0.0);
     for i in 0..samples {
         let h = sample_ggx_h(hammersley(i, samples), alpha);
@@ -42,7 +46,7 @@ pub fn integrate_dfg(nv: f64, roughness: f64, samples: u32) -> (f64, f64) {
         let l = h * (2.0 * vh) - v;
         let (nl, nh) = (l.z, h.z);
         if nl > 0.0 && vh > 0.0 {
-            let g_vis = g1(nl) * g1(nv) * vh / (nh * nv);
+            let g_vis = geom(nl) * vh / (nh * nv);
             let fc = (1.0 - vh).powi(5);
             a += (1.0 - fc) * g_vis;
             b += fc * g_vis;
@@ -60,7 +64,8 @@ pub struct DfgLut {
 }
 
 impl DfgLut {
-    pub fn new(size: usize, samples: u32) -> Self {
+    /// The table for geometry term `g`.
+    pub fn new(size: usize, samples: u32, g: Geometry) -> Self {
         let size = size.max(1);
         let ab = (0..size * size)
             .into_par_iter()
@@ -70,6 +75,7 @@ impl DfgLut {
                     (i as f64 + 0.5) / size as f64,
                     (j as f64 + 0.5) / size as f64,
                     samples,
+                    g,
                 );
                 [a as f32, b as f32]
             })
@@ -160,7 +166,9 @@ mod tests {
     #[test]
     fn smooth_normal_incidence_reflects_almost_everything() {
         // Roughness → 0 at n·v = 1: a mirror, G = 1, Fc = 0 → A = 1, B = 0.
-        let (a, b) = integrate_dfg(1.0, 0.01, 256);
-        assert!((a - 1.0).abs() < 1e-3 && b.abs() < 1e-3, "{a} {b}");
+        for g in Geometry::ALL {
+            let (a, b) = integrate_dfg(1.0, 0.01, 256, g);
+            assert!((a - 1.0).abs() < 1e-3 && b.abs() < 1e-3, "{g:?}: {a} {b}");
+        }
     }
 }

@@ -24,7 +24,7 @@ use super::cubemap::{CubeMips, Rgba32f};
 use super::dfg::DfgLut;
 use super::sh::Sh9;
 use crate::error::{Error, Result};
-use crate::scene::{EnvSource, Environment};
+use crate::scene::{EnvSource, Environment, Geometry};
 use crate::simd::{F8, V3x8, splat};
 use glam::{DVec3, Vec3};
 
@@ -76,6 +76,13 @@ pub struct IblSettings {
     pub lut_size: u32,
     /// Multiple-scattering energy compensation on the specular.
     pub multiscatter: bool,
+    /// The specular geometry term the DFG table — and with it the split sum's specular
+    /// albedo, its diffuse weight and the multiscatter compensation — is integrated for.
+    /// It must be the scene's ([`crate::scene::Scene::geometry`]): the CLI, the library API,
+    /// the viewer and the benchmark set it from the scene; set it yourself only when
+    /// preparing an [`Ibl`] directly. The prefiltered radiance does not depend on it
+    /// (see [`super::prefilter`]); the cache key does.
+    pub geometry: Geometry,
 }
 
 impl Default for IblSettings {
@@ -104,6 +111,17 @@ impl Default for IblSettings {
             // render up to 3× brighter than the reference (E_ss = 0.31 at roughness 1,
             // n·v = 1, k = α/2) and relMSE rises from 0.10 to 0.25. On: the furnace-exact look.
             multiscatter: false,
+            geometry: Geometry::SchlickGgx,
+        }
+    }
+}
+
+impl IblSettings {
+    /// The default settings with the DFG table built for geometry term `g`.
+    pub fn for_geometry(g: Geometry) -> Self {
+        Self {
+            geometry: g,
+            ..Self::default()
         }
     }
 }

@@ -10,6 +10,12 @@
 //! n = v = r = N (Karis 2013): the split sum's "prefiltered radiance". Level 0 (r = 0) is the
 //! radiance cube's mip 0 itself, a mirror.
 //!
+//! No geometry term appears: with n = v the masking G1(v) is 1 for every term, and Karis'
+//! weight (n·l) leaves the shadowing G1(l) to the DFG table, which carries the scene's
+//! [`crate::brdf::Geometry`] (`IblSettings::geometry`). So the prefiltered levels are the
+//! same for `schlick-ggx`, `smith` and `smith-correlated`; a scene's term changes only the
+//! table (the cache keeps both in one file, keyed by the term).
+//!
 //! Filtered importance sampling (Křivánek & Colbert 2008): each sample reads the source at
 //! lod = ½·log2(Ω_s/Ω_p) + 1, where Ω_s = 1/(M·pdf(l)) is the solid angle the sample stands
 //! for (pdf(l) = D(h)/4 when n = v) and Ω_p = 4π/(6n₀²) a source texel's; so each sample

@@ -32,7 +32,7 @@ pub struct PrepareReport {
 impl IblData {
     /// Build from a cleaned map.
     pub fn build(env: &EnvMap, s: &IblSettings) -> Self {
-        let lut = DfgLut::new(s.lut_size as usize, DFG_SAMPLES);
+        let lut = DfgLut::new(s.lut_size as usize, DFG_SAMPLES, s.geometry);
         let sh = Sh9::from_env(env);
         if env.is_uniform() {
             return Self {

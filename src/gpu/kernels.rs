@@ -13,7 +13,7 @@ use super::device::Gpu;
 use super::pack::v4;
 use super::pipelines::{sampler_entry, storage_entry, texture_entry};
 use super::readback::{map_read, rgb_of_rgba};
-use crate::brdf::{self, BrdfParams, KMode};
+use crate::brdf::{self, BrdfParams, Geometry, KMode};
 use crate::error::{Error, Result};
 use crate::texture::TextureSet;
 use glam::Vec3;
@@ -26,6 +26,7 @@ pub struct BrdfCase {
     pub l: Vec3,
     pub params: BrdfParams,
     pub mode: KMode,
+    pub geometry: Geometry,
 }
 
 /// Evaluate pbr.wgsl's `eval_cos` (the function the fragment shader calls per light) for
@@ -40,7 +41,12 @@ pub fn eval_cos_gpu(cases: &[BrdfCase]) -> Result<(Vec<Vec3>, String)> {
         rows.push(v4(c.l, 0.0));
         rows.push(v4(p.f0, p.f90));
         rows.push(v4(p.diffuse, p.roughness));
-        rows.push([p.alpha, brdf::smith_k(p.roughness, c.mode), 0.0, 0.0]);
+        rows.push([
+            p.alpha,
+            brdf::smith_k(p.roughness, c.mode),
+            f32::from_bits(super::pack::geometry_code(c.geometry)),
+            0.0,
+        ]);
     }
     let out = run_kernel(&gpu, "cs_brdf", 20, &rows, cases.len(), &[], &[])?;
     Ok((out, gpu.adapter))

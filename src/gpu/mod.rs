@@ -151,6 +151,13 @@ impl GpuRenderer {
     /// frames of `width × height`.
     pub fn new(scene: &Scene, ibl: Option<&Ibl>, width: u32, height: u32) -> Result<Self> {
         crate::scene::validate_size(width, height).map_err(Error::invalid)?;
+        if let Some(i) = ibl.filter(|i| i.settings().geometry != scene.geometry) {
+            return Err(Error::invalid(format!(
+                "the image light was prepared for geometry {}, the scene uses {}",
+                i.settings().geometry.name(),
+                scene.geometry.name()
+            )));
+        }
         let gpu = Gpu::new()?;
         if width > gpu.max_texture || height > gpu.max_texture {
             return Err(Error::invalid(format!(

@@ -11,7 +11,7 @@
 //! assertions at the end of this file read the WGSL's values out of [`SHADER`] at compile
 //! time, so a layout changed on one side only does not build.
 
-use crate::brdf::BrdfParams;
+use crate::brdf::{BrdfParams, Geometry};
 use crate::env::ibl::{DiffuseMode, Ibl};
 use crate::error::{Error, Result};
 use crate::scene::{EnvSource, LightKind, Scene};
@@ -147,7 +147,7 @@ pub(super) fn frame_uniform(scene: &Scene, ibl: Option<&Ibl>, width: u32, height
     rows.push([
         ibl.is_some_and(|i| i.settings().multiscatter) as u32,
         ibl.map_or(1, |i| i.lut().size as u32),
-        0,
+        geometry_code(scene.geometry),
         0,
     ]);
     for k in 0..SH_COEFFS {
@@ -155,6 +155,15 @@ pub(super) fn frame_uniform(scene: &Scene, ibl: Option<&Ibl>, width: u32, height
         rows.push(f(v4(c, 0.0)));
     }
     rows
+}
+
+/// pbr.wgsl's `GEOMETRY_*` code of a geometry term (`FrameU.flags2.z`, `BrdfCase.alpha_k.z`).
+pub(super) fn geometry_code(g: Geometry) -> u32 {
+    match g {
+        Geometry::SchlickGgx => 0,
+        Geometry::Smith => 1,
+        Geometry::SmithCorrelated => 2,
+    }
 }
 
 /// Each mesh's `projection(aspect) · view() · transform`, column-major (pbr.wgsl's `mvps`);
@@ -786,6 +795,15 @@ mod tests {
         assert_eq!(rows[5], [s.lights.len() as u32, 0, 0, 0], "no image light");
         assert_eq!(rows[6], [0, 1, 0, 0]);
         assert!(rows[7..].iter().all(|r| *r == [0; 4]), "SH9 is zero");
+        let mut s = s;
+        for (g, code) in [(Geometry::Smith, 1), (Geometry::SmithCorrelated, 2)] {
+            s.geometry = g;
+            assert_eq!(
+                frame_uniform(&s, None, 320, 180)[6],
+                [0, 1, code, 0],
+                "{g:?}"
+            );
+        }
     }
 
     #[test]

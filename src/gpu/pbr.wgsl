@@ -30,6 +30,11 @@ const MIN_DIST2: f32 = 1e-4;
 const NO_TRIANGLE: u32 = 0xffffffffu;
 const F32_MAX: f32 = 3.40282347e38;
 
+// brdf::Geometry (gpu::pack::geometry_code)
+const GEOMETRY_SCHLICK_GGX: u32 = 0u;
+const GEOMETRY_SMITH: u32 = 1u;
+const GEOMETRY_SMITH_CORRELATED: u32 = 2u;
+
 const LIGHT_DIRECTIONAL: u32 = 0u;
 const LIGHT_POINT: u32 = 1u;
 const LIGHT_SPOT: u32 = 2u;
@@ -54,7 +59,7 @@ struct FrameU {
     background: vec4<f32>,
     // x light count, y env background on, z env lighting on, w diffuse (0 SH9, 1 cube)
     flags: vec4<u32>,
-    // x multiscatter, y DFG table size
+    // x multiscatter, y DFG table size, z geometry term (GEOMETRY_*)
     flags2: vec4<u32>,
     // premultiplied SH9 irradiance coefficients (env::sh::Sh9::c), rgb
     sh: array<vec4<f32>, SH_COEFFS>,
@@ -221,6 +226,26 @@ fn smith_vis(nv: f32, nl: f32, k: f32) -> f32 {
     return 0.25 / (fma(nl, omk, k) * fma(nv, omk, k));
 }
 
+// brdf::smith_s: √(α² + (1 − α²)(n·x)²).
+fn smith_s(nx: f32, alpha: f32) -> f32 {
+    let a2 = alpha * alpha;
+    return sqrt(fma(nx * nx, 1.0 - a2, a2));
+}
+
+// brdf::geometry_vis8: the visibility G / (4 (n·l)(n·v)) of the frame's geometry term; `k`
+// is Schlick-GGX's (the other terms use α).
+fn geometry_vis(g: u32, nv: f32, nl: f32, k: f32, alpha: f32) -> f32 {
+    if g == GEOMETRY_SMITH {
+        // brdf::smith_vis_separable8: 1 / ((n·l + S_l)(n·v + S_v)).
+        return 1.0 / ((nl + smith_s(nl, alpha)) * (nv + smith_s(nv, alpha)));
+    }
+    if g == GEOMETRY_SMITH_CORRELATED {
+        // brdf::smith_vis_correlated8: ½ / ((n·l) S_v + (n·v) S_l).
+        return 0.5 / fma(nl, smith_s(nv, alpha), nv * smith_s(nl, alpha));
+    }
+    return smith_vis(nv, nl, k);
+}
+
 // (1 − l·h)⁵ as simd::pow5_8: x²·x²·x.
 fn schlick_w(lh: f32) -> f32 {
     let x = clamp(1.0 - lh, 0.0, 1.0);
@@ -229,8 +254,9 @@ fn schlick_w(lh: f32) -> f32 {
 }
 
 // brdf::eval_cos / eval_cos8: the BRDF times n·l, RGB; zero where n·l ≤ 0 (or NaN).
-// `k` is the Smith-Schlick k (smith_k_punctual for lights).
-fn eval_cos(p: Brdf, n: vec3<f32>, v: vec3<f32>, l: vec3<f32>, k: f32) -> vec3<f32> {
+// `g` is the geometry term (GEOMETRY_*), `k` the Smith-Schlick k (smith_k_punctual for
+// lights; used by GEOMETRY_SCHLICK_GGX only).
+fn eval_cos(p: Brdf, n: vec3<f32>, v: vec3<f32>, l: vec3<f32>, g: u32, k: f32) -> vec3<f32> {
     let nl_raw = dot(n, l);
     if !(nl_raw > 0.0) {
         return vec3<f32>(0.0);
@@ -246,7 +272,7 @@ fn eval_cos(p: Brdf, n: vec3<f32>, v: vec3<f32>, l: vec3<f32>, k: f32) -> vec3<f
         let c = cross(n, h);
         sin2 = min(dot(c, c), 1.0);
     }
-    let dv = ggx_d_cs(nh * nh, sin2, p.alpha) * smith_vis(nv, nl, k);
+    let dv = ggx_d_cs(nh * nh, sin2, p.alpha) * geometry_vis(g, nv, nl, k, p.alpha);
     let w = schlick_w(lh);
     let f = fma(vec3<f32>(p.f90) - p.f0, vec3<f32>(w), p.f0);
     return fma(f, vec3<f32>(dv), p.diffuse * (vec3<f32>(1.0) - f) * INV_PI) * nl;
@@ -449,7 +475,7 @@ fn shade_point(brdf: Brdf, n: vec3<f32>, ray: vec3<f32>, p: vec3<f32>, emissive:
     for (var i = 0u; i < frame.flags.x; i++) {
         let li = lights[i];
         let inc = incident(li, p);
-        let f = eval_cos(brdf, n, v, inc.l, k);
+        let f = eval_cos(brdf, n, v, inc.l, frame.flags2.z, k);
         c += f * li.radiance.xyz * inc.atten;
     }
     if frame.flags.z != 0u {
@@ -627,7 +653,7 @@ struct BrdfCase {
     l: vec4<f32>,
     f0_f90: vec4<f32>,
     diffuse_roughness: vec4<f32>,
-    // x α, y Smith k
+    // x α, y Smith k, z the geometry term (GEOMETRY_*, u32 bits)
     alpha_k: vec4<f32>,
 }
 
@@ -643,7 +669,8 @@ fn cs_brdf(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = brdf_cases[i];
     let p = Brdf(c.f0_f90.xyz, c.f0_f90.w, c.diffuse_roughness.xyz, c.diffuse_roughness.w,
         c.alpha_k.x);
-    brdf_out[i] = vec4<f32>(eval_cos(p, c.n.xyz, c.v.xyz, c.l.xyz, c.alpha_k.y), 0.0);
+    brdf_out[i] = vec4<f32>(eval_cos(p, c.n.xyz, c.v.xyz, c.l.xyz, bitcast<u32>(c.alpha_k.z),
+        c.alpha_k.y), 0.0);
 }
 
 // ---------------------------------------------------------------------------------------

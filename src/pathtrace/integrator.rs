@@ -13,8 +13,9 @@
 //! are deltas: evaluated exactly, with a shadow ray when visibility is on. The environment
 //! integral takes two samples combined by multiple importance sampling (power heuristic,
 //! β = 2, Veach 1995): one from the environment distribution, one from the BRDF lobe mixture
-//! (GGX visible normals + cosine). The Schlick-GGX k is the punctual one for lights and the
-//! image-light one (α/2) for the environment, as in the rasterizer.
+//! (GGX visible normals + cosine). The geometry term is the scene's ([`Geometry`], as in
+//! the rasterizer and the WGSL shader); for Schlick-GGX the k is the punctual one for
+//! lights and the image-light one (α/2) for the environment, as in the rasterizer.
 //!
 //! The shading normal is the barycentric interpolation of the vertex normals, normalised,
 //! as in the rasterizer; v = −ray direction. Back faces are not culled.
@@ -23,7 +24,7 @@ use super::bvh::Bvh;
 use super::rng::Rng;
 use crate::brdf::lights;
 use crate::brdf::sampling::{BrdfLobes, Onb, pdf_brdf, sample_brdf};
-use crate::brdf::{BrdfParams, KMode, eval_cos};
+use crate::brdf::{BrdfParams, Geometry, KMode, eval_cos};
 use crate::env::EnvDistribution;
 use crate::env::EnvMap;
 use crate::scene::{Light, Material, Scene};
@@ -53,6 +54,8 @@ pub struct Prepared<'a> {
     env_dist: Option<EnvDistribution>,
     background: bool,
     pub visibility: bool,
+    /// The scene's specular geometry term.
+    geometry: Geometry,
     /// Camera: eye, forward (unit), near distance.
     eye: Vec3,
     forward: Vec3,
@@ -143,6 +146,7 @@ impl<'a> Prepared<'a> {
             env_dist,
             background: scene.environment.background,
             visibility,
+            geometry: scene.geometry,
             eye: scene.camera.eye,
             forward: -back,
             near: scene.camera.near,
@@ -211,7 +215,7 @@ impl<'a> Prepared<'a> {
             let Some(inc) = lights::incident(light, p) else {
                 continue;
             };
-            let f = eval_cos(params, n, v, inc.l, KMode::Punctual);
+            let f = eval_cos(params, n, v, inc.l, self.geometry, KMode::Punctual);
             if f == Vec3::ZERO {
                 continue;
             }
@@ -246,7 +250,7 @@ impl<'a> Prepared<'a> {
             };
             // Environment sample.
             if let Some((l, pdf_env)) = dist.sample((rng.next_f64(), rng.next_f64())) {
-                let f = eval_cos(params, n, v, l, KMode::Ibl);
+                let f = eval_cos(params, n, v, l, self.geometry, KMode::Ibl);
                 if f != Vec3::ZERO && visible(l) {
                     let pdf_b = pdf_brdf(&lobes, frame.to_local(l));
                     let w = power_heuristic(pdf_env, pdf_b);
@@ -259,7 +263,7 @@ impl<'a> Prepared<'a> {
             let pdf_b = pdf_brdf(&lobes, l_local);
             if pdf_b > 0.0 {
                 let l = frame.to_world(l_local).normalize_or_zero();
-                let f = eval_cos(params, n, v, l, KMode::Ibl);
+                let f = eval_cos(params, n, v, l, self.geometry, KMode::Ibl);
                 if f != Vec3::ZERO && visible(l) {
                     let pdf_env = dist.pdf(l);
                     let w = power_heuristic(pdf_b, pdf_env);

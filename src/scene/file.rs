@@ -8,8 +8,8 @@
 //! for the format and README for the full reference.
 
 use super::{
-    Camera, EnvSource, Environment, ImageSettings, Light, LightKind, Material, MaterialTextures,
-    Mesh, Scene, Tonemap, obj, primitives,
+    Camera, EnvSource, Environment, Geometry, ImageSettings, Light, LightKind, Material,
+    MaterialTextures, Mesh, Scene, Tonemap, obj, primitives,
 };
 use crate::error::{Error, Result};
 use crate::texture::{ColorSpace, TextureSet, Wrap};
@@ -31,6 +31,30 @@ struct FileScene {
     meshes: Vec<FileMesh>,
     #[serde(default, rename = "light")]
     lights: Vec<FileLight>,
+    #[serde(default)]
+    render: FileRender,
+}
+
+/// `[render]`: how every renderer shades the scene.
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct FileRender {
+    /// The specular geometry term (`schlick-ggx`, `smith`, `smith-correlated`).
+    #[serde(default, deserialize_with = "geometry_name")]
+    geometry: Option<Geometry>,
+}
+
+/// A geometry term by name; an unknown name is a parse error at its line.
+fn geometry_name<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<Option<Geometry>, D::Error> {
+    let s = String::deserialize(d)?;
+    Geometry::parse(&s).map(Some).ok_or_else(|| {
+        serde::de::Error::custom(format!(
+            "unknown geometry '{s}' (one of: {})",
+            Geometry::NAMES
+        ))
+    })
 }
 
 #[derive(Deserialize)]
@@ -292,6 +316,7 @@ fn non_negative(path: &Path, what: &str, vals: &[f32]) -> Result<()> {
 fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
     let camera = file_camera(&fs.camera, path)?;
     let image = file_image(&fs.image, path)?;
+    let geometry = fs.render.geometry.unwrap_or_default();
     let environment = file_environment(fs.environment, path, base)?;
     let mut textures = TextureSet::new();
     let mut materials = file_materials(&fs.materials, path, base, &mut textures)?;
@@ -313,6 +338,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         materials,
         meshes,
         lights,
+        geometry,
         textures: std::sync::Arc::new(textures),
         warnings,
     };

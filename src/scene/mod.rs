@@ -131,6 +131,52 @@ impl Tonemap {
     }
 }
 
+/// The microfacet shadowing-masking (geometry) term of the specular BRDF, one choice per
+/// scene for every renderer (TOML `[render] geometry`, `--geometry`). It lives here, with the
+/// scene, because it is part of *what* is rendered: the rasterizer's lights and image light,
+/// the path tracer and the WGSL shader all read it from the [`Scene`], and the image
+/// light's DFG table is built for it ([`crate::env::IblSettings::geometry`]). The formulas
+/// are in `brdf` (which re-exports this type).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Geometry {
+    /// Smith with Schlick's G1 = n·x / ((n·x)(1 − k) + k), k = (r+1)²/8 for punctual lights
+    /// and α/2 for image light: the seed's model, the default.
+    #[default]
+    SchlickGgx,
+    /// Exact separable Smith-GGX, G = G1(l)·G1(v) (pbrt, Mitsuba).
+    Smith,
+    /// Height-correlated Smith-GGX, G = 1 / (1 + Λ(l) + Λ(v)) (the glTF specification's
+    /// BRDF, Filament, the Khronos sample viewer).
+    SmithCorrelated,
+}
+
+impl Geometry {
+    pub const ALL: [Geometry; 3] = [Self::SchlickGgx, Self::Smith, Self::SmithCorrelated];
+    pub const NAMES: &'static str = "schlick-ggx, smith, smith-correlated";
+    /// The name in scene files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::SchlickGgx => "schlick-ggx",
+            Self::Smith => "smith",
+            Self::SmithCorrelated => "smith-correlated",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|g| g.name() == s)
+    }
+}
+
+/// `--geometry schlick-ggx|smith|smith-correlated`. Written out rather than derived: the
+/// derive would show the variants' doc comments in `--help`.
+impl clap::ValueEnum for Geometry {
+    fn value_variants<'a>() -> &'a [Self] {
+        &Self::ALL
+    }
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()))
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct ImageSettings {
     pub width: u32,
@@ -376,6 +422,8 @@ pub struct Scene {
     pub materials: Vec<Material>,
     pub meshes: Vec<Mesh>,
     pub lights: Vec<Light>,
+    /// The specular geometry term every renderer uses (TOML `[render] geometry`).
+    pub geometry: Geometry,
     /// The materials' textures (shared: cloning a scene does not copy texels).
     pub textures: std::sync::Arc<crate::texture::TextureSet>,
     /// Problems that were repaired while loading (dropped triangles, cleaned texels).
@@ -568,6 +616,7 @@ pub fn standalone_scene(
         materials,
         meshes,
         lights,
+        geometry: Geometry::default(),
         textures: std::sync::Arc::new(textures),
         warnings,
     };

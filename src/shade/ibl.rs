@@ -153,4 +153,7 @@ impl ImageLight for Ibl {
     fn env_map(&self) -> &EnvMap {
         Ibl::env_map(self)
     }
+    fn geometry(&self) -> crate::brdf::Geometry {
+        self.settings().geometry
+    }
 }

@@ -3,8 +3,9 @@
 //!
 //! Takes: the cleaned equirectangular map (the one the path tracer samples), a sample
 //! count, and per pixel the material, n and v. Produces: an unbiased estimate of
-//! ∫ L(l) f(l, v) (n·l) dl, the integral the split sum approximates, with the image-light
-//! Smith k (α/2) like the reference. It converges to the path tracer with visibility off.
+//! ∫ L(l) f(l, v) (n·l) dl, the integral the split sum approximates, with the scene's
+//! geometry term (Schlick-GGX: the image-light k = α/2) like the reference. It converges to
+//! the path tracer with visibility off.
 //!
 //! Each sample is a pair: one direction from the BRDF — the path tracer's own lobe mixture
 //! ([`BrdfLobes`]: GGX visible normals with a Fresnel-weighted probability, else cosine) —
@@ -18,7 +19,7 @@
 //! [`McIbl::shade`] is the scalar twin, sample for sample.
 
 use crate::brdf::sampling::{BrdfLobes, Onb, pdf_brdf, sample_brdf};
-use crate::brdf::{self, BrdfParams, BrdfParams8, KMode, Surface8};
+use crate::brdf::{self, BrdfParams, BrdfParams8, Geometry, KMode, Surface8};
 use crate::env::EnvDistribution;
 use crate::env::EnvMap;
 use crate::simd::{F8, V3x8, select, splat};
@@ -32,6 +33,8 @@ pub struct McIbl<'a> {
     pub dist: Option<EnvDistribution>,
     pub samples: u32,
     pub seed: u32,
+    /// The scene's geometry term.
+    pub geometry: Geometry,
 }
 
 /// The 32-bit integer hash (a "lowbias32" variant by Chris Wellons): well mixed, cheap in
@@ -113,7 +116,9 @@ impl McIbl<'_> {
                 }
                 let pdf = pdf_brdf(&lobes, frame.to_local(l)) + pdf_env(l);
                 if pdf > 0.0 {
-                    sum += self.env.radiance(l) * brdf::eval_cos(p, n, v, l, KMode::Ibl) / pdf;
+                    sum += self.env.radiance(l)
+                        * brdf::eval_cos(p, n, v, l, self.geometry, KMode::Ibl)
+                        / pdf;
                 }
             }
         }
@@ -130,13 +135,8 @@ impl McIbl<'_> {
         let lobes: [BrdfLobes; 8] = std::array::from_fn(|i| {
             BrdfLobes::new(frames[i].to_local(vl[i]), alpha[i], f0[i], diff[i])
         });
-        // Image-light Smith k = α/2 for the BRDF evaluation, as the reference uses.
-        let surf = Surface8 {
-            n,
-            v,
-            nv: brdf::shading_nv8(n.dot(v)),
-            k: p.alpha * splat(0.5),
-        };
+        // Image-light Smith k = α/2 for Schlick-GGX, as the reference uses.
+        let surf = Surface8::image_light(n, v, p, self.geometry);
         let px = u32x8::from(pixel);
         let all = F8::splat(f32::from_bits(u32::MAX));
         let mut sum = V3x8::zero();

@@ -53,6 +53,9 @@ pub trait ImageLight: Sync {
     fn background8(&self, d: V3x8) -> V3x8;
     /// The cleaned equirectangular map (what the importance-sampled mode integrates).
     fn env_map(&self) -> &crate::env::EnvMap;
+    /// The geometry term the image light was prepared for (its DFG table); a frame's
+    /// scene must use the same one.
+    fn geometry(&self) -> brdf::Geometry;
 }
 
 /// What the shader needs for a frame.
@@ -73,6 +76,9 @@ pub struct ShadeCtx<'a> {
     /// by the interpolated colour).
     pub vertex_colors: bool,
     pub lights: &'a [Light],
+    /// The scene's specular geometry term (uniform over the frame: one well-predicted
+    /// branch per light evaluation).
+    pub geometry: brdf::Geometry,
     pub environment: Option<&'a dyn ImageLight>,
     /// Uniform background when there is no environment map (already × intensity; black when
     /// the scene hides the background).
@@ -275,14 +281,31 @@ impl<'a> ShadeCtx<'a> {
             let (params, emissive) = self.materials.gather(mat_idx);
             (params, emissive, n, F8::ONE)
         };
-        let surf = Surface8::new(n, v, &params);
+        let surf = Surface8::new(n, v, &params, self.geometry);
         let mut c = emissive;
         if LIGHTS {
-            for &li in lights {
-                let light = &self.lights[li as usize];
-                let (l, falloff) = lights::incident8(light, p);
-                let f = brdf::eval_cos8(&params, &surf, l);
-                c += f.hadamard(V3x8::splat(light.radiance)) * falloff;
+            // The light loop written out once per geometry term, each with the term as a
+            // constant, so the branch in `eval_cos8` folds away: one branch per span, none
+            // per light (a per-light branch cost the default 1.7·10⁻³ of its instructions;
+            // DESIGN.md, "Geometry term").
+            macro_rules! light_loop {
+                ($g:expr) => {{
+                    let surf = Surface8 {
+                        geometry: $g,
+                        ..surf
+                    };
+                    for &li in lights {
+                        let light = &self.lights[li as usize];
+                        let (l, falloff) = lights::incident8(light, p);
+                        let f = brdf::eval_cos8(&params, &surf, l);
+                        c += f.hadamard(V3x8::splat(light.radiance)) * falloff;
+                    }
+                }};
+            }
+            match surf.geometry {
+                brdf::Geometry::SchlickGgx => light_loop!(brdf::Geometry::SchlickGgx),
+                brdf::Geometry::Smith => light_loop!(brdf::Geometry::Smith),
+                brdf::Geometry::SmithCorrelated => light_loop!(brdf::Geometry::SmithCorrelated),
             }
         }
         if let (true, Some(ibl), true) = (IBL, self.environment, self.env_lighting) {

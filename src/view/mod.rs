@@ -52,6 +52,8 @@ pub struct ViewConfig {
     pub height: Option<u32>,
     /// Worker threads (default: all cores).
     pub threads: Option<usize>,
+    /// Geometry term (default: the scene's `[render] geometry`).
+    pub geometry: Option<crate::scene::Geometry>,
     /// Render this many frames, then exit (the last at full quality).
     pub frames: Option<u32>,
     /// Where the last frame of a scripted run is saved, and where `P` saves.
@@ -85,7 +87,10 @@ pub fn run(cfg: &ViewConfig) -> Result<()> {
     }
     let display = check_display()?;
 
-    let scene = scene::load(&cfg.scene)?;
+    let mut scene = scene::load(&cfg.scene)?;
+    if let Some(g) = cfg.geometry {
+        scene.geometry = g;
+    }
     let width = cfg.width.unwrap_or(scene.image.width);
     let height = cfg.height.unwrap_or(scene.image.height);
     scene::validate_size(width, height).map_err(Error::invalid)?;
@@ -97,9 +102,9 @@ pub fn run(cfg: &ViewConfig) -> Result<()> {
             .map_err(|e| Error::invalid(format!("cannot start threads: {e}")))?,
     );
 
-    let mut envs = EnvCycle::new(&scene.environment, Arc::clone(&pool));
+    let mut envs = EnvCycle::new(&scene.environment, scene.geometry, Arc::clone(&pool));
     let t = Instant::now();
-    let ibl = pool.install(|| prepare(&scene.environment))?;
+    let ibl = pool.install(|| prepare(&scene.environment, scene.geometry))?;
     println!(
         "specula view '{}': {}x{}, {} triangles, {} threads; environment {} prepared in {:.0} ms",
         scene.name,
@@ -151,10 +156,10 @@ pub fn run(cfg: &ViewConfig) -> Result<()> {
     v.run_loop(&mut window, &keys, &mut envs, cfg)
 }
 
-/// Prepare the image light of `env` (disk cache), or `None` when it gives no light and no
-/// background.
-fn prepare(env: &Environment) -> Result<Option<Ibl>> {
-    let prepared = crate::env::prepare_scene_light(env, &IblSettings::default())?;
+/// Prepare the image light of `env` (disk cache) for the scene's geometry term, or `None`
+/// when it gives no light and no background.
+fn prepare(env: &Environment, geometry: crate::scene::Geometry) -> Result<Option<Ibl>> {
+    let prepared = crate::env::prepare_scene_light(env, &IblSettings::for_geometry(geometry))?;
     Ok(prepared.map(|(ibl, report)| {
         warn_all(&report.warnings);
         ibl
@@ -545,12 +550,18 @@ struct EnvCycle {
     pending: Option<(usize, Receiver<Result<Option<Ibl>>>)>,
     /// Preparation runs on the viewer's worker threads.
     pool: Arc<rayon::ThreadPool>,
+    /// The scene's geometry term (every map's DFG table is built for it).
+    geometry: crate::scene::Geometry,
 }
 
 type Prepared = (String, Environment, Option<Ibl>);
 
 impl EnvCycle {
-    fn new(scene_env: &Environment, pool: Arc<rayon::ThreadPool>) -> Self {
+    fn new(
+        scene_env: &Environment,
+        geometry: crate::scene::Geometry,
+        pool: Arc<rayon::ThreadPool>,
+    ) -> Self {
         let dir = crate::assets::root().join("env");
         let mut maps: Vec<PathBuf> = std::fs::read_dir(&dir)
             .map(|rd| {
@@ -597,6 +608,7 @@ impl EnvCycle {
             wanted: current,
             pending: None,
             pool,
+            geometry,
         }
     }
 
@@ -631,9 +643,10 @@ impl EnvCycle {
         let env = self.choices[i].1.clone();
         let (tx, rx) = mpsc::channel();
         let pool = Arc::clone(&self.pool);
+        let geometry = self.geometry;
         std::thread::spawn(move || {
             // The receiver may be gone when the viewer has quit: nothing to do then.
-            let _ = tx.send(pool.install(|| prepare(&env)));
+            let _ = tx.send(pool.install(|| prepare(&env, geometry)));
         });
         self.pending = Some((i, rx));
     }
