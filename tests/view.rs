@@ -64,12 +64,65 @@ fn rgb8(path: &Path) -> image::RgbImage {
 
 #[test]
 fn view_screenshot_is_the_offline_render() {
-    let d = temp_dir("view_screenshot");
+    let (a, b) = screenshot_and_offline_render("view_screenshot", &[]);
+    // The same renderer, resolve and exposure: the pixels must be identical (threshold
+    // 0). The mean absolute difference is printed to help when they are not.
+    let diff: u64 = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .map(|(&p, &q)| (p as i32 - q as i32).unsigned_abs() as u64)
+        .sum();
+    let mean = diff as f64 / a.as_raw().len() as f64;
+    assert!(
+        a.as_raw() == b.as_raw(),
+        "the window shows something else than `specula render`: mean |difference| {mean:.4} levels"
+    );
+}
+
+#[test]
+fn view_takes_the_geometry_flag() {
+    let (default, _) = screenshot_and_offline_render("view_geometry_default", &[]);
+    let (a, b) = screenshot_and_offline_render("view_geometry_smith", &["--geometry", "smith"]);
+    // The viewer's camera is rebuilt from its orbit (eye = target + distance · direction),
+    // a few ulp from the scene's: measured 2 of 14 400 pixels one level apart with `smith`
+    // (none with the default, by luck of rounding). So: at most one level, on few pixels,
+    // while the term itself changes the image by far more.
+    let off: Vec<u8> = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .map(|(p, q)| p.abs_diff(*q))
+        .filter(|&d| d > 0)
+        .collect();
+    assert!(
+        off.iter().all(|&d| d <= 1) && off.len() < 30,
+        "the window with --geometry smith is not `specula render --geometry smith`: {} channels differ, by up to {}",
+        off.len(),
+        off.iter().max().unwrap_or(&0)
+    );
+    let changed = a
+        .as_raw()
+        .iter()
+        .zip(default.as_raw())
+        .filter(|(p, q)| p.abs_diff(**q) > 1)
+        .count();
+    assert!(
+        changed > 1000,
+        "the geometry term changed only {changed} channels"
+    );
+}
+
+/// A scripted `view` of `lights` with `extra` flags, and `render` with the same flags:
+/// (screenshot, offline render).
+fn screenshot_and_offline_render(name: &str, extra: &[&str]) -> (image::RgbImage, image::RgbImage) {
+    let d = temp_dir(name);
     let shot = d.join("shot.png");
     let reference = d.join("ref.png");
     let x = Xvfb::start();
     let out = Command::new(BIN)
         .args(["view", "lights", "--width", "160", "--height", "90"])
+        .args(extra)
         .args(["--frames", "3", "--screenshot"])
         .arg(&shot)
         .env("DISPLAY", &x.display)
@@ -98,6 +151,7 @@ fn view_screenshot_is_the_offline_render() {
             "render", "lights", "--width", "160", "--height", "90", "-q", "-o",
         ])
         .arg(&reference)
+        .args(extra)
         .status()
         .expect("run specula render");
     assert!(st.success());
@@ -108,19 +162,7 @@ fn view_screenshot_is_the_offline_render() {
         (160, 90),
         "the screenshot has the window's size"
     );
-    // The same renderer, resolve and exposure: the pixels must be identical (threshold
-    // 0). The mean absolute difference is printed to help when they are not.
-    let diff: u64 = a
-        .as_raw()
-        .iter()
-        .zip(b.as_raw())
-        .map(|(&p, &q)| (p as i32 - q as i32).unsigned_abs() as u64)
-        .sum();
-    let mean = diff as f64 / a.as_raw().len() as f64;
-    assert!(
-        a.as_raw() == b.as_raw(),
-        "the window shows something else than `specula render`: mean |difference| {mean:.4} levels"
-    );
+    (a, b)
 }
 
 #[test]
