@@ -82,15 +82,20 @@ fn g1_terms_match_their_closed_forms_scalar_and_every_lane() {
             }
         }
         // Exact Smith-GGX: 2 n·x / (n·x + √(α² + (1 − α²) n·x²)) against the textbook
-        // 1 / (1 + Λ), Λ = (√(1 + α² tan²θ) − 1)/2, and against the sampler's vector form.
+        // 1 / (1 + Λ), Λ = (√(1 + α² tan²θ) − 1)/2, and against the sampler's vector form;
+        // its square root S_x against n·x (1 + 2Λ).
         let g8 = brdf::smith_g1_8(nx8, F8::splat(alpha)).to_array();
+        let s8 = brdf::smith_s8(nx8, F8::splat(alpha)).to_array();
         for (i, &nx) in nx8.to_array().iter().enumerate() {
             let want = oracle::ggx_g1(nx as f64, alpha as f64);
             let w = Vec3::new((1.0 - nx * nx).sqrt(), 0.0, nx);
+            let want_s = nx as f64 * (1.0 + 2.0 * oracle::ggx_lambda(nx as f64, alpha as f64));
             worst_exact = worst_exact
                 .max(rel(brdf::smith_g1(nx, alpha) as f64, want))
                 .max(rel(g8[i] as f64, want))
-                .max(rel(sampling::smith_g1_ggx(w, alpha) as f64, want));
+                .max(rel(sampling::smith_g1_ggx(w, alpha) as f64, want))
+                .max(rel(brdf::smith_s(nx, alpha) as f64, want_s))
+                .max(rel(s8[i] as f64, want_s));
         }
     }
     // f32 rounding of one division and one square root (measured in the output).
@@ -186,6 +191,36 @@ fn every_geometry_vis_matches_the_oracle_every_lane() {
                         Geometry::SmithCorrelated => brdf::smith_vis_correlated8(nv8, nl8, a8),
                     };
                     assert_eq!(direct.to_array(), v8, "the dispatch is the term itself");
+                    // The view half alone (per pixel in the shader) against the oracle:
+                    // n·v / G1(v) for Schlick-GGX, 2 n·v / G1(v) for Smith, n·v (1 + 2Λ(v))
+                    // for the correlated term.
+                    let (nv64, a64) = (nv as f64, alpha as f64);
+                    let ko = oracle::k(rc as f64, mode == KMode::Ibl);
+                    let want_view = match g {
+                        Geometry::SchlickGgx => nv64 / oracle::smith_g1(nv64, ko),
+                        Geometry::Smith => 2.0 * nv64 / oracle::ggx_g1(nv64, a64),
+                        Geometry::SmithCorrelated => {
+                            nv64 * (1.0 + 2.0 * oracle::ggx_lambda(nv64, a64))
+                        }
+                    };
+                    let gv8 = brdf::geometry_view8(g, nv8, F8::splat(k), a8).to_array();
+                    let gv = brdf::geometry_view(g, nv, k, alpha);
+                    worst = worst.max(rel(gv as f64, want_view));
+                    for (i, &nl) in nl8.to_array().iter().enumerate() {
+                        worst = worst.max(rel(gv8[i] as f64, want_view));
+                        let split8 = brdf::geometry_vis_view8(
+                            g,
+                            F8::splat(gv8[i]),
+                            nv8,
+                            F8::splat(nl),
+                            F8::splat(k),
+                            a8,
+                        )
+                        .to_array();
+                        assert_eq!(split8[0], v8[i], "the halves compose to the whole");
+                        let split = brdf::geometry_vis_view(g, gv, nv, nl, k, alpha);
+                        assert_eq!(split, brdf::geometry_vis(g, mode, nv, nl, rc, alpha));
+                    }
                     for (i, &nl) in nl8.to_array().iter().enumerate() {
                         let (nl64, nv64) = (nl as f64, nv as f64);
                         let want = oracle::geometry_g(g, nl64, nv64, rc as f64, mode == KMode::Ibl)

@@ -210,13 +210,33 @@ pub fn smith_vis_correlated(nv: f32, nl: f32, alpha: f32) -> f32 {
 }
 
 /// The visibility Vis = G / (4 (n·l)(n·v)) of a geometry term; `mode` picks the
-/// Schlick-GGX `k` (ignored by the exact terms).
+/// Schlick-GGX `k` (ignored by the exact terms). Written as its two halves,
+/// [`geometry_view`] and [`geometry_vis_view`], with the operations of the terms above in
+/// their order (the same bits).
 #[inline]
 pub fn geometry_vis(g: Geometry, mode: KMode, nv: f32, nl: f32, roughness: f32, alpha: f32) -> f32 {
+    let k = smith_k(roughness, mode);
+    geometry_vis_view(g, geometry_view(g, nv, k, alpha), nv, nl, k, alpha)
+}
+
+/// The factor of a geometry term's visibility that depends on v only (per pixel):
+/// (n·v)(1 − k) + k for Schlick-GGX, n·v + S_v for Smith, S_v for height-correlated Smith.
+#[inline]
+pub fn geometry_view(g: Geometry, nv: f32, k: f32, alpha: f32) -> f32 {
     match g {
-        Geometry::SchlickGgx => smith_vis(nv, nl, smith_k(roughness, mode)),
-        Geometry::Smith => smith_vis_separable(nv, nl, alpha),
-        Geometry::SmithCorrelated => smith_vis_correlated(nv, nl, alpha),
+        Geometry::SchlickGgx => nv * (1.0 - k) + k,
+        Geometry::Smith => nv + smith_s(nv, alpha),
+        Geometry::SmithCorrelated => smith_s(nv, alpha),
+    }
+}
+
+/// [`geometry_vis`] from the view factor `gv` ([`geometry_view`]) and n·l.
+#[inline]
+pub fn geometry_vis_view(g: Geometry, gv: f32, nv: f32, nl: f32, k: f32, alpha: f32) -> f32 {
+    match g {
+        Geometry::SchlickGgx => 0.25 / ((nl * (1.0 - k) + k) * gv),
+        Geometry::Smith => 1.0 / ((nl + smith_s(nl, alpha)) * gv),
+        Geometry::SmithCorrelated => 0.5 / nl.mul_add(gv, nv * smith_s(nl, alpha)),
     }
 }
 
@@ -328,8 +348,7 @@ pub fn geometry_vis8(g: Geometry, nv: F8, nl: F8, k: F8, alpha: F8) -> F8 {
     geometry_vis_view8(g, geometry_view8(g, nv, k, alpha), nv, nl, k, alpha)
 }
 
-/// The factor of a geometry term's visibility that depends on v only (per pixel):
-/// (n·v)(1 − k) + k for Schlick-GGX, n·v + S_v for Smith, S_v for height-correlated Smith.
+/// [`geometry_view`], 8 lanes.
 #[inline(always)]
 pub fn geometry_view8(g: Geometry, nv: F8, k: F8, alpha: F8) -> F8 {
     match g {
@@ -339,7 +358,8 @@ pub fn geometry_view8(g: Geometry, nv: F8, k: F8, alpha: F8) -> F8 {
     }
 }
 
-/// [`geometry_vis8`] from the view factor `gv` ([`geometry_view8`]) and n·l (per light).
+/// [`geometry_vis_view`], 8 lanes: [`geometry_vis8`] from the view factor `gv`
+/// ([`geometry_view8`]) and n·l (per light).
 #[inline(always)]
 pub fn geometry_vis_view8(g: Geometry, gv: F8, nv: F8, nl: F8, k: F8, alpha: F8) -> F8 {
     match g {
