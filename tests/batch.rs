@@ -819,3 +819,64 @@ fn the_documented_example_job_file_is_valid() {
         "docs/batch.toml says 120 + 48 + 16 frames"
     );
 }
+
+/// A scene that asks for another geometry term gets its image light built for that term
+/// (the DFG table depends on it): the batch frame is `specula render`'s, bit for bit.
+#[test]
+fn a_scene_with_its_own_geometry_term_renders_as_specula_render_does() {
+    let d = temp_dir("batch_geometry");
+    let cache = d.join("cache");
+    let studio = specula::internals::assets::root().join("env/studio.exr");
+    let scene = d.join("smith.toml");
+    std::fs::write(
+        &scene,
+        format!(
+            "[camera]\neye = [0.0, 0.5, 3.0]\ntarget = [0.0, 0.0, 0.0]\n\
+             [render]\ngeometry = \"smith\"\n\
+             [environment]\nmap = \"{}\"\n\
+             [[material]]\nname = \"m\"\nbase_color = [0.9, 0.9, 0.9]\nmetallic = 1.0\nroughness = 0.5\n\
+             [[mesh]]\nsphere = {{ radius = 1.0, segments = 16, rings = 8 }}\nmaterial = \"m\"\n",
+            studio.display()
+        ),
+    )
+    .unwrap();
+    let jobs = d.join("jobs.toml");
+    std::fs::write(
+        &jobs,
+        format!(
+            "[defaults]\nwidth = 32\nheight = 18\nquality = {{ ibl_face = 16, ibl_samples = 16 }}\n\
+             [[job]]\nname = \"g\"\nscene = \"{}\"\n",
+            scene.display()
+        ),
+    )
+    .unwrap();
+    let out = d.join("out");
+    ok(&run(
+        &cache,
+        &["batch", s(&jobs), "--out", s(&out), "--quiet"],
+    ));
+    let r = d.join("render.png");
+    ok(&run(
+        &cache,
+        &[
+            "render",
+            s(&scene),
+            "-o",
+            s(&r),
+            "--width",
+            "32",
+            "--height",
+            "18",
+            "--quiet",
+            "--ibl-face",
+            "16",
+            "--ibl-samples",
+            "16",
+        ],
+    ));
+    let got = std::fs::read(out.join("g/00000.png")).unwrap();
+    assert!(
+        got == std::fs::read(&r).unwrap(),
+        "batch frame differs from `specula render`"
+    );
+}

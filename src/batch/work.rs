@@ -132,7 +132,9 @@ pub fn render_frames(
         for w in &scene.warnings {
             warn(w);
         }
-        let settings = ibl_settings(&first.spec.settings.quality);
+        let mut settings = ibl_settings(&first.spec.settings.quality);
+        // The DFG table is built for the scene's geometry term (`render` asserts they match).
+        settings.geometry = scene.geometry;
         let reuse = matches!(&light, Some((e, s, _)) if *e == scene.environment && *s == settings);
         if reuse {
             totals.prepares_reused += 1;
