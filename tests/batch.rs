@@ -2,7 +2,7 @@
 //! errors of bad job files. Images are tiny (at most 64×36) and the image light is prepared
 //! at low quality, so that the several processes each test starts stay fast.
 
-use crate::common::temp_dir;
+use crate::common::{assert_error, temp_dir};
 use specula::internals::batch::digest::sha256_hex;
 use specula::internals::batch::{jobs, manifest};
 use std::collections::BTreeMap;
@@ -37,22 +37,6 @@ fn ok(o: &Output) -> String {
     assert!(o.status.success(), "stdout: {out}\nstderr: {err}");
     assert!(!err.contains("panicked"), "{err}");
     out.into_owned()
-}
-
-/// Exit code 2 and exactly one error line that contains every `needle`.
-fn assert_error(o: &Output, needles: &[&str]) {
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
-    let lines: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
-    assert_eq!(lines.len(), 1, "want one error line, got: {err}");
-    for n in needles {
-        assert!(
-            lines[0].contains(n),
-            "error line {:?} lacks {n:?}",
-            lines[0]
-        );
-    }
-    assert!(!err.contains("panicked"), "{err}");
 }
 
 fn s(p: &Path) -> &str {

@@ -1,7 +1,7 @@
 //! The command line as a user meets it: success output, and one clear error line with
 //! exit code 2 for each kind of bad input.
 
-use crate::common::temp_dir;
+use crate::common::{assert_error, temp_dir};
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -14,22 +14,6 @@ fn specula(args: &[&str]) -> Output {
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-/// Exit code 2 and exactly one error line that contains every `needle`.
-fn assert_error(o: &Output, needles: &[&str]) {
-    let err = stderr(o);
-    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
-    let lines: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
-    assert_eq!(lines.len(), 1, "want one error line, got: {err}");
-    for n in needles {
-        assert!(
-            lines[0].contains(n),
-            "error line {:?} lacks {n:?}",
-            lines[0]
-        );
-    }
-    assert!(!err.contains("panicked"), "{err}");
 }
 
 fn scene_with(dir: &Path, body: &str) -> String {

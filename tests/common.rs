@@ -37,3 +37,20 @@ impl Rng {
         lo + (hi - lo) * self.f32()
     }
 }
+
+/// Exit code 2 and exactly one error line that contains every `needle` (the CLI's promise
+/// for bad input), and no panic.
+pub fn assert_error(o: &std::process::Output, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
+    assert_eq!(lines.len(), 1, "want one error line, got: {err}");
+    for n in needles {
+        assert!(
+            lines[0].contains(n),
+            "error line {:?} lacks {n:?}",
+            lines[0]
+        );
+    }
+    assert!(!err.contains("panicked"), "{err}");
+}

@@ -253,15 +253,6 @@ pub struct Batch {
     pub frames: Vec<Frame>,
 }
 
-/// 1-based line of a byte offset.
-fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())]
-        .bytes()
-        .filter(|b| *b == b'\n')
-        .count()
-        + 1
-}
-
 /// Read, check and expand a job file.
 pub fn load(path: &Path) -> Result<Batch> {
     if path.is_dir() {
@@ -281,13 +272,7 @@ pub fn load(path: &Path) -> Result<Batch> {
 
 /// Parse job text; `path` names the file in errors, `base` is where relative paths start.
 pub fn parse(text: &str, path: &Path, base: &Path) -> Result<Batch> {
-    let file: FileJobs = toml::from_str(text).map_err(|e| {
-        let at = e
-            .span()
-            .map(|s| format!("line {}: ", line_of(text, s.start)))
-            .unwrap_or_default();
-        Error::file(path, format!("{at}{}", e.message()))
-    })?;
+    let file: FileJobs = scene::file::from_toml(text, path)?;
     if file.jobs.is_empty() {
         return Err(Error::file(
             path,

@@ -280,15 +280,21 @@ fn line_of(text: &str, offset: usize) -> usize {
         + 1
 }
 
-/// Parse scene text; `path` is used in error messages, `base` for relative paths.
-pub fn parse_str(text: &str, path: &Path, base: &Path, name: &str) -> Result<Scene> {
-    let fs: FileScene = toml::from_str(text).map_err(|e| {
+/// Deserialize TOML `text`, with a parse error as one line naming `path` and the line
+/// (scene files here, job files in `batch`).
+pub fn from_toml<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Result<T> {
+    toml::from_str(text).map_err(|e| {
         let at = e
             .span()
             .map(|s| format!("line {}: ", line_of(text, s.start)))
             .unwrap_or_default();
         Error::file(path, format!("{at}{}", e.message()))
-    })?;
+    })
+}
+
+/// Parse scene text; `path` is used in error messages, `base` for relative paths.
+pub fn parse_str(text: &str, path: &Path, base: &Path, name: &str) -> Result<Scene> {
+    let fs: FileScene = from_toml(text, path)?;
     build(fs, path, base, name)
 }
 
