@@ -50,9 +50,6 @@ impl DebugView {
             DebugView::Tiles => "tiles",
         }
     }
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|d| d.name() == s)
-    }
     /// True for the false-colour views (resolved without exposure and tone mapping).
     pub fn is_false_colour(self) -> bool {
         !matches!(self, DebugView::Off | DebugView::Tiles)
