@@ -125,25 +125,43 @@ pub fn gather_rgba8(table: &[[f32; 4]], idx: [u32; 8]) -> [F8; 3] {
     {
         use safe_arch::*;
         let row = |k: usize| {
-            // Bounds were checked above for every index.
-            let lo = load_unaligned_m128(&table[idx[k] as usize]);
-            let hi = load_unaligned_m128(&table[idx[k + 4] as usize]);
-            set_m128_m256(hi, lo)
+            // SAFETY: idx[k], idx[k + 4] <= max < table.len(), asserted above. (The checked
+            // `&table[i]` repeated the test per load: 16 compares and branches per gather.)
+            let (lo, hi) = unsafe {
+                (
+                    table.get_unchecked(idx[k] as usize),
+                    table.get_unchecked(idx[k + 4] as usize),
+                )
+            };
+            set_m128_m256(load_unaligned_m128(hi), load_unaligned_m128(lo))
         };
-        let (t0, t1, t2, t3) = (row(0), row(1), row(2), row(3));
-        let u0 = unpack_lo_m256(t0, t1); // r0 r1 g0 g1 | r4 r5 g4 g5
-        let u1 = unpack_hi_m256(t0, t1); // b0 b1 a0 a1 | b4 b5 a4 a5
-        let u2 = unpack_lo_m256(t2, t3); // r2 r3 g2 g3 | r6 r7 g6 g7
-        let u3 = unpack_hi_m256(t2, t3); // b2 b3 a2 a3 | b6 b7 a6 a7
-        let r = shuffle_m256::<0x44>(u0, u2);
-        let g = shuffle_m256::<0xEE>(u0, u2);
-        let b = shuffle_m256::<0x44>(u1, u3);
-        [bytemuck::cast(r), bytemuck::cast(g), bytemuck::cast(b)]
+        transpose_rgb(row(0), row(1), row(2), row(3))
     }
     #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
     {
         gather_with(table, idx, |t| [t[0], t[1], t[2]])
     }
+}
+
+/// Rows (texel i | texel i + 4, four floats each, the fourth ignored) to R, G, B lanes:
+/// a 4×4 transpose inside each 128-bit half (4 unpacks, 3 shuffles).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+#[inline(always)]
+fn transpose_rgb(
+    t0: safe_arch::m256,
+    t1: safe_arch::m256,
+    t2: safe_arch::m256,
+    t3: safe_arch::m256,
+) -> [F8; 3] {
+    use safe_arch::*;
+    let u0 = unpack_lo_m256(t0, t1); // r0 r1 g0 g1 | r4 r5 g4 g5
+    let u1 = unpack_hi_m256(t0, t1); // b0 b1 a0 a1 | b4 b5 a4 a5
+    let u2 = unpack_lo_m256(t2, t3); // r2 r3 g2 g3 | r6 r7 g6 g7
+    let u3 = unpack_hi_m256(t2, t3); // b2 b3 a2 a3 | b6 b7 a6 a7
+    let r = shuffle_m256::<0x44>(u0, u2);
+    let g = shuffle_m256::<0xEE>(u0, u2);
+    let b = shuffle_m256::<0x44>(u1, u3);
+    [bytemuck::cast(r), bytemuck::cast(g), bytemuck::cast(b)]
 }
 
 /// Per-lane offsets of the three edge functions of a triangle along a row of 8 pixels:
