@@ -18,7 +18,7 @@
 
 pub use crate::frame::Frame;
 use crate::raster::bin::{self, Binned, FrontOptions, FrontStats, Grid};
-use crate::raster::tile::{RasterCounters, TILE_PIXELS};
+use crate::raster::tile::{RasterCounters, TILE, TILE_PIXELS};
 use crate::raster::transform;
 use crate::raster::visibility::{self, TileBuffers, VisibilityOptions};
 use crate::scene::{NO_TRIANGLE, Scene};
@@ -314,9 +314,14 @@ fn render_tile(
 ) -> TileTotals {
     let mut tt = TileTotals::default();
     let t0 = Instant::now();
-    // Buffers may come from an earlier frame: each tile clears its own part (in parallel,
-    // while it is about to be used anyway).
-    color.fill(Vec3::ZERO);
+    // Buffers may come from an earlier frame: each tile clears its ids (in parallel, while
+    // they are about to be used anyway). Colour is cleared only in border tiles (the pixels
+    // past the image edge): `shade_tile` writes every pixel of its rectangle. Skipping the
+    // 48 KiB colour clear of the other tiles: see docs/performance.md, "Cost model".
+    let rect = binned.grid.rect(ti);
+    if rect.x1 - rect.x0 < TILE || rect.y1 - rect.y0 < TILE {
+        color.fill(Vec3::ZERO);
+    }
     ids.fill(NO_TRIANGLE);
     let mut depth = [0.0f32; TILE_PIXELS];
     let count_overdraw = ctx.debug == DebugView::Overdraw;
@@ -344,7 +349,7 @@ fn render_tile(
         tt.empty = 1;
     }
     let vis = TileVisible {
-        rect: binned.grid.rect(ti),
+        rect,
         ids: buf.ids,
         depth: buf.depth,
         overdraw: buf.overdraw,

@@ -164,6 +164,56 @@ fn transpose_rgb(
     [bytemuck::cast(r), bytemuck::cast(g), bytemuck::cast(b)]
 }
 
+/// Store 8 lanes of R, G, B as 8 consecutive `[f32; 3]` (e.g. `glam::Vec3`) — the inverse
+/// of [`gather_rgba8`]'s transpose, so a shaded span goes to the tile in 8 vector stores
+/// instead of 3 lane arrays and 24 scalar moves. `out` may be shorter than 8 (a span at the
+/// image edge): only its pixels are written. Same bits as storing each lane.
+#[inline(always)]
+pub fn store_rgb8(c: V3x8, out: &mut [[f32; 3]]) {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    if out.len() >= 8 {
+        use safe_arch::*;
+        let (r, g, b): (m256, m256, m256) = (
+            bytemuck::cast(c.x),
+            bytemuck::cast(c.y),
+            bytemuck::cast(c.z),
+        );
+        let z = zeroed_m256();
+        let u0 = unpack_lo_m256(r, g); // r0 g0 r1 g1 | r4 g4 r5 g5
+        let u1 = unpack_hi_m256(r, g); // r2 g2 r3 g3 | r6 g6 r7 g7
+        let u2 = unpack_lo_m256(b, z); // b0 0 b1 0 | b4 0 b5 0
+        let u3 = unpack_hi_m256(b, z); // b2 0 b3 0 | b6 0 b7 0
+        let t = [
+            shuffle_m256::<0x44>(u0, u2), // pixel 0 | pixel 4
+            shuffle_m256::<0xEE>(u0, u2), // pixel 1 | pixel 5
+            shuffle_m256::<0x44>(u1, u3), // pixel 2 | pixel 6
+            shuffle_m256::<0xEE>(u1, u3), // pixel 3 | pixel 7
+        ];
+        let px = |k: usize| -> [f32; 4] {
+            let v = if k < 4 {
+                cast_to_m128_from_m256(t[k])
+            } else {
+                extract_m128_from_m256::<1>(t[k - 4])
+            };
+            v.to_array()
+        };
+        // Pixels 0..7 as 16-byte stores, each one's fourth float overwritten by the next
+        // pixel; pixel 7 as its three floats (a 16-byte store would leave the span).
+        let p = out.as_mut_ptr() as *mut f32;
+        for k in 0..7 {
+            // SAFETY: out.len() >= 8, so the 16 bytes at pixel k < 7 end inside pixel k + 1.
+            unsafe { std::ptr::write_unaligned(p.add(3 * k) as *mut [f32; 4], px(k)) };
+        }
+        let last = px(7);
+        out[7] = [last[0], last[1], last[2]];
+        return;
+    }
+    let (r, g, b) = (c.x.to_array(), c.y.to_array(), c.z.to_array());
+    for (lane, px) in out.iter_mut().take(8).enumerate() {
+        *px = [r[lane], g[lane], b[lane]];
+    }
+}
+
 /// Per-lane offsets of the three edge functions of a triangle along a row of 8 pixels:
 /// lane i gets `i·step[k]`, split in two halves of 4 × i64 (AVX2 has 64-bit compares).
 #[derive(Clone, Copy, Debug)]

@@ -347,3 +347,35 @@ fn triangle_crossing_the_near_plane_is_clipped_not_dropped() {
         }
     }
 }
+
+/// `simd::store_rgb8` (the shade loop's span store) writes lane i's (r, g, b) to pixel i,
+/// bit for bit, for full spans and for the shorter spans at an image edge, and touches
+/// nothing past the span.
+#[test]
+fn store_rgb8_writes_every_lane_and_nothing_more() {
+    use specula::internals::simd::{F8, V3x8, store_rgb8};
+    let lane = |k: f32| {
+        F8::from(std::array::from_fn::<f32, 8, _>(|i| {
+            k * 10.0 + i as f32 + 0.25
+        }))
+    };
+    let c = V3x8::new(lane(1.0), lane(2.0), lane(3.0));
+    for n in 0..=8 {
+        let sentinel = [-7.0f32; 3];
+        let mut buf = [sentinel; 10];
+        store_rgb8(c, &mut buf[1..1 + n]);
+        for (i, px) in buf.iter().enumerate() {
+            let want = if (1..=n).contains(&i) {
+                let l = (i - 1) as f32 + 0.25;
+                [10.0 + l, 20.0 + l, 30.0 + l]
+            } else {
+                sentinel
+            };
+            assert_eq!(
+                px.map(f32::to_bits),
+                want.map(f32::to_bits),
+                "n = {n}, pixel {i}"
+            );
+        }
+    }
+}

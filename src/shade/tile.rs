@@ -61,7 +61,8 @@ pub struct TileVisible<'a> {
     pub any: bool,
 }
 
-/// Shade every pixel of tile `vis` into `color` (cleared to black by the caller).
+/// Shade every pixel of tile `vis` into `color`: every pixel of the tile's rectangle is
+/// written (black background spans as zeros), so the caller need not clear it.
 pub fn shade_tile(
     ctx: &ShadeCtx,
     binned: &Binned,
@@ -89,8 +90,11 @@ pub fn shade_tile(
             let covered = lane_ids.iter().filter(|&&i| i != NO_TRIANGLE).count() as u64;
             let c = if covered == 0 {
                 if skip_bg {
-                    // The frame starts black: nothing to write.
+                    // Black background: zeros, no shader call (the tile's colour buffer is
+                    // not cleared beforehand; see `render::render_tile`).
                     sc.bg_skipped += 1;
+                    let n = ((rect.x1 - x) as usize).min(8);
+                    color[off..off + n].fill(Vec3::ZERO);
                     x += 8;
                     continue;
                 }
@@ -103,10 +107,7 @@ pub fn shade_tile(
                 ctx.shade8(&binned.shade, &binned.tex, lane_ids, d, x, y, &lights)
             };
             let n = ((rect.x1 - x) as usize).min(8);
-            let (r, g, b) = (c.x.to_array(), c.y.to_array(), c.z.to_array());
-            for (lane, px) in color[off..off + n].iter_mut().enumerate() {
-                *px = Vec3::new(r[lane], g[lane], b[lane]);
-            }
+            crate::simd::store_rgb8(c, bytemuck::cast_slice_mut(&mut color[off..off + n]));
             x += 8;
         }
     }
