@@ -177,9 +177,11 @@ fn render_once(
     let view_proj = cam.projection(aspect) * cam.view();
 
     let t0 = Instant::now();
+    // Meshes in parallel: serial, this stage was 1.8% of a 1-thread `spheres` frame
+    // (11.6 M of 660 M instructions, 49 meshes), a cap on the 1 → 2 thread scaling.
     let verts: Vec<Option<transform::Vertices>> = scene
         .meshes
-        .iter()
+        .par_iter()
         .map(|m| {
             if opts.cull_meshes && transform::frustum_culls(m, view_proj) {
                 None
