@@ -119,6 +119,24 @@ impl OnOff {
     }
 }
 
+/// `render --png-compression`.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum PngLevel {
+    /// fdeflate with the Paeth filter (~9 ms for a 1080p frame).
+    Fast,
+    /// zlib's highest level, adaptive filter: ~25% smaller files, ~90x slower.
+    Best,
+}
+
+impl PngLevel {
+    fn compression(self) -> output::PngCompression {
+        match self {
+            PngLevel::Fast => output::PngCompression::Fast,
+            PngLevel::Best => output::PngCompression::Best,
+        }
+    }
+}
+
 /// `render --backend`.
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Backend {
@@ -259,6 +277,9 @@ struct RenderArgs {
     /// Renderer: the CPU rasterizer, or wgpu on a Vulkan driver (needs `--features gpu`).
     #[arg(long, value_enum, default_value_t = Backend::Cpu)]
     backend: Backend,
+    /// PNG compression: fast (default) or best (smallest files, far slower).
+    #[arg(long, value_enum, default_value_t = PngLevel::Fast)]
+    png_compression: PngLevel,
     #[command(flatten)]
     ibl: IblArgs,
 }
@@ -557,7 +578,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         output::Format::Png => {
             let rgb = pool.install(|| resolve::resolve(&frame, exposure, tonemap));
             let resolve_t = t.elapsed();
-            output::write_png_rgb8(&a.output, w, h, &rgb)?;
+            output::write_png(&a.output, w, h, &rgb, a.png_compression.compression())?;
             resolve_t
         }
         output::Format::Exr => {
@@ -703,7 +724,7 @@ fn render_with_wgpu(
     match format {
         output::Format::Png => {
             let rgb = resolve::resolve_linear(&frame.radiance, exposure, scene.image.tonemap);
-            output::write_png_rgb8(&a.output, w, h, &rgb)?;
+            output::write_png(&a.output, w, h, &rgb, a.png_compression.compression())?;
         }
         output::Format::Exr => output::write_exr(&a.output, w, h, &frame.radiance)?,
     }

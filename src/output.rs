@@ -141,24 +141,68 @@ pub fn write_exr(path: impl AsRef<Path>, width: u32, height: u32, rgb: &[Vec3]) 
     write_atomic(path, &bytes)
 }
 
-/// Encode an 8-bit RGB PNG in memory (already encoded values, row-major; the `image`
-/// crate's default compression and filter). `path` only names the file in errors.
-pub fn encode_png_rgb8(path: &Path, width: u32, height: u32, rgb8: &[u8]) -> Result<Vec<u8>> {
-    use image::ImageEncoder;
+/// How hard PNG encoding compresses. Measured on the 1080p `spheres` image (6.2 MB of RGB8;
+/// CPU time per encode from `perf stat -e task-clock` over 10 encodes, png 0.18 on one core
+/// of the loaded 2-core machine): `Fast` (fdeflate, Paeth filter) 8.7 ms and 927 KB;
+/// `Best` (zlib level 9, adaptive filter) 765 ms and 702 KB. The `image` crate's default
+/// that this replaced (fdeflate, adaptive filter) took 9.9 ms for 975 KB: Paeth on every
+/// row is both smaller and faster here than choosing a filter per row.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PngCompression {
+    /// Fast (fdeflate, Paeth filter): the default.
+    #[default]
+    Fast,
+    /// Smallest files (zlib's highest level, adaptive filter): ~90× slower.
+    Best,
+}
+
+/// Encode an 8-bit RGB PNG in memory (already encoded values, row-major). `path` only names
+/// the file in errors.
+pub fn encode_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    rgb8: &[u8],
+    compression: PngCompression,
+) -> Result<Vec<u8>> {
     check_len(path, width, height, rgb8.len() / 3)?;
-    let mut bytes = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut bytes)
-        .write_image(rgb8, width, height, image::ExtendedColorType::Rgb8)
+    let (level, filter) = match compression {
+        PngCompression::Fast => (png::Compression::Fast, png::Filter::Paeth),
+        PngCompression::Best => (png::Compression::High, png::Filter::Adaptive),
+    };
+    let mut bytes = Vec::with_capacity(rgb8.len() / 4);
+    let mut e = png::Encoder::new(&mut bytes, width, height);
+    e.set_color(png::ColorType::Rgb);
+    e.set_depth(png::BitDepth::Eight);
+    e.set_compression(level);
+    e.set_filter(filter);
+    e.write_header()
+        .and_then(|mut w| w.write_image_data(rgb8))
         .map_err(|e| Error::file(path, format!("cannot encode PNG: {e}")))?;
     Ok(bytes)
 }
 
-/// Write an 8-bit RGB PNG (already encoded values, row-major; [`encode_png_rgb8`], then
-/// [`write_atomic`]).
-pub fn write_png_rgb8(path: impl AsRef<Path>, width: u32, height: u32, rgb8: &[u8]) -> Result<()> {
+/// [`encode_png`] with the default (fast) compression.
+pub fn encode_png_rgb8(path: &Path, width: u32, height: u32, rgb8: &[u8]) -> Result<Vec<u8>> {
+    encode_png(path, width, height, rgb8, PngCompression::Fast)
+}
+
+/// Write an 8-bit RGB PNG ([`encode_png`], then [`write_atomic`]).
+pub fn write_png(
+    path: impl AsRef<Path>,
+    width: u32,
+    height: u32,
+    rgb8: &[u8],
+    compression: PngCompression,
+) -> Result<()> {
     let path = path.as_ref();
-    let bytes = encode_png_rgb8(path, width, height, rgb8)?;
+    let bytes = encode_png(path, width, height, rgb8, compression)?;
     write_atomic(path, &bytes)
+}
+
+/// Write an 8-bit RGB PNG with the default compression ([`write_png`]).
+pub fn write_png_rgb8(path: impl AsRef<Path>, width: u32, height: u32, rgb8: &[u8]) -> Result<()> {
+    write_png(path, width, height, rgb8, PngCompression::Fast)
 }
 
 /// sRGB transfer function, encoded [0, 1] → linear.

@@ -194,6 +194,30 @@ fn gpu_renderer_renders_repeatedly() {
     assert_eq!(a.radiance.len(), 64 * 48);
 }
 
+/// Indexed draws (shared vertices, ids from `primitive_index` + the draw's first triangle)
+/// give exactly the frame of de-indexed ones (three vertices per triangle carrying its id):
+/// the same clip positions per vertex, so the same coverage, ids and radiance bit for bit.
+/// `spheres` has many meshes merged into one draw (ids must continue across meshes);
+/// the textured test scene has one draw per material and double-sided materials (the
+/// second pipeline, and first triangles ≠ 0 per draw).
+#[test]
+fn gpu_indexed_draws_equal_de_indexed() {
+    let spheres = common::builtin("spheres", 128, 72);
+    let ibl = prepare(&spheres);
+    for (scene, ibl) in [(spheres, ibl), (textured_scene("gpu-indexed"), None)] {
+        let frame = |indexed| {
+            let r = gpu::GpuRenderer::new_with(&scene, ibl.as_ref(), 128, 72, indexed)
+                .unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(r.indexed(), indexed, "lavapipe offers primitive_index");
+            r.render().expect("frame")
+        };
+        let (a, b) = (frame(true), frame(false));
+        assert!(a.ids.iter().any(|&i| i != gpu::NO_TRIANGLE && i > 0));
+        assert_eq!(a.ids, b.ids, "{}: triangle ids", scene.name);
+        assert_eq!(a.radiance, b.radiance, "{}: radiance", scene.name);
+    }
+}
+
 /// The WGSL `eval_cos` (the function `fs_main` calls per light) against `brdf::eval_cos` on
 /// a grid of normals, view and light directions (down to 89.5° from the normal, and below
 /// the horizon) and materials (roughness from the 0.045 clamp to 1, dielectric to metal,

@@ -33,15 +33,28 @@ use rayon::prelude::*;
 
 /// (A, B) at one (n·v, roughness) by importance sampling, f64, for geometry term `g`.
 pub fn integrate_dfg(nv: f64, roughness: f64, samples: u32, g: Geometry) -> (f64, f64) {
-    let nv = nv.clamp(crate::brdf::MIN_NV as f64, 1.0);
+    integrate_dfg_with(nv, roughness, &half_vectors(roughness, samples), g)
+}
+
+/// The GGX-sampled half vectors of a roughness (Hammersley set of `samples` points): they do
+/// not depend on n·v, so [`DfgLut::new`] draws them once per table row, not once per texel
+/// (the sine, cosine and square roots were ~95% of the table's build time; same numbers).
+pub fn half_vectors(roughness: f64, samples: u32) -> Vec<DVec3> {
     let alpha = roughness * roughness;
+    (0..samples)
+        .map(|i| sample_ggx_h(hammersley(i, samples), alpha))
+        .collect()
+}
+
+/// [`integrate_dfg`] over given half vectors ([`half_vectors`] of `roughness`).
+pub fn integrate_dfg_with(nv: f64, roughness: f64, hs: &[DVec3], g: Geometry) -> (f64, f64) {
+    let nv = nv.clamp(crate::brdf::MIN_NV as f64, 1.0);
     // The BRDF's own G with the image-light k (α/2) for Schlick-GGX, so table and path
     // tracer share one model.
     let v = DVec3::new((1.0 - nv * nv).max(0.0).sqrt(), 0.0, nv);
     let geom = |nl: f64| crate::brdf::oracle::geometry_g(g, nl, nv, roughness, true);
     let (mut a, mut b) = (0.0, 0.0);
-    for i in 0..samples {
-        let h = sample_ggx_h(hammersley(i, samples), alpha);
+    for &h in hs {
         let vh = v.dot(h);
         let l = h * (2.0 * vh) - v;
         let (nl, nh) = (l.z, h.z);
@@ -52,7 +65,8 @@ pub fn integrate_dfg(nv: f64, roughness: f64, samples: u32, g: Geometry) -> (f64
             b += fc * g_vis;
         }
     }
-    (a / samples as f64, b / samples as f64)
+    let n = hs.len() as f64;
+    (a / n, b / n)
 }
 
 /// The S×S table of (A, B).
@@ -67,17 +81,15 @@ impl DfgLut {
     /// The table for geometry term `g`.
     pub fn new(size: usize, samples: u32, g: Geometry) -> Self {
         let size = size.max(1);
-        let ab = (0..size * size)
+        let ab = (0..size)
             .into_par_iter()
-            .map(|k| {
-                let (i, j) = (k % size, k / size);
-                let (a, b) = integrate_dfg(
-                    (i as f64 + 0.5) / size as f64,
-                    (j as f64 + 0.5) / size as f64,
-                    samples,
-                    g,
-                );
-                [a as f32, b as f32]
+            .flat_map_iter(|j| {
+                let r = (j as f64 + 0.5) / size as f64;
+                let hs = half_vectors(r, samples);
+                (0..size).map(move |i| {
+                    let (a, b) = integrate_dfg_with((i as f64 + 0.5) / size as f64, r, &hs, g);
+                    [a as f32, b as f32]
+                })
             })
             .collect();
         Self { size, ab }

@@ -10,7 +10,7 @@
 //! Rgba16Float clamped at 65504) and every `create_*_with_data` lives in one place, shared by
 //! the renderer and the compute kernels, so both see the very same uploads.
 
-use super::pack::{self, Draw, SHADER, TEXTURED_VERTEX_WORDS};
+use super::pack::{self, Draw, INDEXED_SHADER, SHADER, TEXTURED_VERTEX_WORDS};
 use crate::env::ibl::Ibl;
 use crate::error::{Error, Result};
 use crate::scene::Scene;
@@ -27,6 +27,9 @@ pub(super) struct Gpu {
     pub queue: wgpu::Queue,
     pub adapter: String,
     pub float32_filterable: bool,
+    /// `@builtin(primitive_index)` is available (PRIMITIVE_INDEX; lavapipe has it):
+    /// the geometry is drawn indexed from shared vertices, else de-indexed.
+    pub primitive_index: bool,
     pub max_texture: u32,
 }
 
@@ -58,11 +61,14 @@ impl Gpu {
         let float32_filterable = adapter
             .features()
             .contains(wgpu::Features::FLOAT32_FILTERABLE);
-        let required_features = if float32_filterable {
-            wgpu::Features::FLOAT32_FILTERABLE
-        } else {
-            wgpu::Features::empty()
-        };
+        let primitive_index = adapter.features().contains(wgpu::Features::PRIMITIVE_INDEX);
+        let mut required_features = wgpu::Features::empty();
+        if float32_filterable {
+            required_features |= wgpu::Features::FLOAT32_FILTERABLE;
+        }
+        if primitive_index {
+            required_features |= wgpu::Features::PRIMITIVE_INDEX;
+        }
         let limits = adapter.limits();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("specula"),
@@ -76,6 +82,7 @@ impl Gpu {
             queue,
             adapter: name,
             float32_filterable,
+            primitive_index,
             max_texture: limits.max_texture_dimension_2d,
         })
     }
@@ -93,7 +100,11 @@ impl Gpu {
         self.device
             .create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some("pbr.wgsl"),
-                source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+                source: wgpu::ShaderSource::Wgsl(if self.primitive_index {
+                    INDEXED_SHADER.into()
+                } else {
+                    SHADER.into()
+                }),
             })
     }
 
@@ -327,19 +338,22 @@ pub(super) struct SceneBuffers {
     pub materials: wgpu::Buffer,
     pub lights: wgpu::Buffer,
     pub vertices: wgpu::Buffer,
+    /// The index buffer of indexed draws (shared vertices), or `None` (de-indexed vertices).
+    pub indices: Option<wgpu::Buffer>,
     pub draws: Vec<Draw>,
     /// The vertices carry uvs, tangents and colours (the scene is textured).
     pub textured: bool,
 }
 
 impl Gpu {
-    /// Pack and upload the scene's buffers for frames of `width × height`.
+    /// Pack and upload the scene's buffers for frames of `width × height`: indexed (shared
+    /// vertices) when `indexed` and the adapter has `primitive_index`, else de-indexed.
     pub fn scene_buffers(
         &self,
         scene: &Scene,
         ibl: Option<&Ibl>,
-        width: u32,
-        height: u32,
+        (width, height): (u32, u32),
+        indexed: bool,
     ) -> SceneBuffers {
         let frame = self.buffer(
             "frame",
@@ -357,7 +371,21 @@ impl Gpu {
         let lights = pack::light_words(scene);
         let lights = self.buffer("lights", bytemuck::cast_slice(&lights), storage);
         let textured = scene.is_textured();
-        let (vwords, ranges) = pack::vertex_words(scene, textured);
+        let indexed = indexed && self.primitive_index;
+        let (vwords, iwords, ranges) = if indexed {
+            pack::indexed_words(scene, textured)
+        } else {
+            let (v, r) = pack::vertex_words(scene, textured);
+            (v, Vec::new(), r)
+        };
+        let indices = indexed.then(|| {
+            let bytes: &[u8] = if iwords.is_empty() {
+                &[0; 12]
+            } else {
+                bytemuck::cast_slice(&iwords)
+            };
+            self.buffer("indices", bytes, wgpu::BufferUsages::INDEX)
+        });
         let vbytes: &[u8] = if vwords.is_empty() {
             &[0; TEXTURED_VERTEX_WORDS * 4]
         } else {
@@ -370,6 +398,7 @@ impl Gpu {
             materials,
             lights,
             vertices,
+            indices,
             draws: pack::draws(scene, &ranges, textured),
             textured,
         }

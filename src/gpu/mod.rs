@@ -150,6 +150,20 @@ impl GpuRenderer {
     /// Open the Vulkan device and upload `scene` (with its prepared image light, if any) for
     /// frames of `width × height`.
     pub fn new(scene: &Scene, ibl: Option<&Ibl>, width: u32, height: u32) -> Result<Self> {
+        Self::new_with(scene, ibl, width, height, true)
+    }
+
+    /// [`Self::new`], choosing the draws: `indexed` (shared vertices, triangle ids from
+    /// `primitive_index`; used where the adapter has it) or de-indexed (three vertices per
+    /// triangle carrying its id; the only way without `primitive_index`). Both give the
+    /// same frame (`tests/gpu.rs` checks it), the indexed one sooner.
+    pub fn new_with(
+        scene: &Scene,
+        ibl: Option<&Ibl>,
+        width: u32,
+        height: u32,
+        indexed: bool,
+    ) -> Result<Self> {
         crate::scene::validate_size(width, height).map_err(Error::invalid)?;
         if let Some(i) = ibl.filter(|i| i.settings().geometry != scene.geometry) {
             return Err(Error::invalid(format!(
@@ -166,7 +180,7 @@ impl GpuRenderer {
             )));
         }
         let light = gpu.image_light(ibl)?;
-        let buffers = gpu.scene_buffers(scene, ibl, width, height);
+        let buffers = gpu.scene_buffers(scene, ibl, (width, height), indexed);
         // All material textures, every level from the pool.
         let textures = gpu.material_textures(&scene.textures);
         let frame_layout = pipelines::frame_layout(&gpu.device);
@@ -178,7 +192,14 @@ impl GpuRenderer {
             (None, Vec::new())
         };
         let two_sided = buffers.draws.iter().any(|d| d.double_sided);
-        let pipelines = Pipelines::new(&gpu, &frame_layout, material_layout.as_ref(), two_sided);
+        let indexed = buffers.indices.is_some();
+        let pipelines = Pipelines::new(
+            &gpu,
+            &frame_layout,
+            material_layout.as_ref(),
+            two_sided,
+            indexed,
+        );
         let targets = Targets::new(&gpu.device, width, height);
         // Finish the uploads before the first timed frame.
         gpu.wait("upload")?;
@@ -191,6 +212,7 @@ impl GpuRenderer {
                 bind_group,
                 material_groups,
                 vertices: buffers.vertices,
+                indices: buffers.indices,
                 draws: buffers.draws,
             },
             textures,
@@ -201,6 +223,11 @@ impl GpuRenderer {
     /// The adapter's name and driver.
     pub fn adapter(&self) -> &str {
         &self.gpu.adapter
+    }
+
+    /// True when the geometry is drawn indexed (shared vertices).
+    pub fn indexed(&self) -> bool {
+        self.drawables.indices.is_some()
     }
 
     /// True when the cubes are stored as Rgba32Float (else Rgba16Float, clamped at 65504).

@@ -21,6 +21,15 @@ use glam::{Mat3, Vec3};
 /// are what it reads.
 pub const SHADER: &str = include_str!("pbr.wgsl");
 
+/// [`SHADER`] with the fragment entry points of indexed draws (`pbr_indexed.wgsl`), which
+/// read `@builtin(primitive_index)`: compiled only on adapters with
+/// `PRIMITIVE_INDEX`, since the `enable` directive fails elsewhere.
+pub const INDEXED_SHADER: &str = concat!(
+    "enable primitive_index;\n",
+    include_str!("pbr.wgsl"),
+    include_str!("pbr_indexed.wgsl")
+);
+
 /// One WGSL `vec4<f32>` or `vec4<u32>` of a uniform or storage struct, as four words.
 pub(super) type Row = [u32; 4];
 
@@ -286,14 +295,44 @@ pub(super) const TEXTURED_ATTRIBUTES: [wgpu::VertexAttribute; 7] = wgpu::vertex_
     4 => Float32x2, 5 => Float32x4, 6 => Float32x3
 ];
 
-/// De-indexed vertices (see the module doc), `textured` adding uvs and world tangents
-/// (zeros where a mesh has none), and each mesh's first vertex and vertex count.
-pub(super) fn vertex_words(scene: &Scene, textured: bool) -> (Vec<u32>, Vec<(u32, u32)>) {
-    let stride = if textured {
+/// One vertex's words: position, world normal, `triangle`, mesh and material, then (when
+/// `textured`) uv, world tangent with its sign and colour.
+fn push_vertex(
+    out: &mut Vec<u32>,
+    mesh: &crate::scene::Mesh,
+    mi: usize,
+    v: usize,
+    frame: (&Mat3, &Mat3),
+    triangle: u32,
+    textured: bool,
+) {
+    let (nm, tm) = frame;
+    let p = mesh.positions[v];
+    let n = (*nm * mesh.normals[v]).normalize_or_zero();
+    out.extend([p.x, p.y, p.z, n.x, n.y, n.z].map(f32::to_bits));
+    out.extend([triangle, mi as u32, mesh.material]);
+    if textured {
+        let uv = mesh.uvs.get(v).copied().unwrap_or_default();
+        let t = mesh.tangents.get(v).copied().unwrap_or_default();
+        let tw = (*tm * t.truncate()).normalize_or_zero();
+        out.extend([uv.x, uv.y, tw.x, tw.y, tw.z, t.w].map(f32::to_bits));
+        let c = mesh.colors.get(v).copied().unwrap_or(Vec3::ONE);
+        out.extend([c.x, c.y, c.z].map(f32::to_bits));
+    }
+}
+
+fn vertex_stride(textured: bool) -> usize {
+    if textured {
         TEXTURED_VERTEX_WORDS
     } else {
         VERTEX_WORDS
-    };
+    }
+}
+
+/// De-indexed vertices (see the module doc), `textured` adding uvs and world tangents
+/// (zeros where a mesh has none), and each mesh's first vertex and vertex count.
+pub(super) fn vertex_words(scene: &Scene, textured: bool) -> (Vec<u32>, Vec<(u32, u32)>) {
+    let stride = vertex_stride(textured);
     let mut out = Vec::with_capacity(scene.triangle_count() * 3 * stride);
     let mut ranges = Vec::with_capacity(scene.meshes.len());
     let mut id = 0u32;
@@ -305,24 +344,42 @@ pub(super) fn vertex_words(scene: &Scene, textured: bool) -> (Vec<u32>, Vec<(u32
         let tm = Mat3::from_mat4(mesh.transform);
         for tri in &mesh.indices {
             for &v in tri {
-                let p = mesh.positions[v as usize];
-                let n = (nm * mesh.normals[v as usize]).normalize_or_zero();
-                out.extend([p.x, p.y, p.z, n.x, n.y, n.z].map(f32::to_bits));
-                out.extend([id, mi as u32, mesh.material]);
-                if textured {
-                    let uv = mesh.uvs.get(v as usize).copied().unwrap_or_default();
-                    let t = mesh.tangents.get(v as usize).copied().unwrap_or_default();
-                    let tw = (tm * t.truncate()).normalize_or_zero();
-                    out.extend([uv.x, uv.y, tw.x, tw.y, tw.z, t.w].map(f32::to_bits));
-                    let c = mesh.colors.get(v as usize).copied().unwrap_or(Vec3::ONE);
-                    out.extend([c.x, c.y, c.z].map(f32::to_bits));
-                }
+                push_vertex(&mut out, mesh, mi, v as usize, (&nm, &tm), id, textured);
             }
             id += 1;
         }
         ranges.push((first, (out.len() / stride) as u32 - first));
     }
     (out, ranges)
+}
+
+/// Shared vertices for indexed draws: each mesh's vertices once (the same words as
+/// [`vertex_words`], with `triangle` = 0: the shader takes the id from the draw and
+/// `primitive_index`), the index list with every mesh's indices offset to its first vertex,
+/// and each mesh's first index and index count — the same numbers as [`vertex_words`]'
+/// ranges (3 per triangle, mesh-major), so [`draws`] and the triangle ids (first index / 3)
+/// are shared by both paths. `spheres`: 583 k de-indexed vertices become 97 k.
+pub(super) fn indexed_words(
+    scene: &Scene,
+    textured: bool,
+) -> (Vec<u32>, Vec<u32>, Vec<(u32, u32)>) {
+    let stride = vertex_stride(textured);
+    let verts: usize = scene.meshes.iter().map(|m| m.positions.len()).sum();
+    let mut out = Vec::with_capacity(verts * stride);
+    let mut indices = Vec::with_capacity(scene.triangle_count() * 3);
+    let mut ranges = Vec::with_capacity(scene.meshes.len());
+    for (mi, mesh) in scene.meshes.iter().enumerate() {
+        let base = (out.len() / stride) as u32;
+        let nm: Mat3 = mesh.normal_matrix();
+        let tm = Mat3::from_mat4(mesh.transform);
+        for v in 0..mesh.positions.len() {
+            push_vertex(&mut out, mesh, mi, v, (&nm, &tm), 0, textured);
+        }
+        let first = indices.len() as u32;
+        indices.extend(mesh.indices.iter().flatten().map(|&i| base + i));
+        ranges.push((first, indices.len() as u32 - first));
+    }
+    (out, indices, ranges)
 }
 
 /// A run of consecutive meshes drawn with one pipeline and one material bind group.

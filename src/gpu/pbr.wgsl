@@ -6,6 +6,11 @@
 // Entry points:
 //   vs_main / fs_main   geometry: object-space positions × the mesh's MVP, world normals,
 //                       flat triangle id and material; outputs radiance and the triangle id
+//   vs_indexed,         the same for indexed draws of shared vertices: the triangle id is
+//   vs_textured_indexed the draw's first id (instance index) + primitive_index, which the
+//                       fragment entry points of pbr_indexed.wgsl add (that file needs
+//                       `enable primitive_index;`, so it is compiled only where the
+//                       adapter has the feature; gpu::pack::INDEXED_SHADER)
 //   vs_textured /       the same plus uvs and world tangents, sampling the material's
 //   fs_textured         textures (group 1); used for every mesh when the scene is textured
 //   vs_background /     full-screen triangle at depth 0 drawn after the geometry with depth
@@ -456,11 +461,25 @@ struct FragmentOut {
 
 @vertex
 fn vs_main(in: VertexIn) -> VertexOut {
+    return transform_vertex(in);
+}
+
+fn transform_vertex(in: VertexIn) -> VertexOut {
     var out: VertexOut;
     out.clip = mvps[in.mesh_material.x] * vec4<f32>(in.position, 1.0);
     out.normal = in.normal;
     out.triangle = in.triangle;
     out.material = in.mesh_material.y;
+    return out;
+}
+
+// Indexed draws (shared vertices; their `triangle` word is unused): the draw's first
+// triangle id comes in as the instance index (each draw is one instance, first_instance =
+// its first triangle), and pbr_indexed.wgsl's fragment entry points add primitive_index.
+@vertex
+fn vs_indexed(in: VertexIn, @builtin(instance_index) first: u32) -> VertexOut {
+    var out = transform_vertex(in);
+    out.triangle = first;
     return out;
 }
 
@@ -492,6 +511,10 @@ fn world_position(clip: vec4<f32>, ray: vec3<f32>) -> vec3<f32> {
 
 @fragment
 fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> FragmentOut {
+    return shade_geometry(in, front);
+}
+
+fn shade_geometry(in: VertexOut, front: bool) -> FragmentOut {
     let ray = camera_ray(in.clip.xy);
     let p = world_position(in.clip, ray);
     let m = materials[in.material];
@@ -538,6 +561,10 @@ struct TexVertexOut {
 
 @vertex
 fn vs_textured(in: TexVertexIn) -> TexVertexOut {
+    return transform_textured(in);
+}
+
+fn transform_textured(in: TexVertexIn) -> TexVertexOut {
     var out: TexVertexOut;
     out.clip = mvps[in.mesh_material.x] * vec4<f32>(in.position, 1.0);
     out.normal = in.normal;
@@ -546,6 +573,14 @@ fn vs_textured(in: TexVertexIn) -> TexVertexOut {
     out.uv = in.uv;
     out.tangent = in.tangent;
     out.color = in.color;
+    return out;
+}
+
+// vs_indexed's twin for textured vertices.
+@vertex
+fn vs_textured_indexed(in: TexVertexIn, @builtin(instance_index) first: u32) -> TexVertexOut {
+    var out = transform_textured(in);
+    out.triangle = first;
     return out;
 }
 
@@ -573,6 +608,10 @@ fn mapped_normal(n: vec3<f32>, t_in: vec3<f32>, s: f32, tn_texel: vec3<f32>,
 
 @fragment
 fn fs_textured(in: TexVertexOut, @builtin(front_facing) front: bool) -> FragmentOut {
+    return shade_textured(in, front);
+}
+
+fn shade_textured(in: TexVertexOut, front: bool) -> FragmentOut {
     // Every sample first, in uniform control flow, each slot at its own transformed uv.
     // The gradients are the quad's derivatives of the interpolated uv (varyings, exact in
     // helper lanes too) mapped by the slot's matrix: computing them from the transformed

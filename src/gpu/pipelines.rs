@@ -237,6 +237,7 @@ impl Pipelines {
         frame: &wgpu::BindGroupLayout,
         material: Option<&wgpu::BindGroupLayout>,
         two_sided: bool,
+        indexed: bool,
     ) -> Self {
         let dev = &gpu.device;
         let shader = gpu.shader();
@@ -254,7 +255,8 @@ impl Pipelines {
         });
         let geometry_layout = textured_layout.as_ref().unwrap_or(&pipeline_layout);
         let textured = textured_layout.is_some();
-        let geometry = |cull| geometry_pipeline(dev, &shader, geometry_layout, textured, cull);
+        let geometry =
+            |cull| geometry_pipeline(dev, &shader, geometry_layout, (textured, indexed), cull);
         Self {
             geometry: geometry(Some(wgpu::Face::Back)),
             geometry_two_sided: two_sided.then(|| geometry(None)),
@@ -264,25 +266,33 @@ impl Pipelines {
 }
 
 /// The geometry pipeline: `vs_main`/`fs_main` on [`VERTEX_WORDS`]-word vertices, or
-/// `vs_textured`/`fs_textured` on [`TEXTURED_VERTEX_WORDS`]-word ones; depth compare Greater
-/// (reversed-Z, ties kept by the earlier triangle), counter-clockwise front faces.
+/// `vs_textured`/`fs_textured` on [`TEXTURED_VERTEX_WORDS`]-word ones (their `_indexed`
+/// twins for indexed draws); depth compare Greater (reversed-Z, ties kept by the earlier
+/// triangle), counter-clockwise front faces.
 fn geometry_pipeline(
     dev: &wgpu::Device,
     shader: &wgpu::ShaderModule,
     layout: &wgpu::PipelineLayout,
-    textured: bool,
+    (textured, indexed): (bool, bool),
     cull: Option<wgpu::Face>,
 ) -> wgpu::RenderPipeline {
-    let (vs, fs, stride, attributes): (_, _, _, &[wgpu::VertexAttribute]) = if textured {
-        (
-            "vs_textured",
-            "fs_textured",
-            TEXTURED_VERTEX_WORDS,
-            &TEXTURED_ATTRIBUTES,
-        )
-    } else {
-        ("vs_main", "fs_main", VERTEX_WORDS, &PLAIN_ATTRIBUTES)
-    };
+    let (vs, fs, stride, attributes): (_, _, _, &[wgpu::VertexAttribute]) =
+        match (textured, indexed) {
+            (true, false) => (
+                "vs_textured",
+                "fs_textured",
+                TEXTURED_VERTEX_WORDS,
+                &TEXTURED_ATTRIBUTES,
+            ),
+            (true, true) => (
+                "vs_textured_indexed",
+                "fs_textured_indexed",
+                TEXTURED_VERTEX_WORDS,
+                &TEXTURED_ATTRIBUTES,
+            ),
+            (false, false) => ("vs_main", "fs_main", VERTEX_WORDS, &PLAIN_ATTRIBUTES),
+            (false, true) => ("vs_indexed", "fs_indexed", VERTEX_WORDS, &PLAIN_ATTRIBUTES),
+        };
     dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some(fs),
         layout: Some(layout),
@@ -376,6 +386,8 @@ pub(super) struct Drawables {
     pub bind_group: wgpu::BindGroup,
     pub material_groups: Vec<wgpu::BindGroup>,
     pub vertices: wgpu::Buffer,
+    /// Indexed draws' index buffer (u32), or `None` for de-indexed vertices.
+    pub indices: Option<wgpu::Buffer>,
     pub draws: Vec<Draw>,
 }
 
@@ -414,6 +426,9 @@ impl Pipelines {
             });
             pass.set_bind_group(0, &d.bind_group, &[]);
             pass.set_vertex_buffer(0, d.vertices.slice(..));
+            if let Some(ib) = &d.indices {
+                pass.set_index_buffer(ib.slice(..), wgpu::IndexFormat::Uint32);
+            }
             for draw in &d.draws {
                 let pipeline = match (&self.geometry_two_sided, draw.double_sided) {
                     (Some(two_sided), true) => two_sided,
@@ -423,7 +438,15 @@ impl Pipelines {
                 if let Some(g) = d.material_groups.get(draw.material) {
                     pass.set_bind_group(1, g, &[]);
                 }
-                pass.draw(draw.first..draw.first + draw.count, 0..1);
+                let range = draw.first..draw.first + draw.count;
+                if d.indices.is_some() {
+                    // One instance whose index is the draw's first triangle id (ranges are
+                    // 3 indices per triangle, mesh-major; see pack::indexed_words).
+                    let first_triangle = draw.first / 3;
+                    pass.draw_indexed(range, 0, first_triangle..first_triangle + 1);
+                } else {
+                    pass.draw(range, 0..1);
+                }
             }
             pass.set_pipeline(&self.background);
             pass.draw(0..3, 0..1);
