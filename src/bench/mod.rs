@@ -21,6 +21,7 @@ pub mod plot;
 pub mod report;
 pub mod scaling;
 pub mod sweep;
+pub mod swiftshader;
 
 use crate::env::ibl::DiffuseMode;
 use crate::error::{Error, Result};

@@ -518,13 +518,23 @@ pub fn run_gpu(config: &Config, out: &Path, res: &mut Results) -> Result<()> {
                     res.gpu_note = format!("lavapipe: adapter {adapter}");
                     res.rows.push(Row {
                         section: "headline".into(),
-                        scene: label,
+                        scene: label.clone(),
                         knob: "default".into(),
                         value: "default".into(),
                         ..row
                     });
                 }
                 Err(e) => res.gpu_note = format!("lavapipe: {e}"),
+            }
+            // A second software GPU, when its driver is unpacked (a note, not a table row).
+            // The child renders the built-in with its own environment: only when that is
+            // the headline's map (spheres' own is studio).
+            let own = crate::scene::load(&hl.scene.scene).ok();
+            if own.is_some_and(|o| o.environment.source == scene.environment.source) {
+                pb.set_message(format!("{label} {}x{}: SwiftShader", hl.width, hl.height));
+                let size = (hl.width, hl.height);
+                let note = super::swiftshader::measure(&hl.scene.scene, size, config.runs);
+                res.notes.extend(note);
             }
         } else if res.gpu_note.is_empty() {
             res.gpu_note = "lavapipe: not built with gpu".into();

@@ -9,11 +9,15 @@
 //! What is uploaded, once, by [`GpuRenderer::new`]:
 //!
 //! ```text
-//! geometry   de-indexed: 3 vertices per source triangle, object-space position, world
-//!            normal (normal matrix applied and normalised on the CPU, as raster::transform
-//!            does), flat global triangle id (mesh-major, as Frame::id) and (mesh, material);
-//!            the vertex shader multiplies by the mesh's MVP = projection · view · transform,
-//!            the product the rasterizer uses, so clip coordinates are computed the same way
+//! geometry   indexed: each mesh's vertices once, object-space position, world normal
+//!            (normal matrix applied and normalised on the CPU, as raster::transform does)
+//!            and (mesh, material), plus u32 indices; the global triangle id (mesh-major, as
+//!            Frame::id) is the draw's first triangle (its one instance index) +
+//!            primitive_index. Adapters without PRIMITIVE_INDEX get de-indexed vertices (3
+//!            per triangle, the id a flat attribute); same frame, bit for bit. Indexing cut
+//!            lavapipe's CPU time per 1080p `spheres` frame by 9% (docs/gpu.md); the vertex
+//!            shader multiplies by the mesh's MVP = projection · view · transform, the
+//!            product the rasterizer uses, so clip coordinates are computed the same way
 //! camera     Camera::view() / projection(aspect): reversed-Z, infinite far; Depth32Float,
 //!            cleared to 0, compare Greater; the world position is rebuilt from depth and the
 //!            pixel's camera ray exactly as ShadeCtx::shade8 does

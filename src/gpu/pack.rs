@@ -2,7 +2,7 @@
 //!
 //! Takes: a [`Scene`] and its prepared [`Ibl`] (and the frame size). Produces: the frame
 //! uniform and the material rows as `[u32; 4]` rows (one WGSL `vec4` each), the lights and the
-//! de-indexed vertices as `u32` words, each mesh's vertex range and the draw calls over them,
+//! vertices (shared + indices, or de-indexed) as `u32` words, each mesh's vertex range and the draw calls over them,
 //! the image light's cube levels, the DFG table and the meshes' MVPs — all as host memory, no
 //! device involved, so everything here is testable without a GPU (see the tests below).
 //!
@@ -548,6 +548,31 @@ mod tests {
     #[should_panic(expected = "not spelled")]
     fn wgsl_const_refuses_an_abstract_literal() {
         wgsl_const("const N: u32 = 18;\n", "N");
+    }
+
+    /// Indexed vertices through their indices are the de-indexed vertices, word for word
+    /// except the triangle id (which indexed draws take from the draw and primitive_index),
+    /// and both share the ranges, so the draws and first-triangle ids are the same.
+    #[test]
+    fn indexed_words_resolve_to_the_de_indexed_vertices() {
+        let s = scene("spheres");
+        for textured in [false, true] {
+            let stride = vertex_stride(textured);
+            let (de, de_ranges) = vertex_words(&s, textured);
+            let (shared, indices, ranges) = indexed_words(&s, textured);
+            assert_eq!(ranges, de_ranges);
+            assert_eq!(indices.len(), s.triangle_count() * 3);
+            let tri = PLAIN_ATTRIBUTES[2].offset as usize / 4;
+            assert!(shared.len() < de.len() / 3, "vertices are shared");
+            for (k, &i) in indices.iter().enumerate() {
+                let a = vertex(&shared, stride, i as usize);
+                let b = vertex(&de, stride, k);
+                assert_eq!(b[tri], k as u32 / 3);
+                for w in (0..stride).filter(|&w| w != tri) {
+                    assert_eq!(a[w], b[w], "index {k} word {w}");
+                }
+            }
+        }
     }
 
     #[test]
