@@ -177,7 +177,10 @@ pub fn encode_png(
     e.set_compression(level);
     e.set_filter(filter);
     e.write_header()
-        .and_then(|mut w| w.write_image_data(rgb8))
+        .and_then(|mut w| {
+            w.write_image_data(rgb8)?;
+            w.finish()
+        })
         .map_err(|e| Error::file(path, format!("cannot encode PNG: {e}")))?;
     Ok(bytes)
 }

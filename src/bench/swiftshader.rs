@@ -34,7 +34,7 @@ fn ms_after(report: &str, key: &str) -> Option<f64> {
 }
 
 /// Render `scene` (a built-in name) at `width × height` on SwiftShader `runs` times in a
-/// child process: `Ok(None)` when no ICD is found, else the note's text.
+/// child process: `None` when no ICD is found, else the note's text (timings or the error).
 pub fn measure(scene: &str, (width, height): (u32, u32), runs: usize) -> Option<String> {
     let icd = icd()?;
     let out = std::env::temp_dir().join(format!("specula-swiftshader-{}.png", std::process::id()));
