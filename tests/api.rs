@@ -314,13 +314,9 @@ fn gltf_models_load_and_render() {
         let s = specula::load(root.join(f)).unwrap();
         assert_eq!((s.image.width, s.image.height), (640, 360));
         let p = Prepared::new(s).unwrap();
-        // No repairs of the model; the preparation's own warning (the default studio map
-        // has negative texels, cleaned) is passed on.
+        // No repairs of the model, and the bundled studio map is clean: no warning.
         let w = p.warnings();
-        assert!(
-            !w.is_empty() && w.iter().all(|w| w.contains("studio.exr")),
-            "{f}: {w:?}"
-        );
+        assert!(w.is_empty(), "{f}: {w:?}");
         let img = p.render_size(64, 36, &RenderOptions::default()).unwrap();
         let st = img.stats().unwrap();
         assert!(st.visible_pixels > 0, "{f}: the model is not in view");

@@ -716,14 +716,14 @@ fn loader_cleans_and_counts_bad_texels() {
     assert_eq!(map.texel(0, 3), Vec3::new(4.0, 0.0, 4.0));
     assert_eq!(map.texel(5, 2), Vec3::splat(1.0));
     assert!((map.rotation_y - std::f32::consts::FRAC_PI_2).abs() < 1e-6);
-    // The shared maps really have negative texels (README: studio has hundreds).
-    let (_, w) =
-        load::load_environment(&environment(EnvSource::Map(asset("studio.exr")), 1.0, 0.0))
-            .unwrap();
-    assert!(
-        w.len() == 1 && w[0].contains("replaced") && !w[0].contains("replaced 0 negative"),
-        "{w:?}"
-    );
+    // The bundled maps were cleaned once (examples/clean_env_maps.rs, assets/LICENSES.md):
+    // loading any of them repairs nothing, so a plain render prints no warning.
+    for e in std::fs::read_dir(asset("studio.exr").parent().unwrap()).unwrap() {
+        let p = e.unwrap().path();
+        let (_, w) =
+            load::load_environment(&environment(EnvSource::Map(p.clone()), 1.0, 0.0)).unwrap();
+        assert!(w.is_empty(), "{}: {w:?}", p.display());
+    }
 }
 
 #[test]
@@ -899,7 +899,14 @@ fn sun_lights_the_side_that_faces_it_and_rotation_moves_it() {
 #[test]
 fn cache_hits_are_bit_identical_and_settings_miss() {
     let dir = tmp_dir("cache");
-    let env = environment(EnvSource::Map(asset("park.exr")), 1.5, 20.0);
+    // A map with texels to repair (the bundled ones are clean), so the hit's warnings are
+    // checked against the miss's.
+    let dirty = dir.join("dirty.exr");
+    write_exr(&dirty, 32, 16, |x, y| {
+        let v = (x as f32 * 0.3).sin() + (y as f32 * 0.2).cos();
+        (v, 0.5 * v + 0.2, 1.0)
+    });
+    let env = environment(EnvSource::Map(dirty), 1.5, 20.0);
     let s = IblSettings {
         face_size: 16,
         prefilter_samples: 32,

@@ -363,10 +363,10 @@ fn gltf_ignored_features_are_warned_by_name() {
     let all = s.warnings.join("\n");
     for needle in [
         "texCoord 1",
-        "alphaMode Blend",
+        "alphaMode BLEND",
         "vertex colours",
         "morph targets",
-        "mode Points",
+        "mode POINTS",
         "sampler 0: filters",
         "skins ignored",
         "animations ignored",
@@ -378,6 +378,18 @@ fn gltf_ignored_features_are_warned_by_name() {
             "no warning with {needle:?} in:\n{all}"
         );
     }
+    // glTF's own names, never Rust debug text; every warning names the file.
+    assert!(
+        all.contains("magFilter NEAREST, minFilter LINEAR_MIPMAP_LINEAR"),
+        "{all}"
+    );
+    assert!(!all.contains("Some(") && !all.contains("Semantic"), "{all}");
+    assert!(
+        s.warnings
+            .iter()
+            .all(|w| w.starts_with(&format!("{}", d.join("ignored.gltf").display()))),
+        "{all}"
+    );
     assert_eq!(s.meshes.len(), 1, "the points primitive is skipped");
     assert_eq!(s.camera.fov_y, 45.0, "orthographic → default camera");
     let mat = &s.materials[0];
@@ -545,6 +557,27 @@ fn broken_gltf_files_are_one_line_errors_naming_the_file() {
         assert!(e.contains(&format!("cut{cut}.glb")), "{e}");
     }
     check(&d.join("cut30.glb"), "truncated GLB");
+    // An empty .glb, and a .glb that is not one, are named as such (not parsed as JSON).
+    check(&d.join("cut0.glb"), "empty file (0 bytes), expected a GLB");
+    let p = d.join("text.glb");
+    std::fs::write(&p, "PK\x03\x04 something else").unwrap();
+    check(&p, "not a GLB file");
+    // glTF 1.0: by its asset.version, by its id-keyed layout, and as a version 1 GLB.
+    let p = d.join("old.gltf");
+    std::fs::write(
+        &p,
+        r#"{"asset": {"version": "1.0"}, "meshes": {"m": {"primitives": []}}}"#,
+    )
+    .unwrap();
+    check(&p, "glTF 1.0 is not supported; convert it to 2.0");
+    let p = d.join("older.gltf");
+    std::fs::write(&p, r#"{"meshes": {"m": {}}, "nodes": {"n": {}}}"#).unwrap();
+    check(&p, "glTF 1.0 is not supported");
+    let mut v1 = glb.clone();
+    v1[4..8].copy_from_slice(&1u32.to_le_bytes());
+    let p = d.join("v1.glb");
+    std::fs::write(&p, &v1).unwrap();
+    check(&p, "glTF 1.0 is not supported");
     // Bad JSON.
     let p = d.join("bad.gltf");
     std::fs::write(&p, "{ \"asset\": { \"version\": ").unwrap();
@@ -865,9 +898,23 @@ fn cli_renders_a_glb_and_rejects_a_broken_gltf() {
         .args(["--width", "64", "--height", "36"])
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    // A clean model under the bundled studio map: nothing to warn about.
+    assert!(!stderr.contains("warning"), "{stderr}");
     let img = image::open(&out).expect("png decodes");
     assert_eq!((img.width(), img.height()), (64, 36));
+    // Nor does a plain render of a built-in scene.
+    let o = Command::new(env!("CARGO_BIN_EXE_specula"))
+        .args(["render", "textured", "-o", out.to_str().unwrap()])
+        .args(["--width", "32", "--height", "18", "-q"])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success() && o.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 
     let broken = d.join("broken.gltf");
     std::fs::write(&broken, "{ not json").unwrap();
@@ -889,4 +936,45 @@ fn cli_renders_a_glb_and_rejects_a_broken_gltf() {
         "{err}"
     );
     assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn gltf_warnings_of_one_kind_are_one_line_with_a_count() {
+    use specula::internals::scene::gltf::summarize;
+    let w = |v: &[&str]| summarize(v.iter().map(|s| s.to_string()).collect());
+    assert_eq!(
+        w(&[
+            "material 'a': alphaMode BLEND ignored (drawn opaque)",
+            "2 skins ignored",
+            "material 'b': alphaMode BLEND ignored (drawn opaque)",
+            "material 'a': alphaMode BLEND ignored (drawn opaque)",
+            "material 'c': alphaMode BLEND ignored (drawn opaque)",
+            "material 'd': alphaMode BLEND ignored (drawn opaque)",
+            "mesh 0 primitive 1: mode POINTS is not supported (TRIANGLES only), skipped",
+        ]),
+        [
+            "alphaMode BLEND ignored (drawn opaque) (4 times: material 'a', material 'b', material 'c' and 1 more)",
+            "2 skins ignored",
+            "mesh 0 primitive 1: mode POINTS is not supported (TRIANGLES only), skipped",
+        ]
+    );
+    // Through a real file: three BLEND materials, one line.
+    let d = temp_dir("gltf_warning_counts");
+    let mut g = gltf_gen::build(&GenOptions::default());
+    let mat = g.json["materials"][0].clone();
+    g.json["materials"] = json!([mat.clone(), mat.clone(), mat]);
+    for i in 0..3 {
+        g.json["materials"][i]["alphaMode"] = json!("BLEND");
+        g.json["materials"][i]["name"] = json!(format!("glass{i}"));
+    }
+    let prim = g.json["meshes"][0]["primitives"][0].clone();
+    for i in 1..3 {
+        let mut p = prim.clone();
+        p["material"] = json!(i);
+        push(&mut g.json["meshes"][0]["primitives"], p);
+    }
+    let s = load(&gltf_gen::write_gltf_parts(&d, "blend", &g, false));
+    let blend: Vec<&String> = s.warnings.iter().filter(|w| w.contains("BLEND")).collect();
+    assert_eq!(blend.len(), 1, "{:?}", s.warnings);
+    assert!(blend[0].contains("3 times: material 'glass0'"), "{blend:?}");
 }

@@ -88,9 +88,18 @@ pub fn import_bytes(
     material_offset: u32,
 ) -> Result<Imported> {
     let err = |m: String| Error::file(path, m);
-    check_glb_header(bytes).map_err(err)?;
-    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(bytes)
-        .map_err(|e| err(format!("malformed glTF: {e}")))?;
+    let is_glb_name = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("glb"));
+    check_glb_header(bytes, is_glb_name).map_err(err)?;
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| err(json_error(bytes, &e)))?;
+    let version = &document.as_json().asset.version;
+    if !version.starts_with('2') {
+        return Err(err(format!(
+            "glTF {version} is not supported; convert it to 2.0"
+        )));
+    }
     // gltf-json's own validation indexes POSITION accessors unchecked.
     let root = document.as_json();
     for (mi, mesh) in root.meshes.iter().enumerate() {
@@ -98,7 +107,8 @@ pub fn import_bytes(
             for (sem, acc) in &prim.attributes {
                 if acc.value() >= root.accessors.len() {
                     return Err(err(format!(
-                        "mesh {mi} primitive {pi}: attribute {sem:?} refers to accessor {} of {}",
+                        "mesh {mi} primitive {pi}: attribute {} refers to accessor {} of {}",
+                        sem.to_string(),
                         acc.value(),
                         root.accessors.len()
                     )));
@@ -129,13 +139,75 @@ pub fn import_bytes(
         textures,
         warnings: Vec::new(),
     };
-    ctx.read(material_offset).map_err(err)
+    let mut imp = ctx.read(material_offset).map_err(err)?;
+    for w in &mut imp.warnings {
+        *w = format!("{}: {w}", path.display());
+    }
+    Ok(imp)
 }
 
-/// Refuse a GLB whose header does not fit the file before the `gltf` crate reads it.
-fn check_glb_header(bytes: &[u8]) -> std::result::Result<(), String> {
+/// Each warning once, and one line per kind: warnings `"<subject>: <problem>"` that share
+/// the problem (say twenty materials with `alphaMode BLEND`) become
+/// `"<problem> (20 times: <s1>, <s2>, <s3> and 17 more)"`, in order of first appearance.
+/// A mesh used by several nodes repeats its primitives' warnings: they count once.
+pub fn summarize(warnings: Vec<String>) -> Vec<String> {
+    let mut seen = std::collections::HashSet::new();
+    let mut groups: Vec<(String, Vec<String>)> = Vec::new();
+    for w in warnings.into_iter().filter(|w| seen.insert(w.clone())) {
+        let (subject, problem) = match w.split_once(": ") {
+            Some((s, p)) => (s.to_string(), p.to_string()),
+            None => (String::new(), w),
+        };
+        match groups.iter_mut().find(|(p, _)| *p == problem) {
+            Some((_, subjects)) => subjects.push(subject),
+            None => groups.push((problem, vec![subject])),
+        }
+    }
+    groups
+        .into_iter()
+        .map(|(problem, subjects)| match subjects.len() {
+            1 if subjects[0].is_empty() => problem,
+            1 => format!("{}: {problem}", subjects[0]),
+            n => {
+                let shown = subjects[..n.min(3)].join(", ");
+                let more = if n > 3 {
+                    format!(" and {} more", n - 3)
+                } else {
+                    String::new()
+                };
+                format!("{problem} ({n} times: {shown}{more})")
+            }
+        })
+        .collect()
+}
+
+/// Refuse before the `gltf` crate reads it: an empty file; a `.glb` without the GLB magic
+/// (it would be parsed as JSON); a GLB of version 1 (glTF 1.0's KHR_binary_glTF); a GLB
+/// whose header does not fit the file.
+fn check_glb_header(bytes: &[u8], glb_name: bool) -> std::result::Result<(), String> {
+    if bytes.is_empty() {
+        return Err(format!(
+            "empty file (0 bytes), expected {}",
+            if glb_name { "a GLB" } else { "glTF JSON" }
+        ));
+    }
     if !bytes.starts_with(b"glTF") {
+        if glb_name && !bytes.trim_ascii_start().starts_with(b"{") {
+            return Err(format!(
+                "not a GLB file: it does not start with the 'glTF' magic ({} bytes)",
+                bytes.len()
+            ));
+        }
         return Ok(());
+    }
+    if bytes.len() >= 8 {
+        let version = u32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]);
+        if version == 1 {
+            return Err("glTF 1.0 is not supported (a version 1 GLB); convert it to 2.0".into());
+        }
+        if version != 2 {
+            return Err(format!("GLB version {version} is not supported (only 2)"));
+        }
     }
     if bytes.len() < 12 {
         return Err(format!(
@@ -236,6 +308,38 @@ fn percent_decodes(s: &str) -> bool {
         }
     }
     String::from_utf8(out).is_ok()
+}
+
+/// A JSON parse error as one line; a glTF 1.0 file (its `asset.version`, or no `asset` and
+/// the 1.0 layout of objects keyed by id) is named as such.
+fn json_error(bytes: &[u8], e: &gltf::Error) -> String {
+    let json = if bytes.starts_with(b"glTF") {
+        None
+    } else {
+        serde_json::from_slice::<serde_json::Value>(bytes).ok()
+    };
+    if let Some(j) = json {
+        let version = j
+            .get("asset")
+            .and_then(|a| a.get("version"))
+            .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_string));
+        let keyed = ["meshes", "accessors", "buffers", "nodes"]
+            .iter()
+            .any(|k| j.get(k).is_some_and(serde_json::Value::is_object));
+        match version {
+            Some(v) if v.starts_with('1') || v.starts_with("0.") => {
+                return format!("glTF {v} is not supported; convert it to 2.0");
+            }
+            None if keyed => {
+                return "glTF 1.0 is not supported (no asset.version, objects keyed by id); convert it to 2.0".into();
+            }
+            Some(v) if !v.starts_with('2') => {
+                return format!("glTF version {v} is not supported (only 2.x)");
+            }
+            _ => {}
+        }
+    }
+    format!("malformed glTF: {e}")
 }
 
 /// The first few validation problems on one line.
@@ -464,12 +568,7 @@ impl Ctx<'_> {
                 "no triangles to draw (no mesh with a triangle primitive in the scene)".into(),
             );
         }
-        // A mesh used by several nodes repeats its primitives' warnings: keep each once.
-        let mut seen = std::collections::HashSet::new();
-        out.warnings = std::mem::take(&mut self.warnings)
-            .into_iter()
-            .filter(|w| seen.insert(w.clone()))
-            .collect();
+        out.warnings = summarize(std::mem::take(&mut self.warnings));
         Ok(out)
     }
 
@@ -510,21 +609,31 @@ impl Ctx<'_> {
     fn primitive(&mut self, prim: &gltf::Primitive, mesh_name: &str) -> Res<Option<Mesh>> {
         let what = format!("{mesh_name} primitive {}", prim.index());
         if prim.mode() != gltf::mesh::Mode::Triangles {
+            use gltf::mesh::Mode as M;
+            let mode = match prim.mode() {
+                M::Points => "POINTS",
+                M::Lines => "LINES",
+                M::LineLoop => "LINE_LOOP",
+                M::LineStrip => "LINE_STRIP",
+                M::TriangleStrip => "TRIANGLE_STRIP",
+                M::TriangleFan => "TRIANGLE_FAN",
+                M::Triangles => "TRIANGLES",
+            };
             self.warnings.push(format!(
-                "{what}: mode {:?} is not supported (triangles only), skipped",
-                prim.mode()
+                "{what}: mode {mode} is not supported (TRIANGLES only), skipped"
             ));
             return Ok(None);
         }
         for (sem, acc) in prim.attributes() {
-            self.check_accessor(&acc, &format!("{what} {sem:?}"))?;
+            let sem_name = sem.to_string();
+            self.check_accessor(&acc, &format!("{what} {sem_name}"))?;
             check_type(&sem, &acc)
-                .map_err(|m| format!("{what} {sem:?}: accessor {} {m}", acc.index()))?;
+                .map_err(|m| format!("{what} {sem_name}: accessor {} {m}", acc.index()))?;
             if let gltf::Semantic::Colors(set) = sem
                 && set != 0
             {
                 self.warnings.push(format!(
-                    "{what}: vertex colours ({sem:?}) ignored (only COLOR_0 is read)"
+                    "{what}: vertex colours ({sem_name}) ignored (only COLOR_0 is read)"
                 ));
             }
         }
@@ -706,9 +815,9 @@ impl Ctx<'_> {
                 }
                 Some(c)
             }
-            mode => {
+            gltf::material::AlphaMode::Blend => {
                 self.warnings
-                    .push(format!("{name}: alphaMode {mode:?} ignored (drawn opaque)"));
+                    .push(format!("{name}: alphaMode BLEND ignored (drawn opaque)"));
                 None
             }
         };
@@ -825,11 +934,21 @@ impl Ctx<'_> {
         let odd_mag = matches!(sampler.mag_filter(), Some(MagFilter::Nearest));
         if (odd_min || odd_mag) && !self.warned_samplers.contains(&sampler.index()) {
             self.warned_samplers.push(sampler.index());
+            let mag = sampler.mag_filter().map_or("default", |f| match f {
+                MagFilter::Nearest => "NEAREST",
+                MagFilter::Linear => "LINEAR",
+            });
+            let min = sampler.min_filter().map_or("default", |f| match f {
+                MinFilter::Nearest => "NEAREST",
+                MinFilter::Linear => "LINEAR",
+                MinFilter::NearestMipmapNearest => "NEAREST_MIPMAP_NEAREST",
+                MinFilter::LinearMipmapNearest => "LINEAR_MIPMAP_NEAREST",
+                MinFilter::NearestMipmapLinear => "NEAREST_MIPMAP_LINEAR",
+                MinFilter::LinearMipmapLinear => "LINEAR_MIPMAP_LINEAR",
+            });
             self.warnings.push(format!(
-                "{}: filters {:?}/{:?} ignored (textures are always sampled trilinear)",
+                "{}: filters magFilter {mag}, minFilter {min} ignored (textures are always sampled trilinear)",
                 named("sampler", sampler.index().unwrap_or(0), sampler.name()),
-                sampler.mag_filter(),
-                sampler.min_filter()
             ));
         }
         let image = tex.source();
