@@ -34,6 +34,8 @@ use glam::{Vec2, Vec3};
 pub struct TexTri {
     /// Texture coordinates (set 0) of the three vertices.
     pub uv: [glam::Vec2; 3],
+    /// Texture coordinates of set 1 (zero where the mesh has none).
+    pub uv1: [glam::Vec2; 3],
     /// World-space tangents (xyz, bitangent sign in w); zero where the mesh has none.
     pub t: [glam::Vec4; 3],
     /// Vertex colours (linear RGB); white where the mesh has none.

@@ -336,7 +336,7 @@ fn gltf_ignored_features_are_warned_by_name() {
     let d = temp_dir("gltf_warnings");
     let mut g = gltf_gen::build(&GenOptions::default());
     let j = &mut g.json;
-    j["materials"][0]["occlusionTexture"]["texCoord"] = json!(1);
+    j["materials"][0]["occlusionTexture"]["texCoord"] = json!(2);
     j["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["extensions"] =
         json!({"KHR_texture_transform": {"scale": [2.0, 2.0]}});
     j["materials"][0]["alphaMode"] = json!("BLEND");
@@ -362,7 +362,7 @@ fn gltf_ignored_features_are_warned_by_name() {
     let s = load(&gltf_gen::write_gltf_parts(&d, "ignored", &g, false));
     let all = s.warnings.join("\n");
     for needle in [
-        "texCoord 1",
+        "texCoord 2",
         "alphaMode BLEND",
         "vertex colours",
         "morph targets",
@@ -434,7 +434,8 @@ fn gltf_texture_transforms_are_read_per_slot() {
     j["extensionsUsed"] = json!(["KHR_materials_emissive_strength", "KHR_texture_transform"]);
     j["extensionsRequired"] = json!(["KHR_texture_transform"]);
     // The extension's own example on the base colour; a plain scale on the normal map (a
-    // texture info the crate keeps as JSON); a texCoord override to set 1 on occlusion.
+    // texture info the crate keeps as JSON); a texCoord override to set 1 on occlusion and
+    // to set 2 (not supported) on emissive.
     j["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["extensions"] = json!({
         "KHR_texture_transform": {"offset": [0.0, 1.0], "rotation": std::f32::consts::FRAC_PI_2, "scale": [0.5, 0.5]}
     });
@@ -442,6 +443,9 @@ fn gltf_texture_transforms_are_read_per_slot() {
         json!({"KHR_texture_transform": {"scale": [3.0, 2.0]}});
     j["materials"][0]["occlusionTexture"]["extensions"] =
         json!({"KHR_texture_transform": {"texCoord": 1}});
+    j["materials"][0]["emissiveTexture"]["extensions"] =
+        json!({"KHR_texture_transform": {"texCoord": 2}});
+    j["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = json!(2);
     let s = load(&gltf_gen::write_gltf_parts(&d, "xform", &g, false));
     let m = &s.materials[0];
     let base = m.uv_transforms[slot::BASE_COLOR];
@@ -462,14 +466,28 @@ fn gltf_texture_transforms_are_read_per_slot() {
     let n = m.uv_transforms[slot::NORMAL];
     assert!((n.transform_point2(Vec2::new(1.0, 1.0)) - Vec2::new(3.0, 2.0)).length() < 1e-6);
     assert_eq!(m.uv_transforms[slot::EMISSIVE], glam::Affine2::IDENTITY);
+    // Set 1 is read (TEXCOORD_1, here the same accessor as TEXCOORD_0); set 2 is dropped
+    // with a warning.
+    assert!(m.textures.occlusion.is_some());
+    assert_eq!(m.tex_coords, [0, 0, 0, 1, 0]);
+    assert_eq!(s.meshes[0].uvs1, s.meshes[0].uvs);
+    assert!(m.textures.emissive.is_none(), "texCoord 2 drops the map");
+    let all = s.warnings.join("\n");
     assert!(
-        m.textures.occlusion.is_none(),
-        "texCoord 1 via the extension drops the map"
+        all.contains("emissiveTexture: texCoord 2 is not supported"),
+        "{all}"
     );
+    assert!(!all.contains("TEXCOORD_1"), "{all}");
+    // Without TEXCOORD_1 in the primitive, the slot reads (0, 0), with a warning.
+    let mut g2 = gltf_gen::build(&GenOptions::default());
+    g2.json["materials"][0]["occlusionTexture"]["texCoord"] = json!(1);
+    let s2 = load(&gltf_gen::write_gltf_parts(&d, "no_uv1", &g2, false));
     assert!(
-        s.warnings
+        s2.warnings
             .iter()
-            .any(|w| w.contains("occlusionTexture: texCoord 1"))
+            .any(|w| w.contains("reads TEXCOORD_1, which the primitive lacks")),
+        "{:?}",
+        s2.warnings
     );
     // A malformed transform is an error naming the file and the slot.
     malformed_transform_is_an_error(&d, &g);

@@ -752,3 +752,24 @@ fn gpu_matches_cpu_textured_gltf() {
     scene.image.height = H;
     assert_cpu_matches_gpu("gltf-cube", &scene, MAX_GLTF_FLIP);
 }
+
+/// glTF `TEXCOORD_1` in the WGSL renderer: the textured built-in with one material's meshes
+/// moved to coordinate set 1 (garbage in set 0; `textures::with_second_uv_set`) draws the
+/// original picture.
+#[test]
+fn gpu_reads_the_second_uv_set() {
+    let mut plain = common::builtin("textured", W, H);
+    for m in &mut plain.meshes {
+        for uv in &mut m.uvs {
+            *uv *= 0.03;
+        }
+    }
+    let moved = crate::textures::with_second_uv_set(plain.clone());
+    let a = gpu_frame(&plain, None);
+    let b = gpu_frame(&moved, None);
+    // The same varyings and samples: equal to the bit (lavapipe is deterministic).
+    assert_eq!(a.radiance, b.radiance);
+    let mut wrong = moved.clone();
+    wrong.materials[0].tex_coords = [0; 5];
+    assert_ne!(gpu_frame(&wrong, None).radiance, a.radiance);
+}

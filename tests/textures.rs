@@ -823,3 +823,48 @@ fn alpha_mask_agrees_with_the_reference() {
     assert!(mean < 1e-4, "mean relative error {mean}");
     assert!(worst < 1e-3, "worst relative error {worst}");
 }
+
+/// The magnified textured scene with the first material's meshes moved to texture
+/// coordinate set 1 (glTF `TEXCOORD_1`, every slot `texCoord` 1) and garbage in their set
+/// 0: each renderer must draw exactly the original picture. The other material stays on
+/// set 0, so spans across the material edge mix the sets lane by lane.
+pub fn with_second_uv_set(
+    mut s: specula::internals::scene::Scene,
+) -> specula::internals::scene::Scene {
+    s.materials[0].tex_coords = [1; 5];
+    for m in s.meshes.iter_mut().filter(|m| m.material == 0) {
+        m.uvs1 = m.uvs.clone();
+        for (i, uv) in m.uvs.iter_mut().enumerate() {
+            *uv = Vec2::new(0.37 * i as f32, 5.0 - 0.11 * i as f32);
+        }
+    }
+    s
+}
+
+#[test]
+fn second_uv_set_renders_like_the_first() {
+    let (w, h) = (160, 90);
+    let plain = magnified_textured(w, h);
+    let moved = with_second_uv_set(plain.clone());
+    assert!(
+        moved.meshes.iter().any(|m| m.material == 0)
+            && moved.meshes.iter().any(|m| m.material != 0)
+    );
+    let opts = RenderOptions::default();
+    let (a, _) = render::render(&plain, w, h, None, opts);
+    let (b, _) = render::render(&moved, w, h, None, opts);
+    // The same texel fetches at the same coordinates: bit-identical.
+    assert_eq!(a.linear(), b.linear(), "set 1 in the rasterizer");
+    // The garbage set 0 really is read when the material says set 0 (the test can fail).
+    let mut wrong = moved.clone();
+    wrong.materials[0].tex_coords = [0; 5];
+    let (c, _) = render::render(&wrong, w, h, None, opts);
+    assert_ne!(a.linear(), c.linear());
+    // The path tracer reads set 1 too: the same agreement bounds as the plain scene
+    // (textured_punctual_lights_agree_with_the_reference_inside_triangles).
+    let (compared, worst, mean) = punctual_agreement(moved, w, h);
+    println!("second uv set punctual agreement: {compared} px, worst {worst:.2e}, mean {mean:.2e}");
+    assert!(compared > 5000, "only {compared} interior pixels");
+    assert!(mean < 1e-4, "mean relative error {mean}");
+    assert!(worst < 1e-3, "worst relative error {worst}");
+}

@@ -214,11 +214,11 @@ pub(super) fn material_rows(scene: &Scene) -> Vec<Row> {
             0,
         ]);
         // Per texture slot, the uv transform (KHR_texture_transform): the 2×2 matrix's
-        // columns, then the translation.
-        for a in &m.uv_transforms {
+        // columns, then the translation and the texture coordinate set (0 or 1).
+        for (a, &set) in m.uv_transforms.iter().zip(&m.tex_coords) {
             let (c0, c1, t) = (a.matrix2.x_axis, a.matrix2.y_axis, a.translation);
             rows.push(f([c0.x, c0.y, c1.x, c1.y]));
-            rows.push(f([t.x, t.y, 0.0, 0.0]));
+            rows.push(f([t.x, t.y, set as f32, 0.0]));
         }
     }
     if rows.is_empty() {
@@ -273,17 +273,18 @@ pub(super) fn light_words(scene: &Scene) -> Vec<u32> {
 
 /// Vertex stride in 32-bit words: position (3), normal (3), triangle (1), mesh + material (2).
 pub(super) const VERTEX_WORDS: usize = 9;
-/// Textured scenes add uv (2), the world tangent with its sign (4) and the vertex colour (3).
-pub(super) const TEXTURED_VERTEX_WORDS: usize = VERTEX_WORDS + 9;
+/// Textured scenes add uv (2), the world tangent with its sign (4), the vertex colour (3)
+/// and the uv of texture coordinate set 1 (2).
+pub(super) const TEXTURED_VERTEX_WORDS: usize = VERTEX_WORDS + 11;
 
 /// The vertex attributes of [`VERTEX_WORDS`]-word vertices (pbr.wgsl's `VertexIn`).
 pub(super) const PLAIN_ATTRIBUTES: [wgpu::VertexAttribute; 4] = wgpu::vertex_attr_array![
     0 => Float32x3, 1 => Float32x3, 2 => Uint32, 3 => Uint32x2
 ];
 /// The vertex attributes of [`TEXTURED_VERTEX_WORDS`]-word vertices (`TexVertexIn`).
-pub(super) const TEXTURED_ATTRIBUTES: [wgpu::VertexAttribute; 7] = wgpu::vertex_attr_array![
+pub(super) const TEXTURED_ATTRIBUTES: [wgpu::VertexAttribute; 8] = wgpu::vertex_attr_array![
     0 => Float32x3, 1 => Float32x3, 2 => Uint32, 3 => Uint32x2,
-    4 => Float32x2, 5 => Float32x4, 6 => Float32x3
+    4 => Float32x2, 5 => Float32x4, 6 => Float32x3, 7 => Float32x2
 ];
 
 /// De-indexed vertices (see the module doc), `textured` adding uvs and world tangents
@@ -316,6 +317,8 @@ pub(super) fn vertex_words(scene: &Scene, textured: bool) -> (Vec<u32>, Vec<(u32
                     out.extend([uv.x, uv.y, tw.x, tw.y, tw.z, t.w].map(f32::to_bits));
                     let c = mesh.colors.get(v as usize).copied().unwrap_or(Vec3::ONE);
                     out.extend([c.x, c.y, c.z].map(f32::to_bits));
+                    let uv1 = mesh.uvs1.get(v as usize).copied().unwrap_or_default();
+                    out.extend([uv1.x, uv1.y].map(f32::to_bits));
                 }
             }
             id += 1;
@@ -475,7 +478,7 @@ mod tests {
     fn wgsl_const_reads_the_declarations() {
         assert_eq!(wgsl_const(SHADER, "MATERIAL_ROWS"), 16);
         assert_eq!(wgsl_const(SHADER, "VERTEX_WORDS"), 9);
-        assert_eq!(wgsl_const(SHADER, "TEXTURED_VERTEX_WORDS"), 18);
+        assert_eq!(wgsl_const(SHADER, "TEXTURED_VERTEX_WORDS"), 20);
         let src = "// const A: u32 = 1u;\nconst AB: u32 = 2u;\nconst A: u32 = 30u;\n";
         assert_eq!(wgsl_const(src, "A"), 30, "not a comment, not a longer name");
         assert_eq!(wgsl_const(src, "AB"), 2);
@@ -539,7 +542,7 @@ mod tests {
         let (words, ranges) = vertex_words(&s, true);
         assert_eq!(words.len(), s.triangle_count() * 3 * TEXTURED_VERTEX_WORDS);
         let (plain, _) = vertex_words(&s, false);
-        let [_, _, _, _, uv, tan, col] = &TEXTURED_ATTRIBUTES;
+        let [_, _, _, _, uv, tan, col, _] = &TEXTURED_ATTRIBUTES;
         for (mesh, &(first, _)) in s.meshes.iter().zip(&ranges) {
             let tm = Mat3::from_mat4(mesh.transform);
             for (t, idx) in mesh.indices.iter().enumerate() {

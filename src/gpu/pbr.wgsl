@@ -86,7 +86,8 @@ struct Material {
     // x double-sided (1) or not (0); y alpha cutoff (f32 bits; < 0: opaque); z alpha factor
     flags: vec4<u32>,
     // per texture slot (base, metallic-roughness, normal, occlusion, emissive): the uv
-    // transform's matrix columns (xy, zw), then its translation (xy)
+    // transform's matrix columns (xy, zw), then its translation (xy) and the texture
+    // coordinate set it reads (z: 0 or 1)
     uv_xform: array<vec4<f32>, 2u * TEXTURE_SLOTS>,
 }
 
@@ -94,6 +95,11 @@ struct Material {
 // the matrix columns, `t` the translation.
 fn xform_uv(a: vec4<f32>, t: vec4<f32>, uv: vec2<f32>) -> vec2<f32> {
     return xform_d(a, uv) + t.xy;
+}
+
+// The slot's texture coordinate set out of both (xy set 0, zw set 1): `t.z` is the set.
+fn set_uv(t: vec4<f32>, uv: vec4<f32>) -> vec2<f32> {
+    return select(uv.xy, uv.zw, t.z > 0.5);
 }
 
 // A uv derivative through the slot's matrix (columns in `a`).
@@ -510,9 +516,9 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> FragmentOut {
 // ---------------------------------------------------------------------------------------
 // textured geometry pass (/tmp/texspec.md's per-point model; Rust: shade's textured path)
 
-// TexVertexIn adds uv 2, tangent 4 and colour 3 (gpu::pack::TEXTURED_VERTEX_WORDS).
-const TEXTURED_VERTEX_WORDS: u32 = 18u;
-const_assert TEXTURED_VERTEX_WORDS == VERTEX_WORDS + 2u + 4u + 3u;
+// TexVertexIn adds uv 2, tangent 4, colour 3 and uv1 2 (gpu::pack::TEXTURED_VERTEX_WORDS).
+const TEXTURED_VERTEX_WORDS: u32 = 20u;
+const_assert TEXTURED_VERTEX_WORDS == VERTEX_WORDS + 2u + 4u + 3u + 2u;
 
 struct TexVertexIn {
     @location(0) position: vec3<f32>,
@@ -524,6 +530,8 @@ struct TexVertexIn {
     @location(5) tangent: vec4<f32>,
     // linear RGB vertex colour (white where the mesh has none); multiplies the base colour
     @location(6) color: vec3<f32>,
+    // texture coordinate set 1 (zero where the mesh has none)
+    @location(7) uv1: vec2<f32>,
 }
 
 struct TexVertexOut {
@@ -534,6 +542,7 @@ struct TexVertexOut {
     @location(3) uv: vec2<f32>,
     @location(4) tangent: vec4<f32>,
     @location(5) color: vec3<f32>,
+    @location(6) uv1: vec2<f32>,
 }
 
 @vertex
@@ -546,6 +555,7 @@ fn vs_textured(in: TexVertexIn) -> TexVertexOut {
     out.uv = in.uv;
     out.tangent = in.tangent;
     out.color = in.color;
+    out.uv1 = in.uv1;
     return out;
 }
 
@@ -581,19 +591,27 @@ fn fs_textured(in: TexVertexOut, @builtin(front_facing) front: bool) -> Fragment
     // 960×540, all of it along triangle edges).
     let m = materials[in.material];
     let x = m.uv_xform;
-    let dx = dpdx(in.uv);
-    let dy = dpdy(in.uv);
+    // Both coordinate sets side by side (xy set 0, zw set 1); each slot picks its set
+    // (x[2k + 1].z) without a branch.
+    let uv = vec4<f32>(in.uv, in.uv1);
+    let dx = dpdx(uv);
+    let dy = dpdy(uv);
     let base_rgba = textureSampleGrad(base_color_tex, base_color_smp,
-        xform_uv(x[0], x[1], in.uv), xform_d(x[0], dx), xform_d(x[0], dy));
+        xform_uv(x[0], x[1], set_uv(x[1], uv)), xform_d(x[0], set_uv(x[1], dx)),
+        xform_d(x[0], set_uv(x[1], dy)));
     let base_texel = base_rgba.rgb;
     let mr_texel = textureSampleGrad(metallic_roughness_tex, metallic_roughness_smp,
-        xform_uv(x[2], x[3], in.uv), xform_d(x[2], dx), xform_d(x[2], dy)).rgb;
+        xform_uv(x[2], x[3], set_uv(x[3], uv)), xform_d(x[2], set_uv(x[3], dx)),
+        xform_d(x[2], set_uv(x[3], dy))).rgb;
     let normal_texel = textureSampleGrad(normal_tex, normal_smp,
-        xform_uv(x[4], x[5], in.uv), xform_d(x[4], dx), xform_d(x[4], dy)).rgb;
+        xform_uv(x[4], x[5], set_uv(x[5], uv)), xform_d(x[4], set_uv(x[5], dx)),
+        xform_d(x[4], set_uv(x[5], dy))).rgb;
     let occlusion_texel = textureSampleGrad(occlusion_tex, occlusion_smp,
-        xform_uv(x[6], x[7], in.uv), xform_d(x[6], dx), xform_d(x[6], dy)).r;
+        xform_uv(x[6], x[7], set_uv(x[7], uv)), xform_d(x[6], set_uv(x[7], dx)),
+        xform_d(x[6], set_uv(x[7], dy))).r;
     let emissive_texel = textureSampleGrad(emissive_tex, emissive_smp,
-        xform_uv(x[8], x[9], in.uv), xform_d(x[8], dx), xform_d(x[8], dy)).rgb;
+        xform_uv(x[8], x[9], set_uv(x[9], uv)), xform_d(x[8], set_uv(x[9], dx)),
+        xform_d(x[8], set_uv(x[9], dy))).rgb;
 
     // Alpha masking (after every sample: derivatives need the whole quad).
     let cutoff = bitcast<f32>(m.flags.y);

@@ -112,6 +112,7 @@ impl<'a> Prepared<'a> {
                 if textured {
                     tex.push(TexTri {
                         uv: [a, b, c].map(|i| mesh.uvs.get(i).copied().unwrap_or_default()),
+                        uv1: [a, b, c].map(|i| mesh.uvs1.get(i).copied().unwrap_or_default()),
                         t: [a, b, c].map(|i| wt.get(i).copied().unwrap_or_default()),
                         color: [a, b, c].map(|i| mesh.colors.get(i).copied().unwrap_or(Vec3::ONE)),
                     });
@@ -301,8 +302,14 @@ impl Prepared<'_> {
             return true;
         };
         let tt = &self.tex[prim];
-        let uv = tt.uv[0] * (1.0 - b1 - b2) + tt.uv[1] * b1 + tt.uv[2] * b2;
-        let uv = m.uv_transforms[crate::scene::slot::BASE_COLOR].transform_point2(uv);
+        let base = crate::scene::slot::BASE_COLOR;
+        let set = if m.tex_coords[base] == 1 {
+            &tt.uv1
+        } else {
+            &tt.uv
+        };
+        let uv = set[0] * (1.0 - b1 - b2) + set[1] * b1 + set[2] * b2;
+        let uv = m.uv_transforms[base].transform_point2(uv);
         let tex = m.textures.base_color.unwrap_or(TextureSet::WHITE);
         m.alpha
             * self
@@ -328,8 +335,11 @@ impl Prepared<'_> {
     fn textured(&self, prim: usize, m: &Material, b: [f32; 3], n: Vec3, flip: bool) -> TexturedHit {
         let tt = &self.tex[prim];
         let uv = tt.uv[0] * b[0] + tt.uv[1] * b[1] + tt.uv[2] * b[2];
-        // Each slot reads at its own transformed uv (KHR_texture_transform; identity else).
+        let uv1 = tt.uv1[0] * b[0] + tt.uv1[1] * b[1] + tt.uv1[2] * b[2];
+        // Each slot reads its coordinate set (glTF texCoord) at its own transformed uv
+        // (KHR_texture_transform; identity else).
         let s = |tex: Option<u32>, k: usize| {
+            let uv = if m.tex_coords[k] == 1 { uv1 } else { uv };
             let uv = m.uv_transforms[k].transform_point2(uv);
             tex.map(|t| self.textures.sample_grad(t, uv, Vec2::ZERO, Vec2::ZERO))
         };

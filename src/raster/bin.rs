@@ -390,6 +390,7 @@ fn process_chunk(
             };
             if opts.textured {
                 let uv = |i: u32| mesh.uvs.get(i as usize).copied().unwrap_or_default();
+                let uv1 = |i: u32| mesh.uvs1.get(i as usize).copied().unwrap_or_default();
                 let t = |i: u32| v.tangent.get(i as usize).copied().unwrap_or_default() * sign;
                 let col = |i: u32| {
                     mesh.colors
@@ -399,6 +400,7 @@ fn process_chunk(
                 };
                 out_tex[slot] = TexTri {
                     uv: idx.map(uv),
+                    uv1: idx.map(uv1),
                     t: idx.map(t),
                     color: idx.map(col),
                 };

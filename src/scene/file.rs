@@ -492,6 +492,7 @@ fn file_materials(
             occlusion_strength: m.occlusion_strength,
             double_sided: m.double_sided,
             uv_transforms: [glam::Affine2::IDENTITY; 5],
+            tex_coords: [0; 5],
             alpha: m.alpha.min(1.0),
             alpha_cutoff: m.alpha_cutoff,
         });

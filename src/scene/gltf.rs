@@ -10,7 +10,7 @@
 //! Why here and not in the renderers: the renderers take a validated [`Scene`] and nothing
 //! else, so everything a glTF can hold that they do not do is decided here, once — dropped
 //! with a warning naming it (alpha modes, colour sets past COLOR_0, skins, morph targets, animations,
-//! texture transforms, other texture coordinate sets, nearest filtering, unknown extensions)
+//! texture coordinate sets past 1, nearest filtering, unknown extensions)
 //! or refused with one error line naming the file (a required extension we lack, broken
 //! buffers, accessors or indices out of range). Nothing in a file can make this module panic:
 //! every accessor is bounds-checked before the `gltf` reader touches it and every index is
@@ -546,6 +546,25 @@ impl Ctx<'_> {
                     };
                     m.transform = world;
                     let local_mat = &out.materials[(m.material - material_offset) as usize];
+                    let t = &local_mat.textures;
+                    let textured = [
+                        t.base_color,
+                        t.metallic_roughness,
+                        t.normal,
+                        t.occlusion,
+                        t.emissive,
+                    ];
+                    if m.uvs1.is_empty()
+                        && textured
+                            .iter()
+                            .zip(local_mat.tex_coords)
+                            .any(|(t, set)| t.is_some() && set == 1)
+                    {
+                        self.warnings.push(format!(
+                            "{}: a texture reads TEXCOORD_1, which the primitive lacks (read at (0, 0))",
+                            m.name
+                        ));
+                    }
                     if local_mat.textures.normal.is_some() && m.tangents.len() != m.positions.len()
                     {
                         // Generated here, before mirroring, so mirrored nodes get their
@@ -678,6 +697,15 @@ impl Ctx<'_> {
                 .map(Vec2::from_array)
                 .collect(),
         };
+        let mut uvs1: Vec<Vec2> = match prim.get(&gltf::Semantic::TexCoords(1)) {
+            None => Vec::new(),
+            Some(_) => reader
+                .read_tex_coords(1)
+                .ok_or_else(|| unreadable("TEXCOORD_1"))?
+                .into_f32()
+                .map(Vec2::from_array)
+                .collect(),
+        };
         let mut tangents: Vec<Vec4> = match prim.get(&gltf::Semantic::Tangents) {
             None => Vec::new(),
             Some(_) => reader
@@ -714,6 +742,9 @@ impl Ctx<'_> {
         }
         if mismatched("TEXCOORD_0", uvs.len()) {
             uvs.clear();
+        }
+        if mismatched("TEXCOORD_1", uvs1.len()) {
+            uvs1.clear();
         }
         if mismatched("TANGENT", tangents.len()) {
             tangents.clear();
@@ -773,12 +804,12 @@ impl Ctx<'_> {
                     .push(format!("{what}: regenerated {bad} unusable vertex normals"));
             }
         }
-        let bad_uv = uvs.iter().filter(|u| !u.is_finite()).count();
+        let bad_uv = uvs.iter().chain(&uvs1).filter(|u| !u.is_finite()).count();
         if bad_uv > 0 {
             self.warnings.push(format!(
                 "{what}: {bad_uv} NaN/Inf texture coordinates set to 0"
             ));
-            for u in &mut uvs {
+            for u in uvs.iter_mut().chain(&mut uvs1) {
                 if !u.is_finite() {
                     *u = Vec2::ZERO;
                 }
@@ -797,6 +828,7 @@ impl Ctx<'_> {
             normals,
             indices,
             uvs,
+            uvs1,
             tangents,
             colors,
             ..Default::default()
@@ -845,17 +877,20 @@ impl Ctx<'_> {
         let roughness = unit(pbr.roughness_factor(), "roughnessFactor")?;
         let mut textures = MaterialTextures::default();
         let mut uv_transforms = [Affine2::IDENTITY; 5];
+        let mut tex_coords = [0u8; 5];
         use super::slot;
         if let Some(t) = pbr.base_color_texture() {
             let what = format!("{name} baseColorTexture");
             let (tc, xf) = info_transform(&t, &what)?;
             uv_transforms[slot::BASE_COLOR] = xf;
+            tex_coords[slot::BASE_COLOR] = u8::from(tc == 1);
             textures.base_color = self.texture(&t.texture(), tc, ColorSpace::Srgb, &what)?;
         }
         if let Some(t) = pbr.metallic_roughness_texture() {
             let what = format!("{name} metallicRoughnessTexture");
             let (tc, xf) = info_transform(&t, &what)?;
             uv_transforms[slot::METALLIC_ROUGHNESS] = xf;
+            tex_coords[slot::METALLIC_ROUGHNESS] = u8::from(tc == 1);
             textures.metallic_roughness =
                 self.texture(&t.texture(), tc, ColorSpace::Linear, &what)?;
         }
@@ -863,6 +898,7 @@ impl Ctx<'_> {
             let what = format!("{name} emissiveTexture");
             let (tc, xf) = info_transform(&t, &what)?;
             uv_transforms[slot::EMISSIVE] = xf;
+            tex_coords[slot::EMISSIVE] = u8::from(tc == 1);
             textures.emissive = self.texture(&t.texture(), tc, ColorSpace::Srgb, &what)?;
         }
         let mut normal_scale = 1.0;
@@ -878,6 +914,7 @@ impl Ctx<'_> {
                 &what,
             )?;
             uv_transforms[slot::NORMAL] = xf;
+            tex_coords[slot::NORMAL] = u8::from(tc == 1);
             textures.normal = self.texture(&t.texture(), tc, ColorSpace::Linear, &what)?;
         }
         let mut occlusion_strength = 1.0;
@@ -890,6 +927,7 @@ impl Ctx<'_> {
                 &what,
             )?;
             uv_transforms[slot::OCCLUSION] = xf;
+            tex_coords[slot::OCCLUSION] = u8::from(tc == 1);
             textures.occlusion = self.texture(&t.texture(), tc, ColorSpace::Linear, &what)?;
         }
         Ok(Material {
@@ -904,13 +942,14 @@ impl Ctx<'_> {
             occlusion_strength,
             double_sided: m.double_sided(),
             uv_transforms,
+            tex_coords,
             alpha: pbr.base_color_factor()[3].clamp(0.0, 1.0),
             alpha_cutoff,
         })
     }
 
     /// A texture slot's id (decoded once per image, colour space and wrap modes), or
-    /// `None` when it reads a texture coordinate set other than 0 (warned).
+    /// `None` when it reads a texture coordinate set past 1 (warned).
     fn texture(
         &mut self,
         tex: &gltf::Texture,
@@ -918,9 +957,9 @@ impl Ctx<'_> {
         space: ColorSpace,
         what: &str,
     ) -> Res<Option<u32>> {
-        if tex_coord != 0 {
+        if tex_coord > 1 {
             self.warnings.push(format!(
-                "{what}: texCoord {tex_coord} is not supported (only set 0), texture ignored"
+                "{what}: texCoord {tex_coord} is not supported (only sets 0 and 1), texture ignored"
             ));
             return Ok(None);
         }

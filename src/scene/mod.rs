@@ -278,6 +278,9 @@ pub struct Material {
     /// order of [`MaterialTextures`]' fields): the affine map applied to the mesh's uvs
     /// before that slot is sampled (glTF `KHR_texture_transform`; identity by default).
     pub uv_transforms: [glam::Affine2; 5],
+    /// Per texture slot (same order): the texture coordinate set it reads, 0 ([`Mesh::uvs`])
+    /// or 1 ([`Mesh::uvs1`]) — glTF's `texCoord`.
+    pub tex_coords: [u8; 5],
     /// Alpha factor (glTF `baseColorFactor.a`); times the base colour map's alpha.
     pub alpha: f32,
     /// Alpha masking (glTF `alphaMode: MASK`): a pixel is covered only where the alpha is
@@ -326,6 +329,7 @@ impl Default for Material {
             occlusion_strength: 1.0,
             double_sided: false,
             uv_transforms: [glam::Affine2::IDENTITY; 5],
+            tex_coords: [0; 5],
             alpha: 1.0,
             alpha_cutoff: None,
         }
@@ -345,6 +349,9 @@ pub struct Mesh {
     pub indices: Vec<[u32; 3]>,
     /// Texture coordinates (set 0), one per vertex, or empty.
     pub uvs: Vec<Vec2>,
+    /// Texture coordinates of set 1 (glTF `TEXCOORD_1`), one per vertex, or empty: read by
+    /// the slots whose [`Material::tex_coords`] is 1 (zero where empty).
+    pub uvs1: Vec<Vec2>,
     /// Vertex colours (glTF `COLOR_0`, linear RGB; multiply the base colour), one per
     /// vertex, or empty.
     pub colors: Vec<Vec3>,

@@ -341,6 +341,7 @@ fn mtl_material(
         occlusion_strength: 1.0,
         double_sided: false,
         uv_transforms: [glam::Affine2::IDENTITY; 5],
+        tex_coords: [0; 5],
         alpha: 1.0,
         alpha_cutoff: None,
     })

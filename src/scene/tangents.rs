@@ -74,6 +74,9 @@ pub fn generate(mesh: &mut Mesh) -> bool {
                 mesh.positions.push(mesh.positions[vi]);
                 mesh.normals.push(mesh.normals[vi]);
                 mesh.uvs.push(mesh.uvs[vi]);
+                if let Some(&uv1) = mesh.uvs1.get(vi) {
+                    mesh.uvs1.push(uv1);
+                }
                 if !mesh.colors.is_empty() {
                     mesh.colors.push(mesh.colors[vi]);
                 }

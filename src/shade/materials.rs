@@ -36,6 +36,10 @@ pub struct MaterialTable {
     pub uv_xform: [Vec<[f32; 6]>; 5],
     /// Per slot: some material's transform is not the identity.
     pub uv_xform_any: [bool; 5],
+    /// Per slot and material: the slot reads texture coordinate set 1 (glTF `texCoord`).
+    pub uv_set1: [Vec<bool>; 5],
+    /// Per slot: some material's slot reads set 1.
+    pub uv_set1_any: [bool; 5],
     /// Alpha factor and mask cutoff per material (cutoff < 0: not masked).
     pub opacity: Vec<f32>,
     pub alpha_cutoff: Vec<f32>,
@@ -82,6 +86,10 @@ impl MaterialTable {
                 let (c0, c1, tr) = (a.matrix2.x_axis, a.matrix2.y_axis, a.translation);
                 t.uv_xform[k].push([c0.x, c0.y, c1.x, c1.y, tr.x, tr.y]);
                 t.uv_xform_any[k] |= *a != glam::Affine2::IDENTITY;
+            }
+            for (k, &set) in m.tex_coords.iter().enumerate() {
+                t.uv_set1[k].push(set == 1);
+                t.uv_set1_any[k] |= set == 1;
             }
         }
         t

@@ -340,6 +340,11 @@ impl ShadeCtx<'_> {
         let cutoff = m.alpha_cutoff[mat];
         let base_tex = m.tex[TEX_BASE][mat];
         let xf = m.uv_xform[TEX_BASE][mat];
+        let set = if m.uv_set1[TEX_BASE][mat] {
+            &tex.uv1
+        } else {
+            &tex.uv
+        };
         let map = |u: f32, v: f32, tu: f32, tv: f32| {
             glam::Vec2::new(
                 xf[0].mul_add(u, xf[2].mul_add(v, tu)),
@@ -358,7 +363,7 @@ impl ShadeCtx<'_> {
             let inv = 1.0 / (u[0] + u[1] + u[2]);
             let b = u.map(|v| v * inv);
             let db = |k: usize, mk: f32, s: f32| (mk - b[k] * s) * inv;
-            let at = |w: [f32; 3]| tex.uv[0] * w[0] + tex.uv[1] * w[1] + tex.uv[2] * w[2];
+            let at = |w: [f32; 3]| set[0] * w[0] + set[1] * w[1] + set[2] * w[2];
             let uv = at(b);
             let dx = at(std::array::from_fn(|k| db(k, tri.m[k].x, sum_x)));
             let dy = at(std::array::from_fn(|k| db(k, tri.m[k].y, sum_y)));
@@ -441,6 +446,26 @@ impl ShadeCtx<'_> {
         let (u, v) = (interp8(us, &bary.b), interp8(vs, &bary.b));
         let (dudx, dvdx) = (interp8(us, &bx), interp8(vs, &bx));
         let (dudy, dvdy) = (interp8(us, &by), interp8(vs, &by));
+        let uv0 = [u, v, dudx, dvdx, dudy, dvdy];
+        // Texture coordinate set 1, only when some material's slot reads it.
+        let uv1 = if m.uv_set1_any.iter().any(|&a| a) {
+            let [u0, v0, u1, v1, u2, v2] = gather_with(tex, idx, |t| {
+                [
+                    t.uv1[0].x, t.uv1[0].y, t.uv1[1].x, t.uv1[1].y, t.uv1[2].x, t.uv1[2].y,
+                ]
+            });
+            let (us, vs) = ([u0, u1, u2], [v0, v1, v2]);
+            [
+                interp8(us, &bary.b),
+                interp8(vs, &bary.b),
+                interp8(us, &bx),
+                interp8(vs, &bx),
+                interp8(us, &by),
+                interp8(vs, &by),
+            ]
+        } else {
+            uv0
+        };
         let textures = self.textures;
         // The footprint of the last map sampled: maps of one size and wrap mode share it
         // (the texel positions and weights are computed once per span, not once per map).
@@ -451,6 +476,25 @@ impl ShadeCtx<'_> {
             if ids.iter().all(|&t| t == default) {
                 return None;
             }
+            // The slot's coordinate set per lane (glTF texCoord): set 0 unless a material
+            // says 1; a slot off set 0 skips the shared footprint below.
+            let mut on_set0 = true;
+            let [u, v, dudx, dvdx, dudy, dvdy] = if m.uv_set1_any[slot] {
+                let s1 = mat.map(|i| m.uv_set1[slot][i as usize]);
+                if s1.iter().all(|&b| b) {
+                    on_set0 = false;
+                    uv1
+                } else if s1.iter().any(|&b| b) {
+                    on_set0 = false;
+                    let bits = (0..8).fold(0, |acc, i| acc | (s1[i] as u32) << i);
+                    let mask = crate::simd::mask_from_bits(bits);
+                    std::array::from_fn(|k| select(mask, uv1[k], uv0[k]))
+                } else {
+                    uv0
+                }
+            } else {
+                uv0
+            };
             if m.uv_xform_any[slot] {
                 // KHR_texture_transform: uv' = A·uv + t, derivatives A·d (per lane).
                 let x = mat.map(|i| m.uv_xform[slot][i as usize]);
@@ -469,7 +513,7 @@ impl ShadeCtx<'_> {
                     return Some(textures.sample_grad8(ids, u2, v2, ux, vx, uy, vy));
                 }
             }
-            if ids.iter().any(|&t| t != ids[0]) {
+            if !on_set0 || ids.iter().any(|&t| t != ids[0]) {
                 return Some(textures.sample_grad8(ids, u, v, dudx, dvdx, dudy, dvdy));
             }
             let t = ids[0];
