@@ -16,6 +16,10 @@
 //! every accessor is bounds-checked before the `gltf` reader touches it and every index is
 //! checked before use.
 //!
+//! Compressed meshes: `KHR_mesh_quantization`'s integer attributes (bytes or shorts,
+//! normalised or not) are read by [`read_quantized`] since the crate's reader takes floats
+//! only; meshopt and Draco are refused as unsupported required extensions.
+//!
 //! Conventions kept from glTF: the default material is white, metallic 1, roughness 1;
 //! F0 of dielectrics is 0.04 (our `reflectance` 0.5); base colour and emissive textures are
 //! sRGB, the others linear; point and spot intensities are candela (our radiant intensity),
@@ -40,6 +44,7 @@ const MAX_NODE_VISITS: usize = 1 << 20;
 /// Extensions whose content we read.
 const HANDLED: &[&str] = &[
     "KHR_lights_punctual",
+    "KHR_mesh_quantization",
     "KHR_materials_emissive_strength",
     "KHR_texture_transform",
 ];
@@ -124,7 +129,12 @@ pub fn import_bytes(
             )));
         }
     }
-    let document = gltf::Document::from_json(document.into_json())
+    // The crate's validation refuses required extensions it does not know, even those
+    // this module reads itself (checked above).
+    let mut json = document.into_json();
+    json.extensions_required
+        .retain(|e| e != "KHR_mesh_quantization");
+    let document = gltf::Document::from_json(json)
         .map_err(|e| err(format!("invalid glTF: {}", validation_message(&e))))?;
     precheck(document.as_json()).map_err(err)?;
     let base = path.parent().unwrap_or(Path::new("."));
@@ -670,18 +680,33 @@ impl Ctx<'_> {
         let buffers = self.buffers;
         let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
         let unreadable = |attr: &str| format!("{what}: {attr} cannot be read");
-        let Some(pos) = reader.read_positions() else {
-            self.warnings
-                .push(format!("{what}: no POSITION attribute, skipped"));
-            return Ok(None);
+        // Attributes in KHR_mesh_quantization's integer types are read here, the float ones
+        // (all others) by the crate's reader.
+        let quantized = |sem: gltf::Semantic| {
+            prim.get(&sem)
+                .filter(|a| a.data_type() != gltf::accessor::DataType::F32)
+                .map(|a| read_quantized(&a, buffers))
         };
-        let positions: Vec<Vec3> = pos.map(Vec3::from_array).collect();
+        let positions: Vec<Vec3> = match quantized(gltf::Semantic::Positions) {
+            Some(q) => q.iter().map(|v| Vec3::new(v[0], v[1], v[2])).collect(),
+            None => {
+                let Some(pos) = reader.read_positions() else {
+                    self.warnings
+                        .push(format!("{what}: no POSITION attribute, skipped"));
+                    return Ok(None);
+                };
+                pos.map(Vec3::from_array).collect()
+            }
+        };
         let nv = positions.len();
         if nv > u32::MAX as usize {
             return Err(format!("{what}: too many vertices"));
         }
         let mut normals: Vec<Vec3> = match prim.get(&gltf::Semantic::Normals) {
             None => Vec::new(),
+            Some(_) if let Some(q) = quantized(gltf::Semantic::Normals) => {
+                q.iter().map(|v| Vec3::new(v[0], v[1], v[2])).collect()
+            }
             Some(_) => reader
                 .read_normals()
                 .ok_or_else(|| unreadable("NORMAL"))?
@@ -690,6 +715,9 @@ impl Ctx<'_> {
         };
         let mut uvs: Vec<Vec2> = match prim.get(&gltf::Semantic::TexCoords(0)) {
             None => Vec::new(),
+            Some(_) if let Some(q) = quantized(gltf::Semantic::TexCoords(0)) => {
+                q.iter().map(|v| Vec2::new(v[0], v[1])).collect()
+            }
             Some(_) => reader
                 .read_tex_coords(0)
                 .ok_or_else(|| unreadable("TEXCOORD_0"))?
@@ -699,6 +727,9 @@ impl Ctx<'_> {
         };
         let mut uvs1: Vec<Vec2> = match prim.get(&gltf::Semantic::TexCoords(1)) {
             None => Vec::new(),
+            Some(_) if let Some(q) = quantized(gltf::Semantic::TexCoords(1)) => {
+                q.iter().map(|v| Vec2::new(v[0], v[1])).collect()
+            }
             Some(_) => reader
                 .read_tex_coords(1)
                 .ok_or_else(|| unreadable("TEXCOORD_1"))?
@@ -708,6 +739,9 @@ impl Ctx<'_> {
         };
         let mut tangents: Vec<Vec4> = match prim.get(&gltf::Semantic::Tangents) {
             None => Vec::new(),
+            Some(_) if let Some(q) = quantized(gltf::Semantic::Tangents) => {
+                q.iter().map(|v| Vec4::from_array(*v)).collect()
+            }
             Some(_) => reader
                 .read_tangents()
                 .ok_or_else(|| unreadable("TANGENT"))?
@@ -1044,9 +1078,17 @@ fn check_type(sem: &gltf::Semantic, acc: &gltf::Accessor) -> std::result::Result
     use gltf::accessor::{DataType as T, Dimensions as D};
     let (dims, ty) = (acc.dimensions(), acc.data_type());
     let ok = match sem {
-        S::Positions | S::Normals => dims == D::Vec3 && ty == T::F32,
-        S::Tangents => dims == D::Vec4 && ty == T::F32,
-        S::TexCoords(_) => dims == D::Vec2 && matches!(ty, T::F32 | T::U8 | T::U16),
+        // KHR_mesh_quantization's types too (read by `read_quantized`).
+        S::Positions => dims == D::Vec3 && matches!(ty, T::F32 | T::I8 | T::U8 | T::I16 | T::U16),
+        S::Normals => {
+            dims == D::Vec3 && (ty == T::F32 || matches!(ty, T::I8 | T::I16) && acc.normalized())
+        }
+        S::Tangents => {
+            dims == D::Vec4 && (ty == T::F32 || matches!(ty, T::I8 | T::I16) && acc.normalized())
+        }
+        S::TexCoords(_) => {
+            dims == D::Vec2 && matches!(ty, T::F32 | T::I8 | T::U8 | T::I16 | T::U16)
+        }
         S::Colors(_) => matches!(dims, D::Vec3 | D::Vec4) && matches!(ty, T::F32 | T::U8 | T::U16),
         S::Joints(_) => dims == D::Vec4 && matches!(ty, T::U8 | T::U16),
         S::Weights(_) => dims == D::Vec4 && matches!(ty, T::F32 | T::U8 | T::U16),
@@ -1058,6 +1100,54 @@ fn check_type(sem: &gltf::Semantic, acc: &gltf::Accessor) -> std::result::Result
     } else {
         Err("has a type or component type this attribute does not allow")
     }
+}
+
+/// An integer accessor (KHR_mesh_quantization: byte or short, signed or not, normalised or
+/// not) as floats, up to 4 components (the rest 0). Normalised values follow the glTF
+/// rule: unsigned c / max, signed max(c / max, −1). The accessor was bounds-checked
+/// ([`Ctx::check_accessor`]) and its type checked ([`check_type`]) before.
+fn read_quantized(acc: &gltf::Accessor, buffers: &[gltf::buffer::Data]) -> Vec<[f32; 4]> {
+    use gltf::accessor::DataType as T;
+    let (Some(view), n) = (acc.view(), acc.dimensions().multiplicity()) else {
+        return Vec::new();
+    };
+    let Some(buf) = buffers.get(view.buffer().index()) else {
+        return Vec::new();
+    };
+    let elem = acc.size();
+    let stride = view.stride().unwrap_or(elem).max(elem);
+    let base = view.offset() + acc.offset();
+    let norm = acc.normalized();
+    let (size, max) = match acc.data_type() {
+        T::I8 => (1, 127.0),
+        T::U8 => (1, 255.0),
+        T::I16 => (2, 32767.0),
+        T::U16 => (2, 65535.0),
+        _ => (4, 1.0),
+    };
+    let comp = |b: &[u8]| -> f32 {
+        let v = match acc.data_type() {
+            T::I8 => b[0] as i8 as f32,
+            T::U8 => b[0] as f32,
+            T::I16 => i16::from_le_bytes([b[0], b[1]]) as f32,
+            T::U16 => u16::from_le_bytes([b[0], b[1]]) as f32,
+            T::U32 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f32,
+            T::F32 => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+        };
+        if norm { (v / max).max(-1.0) } else { v }
+    };
+    (0..acc.count())
+        .map(|i| {
+            let at = base + i * stride;
+            std::array::from_fn(|c| {
+                let o = at + c * size;
+                match buf.get(o..o + size) {
+                    Some(b) if c < n => comp(b),
+                    _ => 0.0,
+                }
+            })
+        })
+        .collect()
 }
 
 /// `KHR_texture_transform` of a plain texture info (base colour, metallic-roughness,
