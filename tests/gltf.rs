@@ -336,7 +336,7 @@ fn gltf_ignored_features_are_warned_by_name() {
     let d = temp_dir("gltf_warnings");
     let mut g = gltf_gen::build(&GenOptions::default());
     let j = &mut g.json;
-    j["materials"][0]["occlusionTexture"]["texCoord"] = json!(1);
+    j["materials"][0]["occlusionTexture"]["texCoord"] = json!(2);
     j["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["extensions"] =
         json!({"KHR_texture_transform": {"scale": [2.0, 2.0]}});
     j["materials"][0]["alphaMode"] = json!("BLEND");
@@ -362,11 +362,11 @@ fn gltf_ignored_features_are_warned_by_name() {
     let s = load(&gltf_gen::write_gltf_parts(&d, "ignored", &g, false));
     let all = s.warnings.join("\n");
     for needle in [
-        "texCoord 1",
-        "alphaMode Blend",
+        "texCoord 2",
+        "alphaMode BLEND",
         "vertex colours",
         "morph targets",
-        "mode Points",
+        "mode POINTS",
         "sampler 0: filters",
         "skins ignored",
         "animations ignored",
@@ -378,6 +378,18 @@ fn gltf_ignored_features_are_warned_by_name() {
             "no warning with {needle:?} in:\n{all}"
         );
     }
+    // glTF's own names, never Rust debug text; every warning names the file.
+    assert!(
+        all.contains("magFilter NEAREST, minFilter LINEAR_MIPMAP_LINEAR"),
+        "{all}"
+    );
+    assert!(!all.contains("Some(") && !all.contains("Semantic"), "{all}");
+    assert!(
+        s.warnings
+            .iter()
+            .all(|w| w.starts_with(&format!("{}", d.join("ignored.gltf").display()))),
+        "{all}"
+    );
     assert_eq!(s.meshes.len(), 1, "the points primitive is skipped");
     assert_eq!(s.camera.fov_y, 45.0, "orthographic → default camera");
     let mat = &s.materials[0];
@@ -422,7 +434,8 @@ fn gltf_texture_transforms_are_read_per_slot() {
     j["extensionsUsed"] = json!(["KHR_materials_emissive_strength", "KHR_texture_transform"]);
     j["extensionsRequired"] = json!(["KHR_texture_transform"]);
     // The extension's own example on the base colour; a plain scale on the normal map (a
-    // texture info the crate keeps as JSON); a texCoord override to set 1 on occlusion.
+    // texture info the crate keeps as JSON); a texCoord override to set 1 on occlusion and
+    // to set 2 (not supported) on emissive.
     j["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"]["extensions"] = json!({
         "KHR_texture_transform": {"offset": [0.0, 1.0], "rotation": std::f32::consts::FRAC_PI_2, "scale": [0.5, 0.5]}
     });
@@ -430,6 +443,9 @@ fn gltf_texture_transforms_are_read_per_slot() {
         json!({"KHR_texture_transform": {"scale": [3.0, 2.0]}});
     j["materials"][0]["occlusionTexture"]["extensions"] =
         json!({"KHR_texture_transform": {"texCoord": 1}});
+    j["materials"][0]["emissiveTexture"]["extensions"] =
+        json!({"KHR_texture_transform": {"texCoord": 2}});
+    j["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"] = json!(2);
     let s = load(&gltf_gen::write_gltf_parts(&d, "xform", &g, false));
     let m = &s.materials[0];
     let base = m.uv_transforms[slot::BASE_COLOR];
@@ -450,14 +466,28 @@ fn gltf_texture_transforms_are_read_per_slot() {
     let n = m.uv_transforms[slot::NORMAL];
     assert!((n.transform_point2(Vec2::new(1.0, 1.0)) - Vec2::new(3.0, 2.0)).length() < 1e-6);
     assert_eq!(m.uv_transforms[slot::EMISSIVE], glam::Affine2::IDENTITY);
+    // Set 1 is read (TEXCOORD_1, here the same accessor as TEXCOORD_0); set 2 is dropped
+    // with a warning.
+    assert!(m.textures.occlusion.is_some());
+    assert_eq!(m.tex_coords, [0, 0, 0, 1, 0]);
+    assert_eq!(s.meshes[0].uvs1, s.meshes[0].uvs);
+    assert!(m.textures.emissive.is_none(), "texCoord 2 drops the map");
+    let all = s.warnings.join("\n");
     assert!(
-        m.textures.occlusion.is_none(),
-        "texCoord 1 via the extension drops the map"
+        all.contains("emissiveTexture: texCoord 2 is not supported"),
+        "{all}"
     );
+    assert!(!all.contains("TEXCOORD_1"), "{all}");
+    // Without TEXCOORD_1 in the primitive, the slot reads (0, 0), with a warning.
+    let mut g2 = gltf_gen::build(&GenOptions::default());
+    g2.json["materials"][0]["occlusionTexture"]["texCoord"] = json!(1);
+    let s2 = load(&gltf_gen::write_gltf_parts(&d, "no_uv1", &g2, false));
     assert!(
-        s.warnings
+        s2.warnings
             .iter()
-            .any(|w| w.contains("occlusionTexture: texCoord 1"))
+            .any(|w| w.contains("reads TEXCOORD_1, which the primitive lacks")),
+        "{:?}",
+        s2.warnings
     );
     // A malformed transform is an error naming the file and the slot.
     malformed_transform_is_an_error(&d, &g);
@@ -545,6 +575,27 @@ fn broken_gltf_files_are_one_line_errors_naming_the_file() {
         assert!(e.contains(&format!("cut{cut}.glb")), "{e}");
     }
     check(&d.join("cut30.glb"), "truncated GLB");
+    // An empty .glb, and a .glb that is not one, are named as such (not parsed as JSON).
+    check(&d.join("cut0.glb"), "empty file (0 bytes), expected a GLB");
+    let p = d.join("text.glb");
+    std::fs::write(&p, "PK\x03\x04 something else").unwrap();
+    check(&p, "not a GLB file");
+    // glTF 1.0: by its asset.version, by its id-keyed layout, and as a version 1 GLB.
+    let p = d.join("old.gltf");
+    std::fs::write(
+        &p,
+        r#"{"asset": {"version": "1.0"}, "meshes": {"m": {"primitives": []}}}"#,
+    )
+    .unwrap();
+    check(&p, "glTF 1.0 is not supported; convert it to 2.0");
+    let p = d.join("older.gltf");
+    std::fs::write(&p, r#"{"meshes": {"m": {}}, "nodes": {"n": {}}}"#).unwrap();
+    check(&p, "glTF 1.0 is not supported");
+    let mut v1 = glb.clone();
+    v1[4..8].copy_from_slice(&1u32.to_le_bytes());
+    let p = d.join("v1.glb");
+    std::fs::write(&p, &v1).unwrap();
+    check(&p, "glTF 1.0 is not supported");
     // Bad JSON.
     let p = d.join("bad.gltf");
     std::fs::write(&p, "{ \"asset\": { \"version\": ").unwrap();
@@ -865,9 +916,23 @@ fn cli_renders_a_glb_and_rejects_a_broken_gltf() {
         .args(["--width", "64", "--height", "36"])
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    // A clean model under the bundled studio map: nothing to warn about.
+    assert!(!stderr.contains("warning"), "{stderr}");
     let img = image::open(&out).expect("png decodes");
     assert_eq!((img.width(), img.height()), (64, 36));
+    // Nor does a plain render of a built-in scene.
+    let o = Command::new(env!("CARGO_BIN_EXE_specula"))
+        .args(["render", "textured", "-o", out.to_str().unwrap()])
+        .args(["--width", "32", "--height", "18", "-q"])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success() && o.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 
     let broken = d.join("broken.gltf");
     std::fs::write(&broken, "{ not json").unwrap();
@@ -889,4 +954,80 @@ fn cli_renders_a_glb_and_rejects_a_broken_gltf() {
         "{err}"
     );
     assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn gltf_warnings_of_one_kind_are_one_line_with_a_count() {
+    use specula::internals::scene::gltf::summarize;
+    let w = |v: &[&str]| summarize(v.iter().map(|s| s.to_string()).collect());
+    assert_eq!(
+        w(&[
+            "material 'a': alphaMode BLEND ignored (drawn opaque)",
+            "2 skins ignored",
+            "material 'b': alphaMode BLEND ignored (drawn opaque)",
+            "material 'a': alphaMode BLEND ignored (drawn opaque)",
+            "material 'c': alphaMode BLEND ignored (drawn opaque)",
+            "material 'd': alphaMode BLEND ignored (drawn opaque)",
+            "mesh 0 primitive 1: mode POINTS is not supported (TRIANGLES only), skipped",
+        ]),
+        [
+            "alphaMode BLEND ignored (drawn opaque) (4 times: material 'a', material 'b', material 'c' and 1 more)",
+            "2 skins ignored",
+            "mesh 0 primitive 1: mode POINTS is not supported (TRIANGLES only), skipped",
+        ]
+    );
+    // Through a real file: three BLEND materials, one line.
+    let d = temp_dir("gltf_warning_counts");
+    let mut g = gltf_gen::build(&GenOptions::default());
+    let mat = g.json["materials"][0].clone();
+    g.json["materials"] = json!([mat.clone(), mat.clone(), mat]);
+    for i in 0..3 {
+        g.json["materials"][i]["alphaMode"] = json!("BLEND");
+        g.json["materials"][i]["name"] = json!(format!("glass{i}"));
+    }
+    let prim = g.json["meshes"][0]["primitives"][0].clone();
+    for i in 1..3 {
+        let mut p = prim.clone();
+        p["material"] = json!(i);
+        push(&mut g.json["meshes"][0]["primitives"], p);
+    }
+    let s = load(&gltf_gen::write_gltf_parts(&d, "blend", &g, false));
+    let blend: Vec<&String> = s.warnings.iter().filter(|w| w.contains("BLEND")).collect();
+    assert_eq!(blend.len(), 1, "{:?}", s.warnings);
+    assert!(blend[0].contains("3 times: material 'glass0'"), "{blend:?}");
+}
+
+/// KHR_mesh_quantization: the Stanford bunny through gltfpack with and without quantization
+/// (scripts/make-test-models; 16-bit positions, 8-bit normals, the dequantization in the
+/// node transform) renders the same picture as the float file.
+#[test]
+fn quantized_mesh_renders_like_its_float_original() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/gltf");
+    let (w, h) = (128, 96);
+    let render = |f: &str| {
+        let s = load(&dir.join(f));
+        assert!(s.warnings.is_empty(), "{f}: {:?}", s.warnings);
+        let tris = s.triangle_count();
+        let p = specula::Prepared::new(s).unwrap();
+        let opts = specula::RenderOptions::default();
+        (tris, p.render_size(w, h, &opts).unwrap())
+    };
+    let (qt, quant) = render("bunny_quant.glb");
+    let (ft, float) = render("bunny_float.glb");
+    let bytes = std::fs::read(dir.join("bunny_quant.glb")).unwrap();
+    assert!(bytes.windows(21).any(|w| w == b"KHR_mesh_quantization"));
+    assert_eq!(qt, ft);
+    assert!(
+        quant.stats().unwrap().visible_pixels > 2000,
+        "the bunny is in view"
+    );
+    let m = specula::compare(&float, &quant).unwrap();
+    println!(
+        "quantized vs float bunny: FLIP mean {:.4}, RMSE {:.2e}",
+        m.flip_mean, m.rmse
+    );
+    // Measured: FLIP mean 0.0023, RMSE 1.2e-3 (here and with `specula compare` on the CLI's
+    // 128x96 renders): the 16-bit position grid along the silhouette. A misread attribute
+    // (signed as unsigned, normalisation dropped) moves or blackens the whole bunny.
+    assert!(m.flip_mean < 0.005, "FLIP mean {}", m.flip_mean);
 }

@@ -10,11 +10,15 @@
 //! Why here and not in the renderers: the renderers take a validated [`Scene`] and nothing
 //! else, so everything a glTF can hold that they do not do is decided here, once — dropped
 //! with a warning naming it (alpha modes, colour sets past COLOR_0, skins, morph targets, animations,
-//! texture transforms, other texture coordinate sets, nearest filtering, unknown extensions)
+//! texture coordinate sets past 1, nearest filtering, unknown extensions)
 //! or refused with one error line naming the file (a required extension we lack, broken
 //! buffers, accessors or indices out of range). Nothing in a file can make this module panic:
 //! every accessor is bounds-checked before the `gltf` reader touches it and every index is
 //! checked before use.
+//!
+//! Compressed meshes: `KHR_mesh_quantization`'s integer attributes (bytes or shorts,
+//! normalised or not) are read by [`read_quantized`] since the crate's reader takes floats
+//! only; meshopt and Draco are refused as unsupported required extensions.
 //!
 //! Conventions kept from glTF: the default material is white, metallic 1, roughness 1;
 //! F0 of dielectrics is 0.04 (our `reflectance` 0.5); base colour and emissive textures are
@@ -40,6 +44,7 @@ const MAX_NODE_VISITS: usize = 1 << 20;
 /// Extensions whose content we read.
 const HANDLED: &[&str] = &[
     "KHR_lights_punctual",
+    "KHR_mesh_quantization",
     "KHR_materials_emissive_strength",
     "KHR_texture_transform",
 ];
@@ -88,9 +93,18 @@ pub fn import_bytes(
     material_offset: u32,
 ) -> Result<Imported> {
     let err = |m: String| Error::file(path, m);
-    check_glb_header(bytes).map_err(err)?;
-    let gltf::Gltf { document, blob } = gltf::Gltf::from_slice_without_validation(bytes)
-        .map_err(|e| err(format!("malformed glTF: {e}")))?;
+    let is_glb_name = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("glb"));
+    check_glb_header(bytes, is_glb_name).map_err(err)?;
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| err(json_error(bytes, &e)))?;
+    let version = &document.as_json().asset.version;
+    if !version.starts_with('2') {
+        return Err(err(format!(
+            "glTF {version} is not supported; convert it to 2.0"
+        )));
+    }
     // gltf-json's own validation indexes POSITION accessors unchecked.
     let root = document.as_json();
     for (mi, mesh) in root.meshes.iter().enumerate() {
@@ -98,7 +112,8 @@ pub fn import_bytes(
             for (sem, acc) in &prim.attributes {
                 if acc.value() >= root.accessors.len() {
                     return Err(err(format!(
-                        "mesh {mi} primitive {pi}: attribute {sem:?} refers to accessor {} of {}",
+                        "mesh {mi} primitive {pi}: attribute {} refers to accessor {} of {}",
+                        sem.to_string(),
                         acc.value(),
                         root.accessors.len()
                     )));
@@ -114,7 +129,12 @@ pub fn import_bytes(
             )));
         }
     }
-    let document = gltf::Document::from_json(document.into_json())
+    // The crate's validation refuses required extensions it does not know, even those
+    // this module reads itself (checked above).
+    let mut json = document.into_json();
+    json.extensions_required
+        .retain(|e| e != "KHR_mesh_quantization");
+    let document = gltf::Document::from_json(json)
         .map_err(|e| err(format!("invalid glTF: {}", validation_message(&e))))?;
     precheck(document.as_json()).map_err(err)?;
     let base = path.parent().unwrap_or(Path::new("."));
@@ -129,13 +149,75 @@ pub fn import_bytes(
         textures,
         warnings: Vec::new(),
     };
-    ctx.read(material_offset).map_err(err)
+    let mut imp = ctx.read(material_offset).map_err(err)?;
+    for w in &mut imp.warnings {
+        *w = format!("{}: {w}", path.display());
+    }
+    Ok(imp)
 }
 
-/// Refuse a GLB whose header does not fit the file before the `gltf` crate reads it.
-fn check_glb_header(bytes: &[u8]) -> std::result::Result<(), String> {
+/// Each warning once, and one line per kind: warnings `"<subject>: <problem>"` that share
+/// the problem (say twenty materials with `alphaMode BLEND`) become
+/// `"<problem> (20 times: <s1>, <s2>, <s3> and 17 more)"`, in order of first appearance.
+/// A mesh used by several nodes repeats its primitives' warnings: they count once.
+pub fn summarize(warnings: Vec<String>) -> Vec<String> {
+    let mut seen = std::collections::HashSet::new();
+    let mut groups: Vec<(String, Vec<String>)> = Vec::new();
+    for w in warnings.into_iter().filter(|w| seen.insert(w.clone())) {
+        let (subject, problem) = match w.split_once(": ") {
+            Some((s, p)) => (s.to_string(), p.to_string()),
+            None => (String::new(), w),
+        };
+        match groups.iter_mut().find(|(p, _)| *p == problem) {
+            Some((_, subjects)) => subjects.push(subject),
+            None => groups.push((problem, vec![subject])),
+        }
+    }
+    groups
+        .into_iter()
+        .map(|(problem, subjects)| match subjects.len() {
+            1 if subjects[0].is_empty() => problem,
+            1 => format!("{}: {problem}", subjects[0]),
+            n => {
+                let shown = subjects[..n.min(3)].join(", ");
+                let more = if n > 3 {
+                    format!(" and {} more", n - 3)
+                } else {
+                    String::new()
+                };
+                format!("{problem} ({n} times: {shown}{more})")
+            }
+        })
+        .collect()
+}
+
+/// Refuse before the `gltf` crate reads it: an empty file; a `.glb` without the GLB magic
+/// (it would be parsed as JSON); a GLB of version 1 (glTF 1.0's KHR_binary_glTF); a GLB
+/// whose header does not fit the file.
+fn check_glb_header(bytes: &[u8], glb_name: bool) -> std::result::Result<(), String> {
+    if bytes.is_empty() {
+        return Err(format!(
+            "empty file (0 bytes), expected {}",
+            if glb_name { "a GLB" } else { "glTF JSON" }
+        ));
+    }
     if !bytes.starts_with(b"glTF") {
+        if glb_name && !bytes.trim_ascii_start().starts_with(b"{") {
+            return Err(format!(
+                "not a GLB file: it does not start with the 'glTF' magic ({} bytes)",
+                bytes.len()
+            ));
+        }
         return Ok(());
+    }
+    if bytes.len() >= 8 {
+        let version = u32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]);
+        if version == 1 {
+            return Err("glTF 1.0 is not supported (a version 1 GLB); convert it to 2.0".into());
+        }
+        if version != 2 {
+            return Err(format!("GLB version {version} is not supported (only 2)"));
+        }
     }
     if bytes.len() < 12 {
         return Err(format!(
@@ -236,6 +318,38 @@ fn percent_decodes(s: &str) -> bool {
         }
     }
     String::from_utf8(out).is_ok()
+}
+
+/// A JSON parse error as one line; a glTF 1.0 file (its `asset.version`, or no `asset` and
+/// the 1.0 layout of objects keyed by id) is named as such.
+fn json_error(bytes: &[u8], e: &gltf::Error) -> String {
+    let json = if bytes.starts_with(b"glTF") {
+        None
+    } else {
+        serde_json::from_slice::<serde_json::Value>(bytes).ok()
+    };
+    if let Some(j) = json {
+        let version = j
+            .get("asset")
+            .and_then(|a| a.get("version"))
+            .map(|v| v.as_str().map_or_else(|| v.to_string(), str::to_string));
+        let keyed = ["meshes", "accessors", "buffers", "nodes"]
+            .iter()
+            .any(|k| j.get(k).is_some_and(serde_json::Value::is_object));
+        match version {
+            Some(v) if v.starts_with('1') || v.starts_with("0.") => {
+                return format!("glTF {v} is not supported; convert it to 2.0");
+            }
+            None if keyed => {
+                return "glTF 1.0 is not supported (no asset.version, objects keyed by id); convert it to 2.0".into();
+            }
+            Some(v) if !v.starts_with('2') => {
+                return format!("glTF version {v} is not supported (only 2.x)");
+            }
+            _ => {}
+        }
+    }
+    format!("malformed glTF: {e}")
 }
 
 /// The first few validation problems on one line.
@@ -442,6 +556,25 @@ impl Ctx<'_> {
                     };
                     m.transform = world;
                     let local_mat = &out.materials[(m.material - material_offset) as usize];
+                    let t = &local_mat.textures;
+                    let textured = [
+                        t.base_color,
+                        t.metallic_roughness,
+                        t.normal,
+                        t.occlusion,
+                        t.emissive,
+                    ];
+                    if m.uvs1.is_empty()
+                        && textured
+                            .iter()
+                            .zip(local_mat.tex_coords)
+                            .any(|(t, set)| t.is_some() && set == 1)
+                    {
+                        self.warnings.push(format!(
+                            "{}: a texture reads TEXCOORD_1, which the primitive lacks (read at (0, 0))",
+                            m.name
+                        ));
+                    }
                     if local_mat.textures.normal.is_some() && m.tangents.len() != m.positions.len()
                     {
                         // Generated here, before mirroring, so mirrored nodes get their
@@ -464,12 +597,7 @@ impl Ctx<'_> {
                 "no triangles to draw (no mesh with a triangle primitive in the scene)".into(),
             );
         }
-        // A mesh used by several nodes repeats its primitives' warnings: keep each once.
-        let mut seen = std::collections::HashSet::new();
-        out.warnings = std::mem::take(&mut self.warnings)
-            .into_iter()
-            .filter(|w| seen.insert(w.clone()))
-            .collect();
+        out.warnings = summarize(std::mem::take(&mut self.warnings));
         Ok(out)
     }
 
@@ -510,21 +638,31 @@ impl Ctx<'_> {
     fn primitive(&mut self, prim: &gltf::Primitive, mesh_name: &str) -> Res<Option<Mesh>> {
         let what = format!("{mesh_name} primitive {}", prim.index());
         if prim.mode() != gltf::mesh::Mode::Triangles {
+            use gltf::mesh::Mode as M;
+            let mode = match prim.mode() {
+                M::Points => "POINTS",
+                M::Lines => "LINES",
+                M::LineLoop => "LINE_LOOP",
+                M::LineStrip => "LINE_STRIP",
+                M::TriangleStrip => "TRIANGLE_STRIP",
+                M::TriangleFan => "TRIANGLE_FAN",
+                M::Triangles => "TRIANGLES",
+            };
             self.warnings.push(format!(
-                "{what}: mode {:?} is not supported (triangles only), skipped",
-                prim.mode()
+                "{what}: mode {mode} is not supported (TRIANGLES only), skipped"
             ));
             return Ok(None);
         }
         for (sem, acc) in prim.attributes() {
-            self.check_accessor(&acc, &format!("{what} {sem:?}"))?;
+            let sem_name = sem.to_string();
+            self.check_accessor(&acc, &format!("{what} {sem_name}"))?;
             check_type(&sem, &acc)
-                .map_err(|m| format!("{what} {sem:?}: accessor {} {m}", acc.index()))?;
+                .map_err(|m| format!("{what} {sem_name}: accessor {} {m}", acc.index()))?;
             if let gltf::Semantic::Colors(set) = sem
                 && set != 0
             {
                 self.warnings.push(format!(
-                    "{what}: vertex colours ({sem:?}) ignored (only COLOR_0 is read)"
+                    "{what}: vertex colours ({sem_name}) ignored (only COLOR_0 is read)"
                 ));
             }
         }
@@ -542,18 +680,33 @@ impl Ctx<'_> {
         let buffers = self.buffers;
         let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
         let unreadable = |attr: &str| format!("{what}: {attr} cannot be read");
-        let Some(pos) = reader.read_positions() else {
-            self.warnings
-                .push(format!("{what}: no POSITION attribute, skipped"));
-            return Ok(None);
+        // Attributes in KHR_mesh_quantization's integer types are read here, the float ones
+        // (all others) by the crate's reader.
+        let quantized = |sem: gltf::Semantic| {
+            prim.get(&sem)
+                .filter(|a| a.data_type() != gltf::accessor::DataType::F32)
+                .map(|a| read_quantized(&a, buffers))
         };
-        let positions: Vec<Vec3> = pos.map(Vec3::from_array).collect();
+        let positions: Vec<Vec3> = match quantized(gltf::Semantic::Positions) {
+            Some(q) => q.iter().map(|v| Vec3::new(v[0], v[1], v[2])).collect(),
+            None => {
+                let Some(pos) = reader.read_positions() else {
+                    self.warnings
+                        .push(format!("{what}: no POSITION attribute, skipped"));
+                    return Ok(None);
+                };
+                pos.map(Vec3::from_array).collect()
+            }
+        };
         let nv = positions.len();
         if nv > u32::MAX as usize {
             return Err(format!("{what}: too many vertices"));
         }
         let mut normals: Vec<Vec3> = match prim.get(&gltf::Semantic::Normals) {
             None => Vec::new(),
+            Some(_) if let Some(q) = quantized(gltf::Semantic::Normals) => {
+                q.iter().map(|v| Vec3::new(v[0], v[1], v[2])).collect()
+            }
             Some(_) => reader
                 .read_normals()
                 .ok_or_else(|| unreadable("NORMAL"))?
@@ -562,6 +715,9 @@ impl Ctx<'_> {
         };
         let mut uvs: Vec<Vec2> = match prim.get(&gltf::Semantic::TexCoords(0)) {
             None => Vec::new(),
+            Some(_) if let Some(q) = quantized(gltf::Semantic::TexCoords(0)) => {
+                q.iter().map(|v| Vec2::new(v[0], v[1])).collect()
+            }
             Some(_) => reader
                 .read_tex_coords(0)
                 .ok_or_else(|| unreadable("TEXCOORD_0"))?
@@ -569,8 +725,23 @@ impl Ctx<'_> {
                 .map(Vec2::from_array)
                 .collect(),
         };
+        let mut uvs1: Vec<Vec2> = match prim.get(&gltf::Semantic::TexCoords(1)) {
+            None => Vec::new(),
+            Some(_) if let Some(q) = quantized(gltf::Semantic::TexCoords(1)) => {
+                q.iter().map(|v| Vec2::new(v[0], v[1])).collect()
+            }
+            Some(_) => reader
+                .read_tex_coords(1)
+                .ok_or_else(|| unreadable("TEXCOORD_1"))?
+                .into_f32()
+                .map(Vec2::from_array)
+                .collect(),
+        };
         let mut tangents: Vec<Vec4> = match prim.get(&gltf::Semantic::Tangents) {
             None => Vec::new(),
+            Some(_) if let Some(q) = quantized(gltf::Semantic::Tangents) => {
+                q.iter().map(|v| Vec4::from_array(*v)).collect()
+            }
             Some(_) => reader
                 .read_tangents()
                 .ok_or_else(|| unreadable("TANGENT"))?
@@ -605,6 +776,9 @@ impl Ctx<'_> {
         }
         if mismatched("TEXCOORD_0", uvs.len()) {
             uvs.clear();
+        }
+        if mismatched("TEXCOORD_1", uvs1.len()) {
+            uvs1.clear();
         }
         if mismatched("TANGENT", tangents.len()) {
             tangents.clear();
@@ -664,12 +838,12 @@ impl Ctx<'_> {
                     .push(format!("{what}: regenerated {bad} unusable vertex normals"));
             }
         }
-        let bad_uv = uvs.iter().filter(|u| !u.is_finite()).count();
+        let bad_uv = uvs.iter().chain(&uvs1).filter(|u| !u.is_finite()).count();
         if bad_uv > 0 {
             self.warnings.push(format!(
                 "{what}: {bad_uv} NaN/Inf texture coordinates set to 0"
             ));
-            for u in &mut uvs {
+            for u in uvs.iter_mut().chain(&mut uvs1) {
                 if !u.is_finite() {
                     *u = Vec2::ZERO;
                 }
@@ -688,6 +862,7 @@ impl Ctx<'_> {
             normals,
             indices,
             uvs,
+            uvs1,
             tangents,
             colors,
             ..Default::default()
@@ -706,9 +881,9 @@ impl Ctx<'_> {
                 }
                 Some(c)
             }
-            mode => {
+            gltf::material::AlphaMode::Blend => {
                 self.warnings
-                    .push(format!("{name}: alphaMode {mode:?} ignored (drawn opaque)"));
+                    .push(format!("{name}: alphaMode BLEND ignored (drawn opaque)"));
                 None
             }
         };
@@ -736,17 +911,20 @@ impl Ctx<'_> {
         let roughness = unit(pbr.roughness_factor(), "roughnessFactor")?;
         let mut textures = MaterialTextures::default();
         let mut uv_transforms = [Affine2::IDENTITY; 5];
+        let mut tex_coords = [0u8; 5];
         use super::slot;
         if let Some(t) = pbr.base_color_texture() {
             let what = format!("{name} baseColorTexture");
             let (tc, xf) = info_transform(&t, &what)?;
             uv_transforms[slot::BASE_COLOR] = xf;
+            tex_coords[slot::BASE_COLOR] = u8::from(tc == 1);
             textures.base_color = self.texture(&t.texture(), tc, ColorSpace::Srgb, &what)?;
         }
         if let Some(t) = pbr.metallic_roughness_texture() {
             let what = format!("{name} metallicRoughnessTexture");
             let (tc, xf) = info_transform(&t, &what)?;
             uv_transforms[slot::METALLIC_ROUGHNESS] = xf;
+            tex_coords[slot::METALLIC_ROUGHNESS] = u8::from(tc == 1);
             textures.metallic_roughness =
                 self.texture(&t.texture(), tc, ColorSpace::Linear, &what)?;
         }
@@ -754,6 +932,7 @@ impl Ctx<'_> {
             let what = format!("{name} emissiveTexture");
             let (tc, xf) = info_transform(&t, &what)?;
             uv_transforms[slot::EMISSIVE] = xf;
+            tex_coords[slot::EMISSIVE] = u8::from(tc == 1);
             textures.emissive = self.texture(&t.texture(), tc, ColorSpace::Srgb, &what)?;
         }
         let mut normal_scale = 1.0;
@@ -769,6 +948,7 @@ impl Ctx<'_> {
                 &what,
             )?;
             uv_transforms[slot::NORMAL] = xf;
+            tex_coords[slot::NORMAL] = u8::from(tc == 1);
             textures.normal = self.texture(&t.texture(), tc, ColorSpace::Linear, &what)?;
         }
         let mut occlusion_strength = 1.0;
@@ -781,6 +961,7 @@ impl Ctx<'_> {
                 &what,
             )?;
             uv_transforms[slot::OCCLUSION] = xf;
+            tex_coords[slot::OCCLUSION] = u8::from(tc == 1);
             textures.occlusion = self.texture(&t.texture(), tc, ColorSpace::Linear, &what)?;
         }
         Ok(Material {
@@ -795,13 +976,14 @@ impl Ctx<'_> {
             occlusion_strength,
             double_sided: m.double_sided(),
             uv_transforms,
+            tex_coords,
             alpha: pbr.base_color_factor()[3].clamp(0.0, 1.0),
             alpha_cutoff,
         })
     }
 
     /// A texture slot's id (decoded once per image, colour space and wrap modes), or
-    /// `None` when it reads a texture coordinate set other than 0 (warned).
+    /// `None` when it reads a texture coordinate set past 1 (warned).
     fn texture(
         &mut self,
         tex: &gltf::Texture,
@@ -809,9 +991,9 @@ impl Ctx<'_> {
         space: ColorSpace,
         what: &str,
     ) -> Res<Option<u32>> {
-        if tex_coord != 0 {
+        if tex_coord > 1 {
             self.warnings.push(format!(
-                "{what}: texCoord {tex_coord} is not supported (only set 0), texture ignored"
+                "{what}: texCoord {tex_coord} is not supported (only sets 0 and 1), texture ignored"
             ));
             return Ok(None);
         }
@@ -825,11 +1007,21 @@ impl Ctx<'_> {
         let odd_mag = matches!(sampler.mag_filter(), Some(MagFilter::Nearest));
         if (odd_min || odd_mag) && !self.warned_samplers.contains(&sampler.index()) {
             self.warned_samplers.push(sampler.index());
+            let mag = sampler.mag_filter().map_or("default", |f| match f {
+                MagFilter::Nearest => "NEAREST",
+                MagFilter::Linear => "LINEAR",
+            });
+            let min = sampler.min_filter().map_or("default", |f| match f {
+                MinFilter::Nearest => "NEAREST",
+                MinFilter::Linear => "LINEAR",
+                MinFilter::NearestMipmapNearest => "NEAREST_MIPMAP_NEAREST",
+                MinFilter::LinearMipmapNearest => "LINEAR_MIPMAP_NEAREST",
+                MinFilter::NearestMipmapLinear => "NEAREST_MIPMAP_LINEAR",
+                MinFilter::LinearMipmapLinear => "LINEAR_MIPMAP_LINEAR",
+            });
             self.warnings.push(format!(
-                "{}: filters {:?}/{:?} ignored (textures are always sampled trilinear)",
+                "{}: filters magFilter {mag}, minFilter {min} ignored (textures are always sampled trilinear)",
                 named("sampler", sampler.index().unwrap_or(0), sampler.name()),
-                sampler.mag_filter(),
-                sampler.min_filter()
             ));
         }
         let image = tex.source();
@@ -886,9 +1078,17 @@ fn check_type(sem: &gltf::Semantic, acc: &gltf::Accessor) -> std::result::Result
     use gltf::accessor::{DataType as T, Dimensions as D};
     let (dims, ty) = (acc.dimensions(), acc.data_type());
     let ok = match sem {
-        S::Positions | S::Normals => dims == D::Vec3 && ty == T::F32,
-        S::Tangents => dims == D::Vec4 && ty == T::F32,
-        S::TexCoords(_) => dims == D::Vec2 && matches!(ty, T::F32 | T::U8 | T::U16),
+        // KHR_mesh_quantization's types too (read by `read_quantized`).
+        S::Positions => dims == D::Vec3 && matches!(ty, T::F32 | T::I8 | T::U8 | T::I16 | T::U16),
+        S::Normals => {
+            dims == D::Vec3 && (ty == T::F32 || matches!(ty, T::I8 | T::I16) && acc.normalized())
+        }
+        S::Tangents => {
+            dims == D::Vec4 && (ty == T::F32 || matches!(ty, T::I8 | T::I16) && acc.normalized())
+        }
+        S::TexCoords(_) => {
+            dims == D::Vec2 && matches!(ty, T::F32 | T::I8 | T::U8 | T::I16 | T::U16)
+        }
         S::Colors(_) => matches!(dims, D::Vec3 | D::Vec4) && matches!(ty, T::F32 | T::U8 | T::U16),
         S::Joints(_) => dims == D::Vec4 && matches!(ty, T::U8 | T::U16),
         S::Weights(_) => dims == D::Vec4 && matches!(ty, T::F32 | T::U8 | T::U16),
@@ -900,6 +1100,54 @@ fn check_type(sem: &gltf::Semantic, acc: &gltf::Accessor) -> std::result::Result
     } else {
         Err("has a type or component type this attribute does not allow")
     }
+}
+
+/// An integer accessor (KHR_mesh_quantization: byte or short, signed or not, normalised or
+/// not) as floats, up to 4 components (the rest 0). Normalised values follow the glTF
+/// rule: unsigned c / max, signed max(c / max, −1). The accessor was bounds-checked
+/// ([`Ctx::check_accessor`]) and its type checked ([`check_type`]) before.
+fn read_quantized(acc: &gltf::Accessor, buffers: &[gltf::buffer::Data]) -> Vec<[f32; 4]> {
+    use gltf::accessor::DataType as T;
+    let (Some(view), n) = (acc.view(), acc.dimensions().multiplicity()) else {
+        return Vec::new();
+    };
+    let Some(buf) = buffers.get(view.buffer().index()) else {
+        return Vec::new();
+    };
+    let elem = acc.size();
+    let stride = view.stride().unwrap_or(elem).max(elem);
+    let base = view.offset() + acc.offset();
+    let norm = acc.normalized();
+    let (size, max) = match acc.data_type() {
+        T::I8 => (1, 127.0),
+        T::U8 => (1, 255.0),
+        T::I16 => (2, 32767.0),
+        T::U16 => (2, 65535.0),
+        _ => (4, 1.0),
+    };
+    let comp = |b: &[u8]| -> f32 {
+        let v = match acc.data_type() {
+            T::I8 => b[0] as i8 as f32,
+            T::U8 => b[0] as f32,
+            T::I16 => i16::from_le_bytes([b[0], b[1]]) as f32,
+            T::U16 => u16::from_le_bytes([b[0], b[1]]) as f32,
+            T::U32 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f32,
+            T::F32 => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+        };
+        if norm { (v / max).max(-1.0) } else { v }
+    };
+    (0..acc.count())
+        .map(|i| {
+            let at = base + i * stride;
+            std::array::from_fn(|c| {
+                let o = at + c * size;
+                match buf.get(o..o + size) {
+                    Some(b) if c < n => comp(b),
+                    _ => 0.0,
+                }
+            })
+        })
+        .collect()
 }
 
 /// `KHR_texture_transform` of a plain texture info (base colour, metallic-roughness,
