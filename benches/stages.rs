@@ -119,6 +119,8 @@ fn shade(c: &mut Criterion) {
         let light = Light {
             kind,
             radiance: Vec3::splat(3.0),
+            cast_shadows: true,
+            size: 0.0,
         };
         c.bench_function(&format!("shade 8 px: {name} light"), |b| {
             b.iter(|| {

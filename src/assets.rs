@@ -29,6 +29,7 @@ static EMBEDDED: &[(&str, &[u8])] = embed![
     "scenes/many_lights.toml",
     "scenes/stress.toml",
     "scenes/textured.toml",
+    "scenes/shadows.toml",
     "textures/checker_base.png",
     "textures/checker_mr.png",
     "textures/bricks_base.png",

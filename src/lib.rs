@@ -76,6 +76,7 @@ mod render;
 mod resolve;
 mod scene;
 mod shade;
+mod shadow;
 // The one module allowed `unsafe` (unchecked gather loads, each with a `// SAFETY:` line).
 #[allow(unsafe_code)]
 mod simd;
@@ -140,6 +141,10 @@ pub mod internals {
     pub mod render {
         //! See the crate-internal module of the same name.
         pub use crate::render::*;
+    }
+    pub mod shadow {
+        //! See the crate-internal module of the same name.
+        pub use crate::shadow::*;
     }
     pub mod resolve {
         //! See the crate-internal module of the same name.

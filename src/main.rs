@@ -101,6 +101,10 @@ struct SceneArgs {
     /// and Mitsuba, and of glTF and Filament).
     #[arg(long, value_enum)]
     geometry: Option<Geometry>,
+    /// Shadow maps for the lights that cast shadows (overrides the scene's `[render]
+    /// shadows`; default off, the built-in `shadows` scene turns them on).
+    #[arg(long, value_enum)]
+    shadows: Option<OnOff>,
 }
 
 /// `on` or `off`.
@@ -362,6 +366,9 @@ impl SceneArgs {
         }
         if let Some(g) = self.geometry {
             scene.geometry = g;
+        }
+        if let Some(s) = self.shadows {
+            scene.shadows = s.is_on();
         }
         scene::validate_size(scene.image.width, scene.image.height).map_err(Error::invalid)?;
         warn_all(&scene.warnings);

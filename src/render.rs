@@ -54,6 +54,13 @@ pub struct Stats {
     pub variant: Option<Variant>,
     /// Box filter of a supersampled frame.
     pub downsample: Duration,
+    /// The shadow pass (all maps; zero when skipped).
+    pub shadows: Duration,
+    /// What the shadow pass drew.
+    pub shadow: crate::shadow::ShadowCounters,
+    /// Frames whose shadow pass was skipped because no light casts a shadow (or shadows
+    /// are off).
+    pub shadows_skipped: u64,
 }
 
 impl Stats {
@@ -65,7 +72,7 @@ impl Stats {
 
 impl Stats {
     pub fn total(&self) -> Duration {
-        self.transform + self.front_end + self.tiles + self.downsample
+        self.transform + self.front_end + self.shadows + self.tiles + self.downsample
     }
 }
 
@@ -213,6 +220,14 @@ fn render_once(
     stats.front_end = t1.elapsed();
     stats.front = binned.stats;
 
+    let ts = Instant::now();
+    let shadows = crate::shadow::prepare(scene, width, height);
+    stats.shadows = ts.elapsed();
+    match &shadows {
+        Some(s) => stats.shadow = s.counters,
+        None => stats.shadows_skipped = 1,
+    }
+
     let (right, up, back) = cam.basis();
     let t = (cam.fov_y.to_radians() * 0.5).tan();
     let env = &scene.environment;
@@ -256,6 +271,7 @@ fn render_once(
                 geometry: scene.geometry,
             }),
         },
+        shadows: shadows.as_ref(),
     };
     stats.variant = Some(ctx.variant);
 

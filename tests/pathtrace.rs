@@ -548,6 +548,7 @@ fn scene(
         meshes,
         lights: Vec::new(),
         geometry: Default::default(),
+        shadows: false,
         textures: Default::default(),
         warnings: Vec::new(),
     }
@@ -870,6 +871,8 @@ fn lit_plane_scene() -> Scene {
                 range: 6.0,
             },
             radiance: Vec3::new(4.0, 3.0, 2.0),
+            cast_shadows: true,
+            size: 0.0,
         },
         Light {
             kind: LightKind::Spot {
@@ -880,12 +883,16 @@ fn lit_plane_scene() -> Scene {
                 cos_outer: cos(35.0),
             },
             radiance: Vec3::splat(10.0),
+            cast_shadows: true,
+            size: 0.0,
         },
         Light {
             kind: LightKind::Directional {
                 direction: Vec3::new(-0.3, -1.0, -0.2).normalize(),
             },
             radiance: Vec3::splat(0.5),
+            cast_shadows: true,
+            size: 0.0,
         },
     ];
     s
@@ -954,6 +961,8 @@ fn shadow_pathtrace_blocker_darkens_only_with_visibility() {
             range: 0.0,
         },
         radiance: Vec3::splat(5.0),
+        cast_shadows: true,
+        size: 0.0,
     }];
     s.camera = cam(Vec3::new(0.0, 4.0, 2.0), Vec3::ZERO, 30.0);
     let mut blocker = uv_sphere(0.3, 32, 16);
@@ -1038,6 +1047,8 @@ fn robustness_pathtrace_degenerate_input_stays_finite() {
             range: 0.0,
         },
         radiance: Vec3::splat(1e3),
+        cast_shadows: true,
+        size: 0.0,
     }];
     let mut env = hot_spot_env();
     env.texels[5] = Vec3::splat(1e30);

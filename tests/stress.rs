@@ -235,7 +235,7 @@ fn lights_lanes_equal_scalar_and_stay_finite_for_extreme_intensities() {
                 cos_outer: 0.9,
             },
         };
-        let light = Light { kind, radiance };
+        let light = Light::new(kind, radiance);
         let pts: [Vec3; 8] = std::array::from_fn(|i| {
             if i == 0 {
                 pos
@@ -285,6 +285,8 @@ fn sphere_scene(radius: f32, distance: f32, near: f32, fov: f32) -> Scene {
             range: 0.0,
         },
         radiance: Vec3::splat(distance * distance * 3.0),
+        cast_shadows: true,
+        size: 0.0,
     }];
     s
 }

@@ -53,13 +53,17 @@ pub const ALL: &[Builtin] = &[
         about: "PBR textures: checker floor (base colour, metallic-roughness) and a brick wall (normal, occlusion, emissive maps); studio IBL + 2 lights",
     },
     Builtin {
+        name: "shadows",
+        about: "a sphere, Suzanne and a small sphere on a floor: sun + spot + point light, all casting soft shadows, park environment",
+    },
+    Builtin {
         name: "example",
         about: "the example scene from the format documentation",
     },
 ];
 
 /// Names of all built-ins.
-pub const NAMES: [&str; 9] = [
+pub const NAMES: [&str; 10] = [
     "spheres",
     "suzanne",
     "bunny",
@@ -68,6 +72,7 @@ pub const NAMES: [&str; 9] = [
     "stress",
     "furnace",
     "textured",
+    "shadows",
     "example",
 ];
 

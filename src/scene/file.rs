@@ -42,6 +42,21 @@ struct FileRender {
     /// The specular geometry term (`schlick-ggx`, `smith`, `smith-correlated`).
     #[serde(default, deserialize_with = "geometry_name")]
     geometry: Option<Geometry>,
+    /// Shadow maps (`on`/`off`; default off).
+    #[serde(default, deserialize_with = "on_off")]
+    shadows: Option<bool>,
+}
+
+/// `on` or `off`; anything else is a parse error at its line.
+fn on_off<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Option<bool>, D::Error> {
+    let s = String::deserialize(d)?;
+    match s.as_str() {
+        "on" => Ok(Some(true)),
+        "off" => Ok(Some(false)),
+        _ => Err(serde::de::Error::custom(format!(
+            "unknown value '{s}' (one of: on, off)"
+        ))),
+    }
 }
 
 /// A geometry term by name; an unknown name is a parse error at its line.
@@ -202,6 +217,9 @@ struct FileMesh {
     #[serde(default)]
     rotate: [f32; 3],
     scale: Option<Scale>,
+    /// The mesh occludes lights (default true).
+    #[serde(default = "yes")]
+    cast_shadows: bool,
 }
 
 #[derive(Deserialize)]
@@ -255,6 +273,14 @@ struct FileLight {
     /// Spot cone half-angles, degrees.
     inner_angle: Option<f32>,
     outer_angle: Option<f32>,
+    /// The light is occluded by shadow casters (default true).
+    #[serde(default = "yes")]
+    cast_shadows: bool,
+    /// Point and spot lights: the emitter's radius (soft shadows), world units.
+    radius: Option<f32>,
+    /// Directional light: the emitter's angular diameter (soft shadows), degrees (the sun:
+    /// 0.53).
+    angular_diameter: Option<f32>,
 }
 fn white() -> [f32; 3] {
     [1.0, 1.0, 1.0]
@@ -345,6 +371,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         meshes,
         lights,
         geometry,
+        shadows: fs.render.shadows.unwrap_or(false),
         textures: std::sync::Arc::new(textures),
         warnings,
     };
@@ -565,6 +592,7 @@ fn file_meshes(
             let mirrored = transform.determinant() < 0.0;
             for mut mesh in imp.meshes {
                 mesh.transform = transform * mesh.transform;
+                mesh.cast_shadows = super::CastShadows(m.cast_shadows);
                 if mirrored {
                     mesh.flip_handedness();
                 }
@@ -587,6 +615,7 @@ fn file_meshes(
                     _ => default_material(materials, defined, &mut default_id),
                 };
                 mesh.transform = transform;
+                mesh.cast_shadows = super::CastShadows(m.cast_shadows);
                 meshes.push(mesh);
             }
             continue;
@@ -598,6 +627,7 @@ fn file_meshes(
         let mut mesh = entry_mesh(m, path, base, i, &mut warnings)?;
         mesh.transform = transform;
         mesh.material = material;
+        mesh.cast_shadows = super::CastShadows(m.cast_shadows);
         meshes.push(mesh);
     }
     Ok((meshes, gltf_lights, warnings))
@@ -680,6 +710,28 @@ fn file_light(l: &FileLight, path: &Path, i: usize) -> Result<Light> {
             Ok(())
         }
     };
+    non_negative(
+        path,
+        &what,
+        &[l.radius.unwrap_or(0.0), l.angular_diameter.unwrap_or(0.0)],
+    )?;
+    let directional = l.kind == "directional";
+    deny(directional && l.radius.is_some(), "radius")?;
+    deny(
+        !directional && l.angular_diameter.is_some(),
+        "angular_diameter",
+    )?;
+    if l.angular_diameter.unwrap_or(0.0) > 90.0 {
+        return Err(Error::file(
+            path,
+            format!("{what}: angular_diameter must be at most 90 degrees"),
+        ));
+    }
+    let size = if directional {
+        l.angular_diameter.unwrap_or(0.0).to_radians()
+    } else {
+        l.radius.unwrap_or(0.0)
+    };
     let kind = match l.kind.as_str() {
         "directional" => {
             deny(l.position.is_some(), "position")?;
@@ -734,6 +786,8 @@ fn file_light(l: &FileLight, path: &Path, i: usize) -> Result<Light> {
     Ok(Light {
         kind,
         radiance: v3(l.color) * l.intensity,
+        cast_shadows: l.cast_shadows,
+        size,
     })
 }
 

@@ -1144,8 +1144,5 @@ fn light_from(l: &gltf::khr_lights_punctual::Light, world: &Mat4) -> Res<Light> 
             }
         }
     };
-    Ok(Light {
-        kind,
-        radiance: color * intensity,
-    })
+    Ok(Light::new(kind, color * intensity))
 }

@@ -354,6 +354,18 @@ pub struct Mesh {
     pub material: u32,
     /// Object → world.
     pub transform: Mat4,
+    /// The mesh occludes lights in the shadow pass (TOML `cast_shadows`, default on).
+    pub cast_shadows: CastShadows,
+}
+
+/// Whether a mesh casts shadows; a newtype so that `Mesh::default()` casts (the default).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CastShadows(pub bool);
+
+impl Default for CastShadows {
+    fn default() -> Self {
+        CastShadows(true)
+    }
 }
 
 impl Mesh {
@@ -408,6 +420,24 @@ pub struct Light {
     pub kind: LightKind,
     /// Colour times intensity.
     pub radiance: Vec3,
+    /// The light is occluded by shadow-casting meshes (TOML `cast_shadows`, default on; only
+    /// when the scene's [`Scene::shadows`] is on).
+    pub cast_shadows: bool,
+    /// The emitter's size for soft shadows: the radius of a point or spot light (world
+    /// units), the angular diameter of a directional light (radians). 0: a hard shadow.
+    pub size: f32,
+}
+
+impl Light {
+    /// A light that casts hard shadows (size 0).
+    pub fn new(kind: LightKind, radiance: Vec3) -> Light {
+        Light {
+            kind,
+            radiance,
+            cast_shadows: true,
+            size: 0.0,
+        }
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -424,6 +454,9 @@ pub struct Scene {
     pub lights: Vec<Light>,
     /// The specular geometry term every renderer uses (TOML `[render] geometry`).
     pub geometry: Geometry,
+    /// Shadow maps for the lights that cast shadows (TOML `[render] shadows`, CLI
+    /// `--shadows`). Off by default until every renderer draws them (see docs/shadows.md).
+    pub shadows: bool,
     /// The materials' textures (shared: cloning a scene does not copy texels).
     pub textures: std::sync::Arc<crate::texture::TextureSet>,
     /// Problems that were repaired while loading (dropped triangles, cleaned texels).
@@ -617,6 +650,7 @@ pub fn standalone_scene(
         meshes,
         lights,
         geometry: Geometry::default(),
+        shadows: false,
         textures: std::sync::Arc::new(textures),
         warnings,
     };

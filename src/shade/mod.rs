@@ -93,6 +93,8 @@ pub struct ShadeCtx<'a> {
     pub variant: Variant,
     /// Importance-sampled image light instead of the split sum (when set).
     pub mc: Option<ibl_mc::McIbl<'a>>,
+    /// The frame's shadow maps (None: no light casts a shadow; the loop is unchanged).
+    pub shadows: Option<&'a crate::shadow::Shadows>,
 }
 
 /// The shader variants compiled (const generics): each drops the code a scene does not
@@ -296,7 +298,10 @@ impl<'a> ShadeCtx<'a> {
                     };
                     for &li in lights {
                         let light = &self.lights[li as usize];
-                        let (l, falloff) = lights::incident8(light, p);
+                        let (l, mut falloff) = lights::incident8(light, p);
+                        if let Some(s) = self.shadows {
+                            falloff *= s.visibility8(li as usize, p, n, l, x, y);
+                        }
                         let f = brdf::eval_cos8(&params, &surf, l);
                         c += f.hadamard(V3x8::splat(light.radiance)) * falloff;
                     }

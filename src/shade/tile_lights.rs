@@ -53,6 +53,8 @@ mod tests {
                 range,
             },
             radiance: Vec3::ONE,
+            cast_shadows: true,
+            size: 0.0,
         };
         let lights = [
             p(0.5, 0.1),
@@ -64,6 +66,8 @@ mod tests {
                     direction: -Vec3::Y,
                 },
                 radiance: Vec3::ONE,
+                cast_shadows: true,
+                size: 0.0,
             },
         ];
         let mut out = Vec::new();

@@ -1,0 +1,263 @@
+//! Shadow lookups: how much of a light reaches 8 shaded points, from its shadow map.
+//!
+//! Takes: a [`ShadowMap`], 8 world points with their unit normals and directions to the
+//! light, the span's pixel position (it picks the kernel rotation) and the light's
+//! [`Soft`]ness. Produces: a visibility in [0, 1] per lane that multiplies the light's
+//! contribution.
+//!
+//! ```text
+//! bias:    p' = p + n · texel(d) · NORMAL_OFFSET · sin θ          (normal offset)
+//!          depth test  d(p') − texel(d) · (CONST + SLOPE · min(tan θ, 10)) ≤ stored
+//! PCF:     16 taps of a Poisson disk, radius PCF_RADIUS texels, rotated per pixel by a
+//!          4×4 pattern of 16 angles (no per-pixel sin/cos), nearest texel per tap
+//! PCSS:    16 taps of blocker search over the light's footprint; penumbra
+//!          point/spot w = radius · (d − d_blocker) / d_blocker,
+//!          directional w = tan(½ angular diameter) · (d − d_blocker),
+//!          then PCF with radius max(PCF_RADIUS, w / texel), at most MAX_FILTER texels
+//! ```
+//!
+//! θ is the angle between the normal and the light. A lane outside the map, or behind a
+//! perspective light, is lit. [`visibility`] is the scalar twin of [`visibility8`] (the
+//! test oracle: the same operations per lane).
+
+use super::map::{Projection, ShadowMap};
+use crate::raster::tile::{TILE, TILE_PIXELS};
+use crate::simd::{F8, V3x8, gather8, select, splat, to_u32_lanes};
+use glam::{Vec2, Vec3, Vec4Swizzles};
+
+/// Normal offset, in texels at the receiver, scaled by sin θ.
+pub const NORMAL_OFFSET: f32 = 1.5;
+/// Constant depth bias, in texels at the receiver.
+pub const CONST_BIAS: f32 = 0.5;
+/// Slope-scaled depth bias, in texels per unit of tan θ.
+pub const SLOPE_BIAS: f32 = 1.0;
+/// Radius of the hard-shadow PCF kernel, texels.
+pub const PCF_RADIUS: f32 = 1.5;
+/// Largest PCF / blocker-search radius, texels.
+pub const MAX_FILTER: f32 = 24.0;
+
+/// Poisson-disk taps in the unit disk (the 16 of Fernando 2005's PCSS sample).
+pub const POISSON: [[f32; 2]; 16] = [
+    [-0.942_016_2, -0.399_062_2],
+    [0.945_586_1, -0.768_907_3],
+    [-0.094_184_1, -0.929_388_7],
+    [0.344_959_4, 0.293_877_6],
+    [-0.915_885_8, 0.457_714_3],
+    [-0.815_442_3, -0.879_124_6],
+    [-0.382_775_4, 0.276_768_5],
+    [0.974_844, 0.756_483_8],
+    [0.443_233_2, -0.975_115_5],
+    [0.537_429_8, -0.473_734_2],
+    [-0.264_969_1, -0.418_930_2],
+    [0.791_975_1, 0.190_901_9],
+    [-0.241_888_4, 0.997_065_1],
+    [-0.814_099_6, 0.914_375_9],
+    [0.199_841_3, 0.786_413_7],
+    [0.143_831_6, -0.141_007_9],
+];
+
+/// How soft a light's shadow is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Soft {
+    /// A point-like emitter: PCF only.
+    Hard,
+    /// A sphere of this radius (point and spot lights).
+    Radius(f32),
+    /// A distant disk: tan of half its angular diameter (directional lights).
+    Angle(f32),
+}
+
+/// The kernel rotation of pixel (x, y): one of 16 angles in a 4×4 Bayer order.
+#[inline(always)]
+fn rotation(x: u32, y: u32) -> (f32, f32) {
+    const BAYER: [u32; 16] = [0, 8, 2, 10, 12, 4, 14, 6, 3, 11, 1, 9, 15, 7, 13, 5];
+    let k = BAYER[((y & 3) * 4 + (x & 3)) as usize];
+    let a = (k as f32 + 0.5) * (std::f32::consts::TAU / 16.0);
+    (a.cos(), a.sin())
+}
+
+/// The 16 rotations as lane tables, so lane i of span (x, y) reads index (x+i)&3 | (y&3)<<2.
+fn rotation_lanes(x: u32, y: u32) -> (F8, F8) {
+    let r: [(f32, f32); 8] = std::array::from_fn(|i| rotation(x + i as u32, y));
+    (F8::from(r.map(|r| r.0)), F8::from(r.map(|r| r.1)))
+}
+
+/// Scalar twin of [`visibility8`] for one point seen at pixel (x, y).
+pub fn visibility(map: &ShadowMap, soft: Soft, p: Vec3, n: Vec3, l: Vec3, x: u32, y: u32) -> f32 {
+    let nl = n.dot(l).clamp(0.0, 1.0);
+    let sin = (1.0 - nl * nl).max(0.0).sqrt();
+    let d0 = (p - map.origin).dot(map.axis);
+    let tw = map.texel_at(d0.max(1e-6));
+    let q = p + n * (tw * NORMAL_OFFSET * sin);
+    let c = map.view_proj * q.extend(1.0);
+    let inv_w = 1.0 / c.w;
+    let size = map.size as f32;
+    let u = (c.x * inv_w * 0.5 + 0.5) * size;
+    let v = (0.5 - c.y * inv_w * 0.5) * size;
+    let d = (q - map.origin).dot(map.axis);
+    let tan = (sin / nl.max(1e-3)).min(10.0);
+    let dr = d - tw * (CONST_BIAS + SLOPE_BIAS * tan);
+    let persp = matches!(map.projection, Projection::Perspective { .. });
+    let inside = u >= 0.0 && u < size && v >= 0.0 && v < size && (!persp || c.w > 0.0);
+    if !inside {
+        return 1.0;
+    }
+    let (rc, rs) = rotation(x, y);
+    let tap = |k: usize, r: f32| -> f32 {
+        let [px, py] = POISSON[k];
+        let o = Vec2::new(px * rc - py * rs, px * rs + py * rc) * r;
+        let tx = (u + o.x).floor().clamp(0.0, size - 1.0) as u32;
+        let ty = (v + o.y).floor().clamp(0.0, size - 1.0) as u32;
+        map.texel_depth(tx, ty)
+    };
+    let radius = match soft {
+        Soft::Hard => PCF_RADIUS,
+        _ => {
+            let search = match soft {
+                Soft::Radius(r) => r,
+                Soft::Angle(t) => t * d,
+                Soft::Hard => 0.0,
+            };
+            let rs_tex = (search / tw).clamp(PCF_RADIUS, MAX_FILTER);
+            let (mut sum, mut count) = (0.0f32, 0.0f32);
+            for k in 0..16 {
+                let z = tap(k, rs_tex);
+                if z < dr {
+                    sum += z;
+                    count += 1.0;
+                }
+            }
+            if count == 0.0 {
+                return 1.0;
+            }
+            let db = (sum / count).max(1e-6);
+            let w = match soft {
+                Soft::Radius(r) => r * (dr - db) / db,
+                Soft::Angle(t) => t * (dr - db),
+                Soft::Hard => 0.0,
+            };
+            (w / tw).clamp(PCF_RADIUS, MAX_FILTER)
+        }
+    };
+    let mut lit = 0.0f32;
+    for k in 0..16 {
+        if tap(k, radius) >= dr {
+            lit += 1.0;
+        }
+    }
+    lit * (1.0 / 16.0)
+}
+
+/// Texel offsets (tile-major) of 8 texel coordinates (floats holding integers in range).
+#[inline(always)]
+fn offsets8(map: &ShadowMap, tx: F8, ty: F8) -> [u32; 8] {
+    let t = splat(TILE as f32);
+    let inv_t = splat(1.0 / TILE as f32);
+    let (bx, by) = ((tx * inv_t).floor(), (ty * inv_t).floor());
+    let tiles_x = splat((map.size / TILE) as f32);
+    let off =
+        (by.mul_add(tiles_x, bx)) * splat(TILE_PIXELS as f32) + (ty - by * t) * t + (tx - bx * t);
+    to_u32_lanes(off)
+}
+
+/// The light's visibility at 8 points (see the module doc); `x, y` is the span's first pixel.
+#[allow(clippy::too_many_arguments)]
+pub fn visibility8(map: &ShadowMap, soft: Soft, p: V3x8, n: V3x8, l: V3x8, x: u32, y: u32) -> F8 {
+    let nl = n.dot(l).max(F8::ZERO).min(F8::ONE);
+    let sin = (F8::ONE - nl * nl).max(F8::ZERO).sqrt();
+    let axis = V3x8::splat(map.axis);
+    let origin = V3x8::splat(map.origin);
+    let d0 = (p - origin).dot(axis);
+    let tw = match map.projection {
+        Projection::Ortho { .. } => splat(map.texel),
+        Projection::Perspective { .. } => splat(map.texel) * d0.max(splat(1e-6)),
+    };
+    let q = n.mul_add(tw * splat(NORMAL_OFFSET) * sin, p);
+    let m = map.view_proj;
+    let row = |r: glam::Vec4| {
+        splat(r.x).mul_add(
+            q.x,
+            splat(r.y).mul_add(q.y, splat(r.z).mul_add(q.z, splat(r.w))),
+        )
+    };
+    let (cx, cy, cw) = (row(m.row(0)), row(m.row(1)), row(m.row(3)));
+    let inv_w = F8::ONE / cw;
+    let size = map.size as f32;
+    let half = splat(0.5);
+    let u = (cx * inv_w).mul_add(half, half) * splat(size);
+    let v = (half - cy * inv_w * half) * splat(size);
+    let d = (q - origin).dot(axis);
+    let tan = (sin / nl.max(splat(1e-3))).min(splat(10.0));
+    let dr = d - tw * splat(SLOPE_BIAS).mul_add(tan, splat(CONST_BIAS));
+    let persp = matches!(map.projection, Projection::Perspective { .. });
+    let mut inside = u.simd_ge(F8::ZERO) & u.simd_lt(splat(size)) & v.simd_ge(F8::ZERO);
+    inside &= v.simd_lt(splat(size));
+    if persp {
+        inside &= cw.simd_gt(F8::ZERO);
+    }
+    if inside.to_bitmask() == 0 {
+        return F8::ONE;
+    }
+    // Outside lanes read texel 0 (finite) and are replaced by 1 at the end.
+    let u = select(inside, u, F8::ZERO);
+    let v = select(inside, v, F8::ZERO);
+    let (rc, rs) = rotation_lanes(x, y);
+    let hi = splat(size - 1.0);
+    let tap = |k: usize, r: F8| -> F8 {
+        let [px, py] = POISSON[k];
+        let ox = (rc * splat(px) - rs * splat(py)) * r;
+        let oy = (rs * splat(px) + rc * splat(py)) * r;
+        let tx = (u + ox).floor().max(F8::ZERO).min(hi);
+        let ty = (v + oy).floor().max(F8::ZERO).min(hi);
+        gather8(&map.depth, offsets8(map, tx, ty))
+    };
+    let mut lit_always = F8::ZERO;
+    let radius = match soft {
+        Soft::Hard => splat(PCF_RADIUS),
+        _ => {
+            let search = match soft {
+                Soft::Radius(r) => splat(r),
+                Soft::Angle(t) => splat(t) * d,
+                Soft::Hard => F8::ZERO,
+            };
+            let rs_tex = (search / tw).max(splat(PCF_RADIUS)).min(splat(MAX_FILTER));
+            let (mut sum, mut count) = (F8::ZERO, F8::ZERO);
+            for k in 0..16 {
+                let z = tap(k, rs_tex);
+                let b = z.simd_lt(dr);
+                sum += select(b, z, F8::ZERO);
+                count += select(b, F8::ONE, F8::ZERO);
+            }
+            let none = count.simd_eq(F8::ZERO);
+            if (none | !inside).to_bitmask() == 0xFF {
+                return F8::ONE;
+            }
+            lit_always = none;
+            let db = (sum / count.max(F8::ONE)).max(splat(1e-6));
+            let w = match soft {
+                Soft::Radius(r) => splat(r) * (dr - db) / db,
+                Soft::Angle(t) => splat(t) * (dr - db),
+                Soft::Hard => F8::ZERO,
+            };
+            (w / tw).max(splat(PCF_RADIUS)).min(splat(MAX_FILTER))
+        }
+    };
+    let mut lit = F8::ZERO;
+    for k in 0..16 {
+        lit += select(tap(k, radius).simd_ge(dr), F8::ONE, F8::ZERO);
+    }
+    let vis = lit * splat(1.0 / 16.0);
+    select(inside & !lit_always, vis, F8::ONE)
+}
+
+/// The world → texel projection of a point (for tests): (u, v, depth).
+pub fn project(map: &ShadowMap, p: Vec3) -> Vec3 {
+    let c = map.view_proj * p.extend(1.0);
+    let ndc = c.xy() / c.w;
+    let size = map.size as f32;
+    Vec3::new(
+        (ndc.x * 0.5 + 0.5) * size,
+        (0.5 - ndc.y * 0.5) * size,
+        (p - map.origin).dot(map.axis),
+    )
+}

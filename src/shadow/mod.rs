@@ -1,0 +1,462 @@
+//! Shadows: the stage between the vertex transform and shading that decides how much of each
+//! punctual light reaches a shaded point.
+//!
+//! Takes: the [`Scene`] (its shadow-casting meshes and lights, the camera) and the frame
+//! size. Produces: [`Shadows`] — per light either nothing (it casts no shadow) or its
+//! shadow maps ([`map`]): one orthographic map for a directional light, one perspective
+//! map for a spot light (cone half-angle ≤ 60°), six perspective cube faces for a point
+//! light or a wider spot; and the lookup the shader calls per light and span
+//! ([`Shadows::visibility8`], filtered by [`filter`]).
+//!
+//! Fitting: a directional light's map covers, in light space, the intersection of the
+//! camera frustum (cut at the farthest visible receiver) and the bounding boxes of the
+//! meshes the camera can see — a tight fit, one map; its depth range covers every caster
+//! between the light and those receivers. Which meshes are "visible" is decided here by
+//! their boxes against the camera frustum (whatever the frame's own culling switch), so
+//! skips on or off give the same map. Spot maps open to the cone's angle; cube faces to
+//! a little more than 90° so that a filter kernel near a face edge stays inside its face.
+//!
+//! Sizes follow the frame: the larger image side rounded up to a power of two, clamped to
+//! [256, 2048] texels for directional and spot maps, half that per cube face.
+//!
+//! Off (scene `shadows = off`), or when no light casts a shadow, [`prepare`] returns `None`
+//! and the frame is exactly the unshadowed one (the shader's light loop is unchanged).
+
+pub mod filter;
+pub mod map;
+
+use crate::scene::{Light, LightKind, Mesh, Scene};
+use crate::simd::{F8, V3x8, select};
+use filter::Soft;
+use glam::{Mat4, Vec3};
+use map::{Projection, ShadowMap};
+
+/// The shadow maps of one light.
+pub struct LightShadow {
+    /// One map, or six cube faces (+X, −X, +Y, −Y, +Z, −Z).
+    pub maps: Vec<ShadowMap>,
+    /// The light's position when `maps` is a cube.
+    pub cube_at: Option<Vec3>,
+    pub soft: Soft,
+}
+
+/// Counters of the shadow stage (for the stage report).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ShadowCounters {
+    /// Lights with shadow maps.
+    pub lights: u64,
+    /// Maps drawn (a cube is six).
+    pub maps: u64,
+    /// Texels of all maps.
+    pub texels: u64,
+    /// Triangles set up over all maps.
+    pub raster_tris: u64,
+    /// Caster meshes skipped (not casting, or outside a map's frustum), over all maps.
+    pub meshes_skipped: u64,
+}
+
+/// The frame's shadow maps, indexed like `scene.lights`.
+pub struct Shadows {
+    pub lights: Vec<Option<LightShadow>>,
+    pub counters: ShadowCounters,
+}
+
+/// Cube faces: (axis, up), the Vulkan/D3D cube face order.
+const CUBE: [(Vec3, Vec3); 6] = [
+    (Vec3::X, Vec3::NEG_Y),
+    (Vec3::NEG_X, Vec3::NEG_Y),
+    (Vec3::Y, Vec3::Z),
+    (Vec3::NEG_Y, Vec3::NEG_Z),
+    (Vec3::Z, Vec3::NEG_Y),
+    (Vec3::NEG_Z, Vec3::NEG_Y),
+];
+/// Cube faces open to 2·atan(CUBE_MARGIN) (> 90°).
+const CUBE_MARGIN: f32 = 1.125;
+/// Widest spot cone (half-angle, degrees) drawn into one map; wider ones use a cube.
+const SPOT_MAX_HALF_ANGLE: f32 = 60.0;
+
+/// True when the frame needs a shadow pass.
+pub fn wanted(scene: &Scene) -> bool {
+    scene.shadows
+        && scene.lights.iter().any(|l| l.cast_shadows)
+        && scene.meshes.iter().any(|m| m.cast_shadows.0)
+}
+
+/// The shadow-map size for a frame of `width × height`.
+pub fn map_size(width: u32, height: u32) -> u32 {
+    width.max(height).next_power_of_two().clamp(256, 2048)
+}
+
+/// World-space bounding box of a mesh (its object box's corners transformed).
+fn world_box(m: &Mesh) -> Option<(Vec3, Vec3)> {
+    let (lo, hi) = m.bounds();
+    if !(lo.is_finite() && hi.is_finite()) {
+        return None;
+    }
+    let (mut a, mut b) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+    for i in 0..8 {
+        let c = Vec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        );
+        let w = m.transform.transform_point3(c);
+        a = a.min(w);
+        b = b.max(w);
+    }
+    (a.is_finite() && b.is_finite()).then_some((a, b))
+}
+
+fn corners(lo: Vec3, hi: Vec3) -> [Vec3; 8] {
+    std::array::from_fn(|i| {
+        Vec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        )
+    })
+}
+
+/// Draw the shadow maps of `scene` for a `width × height` frame; `None` when no light
+/// casts a shadow (or shadows are off).
+pub fn prepare(scene: &Scene, width: u32, height: u32) -> Option<Shadows> {
+    if !wanted(scene) {
+        return None;
+    }
+    let size = map_size(width, height);
+    let cam = &scene.camera;
+    let aspect = width as f32 / height as f32;
+    let view_proj = cam.projection(aspect) * cam.view();
+    let boxes: Vec<Option<(Vec3, Vec3)>> = scene.meshes.iter().map(world_box).collect();
+    // Everything that casts (for depth ranges and near planes).
+    let (mut cast_lo, mut cast_hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+    for (m, b) in scene.meshes.iter().zip(&boxes) {
+        if let (true, Some((lo, hi))) = (m.cast_shadows.0, b) {
+            cast_lo = cast_lo.min(*lo);
+            cast_hi = cast_hi.max(*hi);
+        }
+    }
+    // Receivers: the meshes whose boxes the camera frustum can see.
+    let receivers: Vec<(Vec3, Vec3)> = scene
+        .meshes
+        .iter()
+        .zip(&boxes)
+        .filter(|(m, _)| !crate::raster::transform::frustum_culls(m, view_proj))
+        .filter_map(|(_, b)| *b)
+        .collect();
+    let mut counters = ShadowCounters::default();
+    let lights = scene
+        .lights
+        .iter()
+        .map(|l| {
+            if !l.cast_shadows || !cast_lo.is_finite() || receivers.is_empty() {
+                return None;
+            }
+            let s = light_maps(scene, l, size, &receivers, (cast_lo, cast_hi), aspect)?;
+            counters.lights += 1;
+            for m in &s.maps {
+                counters.maps += 1;
+                counters.texels += (m.size as u64).pow(2);
+                counters.raster_tris += m.counters.raster_tris;
+                counters.meshes_skipped += m.counters.meshes_skipped;
+            }
+            Some(s)
+        })
+        .collect();
+    Some(Shadows { lights, counters })
+}
+
+/// A right-handed view matrix at `eye` looking along the unit `axis` (view −Z), with `up`
+/// (not parallel to `axis`) as view +Y.
+fn look_to(eye: Vec3, axis: Vec3, up: Vec3) -> Mat4 {
+    let b = -axis;
+    let r = up.cross(b).normalize();
+    let u = b.cross(r);
+    Mat4::from_cols(
+        glam::Vec4::new(r.x, u.x, b.x, 0.0),
+        glam::Vec4::new(r.y, u.y, b.y, 0.0),
+        glam::Vec4::new(r.z, u.z, b.z, 0.0),
+        glam::Vec4::new(-r.dot(eye), -u.dot(eye), -b.dot(eye), 1.0),
+    )
+}
+
+/// [`look_to`] with an up vector chosen away from `axis`.
+fn look(eye: Vec3, axis: Vec3) -> Mat4 {
+    let up = if axis.y.abs() > 0.99 {
+        Vec3::Z
+    } else {
+        Vec3::Y
+    };
+    look_to(eye, axis, up)
+}
+
+/// Reversed infinite perspective, square aspect (z/w = near / d, as the camera's).
+fn perspective(fov: f32, near: f32) -> Mat4 {
+    let f = 1.0 / (fov * 0.5).tan();
+    Mat4::from_cols(
+        glam::Vec4::new(f, 0.0, 0.0, 0.0),
+        glam::Vec4::new(0.0, f, 0.0, 0.0),
+        glam::Vec4::new(0.0, 0.0, 0.0, -1.0),
+        glam::Vec4::new(0.0, 0.0, near, 0.0),
+    )
+}
+
+fn light_maps(
+    scene: &Scene,
+    l: &Light,
+    size: u32,
+    receivers: &[(Vec3, Vec3)],
+    casters: (Vec3, Vec3),
+    aspect: f32,
+) -> Option<LightShadow> {
+    let extent = (casters.1 - casters.0).length().max(1e-3);
+    let near_for = |pos: Vec3| {
+        // The nearest caster distance bounds the near plane; never closer than 1e-4 of the
+        // scene (depth precision) nor farther than 5 cm-equivalents of it.
+        let d = corners(casters.0, casters.1)
+            .iter()
+            .map(|c| (*c - pos).length())
+            .fold(f32::INFINITY, f32::min);
+        let inside = pos.cmpge(casters.0).all() && pos.cmple(casters.1).all();
+        let d = if inside { 0.0 } else { d };
+        (d * 0.5).clamp(extent * 1e-4, extent * 0.01)
+    };
+    match l.kind {
+        LightKind::Directional { direction } => {
+            let axis = direction.try_normalize()?;
+            let soft = if l.size > 0.0 {
+                Soft::Angle((l.size * 0.5).min(1.5).tan())
+            } else {
+                Soft::Hard
+            };
+            Some(LightShadow {
+                maps: vec![directional_map(
+                    scene, axis, size, receivers, casters, aspect,
+                )?],
+                cube_at: None,
+                soft,
+            })
+        }
+        LightKind::Point { position, .. } => {
+            let soft = radius_soft(l.size);
+            Some(cube(scene, position, near_for(position), size, soft))
+        }
+        LightKind::Spot {
+            position,
+            direction,
+            cos_outer,
+            ..
+        } => {
+            let soft = radius_soft(l.size);
+            let near = near_for(position);
+            let half = cos_outer.clamp(-1.0, 1.0).acos();
+            let axis = direction.try_normalize()?;
+            if half.to_degrees() > SPOT_MAX_HALF_ANGLE {
+                return Some(cube(scene, position, near, size, soft));
+            }
+            // Open a little wider than the cone, so the kernel at its edge stays inside.
+            let fov = (2.0 * half * 1.1).max(1e-3);
+            let proj = perspective(fov, near);
+            let vp = proj * look(position, axis);
+            let texel = 2.0 * (fov * 0.5).tan() / size as f32;
+            Some(LightShadow {
+                maps: vec![map::render(
+                    &scene.meshes,
+                    vp,
+                    Projection::Perspective { near },
+                    size,
+                    position,
+                    axis,
+                    texel,
+                )],
+                cube_at: None,
+                soft,
+            })
+        }
+    }
+}
+
+fn radius_soft(r: f32) -> Soft {
+    if r > 0.0 && r.is_finite() {
+        Soft::Radius(r)
+    } else {
+        Soft::Hard
+    }
+}
+
+fn cube(scene: &Scene, position: Vec3, near: f32, size: u32, soft: Soft) -> LightShadow {
+    let face = (size / 2).max(64);
+    let fov = 2.0 * CUBE_MARGIN.atan();
+    let proj = perspective(fov, near);
+    let texel = 2.0 * CUBE_MARGIN / face as f32;
+    let maps = CUBE
+        .iter()
+        .map(|&(axis, up)| {
+            let vp = proj * look_to(position, axis, up);
+            map::render(
+                &scene.meshes,
+                vp,
+                Projection::Perspective { near },
+                face,
+                position,
+                axis,
+                texel,
+            )
+        })
+        .collect();
+    LightShadow {
+        maps,
+        cube_at: Some(position),
+        soft,
+    }
+}
+
+/// The orthographic map of a directional light travelling along `axis`, fitted to what the
+/// camera sees of the receivers.
+fn directional_map(
+    scene: &Scene,
+    axis: Vec3,
+    size: u32,
+    receivers: &[(Vec3, Vec3)],
+    casters: (Vec3, Vec3),
+    aspect: f32,
+) -> Option<ShadowMap> {
+    let cam = &scene.camera;
+    let (right, up, back) = cam.basis();
+    let fwd = -back;
+    // Receivers' box (union) and how deep the camera sees into it.
+    let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+    for (a, b) in receivers {
+        lo = lo.min(*a);
+        hi = hi.max(*b);
+    }
+    let rc = corners(lo, hi);
+    let far = rc
+        .iter()
+        .map(|c| (*c - cam.eye).dot(fwd))
+        .fold(cam.near, f32::max);
+    let t = (cam.fov_y.to_radians() * 0.5).tan();
+    let mut frustum = Vec::with_capacity(8);
+    for d in [cam.near, far] {
+        for (sx, sy) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
+            frustum.push(cam.eye + (fwd + right * (sx * t * aspect) + up * (sy * t)) * d);
+        }
+    }
+    let view = look(Vec3::ZERO, axis);
+    let bounds2 = |pts: &[Vec3]| {
+        pts.iter().fold(
+            (glam::Vec2::INFINITY, glam::Vec2::NEG_INFINITY),
+            |(a, b), p| {
+                let q = view.transform_point3(*p).truncate();
+                (a.min(q), b.max(q))
+            },
+        )
+    };
+    let (flo, fhi) = bounds2(&frustum);
+    let (rlo, rhi) = bounds2(&rc);
+    let (xlo, xhi) = (flo.max(rlo), fhi.min(rhi));
+    if !(xlo.x < xhi.x && xlo.y < xhi.y) || !(xlo.is_finite() && xhi.is_finite()) {
+        return None;
+    }
+    // Depth range along the light: every caster in front of the farthest receiver.
+    let depth = |p: Vec3| p.dot(axis);
+    let cc = corners(casters.0, casters.1);
+    let dmin = cc.iter().copied().map(depth).fold(f32::INFINITY, f32::min);
+    let dmax = rc
+        .iter()
+        .copied()
+        .map(depth)
+        .fold(f32::NEG_INFINITY, f32::max);
+    let pad = (dmax - dmin).abs().max(1e-3) * 0.01;
+    let (near, far) = (dmin - pad, dmax + pad);
+    // Square texels: the larger side decides the texel size.
+    let c = (xlo + xhi) * 0.5;
+    let half = ((xhi - xlo) * 0.5).max_element() * (1.0 + 2.0 / size as f32);
+    // Light space: x, y from `view`; depth d = p·axis. Clip: x' = (x − cx)/half,
+    // z' = (far − d)/(far − near), w = 1.
+    let ortho = Mat4::from_cols(
+        glam::Vec4::new(1.0 / half, 0.0, 0.0, 0.0),
+        glam::Vec4::new(0.0, 1.0 / half, 0.0, 0.0),
+        glam::Vec4::new(0.0, 0.0, 1.0 / (far - near), 0.0),
+        glam::Vec4::new(-c.x / half, -c.y / half, 0.0, 1.0),
+    );
+    // view·p has z = −d (looking along −Z = axis); z' = (far + z)/(far − near) when far
+    // is folded into the constant term.
+    let shift = Mat4::from_cols(
+        glam::Vec4::X,
+        glam::Vec4::Y,
+        glam::Vec4::Z,
+        glam::Vec4::new(0.0, 0.0, far, 1.0),
+    );
+    let vp = ortho * shift * view;
+    Some(map::render(
+        &scene.meshes,
+        vp,
+        Projection::Ortho { near, far },
+        size,
+        Vec3::ZERO,
+        axis,
+        2.0 * half / size as f32,
+    ))
+}
+
+impl Shadows {
+    /// Visibility of light `li` at 8 points (1 where it casts no shadow); see [`filter`].
+    #[inline]
+    pub fn visibility8(&self, li: usize, p: V3x8, n: V3x8, l: V3x8, x: u32, y: u32) -> F8 {
+        let Some(Some(s)) = self.lights.get(li) else {
+            return F8::ONE;
+        };
+        match s.cube_at {
+            None => filter::visibility8(&s.maps[0], s.soft, p, n, l, x, y),
+            Some(c) => {
+                let d = p - V3x8::splat(c);
+                let (ax, ay, az) = (d.x.abs(), d.y.abs(), d.z.abs());
+                let xm = ax.simd_ge(ay) & ax.simd_ge(az);
+                let ym = !xm & ay.simd_ge(az);
+                let zm = !xm & !ym;
+                let pos = |v: F8| v.simd_ge(F8::ZERO);
+                let masks = [
+                    xm & pos(d.x),
+                    xm & !pos(d.x),
+                    ym & pos(d.y),
+                    ym & !pos(d.y),
+                    zm & pos(d.z),
+                    zm & !pos(d.z),
+                ];
+                let mut vis = F8::ONE;
+                for (f, m) in masks.iter().enumerate() {
+                    if m.to_bitmask() != 0 {
+                        let v = filter::visibility8(&s.maps[f], s.soft, p, n, l, x, y);
+                        vis = select(*m, v, vis);
+                    }
+                }
+                vis
+            }
+        }
+    }
+
+    /// Scalar twin of [`Shadows::visibility8`] for one point at pixel (x, y).
+    pub fn visibility(&self, li: usize, p: Vec3, n: Vec3, l: Vec3, x: u32, y: u32) -> f32 {
+        let Some(Some(s)) = self.lights.get(li) else {
+            return 1.0;
+        };
+        let f = match s.cube_at {
+            None => 0,
+            Some(c) => {
+                let d = p - c;
+                let a = d.abs();
+                if a.x >= a.y && a.x >= a.z {
+                    if d.x >= 0.0 { 0 } else { 1 }
+                } else if a.y >= a.z {
+                    if d.y >= 0.0 { 2 } else { 3 }
+                } else if d.z >= 0.0 {
+                    4
+                } else {
+                    5
+                }
+            }
+        };
+        filter::visibility(&s.maps[f], s.soft, p, n, l, x, y)
+    }
+}
