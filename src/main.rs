@@ -639,6 +639,24 @@ impl fmt::Display for StageReport<'_> {
             fr.culled_zero_area,
             fr.clipped
         )?;
+        if st.shadows_skipped > 0 {
+            writeln!(
+                f,
+                "  shadows    skipped (no light casts a shadow, or shadows off)"
+            )?;
+        } else {
+            let sh = &st.shadow;
+            writeln!(
+                f,
+                "  shadows    {}  ({} lights, {} maps, {:.2} M texels, {} triangles set up, {} meshes skipped)",
+                ms(st.shadows),
+                sh.lights,
+                sh.maps,
+                sh.texels as f64 / 1e6,
+                sh.raster_tris,
+                sh.meshes_skipped
+            )?;
+        }
         writeln!(
             f,
             "  tiles      {}  (raster {} + shade {} CPU time; {} empty tiles)",

@@ -300,7 +300,11 @@ impl<'a> ShadeCtx<'a> {
                         let light = &self.lights[li as usize];
                         let (l, mut falloff) = lights::incident8(light, p);
                         if let Some(s) = self.shadows {
-                            falloff *= s.visibility8(li as usize, p, n, l, x, y);
+                            // Only lanes the light reaches, facing it, ask the map.
+                            let lit = falloff.simd_gt(F8::ZERO) & n.dot(l).simd_gt(F8::ZERO);
+                            if lit.to_bitmask() != 0 {
+                                falloff *= s.visibility8(li as usize, p, n, l, x, y);
+                            }
                         }
                         let f = brdf::eval_cos8(&params, &surf, l);
                         c += f.hadamard(V3x8::splat(light.radiance)) * falloff;

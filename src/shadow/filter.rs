@@ -10,7 +10,7 @@
 //!          depth test  d(p') − texel(d) · (CONST + SLOPE · min(tan θ, 10)) ≤ stored
 //! PCF:     16 taps of a Poisson disk, radius PCF_RADIUS texels, rotated per pixel by a
 //!          4×4 pattern of 16 angles (no per-pixel sin/cos), nearest texel per tap
-//! PCSS:    16 taps of blocker search over the light's footprint; penumbra
+//! PCSS:    8 taps (every other one) of blocker search over the light's footprint; penumbra
 //!          point/spot w = radius · (d − d_blocker) / d_blocker,
 //!          directional w = tan(½ angular diameter) · (d − d_blocker),
 //!          then PCF with radius max(PCF_RADIUS, w / texel), at most MAX_FILTER texels
@@ -20,7 +20,7 @@
 //! perspective light, is lit. [`visibility`] is the scalar twin of [`visibility8`] (the
 //! test oracle: the same operations per lane).
 
-use super::map::{Projection, ShadowMap};
+use super::map::{COARSE, Projection, ShadowMap};
 use crate::raster::tile::{TILE, TILE_PIXELS};
 use crate::simd::{F8, V3x8, gather8, select, splat, to_u32_lanes};
 use glam::{Vec2, Vec3, Vec4Swizzles};
@@ -67,13 +67,33 @@ pub enum Soft {
     Angle(f32),
 }
 
-/// The kernel rotation of pixel (x, y): one of 16 angles in a 4×4 Bayer order.
+/// The kernel rotations of a 4×4 pixel block: (cos, sin) of (k + ½)·2π/16 with k in 4×4
+/// Bayer order, so neighbouring pixels get far-apart angles (no per-pixel sin/cos: those
+/// cost more than the 16 taps).
+const ROTATIONS: [[f32; 2]; 16] = [
+    [0.980785280, 0.195090322],
+    [-0.980785280, -0.195090322],
+    [0.555570233, 0.831469612],
+    [-0.555570233, -0.831469612],
+    [0.195090322, -0.980785280],
+    [-0.195090322, 0.980785280],
+    [0.831469612, -0.555570233],
+    [-0.831469612, 0.555570233],
+    [0.195090322, 0.980785280],
+    [-0.195090322, -0.980785280],
+    [0.831469612, 0.555570233],
+    [-0.831469612, -0.555570233],
+    [0.980785280, -0.195090322],
+    [-0.980785280, 0.195090322],
+    [0.555570233, -0.831469612],
+    [-0.555570233, 0.831469612],
+];
+
+/// The kernel rotation of pixel (x, y).
 #[inline(always)]
 fn rotation(x: u32, y: u32) -> (f32, f32) {
-    const BAYER: [u32; 16] = [0, 8, 2, 10, 12, 4, 14, 6, 3, 11, 1, 9, 15, 7, 13, 5];
-    let k = BAYER[((y & 3) * 4 + (x & 3)) as usize];
-    let a = (k as f32 + 0.5) * (std::f32::consts::TAU / 16.0);
-    (a.cos(), a.sin())
+    let [c, s] = ROTATIONS[((y & 3) * 4 + (x & 3)) as usize];
+    (c, s)
 }
 
 /// The 16 rotations as lane tables, so lane i of span (x, y) reads index (x+i)&3 | (y&3)<<2.
@@ -95,12 +115,37 @@ pub fn visibility(map: &ShadowMap, soft: Soft, p: Vec3, n: Vec3, l: Vec3, x: u32
     let u = (c.x * inv_w * 0.5 + 0.5) * size;
     let v = (0.5 - c.y * inv_w * 0.5) * size;
     let d = (q - map.origin).dot(map.axis);
+    let behind = match map.projection {
+        Projection::Ortho { near, .. } => (d - near).max(0.0),
+        Projection::Perspective { .. } => d,
+    };
     let tan = (sin / nl.max(1e-3)).min(10.0);
     let dr = d - tw * (CONST_BIAS + SLOPE_BIAS * tan);
     let persp = matches!(map.projection, Projection::Perspective { .. });
     let inside = u >= 0.0 && u < size && v >= 0.0 && v < size && (!persp || c.w > 0.0);
     if !inside {
         return 1.0;
+    }
+    let reach = match soft {
+        Soft::Hard => PCF_RADIUS,
+        Soft::Radius(r) => (r / tw).clamp(PCF_RADIUS, MAX_FILTER),
+        Soft::Angle(t) => (t * behind / tw).clamp(PCF_RADIUS, MAX_FILTER),
+    };
+    if reach < COARSE as f32 * 0.5 {
+        let nc = map.size / COARSE;
+        let b = |s: f32| ((s.floor().clamp(0.0, size - 1.0)) as u32 / COARSE).min(nc - 1);
+        let zmin = [
+            (u - reach, v - reach),
+            (u + reach, v - reach),
+            (u - reach, v + reach),
+            (u + reach, v + reach),
+        ]
+        .iter()
+        .map(|&(a, c)| map.coarse[(b(c) * nc + b(a)) as usize])
+        .fold(f32::INFINITY, f32::min);
+        if zmin >= dr {
+            return 1.0;
+        }
     }
     let (rc, rs) = rotation(x, y);
     let tap = |k: usize, r: f32| -> f32 {
@@ -115,12 +160,12 @@ pub fn visibility(map: &ShadowMap, soft: Soft, p: Vec3, n: Vec3, l: Vec3, x: u32
         _ => {
             let search = match soft {
                 Soft::Radius(r) => r,
-                Soft::Angle(t) => t * d,
+                Soft::Angle(t) => t * behind,
                 Soft::Hard => 0.0,
             };
             let rs_tex = (search / tw).clamp(PCF_RADIUS, MAX_FILTER);
             let (mut sum, mut count) = (0.0f32, 0.0f32);
-            for k in 0..16 {
+            for k in (0..16).step_by(2) {
                 let z = tap(k, rs_tex);
                 if z < dr {
                     sum += z;
@@ -187,6 +232,12 @@ pub fn visibility8(map: &ShadowMap, soft: Soft, p: V3x8, n: V3x8, l: V3x8, x: u3
     let u = (cx * inv_w).mul_add(half, half) * splat(size);
     let v = (half - cy * inv_w * half) * splat(size);
     let d = (q - origin).dot(axis);
+    // How far the receiver is behind the map's near plane (what a directional light's
+    // penumbra grows with).
+    let behind = match map.projection {
+        Projection::Ortho { near, .. } => (d - splat(near)).max(F8::ZERO),
+        Projection::Perspective { .. } => d,
+    };
     let tan = (sin / nl.max(splat(1e-3))).min(splat(10.0));
     let dr = d - tw * splat(SLOPE_BIAS).mul_add(tan, splat(CONST_BIAS));
     let persp = matches!(map.projection, Projection::Perspective { .. });
@@ -201,8 +252,39 @@ pub fn visibility8(map: &ShadowMap, soft: Soft, p: V3x8, n: V3x8, l: V3x8, x: u3
     // Outside lanes read texel 0 (finite) and are replaced by 1 at the end.
     let u = select(inside, u, F8::ZERO);
     let v = select(inside, v, F8::ZERO);
-    let (rc, rs) = rotation_lanes(x, y);
     let hi = splat(size - 1.0);
+    // Lit everywhere the kernel can reach (the blocker search's or PCF's footprint): no
+    // blocker in front of the receiver in any coarse block the footprint touches. Exact:
+    // the taps it skips would all have passed.
+    let reach = match soft {
+        Soft::Hard => splat(PCF_RADIUS),
+        Soft::Radius(r) => (splat(r) / tw)
+            .max(splat(PCF_RADIUS))
+            .min(splat(MAX_FILTER)),
+        Soft::Angle(t) => (splat(t) * behind / tw)
+            .max(splat(PCF_RADIUS))
+            .min(splat(MAX_FILTER)),
+    };
+    if (reach.simd_lt(splat(COARSE as f32 * 0.5)) | !inside).to_bitmask() == 0xFF {
+        let nc = map.size / COARSE;
+        let inv = splat(1.0 / COARSE as f32);
+        let top = splat((nc - 1) as f32);
+        let b = |s: F8| ((s.floor().max(F8::ZERO).min(hi)) * inv).floor().min(top);
+        let mut zmin = splat(f32::INFINITY);
+        for (a, c) in [
+            (u - reach, v - reach),
+            (u + reach, v - reach),
+            (u - reach, v + reach),
+            (u + reach, v + reach),
+        ] {
+            let idx = to_u32_lanes(b(c).mul_add(splat(nc as f32), b(a)));
+            zmin = zmin.min(gather8(&map.coarse, idx));
+        }
+        if (zmin.simd_ge(dr) | !inside).to_bitmask() == 0xFF {
+            return F8::ONE;
+        }
+    }
+    let (rc, rs) = rotation_lanes(x, y);
     let tap = |k: usize, r: F8| -> F8 {
         let [px, py] = POISSON[k];
         let ox = (rc * splat(px) - rs * splat(py)) * r;
@@ -217,12 +299,12 @@ pub fn visibility8(map: &ShadowMap, soft: Soft, p: V3x8, n: V3x8, l: V3x8, x: u3
         _ => {
             let search = match soft {
                 Soft::Radius(r) => splat(r),
-                Soft::Angle(t) => splat(t) * d,
+                Soft::Angle(t) => splat(t) * behind,
                 Soft::Hard => F8::ZERO,
             };
             let rs_tex = (search / tw).max(splat(PCF_RADIUS)).min(splat(MAX_FILTER));
             let (mut sum, mut count) = (F8::ZERO, F8::ZERO);
-            for k in 0..16 {
+            for k in (0..16).step_by(2) {
                 let z = tap(k, rs_tex);
                 let b = z.simd_lt(dr);
                 sum += select(b, z, F8::ZERO);

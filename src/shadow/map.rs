@@ -26,6 +26,8 @@ use rayon::prelude::*;
 
 /// Depth of an empty texel (no caster): farther than any receiver.
 pub const EMPTY: f32 = f32::MAX;
+/// Side of the blocks of [`ShadowMap::coarse`], texels (divides the 64-texel tile).
+pub const COARSE: u32 = 32;
 
 /// How a map's clip space maps depth.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -51,6 +53,9 @@ pub struct ShadowMap {
     pub texel: f32,
     /// Tile-major linear depths (see the module doc).
     pub depth: Vec<f32>,
+    /// The nearest depth of each [`COARSE`]×[`COARSE`] block of texels, row-major: a
+    /// receiver behind none of a kernel's blocks is lit without reading its taps.
+    pub coarse: Vec<f32>,
     /// What the pass drew and skipped.
     pub counters: MapCounters,
 }
@@ -159,6 +164,23 @@ pub fn render(
         counters.raster.add(&rc);
         counters.tiles_empty += !any as u64;
     }
+    let nc = size / COARSE;
+    let tiles_x = size / TILE;
+    let coarse: Vec<f32> = (0..nc * nc)
+        .into_par_iter()
+        .map(|b| {
+            let (bx, by) = (b % nc * COARSE, b / nc * COARSE);
+            let mut m = EMPTY;
+            for y in by..by + COARSE {
+                let row = (y / TILE * tiles_x + bx / TILE) as usize * TILE_PIXELS
+                    + ((y % TILE) * TILE + bx % TILE) as usize;
+                for &z in &depth[row..row + COARSE as usize] {
+                    m = m.min(z);
+                }
+            }
+            m
+        })
+        .collect();
     ShadowMap {
         view_proj,
         projection,
@@ -167,6 +189,7 @@ pub fn render(
         axis,
         texel,
         depth,
+        coarse,
         counters,
     }
 }
