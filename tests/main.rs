@@ -18,6 +18,7 @@ mod layers;
 mod pathtrace;
 mod raster;
 mod render;
+mod shadows;
 mod skips;
 mod stress;
 mod textures;

@@ -17,9 +17,12 @@
 //! a little more than 90° so that a filter kernel near a face edge stays inside its face.
 //!
 //! Sizes follow the frame: the larger image side rounded up to a power of two, clamped to
-//! [256, 2048] texels for a directional map (it covers the whole view), half that for a
-//! spot map and a quarter per cube face (they cover a part of it; at 1080p: 2048, 1024 and
-//! 6 × 512 texels — 7.3 M texels; with 2048/2048/6 × 1024 the pass took 2.1× longer).
+//! [512, 2048] texels for a directional map (it covers the whole view), half that (at
+//! least 512) for a spot map and a quarter (at least 256) per cube face: they cover a part
+//! of it. At 1080p: 2048, 1024 and 6 × 512 texels (6.8 M texels); with 2048, 2048 and
+//! 6 × 1024 the pass took 3.5× longer (247 ms → 71 ms, `specula render shadows --width
+//! 1920 --height 1080 --repeat 3`). Smaller floors made the acne test's spot penumbra
+//! (1.5 texels of a 128-texel map) wider than its judged band.
 //!
 //! Off (scene `shadows = off`), or when no light casts a shadow, [`prepare`] returns `None`
 //! and the frame is exactly the unshadowed one (the shader's light loop is unchanged).
@@ -86,7 +89,7 @@ pub fn wanted(scene: &Scene) -> bool {
 
 /// The shadow-map size for a frame of `width × height`.
 pub fn map_size(width: u32, height: u32) -> u32 {
-    width.max(height).next_power_of_two().clamp(256, 2048)
+    width.max(height).next_power_of_two().clamp(512, 2048)
 }
 
 /// World-space bounding box of a mesh (its object box's corners transformed).
@@ -260,7 +263,7 @@ fn light_maps(
             let fov = (2.0 * half * 1.1).max(1e-3);
             let proj = perspective(fov, near);
             let vp = proj * look(position, axis);
-            let size = (size / 2).max(128);
+            let size = (size / 2).max(512);
             let texel = 2.0 * (fov * 0.5).tan() / size as f32;
             Some(LightShadow {
                 maps: vec![map::render(
@@ -288,7 +291,7 @@ fn radius_soft(r: f32) -> Soft {
 }
 
 fn cube(scene: &Scene, position: Vec3, near: f32, size: u32, soft: Soft) -> LightShadow {
-    let face = (size / 4).max(64);
+    let face = (size / 4).max(256);
     let fov = 2.0 * CUBE_MARGIN.atan();
     let proj = perspective(fov, near);
     let texel = 2.0 * CUBE_MARGIN / face as f32;

@@ -1,0 +1,314 @@
+//! Shadow maps (src/shadow): the off switch changes no pixel, shadows land where geometry
+//! says they must (and nowhere else: the acne test), the 8-lane lookup agrees with its
+//! scalar twin, and the nasty light placements render clean.
+
+use crate::common::{Rng, builtin, temp_dir};
+use glam::Vec3;
+use specula::internals::render::{RenderOptions, render};
+use specula::internals::scene::{self, LightKind, Scene};
+use specula::internals::shadow;
+use specula::internals::simd::V3x8;
+
+/// A floor (mesh 0, 2 triangles) and a unit sphere resting on it at the origin, seen from
+/// the front and above, lit by `light` (TOML), no environment.
+fn floor_and_sphere(test: &str, light: &str, w: u32, h: u32) -> Scene {
+    let dir = temp_dir(test);
+    let p = dir.join("s.toml");
+    std::fs::write(
+        &p,
+        format!(
+            r#"
+[camera]
+eye = [0.0, 4.0, 7.0]
+target = [0.0, 0.0, 0.0]
+fov_y = 50.0
+[image]
+width = {w}
+height = {h}
+[render]
+shadows = "on"
+[[material]]
+name = "m"
+base_color = [0.7, 0.7, 0.7]
+roughness = 0.9
+[[mesh]]
+plane = {{ size = [12.0, 12.0] }}
+material = "m"
+[[mesh]]
+sphere = {{ radius = 1.0, segments = 64, rings = 32 }}
+material = "m"
+translate = [0.0, 1.0, 0.0]
+{light}
+"#
+        ),
+    )
+    .unwrap();
+    scene::load(p.to_str().unwrap()).expect("test scene loads")
+}
+
+/// Where the camera ray through pixel (x, y) meets the floor y = 0.
+fn floor_point(s: &Scene, w: u32, h: u32, x: u32, y: u32) -> Option<Vec3> {
+    let cam = &s.camera;
+    let (r, u, b) = cam.basis();
+    let t = (cam.fov_y.to_radians() * 0.5).tan();
+    let nx = (2.0 * (x as f32 + 0.5) / w as f32 - 1.0) * t * w as f32 / h as f32;
+    let ny = (1.0 - 2.0 * (y as f32 + 0.5) / h as f32) * t;
+    let d = -b + r * nx + u * ny;
+    (d.y < 0.0).then(|| cam.eye + d * (-cam.eye.y / d.y))
+}
+
+/// How far the segment from `p` to the light misses the unit sphere at (0, 1, 0), in
+/// sphere radii (< 1: blocked).
+fn miss_distance(light: &LightKind, p: Vec3) -> f32 {
+    let c = Vec3::new(0.0, 1.0, 0.0);
+    let (dir, len) = match *light {
+        LightKind::Directional { direction } => (-direction.normalize(), f32::INFINITY),
+        LightKind::Point { position, .. } | LightKind::Spot { position, .. } => {
+            ((position - p).normalize(), (position - p).length())
+        }
+    };
+    let t = (c - p).dot(dir).clamp(0.0, len);
+    (p + dir * t - c).length()
+}
+
+/// Fractions of floor pixels (seen directly, lit with shadows off) that are (wrongly
+/// shadowed, wrongly lit): lit means the light's segment misses the sphere by > 8% of its
+/// radius, shadowed that it passes within 80% of it (between: the penumbra band of a
+/// filtered edge, not judged).
+fn acne(test: &str, light: &str) -> (f64, f64, usize) {
+    let (w, h) = (160, 100);
+    let mut s = floor_and_sphere(test, light, w, h);
+    let kind = s.lights[0].kind;
+    let (on, st) = render(&s, w, h, None, RenderOptions::default());
+    assert_eq!(st.shadows_skipped, 0, "{test}: the shadow pass ran");
+    s.shadows = false;
+    let (off, _) = render(&s, w, h, None, RenderOptions::default());
+    let (mut lit, mut wrong_dark, mut dark, mut wrong_lit) = (0usize, 0usize, 0usize, 0usize);
+    for y in 0..h {
+        for x in 0..w {
+            if on.id(x, y) >= 2 {
+                continue; // not the floor
+            }
+            let Some(p) = floor_point(&s, w, h, x, y) else {
+                continue;
+            };
+            let base = off.pixel(x, y).max_element();
+            if base < 1e-4 {
+                continue; // the light does not reach it anyway
+            }
+            let v = on.pixel(x, y).max_element();
+            let miss = miss_distance(&kind, p);
+            if miss > 1.08 {
+                lit += 1;
+                wrong_dark += (v < 0.99 * base) as usize;
+            } else if miss < 0.8 {
+                dark += 1;
+                wrong_lit += (v > 0.05 * base) as usize;
+            }
+        }
+    }
+    (
+        wrong_dark as f64 / lit.max(1) as f64,
+        wrong_lit as f64 / dark.max(1) as f64,
+        dark,
+    )
+}
+
+#[test]
+fn shadows_off_or_no_casting_light_is_the_unshadowed_image() {
+    // The skip path (no light casts) and the off switch both leave the shader's light loop
+    // exactly as it is without shadows: equal bits, and the stage report counts the skip.
+    let (w, h) = (96, 54);
+    let mut s = builtin("shadows", w, h);
+    s.shadows = false;
+    let (off, st) = render(&s, w, h, None, RenderOptions::default());
+    assert_eq!(st.shadows_skipped, 1);
+    s.shadows = true;
+    for l in &mut s.lights {
+        l.cast_shadows = false;
+    }
+    let (none, st) = render(&s, w, h, None, RenderOptions::default());
+    assert_eq!(st.shadows_skipped, 1);
+    assert!(off.linear() == none.linear(), "skipped pass changed pixels");
+    // And shadows on does change the image (the test can fail).
+    for l in &mut s.lights {
+        l.cast_shadows = true;
+    }
+    let (on, st) = render(&s, w, h, None, RenderOptions::default());
+    assert_eq!(st.shadows_skipped, 0);
+    assert!(
+        st.shadow.maps == 8,
+        "sun 1 + spot 1 + point 6: {}",
+        st.shadow.maps
+    );
+    assert!(on.linear() != off.linear());
+}
+
+#[test]
+fn shadowed_image_is_the_same_with_skips_off_and_one_thread() {
+    let (w, h) = (96, 54);
+    let s = builtin("shadows", w, h);
+    let (a, _) = render(&s, w, h, None, RenderOptions::ALL_SKIPS);
+    let (b, _) = render(&s, w, h, None, RenderOptions::NO_SKIPS);
+    assert!(a.linear() == b.linear(), "skips changed a shadowed pixel");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let (c, _) = pool.install(|| render(&s, w, h, None, RenderOptions::ALL_SKIPS));
+    assert!(
+        a.linear() == c.linear(),
+        "1 thread changed a shadowed pixel"
+    );
+}
+
+#[test]
+fn no_acne_and_no_detached_shadows() {
+    // Thresholds: measured (160×100: 512-texel sun and spot maps, 256-texel cube faces)
+    // wrongly shadowed lit floor: 0 for the sun overhead, at 45° and grazing at 7°, 0 for
+    // the point light, 0.0055 for the spot (its PCF penumbra, 1.5 texels of a 110° map,
+    // reaches past the judged band); wrongly lit shadow: 0 everywhere. With 256-texel
+    // maps the grazing sun gave 0.0069 and the spot 0.0115. 1% allows the penumbra; acne
+    // bands darken tens of percent of the floor.
+    let cases = [
+        (
+            "sun_overhead",
+            "[[light]]\ntype = \"directional\"\ndirection = [0.0, -1.0, 0.0]\nintensity = 3.0",
+        ),
+        (
+            "sun_45",
+            "[[light]]\ntype = \"directional\"\ndirection = [-1.0, -1.0, 0.3]\nintensity = 3.0",
+        ),
+        (
+            "sun_grazing",
+            "[[light]]\ntype = \"directional\"\ndirection = [-1.0, -0.12, -0.2]\nintensity = 3.0",
+        ),
+        (
+            "spot",
+            "[[light]]\ntype = \"spot\"\nposition = [2.0, 5.0, 1.0]\ndirection = [-2.0, -5.0, -1.0]\nintensity = 60.0\nouter_angle = 50.0",
+        ),
+        (
+            "point",
+            "[[light]]\ntype = \"point\"\nposition = [-2.0, 3.5, 0.5]\nintensity = 30.0",
+        ),
+    ];
+    for (name, light) in cases {
+        let (dark, lit, n) = acne(&format!("acne_{name}"), light);
+        eprintln!(
+            "{name}: {:.4} of lit floor wrongly shadowed, {:.4} of shadow wrongly lit ({n} shadow px)",
+            dark, lit
+        );
+        assert!(n > 20, "{name}: the shadow is on screen ({n} px)");
+        assert!(dark <= 0.01, "{name}: acne {dark}");
+        assert!(lit <= 0.01, "{name}: detached/missing shadow {lit}");
+    }
+}
+
+#[test]
+fn lookup_lanes_match_the_scalar_twin() {
+    let (w, h) = (160, 90);
+    let s = builtin("shadows", w, h);
+    let sh = shadow::prepare(&s, w, h).expect("the shadows scene casts");
+    let mut rng = Rng(7);
+    let mut worst = 0.0f32;
+    let mut differ = 0;
+    let mut total = 0;
+    for _ in 0..400 {
+        let pts: [Vec3; 8] = std::array::from_fn(|_| {
+            Vec3::new(
+                rng.range(-3.0, 3.0),
+                rng.range(0.0, 1.5),
+                rng.range(-3.0, 3.0),
+            )
+        });
+        let n = Vec3::new(rng.range(-0.3, 0.3), 1.0, rng.range(-0.3, 0.3)).normalize();
+        let (x, y) = ((rng.f32() * 150.0) as u32 & !7, (rng.f32() * 90.0) as u32);
+        for (li, light) in s.lights.iter().enumerate() {
+            let ls: [Vec3; 8] = std::array::from_fn(|i| match light.kind {
+                LightKind::Directional { direction } => -direction.normalize(),
+                LightKind::Point { position, .. } | LightKind::Spot { position, .. } => {
+                    (position - pts[i]).normalize()
+                }
+            });
+            let v8 = sh.visibility8(
+                li,
+                V3x8::from_lanes(pts),
+                V3x8::splat(n),
+                V3x8::from_lanes(ls),
+                x,
+                y,
+            );
+            for i in 0..8 {
+                let s1 = sh.visibility(li, pts[i], n, ls[i], x + i as u32, y);
+                let d = (v8.to_array()[i] - s1).abs();
+                worst = worst.max(d);
+                differ += (d > 0.0) as usize;
+                total += 1;
+                assert!((0.0..=1.0).contains(&s1));
+            }
+        }
+    }
+    // The twins round the projection differently (fused multiply-adds): a tap exactly at a
+    // texel or depth boundary may flip, 1/16 each; measured: worst 0.0625, < 1% of lanes.
+    assert!(worst <= 0.126, "worst lane difference {worst}");
+    assert!(differ * 50 <= total, "{differ} of {total} lanes differ");
+}
+
+#[test]
+fn nasty_lights_render_clean() {
+    // Lights inside the sphere, at the camera, grazing, zero and huge radii: no NaN, no
+    // panic, the image finite.
+    let cases = [
+        "[[light]]\ntype = \"point\"\nposition = [0.0, 1.0, 0.0]\nintensity = 5.0\nradius = 0.5",
+        "[[light]]\ntype = \"point\"\nposition = [0.0, 4.0, 7.0]\nintensity = 50.0",
+        "[[light]]\ntype = \"spot\"\nposition = [0.0, 4.0, 7.0]\ndirection = [0.0, -4.0, -7.0]\nintensity = 50.0\nradius = 1e6",
+        "[[light]]\ntype = \"spot\"\nposition = [0.0, 1.0, 0.0]\ndirection = [0.0, -1.0, 0.0]\nouter_angle = 90.0\nradius = 0.0",
+        "[[light]]\ntype = \"directional\"\ndirection = [1.0, -0.0001, 0.0]\nangular_diameter = 90.0",
+        "[[light]]\ntype = \"directional\"\ndirection = [0.0, 1.0, 0.0]\nangular_diameter = 0.0",
+        "[[light]]\ntype = \"point\"\nposition = [0.0, 0.0, 0.0]\nintensity = 1e30\nradius = 1e-30",
+    ];
+    for (i, light) in cases.iter().enumerate() {
+        let (w, h) = (64, 40);
+        let s = floor_and_sphere(&format!("nasty_{i}"), light, w, h);
+        let (f, _) = render(&s, w, h, None, RenderOptions::default());
+        assert!(
+            f.linear().iter().all(|c| c.is_finite()),
+            "case {i}: non-finite pixel"
+        );
+    }
+}
+
+#[test]
+fn bad_shadow_keys_are_one_line_errors() {
+    let base = "[camera]\neye = [0.0, 1.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\n";
+    let cases = [
+        ("[render]\nshadows = \"yes\"\n", "unknown value 'yes'"),
+        (
+            "[[light]]\ntype = \"directional\"\ndirection = [0.0, -1.0, 0.0]\nradius = 1.0\n",
+            "`radius` does not apply",
+        ),
+        (
+            "[[light]]\ntype = \"point\"\nposition = [0.0, 1.0, 0.0]\nangular_diameter = 1.0\n",
+            "`angular_diameter` does not apply",
+        ),
+        (
+            "[[light]]\ntype = \"point\"\nposition = [0.0, 1.0, 0.0]\nradius = -1.0\n",
+            "must not be negative",
+        ),
+        (
+            "[[light]]\ntype = \"directional\"\ndirection = [0.0, -1.0, 0.0]\nangular_diameter = 100.0\n",
+            "at most 90",
+        ),
+    ];
+    let dir = temp_dir("bad_shadow_keys");
+    for (i, (extra, want)) in cases.iter().enumerate() {
+        let p = dir.join(format!("s{i}.toml"));
+        std::fs::write(&p, format!("{base}{extra}")).unwrap();
+        let e = scene::load(p.to_str().unwrap())
+            .err()
+            .unwrap_or_else(|| panic!("case {i} loads"))
+            .to_string();
+        assert!(e.contains(want), "case {i}: {e}");
+        assert!(!e.contains('\n'), "case {i}: one line: {e}");
+    }
+}
