@@ -361,7 +361,7 @@ fn directional_map(
     let (flo, fhi) = bounds2(&frustum);
     let (rlo, rhi) = bounds2(&rc);
     let (xlo, xhi) = (flo.max(rlo), fhi.min(rhi));
-    if !(xlo.x < xhi.x && xlo.y < xhi.y) || !(xlo.is_finite() && xhi.is_finite()) {
+    if !(xlo.x < xhi.x && xlo.y < xhi.y && xlo.is_finite() && xhi.is_finite()) {
         return None;
     }
     // Depth range along the light: every caster in front of the farthest receiver.
