@@ -101,6 +101,10 @@ struct SceneArgs {
     /// and Mitsuba, and of glTF and Filament).
     #[arg(long, value_enum)]
     geometry: Option<Geometry>,
+    /// Shadow maps for the lights that cast shadows (overrides the scene's `[render]
+    /// shadows`; default off, the built-in `shadows` scene turns them on).
+    #[arg(long, value_enum)]
+    shadows: Option<OnOff>,
 }
 
 /// `on` or `off`.
@@ -384,6 +388,9 @@ impl SceneArgs {
         if let Some(g) = self.geometry {
             scene.geometry = g;
         }
+        if let Some(s) = self.shadows {
+            scene.shadows = s.is_on();
+        }
         scene::validate_size(scene.image.width, scene.image.height).map_err(Error::invalid)?;
         warn_all(&scene.warnings);
         Ok(scene)
@@ -653,6 +660,24 @@ impl fmt::Display for StageReport<'_> {
             fr.culled_zero_area,
             fr.clipped
         )?;
+        if st.shadows_skipped > 0 {
+            writeln!(
+                f,
+                "  shadows    skipped (no light casts a shadow, or shadows off)"
+            )?;
+        } else {
+            let sh = &st.shadow;
+            writeln!(
+                f,
+                "  shadows    {}  ({} lights, {} maps, {:.2} M texels, {} triangles set up, {} meshes skipped)",
+                ms(st.shadows),
+                sh.lights,
+                sh.maps,
+                sh.texels as f64 / 1e6,
+                sh.raster_tris,
+                sh.meshes_skipped
+            )?;
+        }
         writeln!(
             f,
             "  tiles      {}  (raster {} + shade {} CPU time; {} empty tiles)",
