@@ -145,12 +145,21 @@ struct ViewArgs {
 
 #[derive(clap::Args)]
 struct ReferenceArgs {
-    /// Output EXR (linear radiance); the noise estimate goes next to it as .noise.json.
+    /// Output image: .exr (linear radiance) or .png (tone mapped and sRGB encoded, as
+    /// `render` writes it, for looking at); the noise estimate goes next to it as
+    /// .noise.json.
     #[arg(short, long, default_value = "reference.exr")]
     output: PathBuf,
-    /// Samples per pixel.
-    #[arg(long, default_value_t = 256)]
-    spp: u32,
+    /// Samples per pixel; with --noise, the most samples per pixel (default then 65536).
+    #[arg(long)]
+    spp: Option<u32>,
+    /// Render progressively (passes of 16 samples per pixel) until the mean relative
+    /// standard error of luminance is at most this, e.g. 0.005.
+    #[arg(long)]
+    noise: Option<f64>,
+    /// Exposure in EV for a .png output (overrides the scene's).
+    #[arg(long)]
+    exposure: Option<f32>,
     /// Shadow rays for light and environment (`on`: the true one-bounce image) or none
     /// (`off`: exactly the integral the rasterizer approximates).
     #[arg(long, value_enum, default_value_t = OnOff::On)]
@@ -427,32 +436,54 @@ fn prepare_light(scene: &Scene, settings: IblSettings) -> Result<(Option<Ibl>, P
 }
 
 fn reference_cmd(a: ReferenceArgs) -> Result<()> {
-    if a.spp == 0 {
+    let spp = a.spp.unwrap_or(if a.noise.is_some() { 65536 } else { 256 });
+    if spp == 0 {
         return Err(Error::invalid("--spp must be at least 1"));
     }
-    output::Format::from_path(&a.output).and_then(|f| {
-        if f == output::Format::Exr {
-            Ok(())
-        } else {
-            Err(Error::file(
-                &a.output,
-                "the reference is written as .exr (linear radiance)",
-            ))
-        }
-    })?;
+    if let Some(t) = a.noise
+        && !(t.is_finite() && t > 0.0 && t < 1.0)
+    {
+        return Err(Error::invalid(format!(
+            "--noise must be in (0, 1), got {t}"
+        )));
+    }
+    let format = output::Format::from_path(&a.output)?;
+    if a.exposure.is_some_and(|e| !e.is_finite()) {
+        return Err(Error::invalid("--exposure must be finite"));
+    }
     let pool = a.scene.thread_pool()?;
     let scene = a.scene.load()?;
     let (env, warnings) = specula::internals::env::load::load_environment(&scene.environment)?;
     warn_all(&warnings);
-    let mut settings = specula::internals::pathtrace::ReferenceSettings::for_scene(&scene, a.spp);
+    let mut settings = specula::internals::pathtrace::ReferenceSettings::for_scene(&scene, spp);
+    settings.noise = a.noise;
     settings.visibility = a.visibility.is_on();
     settings.seed = a.seed;
     settings.pixel_centres = a.pixel_centres;
-    let img = pool.install(|| {
-        specula::internals::pathtrace::run_reference(&scene, &env, &settings, &a.output, !a.quiet)
+    let img = pool.install(|| -> Result<_> {
+        use specula::internals::pathtrace;
+        match format {
+            output::Format::Exr => {
+                pathtrace::run_reference(&scene, &env, &settings, &a.output, !a.quiet)
+            }
+            output::Format::Png => {
+                let img = pathtrace::render_reference(&scene, &env, &settings, !a.quiet)?;
+                let exposure = a.exposure.unwrap_or(scene.image.exposure);
+                let rgb = resolve::resolve_linear(&img.radiance, exposure, scene.image.tonemap);
+                output::write_png_rgb8(&a.output, img.width, img.height, &rgb)?;
+                output::write_atomic(
+                    &pathtrace::noise_path(&a.output),
+                    img.noise_json().as_bytes(),
+                )?;
+                Ok(img)
+            }
+        }
     })?;
+    let target = a
+        .noise
+        .map_or_else(String::new, |t| format!(" (target {t})"));
     println!(
-        "reference '{}' {}x{}, {} spp, geometry {}, visibility {}: {:.2} s ({:.2} M samples/s, BVH {:.0} ms), mean relative standard error {:.4} -> {} (+ {})",
+        "reference '{}' {}x{}, {} spp, geometry {}, visibility {}: {:.2} s ({:.2} M samples/s, BVH {:.0} ms), mean relative standard error {:.4}{target} -> {} (+ {})",
         scene.name,
         img.width,
         img.height,
@@ -466,6 +497,13 @@ fn reference_cmd(a: ReferenceArgs) -> Result<()> {
         a.output.display(),
         specula::internals::pathtrace::noise_path(&a.output).display()
     );
+    if let Some(t) = a.noise
+        && img.mean_rel_std_error > t
+    {
+        warn(format_args!(
+            "the noise target {t} was not reached within {spp} samples per pixel (raise --spp)"
+        ));
+    }
     if img.rejected_samples > 0 {
         warn(format_args!(
             "{} non-finite or negative samples were replaced by 0",

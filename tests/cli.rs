@@ -253,6 +253,40 @@ pub fn read_exr(path: &Path) -> (usize, usize, Vec<glam::Vec3>) {
 }
 
 #[test]
+fn reference_to_a_noise_target_writes_a_png() {
+    let d = temp_dir("cli_reference_png");
+    let r = d.join("ref.png");
+    let o = specula(&[
+        "reference",
+        "spheres",
+        "--width",
+        "32",
+        "--height",
+        "18",
+        "--noise",
+        "0.2",
+        "-q",
+        "-o",
+        r.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(target 0.2)"));
+    let (w, h, px, _) = specula::internals::output::read_image(&r).unwrap();
+    assert_eq!((w, h), (32, 18));
+    assert!(px.iter().any(|p| p.max_element() > 0.05), "a visible image");
+    let noise = std::fs::read_to_string(d.join("ref.noise.json")).unwrap();
+    assert!(noise.contains("\"noise_target\": 2e-1"), "{noise}");
+    assert_error(
+        &specula(&["reference", "lights", "--noise", "0"]),
+        &["--noise"],
+    );
+    assert_error(
+        &specula(&["reference", "lights", "-o", "x.jpg"]),
+        &["x.jpg"],
+    );
+}
+
+#[test]
 fn reference_and_compare_round_trip() {
     let d = temp_dir("cli_reference");
     let r = d.join("ref.exr");

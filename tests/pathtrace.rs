@@ -13,7 +13,7 @@ use specula::internals::env::{EnvMap, uv_to_dir};
 use specula::internals::pathtrace::bvh::Bvh;
 use specula::internals::pathtrace::rng::Rng;
 use specula::internals::pathtrace::{
-    ReferenceImage, ReferenceSettings, render_reference, run_reference,
+    PASS_SPP, ReferenceImage, ReferenceSettings, render_reference, run_reference,
 };
 use specula::internals::scene::primitives::{plane, uv_sphere};
 use specula::internals::scene::*;
@@ -566,6 +566,7 @@ fn cam(eye: Vec3, target: Vec3, fov_y: f32) -> Camera {
 fn settings(w: u32, h: u32, spp: u32, visibility: bool) -> ReferenceSettings {
     ReferenceSettings {
         spp,
+        noise: None,
         visibility,
         seed: 1234,
         threads: None,
@@ -1119,6 +1120,7 @@ fn speed_pathtrace_spheres_scene_samples_per_second() {
     let env = hot_spot_env();
     let set = ReferenceSettings {
         spp: 4,
+        noise: None,
         visibility: true,
         seed: 0,
         threads: None,
@@ -1136,4 +1138,98 @@ fn speed_pathtrace_spheres_scene_samples_per_second() {
     );
     assert!(img.radiance.iter().all(|c| c.is_finite()));
     assert!(img.radiance.iter().any(|c| c.x > 0.0));
+}
+
+/// The scene of the determinism test: a lit plane under a glossy metal sphere.
+fn glossy_blocker_scene() -> Scene {
+    let mut s = lit_plane_scene();
+    s.environment.lighting = true;
+    s.environment.background = true;
+    let mut blocker = uv_sphere(0.5, 24, 12);
+    blocker.transform = Mat4::from_translation(Vec3::new(0.0, 0.5, 0.0));
+    s.meshes.push(blocker);
+    s.materials.push(material(Vec3::splat(0.9), 1.0, 0.2, 0.5));
+    s.meshes[1].material = 1;
+    s
+}
+
+#[test]
+fn progressive_pathtrace_reaches_the_noise_target_deterministically() {
+    let s = glossy_blocker_scene();
+    let env = hot_spot_env();
+    let set = ReferenceSettings {
+        noise: Some(0.02),
+        spp: 4096,
+        ..settings(32, 20, 0, false)
+    };
+    let render = |n: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap();
+        pool.install(|| render_reference(&s, &env, &set, false).unwrap())
+    };
+    let (a, b) = (render(1), render(2));
+    assert_eq!(a.radiance, b.radiance, "1 and 2 threads");
+    assert_eq!(a.spp, b.spp);
+    assert!(a.mean_rel_std_error <= 0.02, "{}", a.mean_rel_std_error);
+    assert_eq!(a.spp, a.passes * PASS_SPP);
+    assert!(
+        a.passes >= 4 && a.spp < 4096,
+        "stopped at the target: {} spp",
+        a.spp
+    );
+    assert!(a.noise_json().contains("\"noise_target\": 2e-2"));
+    // The error estimate is honest: against an independent render (another seed, the same
+    // passes: an unreachable target capped at the same spp), the per-pixel differences are
+    // ~√2 × the estimated standard errors.
+    let c = render_reference(
+        &s,
+        &env,
+        &ReferenceSettings {
+            seed: 7,
+            noise: Some(1e-9),
+            spp: a.spp,
+            ..set.clone()
+        },
+        false,
+    )
+    .unwrap();
+    let (mut z2, mut n) = (0.0f64, 0usize);
+    for i in 0..a.radiance.len() {
+        let se = a.std_error[i].y as f64;
+        if se > 1e-6 {
+            let d = (a.radiance[i].y - c.radiance[i].y) as f64;
+            z2 += d * d / (2.0 * se * se);
+            n += 1;
+        }
+    }
+    let ratio = (z2 / n as f64).sqrt();
+    eprintln!(
+        "progressive: {} spp, noise {:.4}, difference / estimated error {ratio:.3}",
+        a.spp, a.mean_rel_std_error
+    );
+    assert_eq!(c.spp, a.spp);
+    // Measured 1.03 here (2000 spp, noise 0.0195); a wrong estimator (e.g. the spread of the pass means not divided
+    // by the number of passes) is ≥ 3 off.
+    assert!(
+        (0.7..1.3).contains(&ratio),
+        "difference / estimated error: {ratio}"
+    );
+    // Without a target the render is one pass of exactly `spp` samples.
+    let fixed = render_reference(&s, &env, &settings(32, 20, 24, false), false).unwrap();
+    assert_eq!((fixed.spp, fixed.passes), (24, 1));
+    // A target outside (0, 1) is an error, not a hang.
+    for bad in [0.0, -1.0, f64::NAN, 2.0] {
+        let e = render_reference(
+            &s,
+            &env,
+            &ReferenceSettings {
+                noise: Some(bad),
+                ..set.clone()
+            },
+            false,
+        );
+        assert!(e.is_err(), "noise {bad}");
+    }
 }

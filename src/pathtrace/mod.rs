@@ -18,9 +18,18 @@
 //!   ndc_y = 1 − 2(py + jitter)/H, through [`crate::scene::Camera::ray_dir`].
 //! - *Deterministic*: each pixel has its own PCG stream seeded from (seed, pixel index), so an
 //!   image depends on the seed only, never on the number of threads or their scheduling.
-//! - *Measured convergence*: the standard error of each pixel's mean comes from the sample
-//!   variance (it overestimates the error of stratified sampling slightly, so it is a safe
-//!   bound); the summary is the mean relative standard error of luminance.
+//! - *Measured convergence*: the summary is the mean relative standard error of luminance.
+//!   A fixed-spp render estimates each pixel's standard error from the sample variance,
+//!   which overestimates the error of stratified sampling (much so at edges, where the
+//!   samples split between two surfaces but every 4×4 stratum gets its share).
+//! - *Converged on request* (`noise`): the render runs in passes of [`PASS_SPP`] samples (a
+//!   4×4 stratified grid each), and the error estimate is the spread of the pass means
+//!   (batch means), which measures the stratified estimator's true error. After each round
+//!   it predicts the passes the target needs (error ∝ 1/√passes) and runs at most as many
+//!   again as are done, until the target or the `spp` cap. Each pixel keeps its random
+//!   stream between passes, so a progressive image too depends on the seed only.
+//!   Measured alternative: per-pixel adaptive sampling was not built; the uniform passes
+//!   keep every pixel's estimate unbiased and the stopping rule global.
 //! - *Never a NaN*: a sample that is not finite and non-negative is replaced by 0 and counted.
 
 pub mod bvh;
@@ -43,8 +52,13 @@ use std::time::Instant;
 /// How to render the reference.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReferenceSettings {
-    /// Samples per pixel (≥ 1).
+    /// Samples per pixel (≥ 1); with `noise`, the most samples per pixel.
     pub spp: u32,
+    /// Render progressively, in passes of [`PASS_SPP`] samples, until the mean relative
+    /// standard error of luminance is at most this (or `spp` is reached). `None`: exactly
+    /// `spp` samples in one pass (the image is then the same as before progressive renders
+    /// existed).
+    pub noise: Option<f64>,
     /// Shadow rays for the lighting integrals (true one-bounce) or not (the rasterizer's
     /// integral).
     pub visibility: bool,
@@ -63,6 +77,7 @@ impl ReferenceSettings {
     pub fn for_scene(scene: &Scene, spp: u32) -> Self {
         Self {
             spp,
+            noise: None,
             visibility: true,
             seed: 0,
             threads: None,
@@ -82,7 +97,14 @@ pub struct ReferenceImage {
     pub radiance: Vec<Vec3>,
     /// Standard error of each pixel's mean, per channel.
     pub std_error: Vec<Vec3>,
+    /// Samples per pixel rendered.
     pub spp: u32,
+    /// Passes the error estimate is over: 1 for a fixed-spp render (the estimate is then
+    /// the sample variance), else the number of [`PASS_SPP`]-sample passes (the estimate is
+    /// the spread of the pass means).
+    pub passes: u32,
+    /// The noise target asked for, if any.
+    pub noise_target: Option<f64>,
     pub seed: u64,
     pub visibility: bool,
     /// Wall-clock render time (BVH build included), seconds.
@@ -103,12 +125,15 @@ impl ReferenceImage {
     /// The noise estimate as JSON (written next to the image by [`run_reference`]).
     pub fn noise_json(&self) -> String {
         format!(
-            "{{\n  \"width\": {},\n  \"height\": {},\n  \"spp\": {},\n  \"seed\": {},\n  \"visibility\": {},\n  \
+            "{{\n  \"width\": {},\n  \"height\": {},\n  \"spp\": {},\n  \"passes\": {},\n  \"noise_target\": {},\n  \"seed\": {},\n  \"visibility\": {},\n  \
              \"mean_std_error\": {:e},\n  \"mean_rel_std_error\": {:e},\n  \"rejected_samples\": {},\n  \
              \"seconds\": {:.3},\n  \"samples_per_sec\": {:.0}\n}}\n",
             self.width,
             self.height,
             self.spp,
+            self.passes,
+            self.noise_target
+                .map_or_else(|| "null".to_string(), |t| format!("{t:e}")),
             self.seed,
             self.visibility,
             self.mean_std_error,
@@ -120,7 +145,14 @@ impl ReferenceImage {
     }
 }
 
-/// Per-pixel running sums in f64.
+/// Samples per pixel in one pass of a progressive (noise-targeted) render: a 4×4 stratified
+/// grid of pixel positions.
+pub const PASS_SPP: u32 = 16;
+/// Passes of the first round of a progressive render: the batch-means error estimate needs a
+/// few passes before it means anything.
+const FIRST_PASSES: u32 = 4;
+
+/// Per-pixel sums of one run of samples, in f64.
 #[derive(Clone, Copy, Default)]
 struct Stats {
     sum: DVec3,
@@ -129,8 +161,48 @@ struct Stats {
     lum2: f64,
 }
 
-/// Render the one-bounce reference. Errors (bad size, zero spp, a thread pool that cannot be
-/// built) are one line.
+/// A pixel of a render: its random stream (kept between passes) and its sums. In a fixed-spp
+/// render `acc` holds the per-sample sums; in a progressive one it holds the sums of the
+/// per-pass means (the batch means whose spread gives the error estimate).
+#[derive(Clone)]
+struct Pixel {
+    rng: Rng,
+    acc: Stats,
+}
+
+/// Standard error of the mean of `n` values with sum `sum` and sum of squares `sum2`.
+fn std_err(sum: f64, sum2: f64, n: f64) -> f64 {
+    if n < 2.0 {
+        return 0.0;
+    }
+    let mean = sum / n;
+    let var = ((sum2 - n * mean * mean) / (n - 1.0)).max(0.0);
+    (var / n).sqrt()
+}
+
+/// (mean relative standard error of luminance, mean standard error) over the pixels whose
+/// sums are `acc` of `n` values each.
+fn noise_of(px: &[Pixel], n: f64) -> (f64, f64) {
+    let (mut rel_sum, mut rel_n, mut se_sum) = (0.0f64, 0usize, 0.0f64);
+    for p in px {
+        let mean_l = p.acc.lum / n;
+        let se_l = std_err(p.acc.lum, p.acc.lum2, n);
+        se_sum += se_l;
+        if mean_l > 1e-6 {
+            rel_sum += se_l / mean_l;
+            rel_n += 1;
+        }
+    }
+    let rel = if rel_n > 0 {
+        rel_sum / rel_n as f64
+    } else {
+        0.0
+    };
+    (rel, se_sum / px.len().max(1) as f64)
+}
+
+/// Render the one-bounce reference. Errors (bad size, zero spp, a bad noise target, a thread
+/// pool that cannot be built) are one line.
 pub fn render_reference(
     scene: &Scene,
     env: &EnvMap,
@@ -140,6 +212,13 @@ pub fn render_reference(
     validate_size(settings.width, settings.height).map_err(Error::invalid)?;
     if settings.spp == 0 {
         return Err(Error::invalid("reference: --spp must be at least 1"));
+    }
+    if let Some(t) = settings.noise
+        && !(t.is_finite() && t > 0.0 && t < 1.0)
+    {
+        return Err(Error::invalid(format!(
+            "reference: --noise must be in (0, 1), got {t}"
+        )));
     }
     match settings.threads {
         Some(0) => Err(Error::invalid("reference: threads must be at least 1")),
@@ -154,6 +233,71 @@ pub fn render_reference(
     }
 }
 
+/// The camera samples of one pass, all pixels in parallel (rows): `passes` runs of `n`
+/// samples per pixel (sub-pixel positions stratified on ⌊√n⌋² cells within each run). With
+/// `batch`, each run's mean is folded into the pixel's sums (progressive); without, every
+/// sample is (fixed spp, a single run).
+struct Pass<'p, 'a> {
+    prepared: &'p Prepared<'a>,
+    scene: &'p Scene,
+    s: &'p ReferenceSettings,
+    bar: &'p ProgressBar,
+    rejected: &'p AtomicU64,
+}
+
+impl Pass<'_, '_> {
+    fn run(&self, pixels: &mut [Pixel], passes: u32, n: u32, batch: bool) {
+        let (w, h) = (self.s.width as usize, self.s.height as usize);
+        let aspect = w as f32 / h as f32;
+        let strata = (n as f64).sqrt().floor() as u32;
+        pixels.par_chunks_mut(w).enumerate().for_each(|(py, row)| {
+            let mut bad = 0u64;
+            for (px, pix) in row.iter_mut().enumerate() {
+                let rng = &mut pix.rng;
+                for _ in 0..passes {
+                    let mut st = Stats::default();
+                    for k in 0..n {
+                        let j = if self.s.pixel_centres {
+                            Vec2::splat(0.5)
+                        } else if k < strata * strata {
+                            let (sx, sy) = ((k % strata) as f32, (k / strata) as f32);
+                            (Vec2::new(sx, sy) + rng.next_2d()) / strata as f32
+                        } else {
+                            rng.next_2d()
+                        };
+                        let ndc_x = 2.0 * (px as f32 + j.x) / w as f32 - 1.0;
+                        let ndc_y = 1.0 - 2.0 * (py as f32 + j.y) / h as f32;
+                        let dir = self.scene.camera.ray_dir(aspect, ndc_x, ndc_y);
+                        let mut l = self.prepared.radiance(dir, rng);
+                        if !(l.is_finite() && l.min_element() >= 0.0) {
+                            bad += 1;
+                            l = Vec3::ZERO;
+                        }
+                        let ld = l.as_dvec3();
+                        let y = luminance(l) as f64;
+                        st.sum += ld;
+                        st.sum2 += ld * ld;
+                        st.lum += y;
+                        st.lum2 += y * y;
+                    }
+                    if batch {
+                        let m = st.sum / n as f64;
+                        let ml = st.lum / n as f64;
+                        pix.acc.sum += m;
+                        pix.acc.sum2 += m * m;
+                        pix.acc.lum += ml;
+                        pix.acc.lum2 += ml * ml;
+                    } else {
+                        pix.acc = st;
+                    }
+                }
+            }
+            self.rejected.fetch_add(bad, Ordering::Relaxed);
+            self.bar.inc(w as u64 * (passes * n) as u64);
+        });
+    }
+}
+
 fn render_in_pool(
     scene: &Scene,
     env: &EnvMap,
@@ -163,14 +307,13 @@ fn render_in_pool(
     let start = Instant::now();
     let prepared = Prepared::new(scene, env, s.visibility);
     let bvh_seconds = start.elapsed().as_secs_f64();
-    let (w, h, spp) = (s.width as usize, s.height as usize, s.spp);
-    let aspect = w as f32 / h as f32;
-    let total = w as u64 * h as u64 * spp as u64;
+    let (w, h) = (s.width as usize, s.height as usize);
+    let pixels_n = (w * h) as u64;
     let bar = if progress {
-        let b = ProgressBar::new(total);
+        let b = ProgressBar::new(pixels_n * s.spp as u64);
         b.set_style(
             ProgressStyle::with_template(
-                "reference {bar:40} {percent:>3}% {human_pos}/{human_len} samples, {per_sec}, ETA {eta}",
+                "reference {bar:40} {percent:>3}% {human_pos}/{human_len} samples, {per_sec}, ETA {eta} {msg}",
             )
             .expect("static template"),
         );
@@ -179,77 +322,69 @@ fn render_in_pool(
         ProgressBar::hidden()
     };
     let rejected = AtomicU64::new(0);
-    let strata = (spp as f64).sqrt().floor() as u32;
-    let render_start = Instant::now();
-    let rows: Vec<Vec<Stats>> = (0..h)
-        .into_par_iter()
-        .map(|py| {
-            let mut row = vec![Stats::default(); w];
-            let mut bad = 0u64;
-            for (px, st) in row.iter_mut().enumerate() {
-                let mut rng = Rng::new(s.seed, (py * w + px) as u64);
-                for k in 0..spp {
-                    let j = if s.pixel_centres {
-                        Vec2::splat(0.5)
-                    } else if k < strata * strata {
-                        let (sx, sy) = ((k % strata) as f32, (k / strata) as f32);
-                        (Vec2::new(sx, sy) + rng.next_2d()) / strata as f32
-                    } else {
-                        rng.next_2d()
-                    };
-                    let ndc_x = 2.0 * (px as f32 + j.x) / w as f32 - 1.0;
-                    let ndc_y = 1.0 - 2.0 * (py as f32 + j.y) / h as f32;
-                    let dir = scene.camera.ray_dir(aspect, ndc_x, ndc_y);
-                    let mut l = prepared.radiance(dir, &mut rng);
-                    if !(l.is_finite() && l.min_element() >= 0.0) {
-                        bad += 1;
-                        l = Vec3::ZERO;
-                    }
-                    let ld = l.as_dvec3();
-                    let y = luminance(l) as f64;
-                    st.sum += ld;
-                    st.sum2 += ld * ld;
-                    st.lum += y;
-                    st.lum2 += y * y;
-                }
-            }
-            rejected.fetch_add(bad, Ordering::Relaxed);
-            bar.inc(w as u64 * spp as u64);
-            row
+    let mut pixels: Vec<Pixel> = (0..w * h)
+        .map(|i| Pixel {
+            rng: Rng::new(s.seed, i as u64),
+            acc: Stats::default(),
         })
         .collect();
+    let pass = Pass {
+        prepared: &prepared,
+        scene,
+        s,
+        bar: &bar,
+        rejected: &rejected,
+    };
+    let render_start = Instant::now();
+    // `n`: values in each pixel's sums (samples, or pass means); `spp`: samples per pixel.
+    let (n, spp, passes) = match s.noise {
+        None => {
+            pass.run(&mut pixels, 1, s.spp, false);
+            (s.spp as f64, s.spp, 1)
+        }
+        Some(target) => {
+            let max_passes = s.spp.div_ceil(PASS_SPP).max(FIRST_PASSES);
+            let mut done = 0u32;
+            let mut round = FIRST_PASSES;
+            bar.set_length(pixels_n * (round * PASS_SPP) as u64);
+            loop {
+                pass.run(&mut pixels, round, PASS_SPP, true);
+                done += round;
+                let (e, _) = noise_of(&pixels, done as f64);
+                bar.set_message(format!("noise {e:.4} → {target}"));
+                if e <= target || done >= max_passes {
+                    break;
+                }
+                // Error ∝ 1/√passes: the passes the target needs (5% margin), at most double
+                // what is done per round so that the estimate is refreshed on the way.
+                let need = (done as f64 * (e / target).powi(2) * 1.05).ceil() as u32;
+                round = need
+                    .saturating_sub(done)
+                    .clamp(1, done)
+                    .min(max_passes - done);
+                bar.set_length(pixels_n * (need.min(max_passes) * PASS_SPP) as u64);
+            }
+            (done as f64, done * PASS_SPP, done)
+        }
+    };
     bar.finish_and_clear();
     let render_secs = render_start.elapsed().as_secs_f64();
+    let total = pixels_n * spp as u64;
 
-    let n = spp as f64;
-    let se = |sum: f64, sum2: f64| -> f64 {
-        if spp < 2 {
-            return 0.0;
-        }
-        let mean = sum / n;
-        let var = ((sum2 - n * mean * mean) / (n - 1.0)).max(0.0);
-        (var / n).sqrt()
-    };
+    let (mean_rel_std_error, mean_std_error) = noise_of(&pixels, n);
     let mut radiance = Vec::with_capacity(w * h);
     let mut std_error = Vec::with_capacity(w * h);
-    let (mut rel_sum, mut rel_n, mut se_sum) = (0.0f64, 0usize, 0.0f64);
-    for st in rows.iter().flatten() {
-        radiance.push((st.sum / n).as_vec3());
+    for p in &pixels {
+        let a = &p.acc;
+        radiance.push((a.sum / n).as_vec3());
         std_error.push(
             DVec3::new(
-                se(st.sum.x, st.sum2.x),
-                se(st.sum.y, st.sum2.y),
-                se(st.sum.z, st.sum2.z),
+                std_err(a.sum.x, a.sum2.x, n),
+                std_err(a.sum.y, a.sum2.y, n),
+                std_err(a.sum.z, a.sum2.z, n),
             )
             .as_vec3(),
         );
-        let mean_l = st.lum / n;
-        let se_l = se(st.lum, st.lum2);
-        se_sum += se_l;
-        if mean_l > 1e-6 {
-            rel_sum += se_l / mean_l;
-            rel_n += 1;
-        }
     }
     Ok(ReferenceImage {
         width: s.width,
@@ -257,18 +392,16 @@ fn render_in_pool(
         radiance,
         std_error,
         spp,
+        passes,
+        noise_target: s.noise,
         seed: s.seed,
         visibility: s.visibility,
         seconds: start.elapsed().as_secs_f64(),
         bvh_seconds,
         samples_per_sec: total as f64 / render_secs.max(1e-9),
         rejected_samples: rejected.into_inner(),
-        mean_rel_std_error: if rel_n > 0 {
-            rel_sum / rel_n as f64
-        } else {
-            0.0
-        },
-        mean_std_error: se_sum / (w * h) as f64,
+        mean_rel_std_error,
+        mean_std_error,
     })
 }
 
