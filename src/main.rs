@@ -8,6 +8,7 @@ use specula::internals::env::ibl::{DiffuseMode, Ibl, IblSettings};
 use specula::internals::error::{Error, Result};
 use specula::internals::render::{RenderOptions, Stats};
 use specula::internals::scene::{self, Geometry, Scene};
+use specula::internals::shade::ibl_fis::IblMode;
 use specula::internals::shade::{DebugView, ImageLight};
 use specula::internals::{output, render, resolve};
 use std::fmt;
@@ -258,6 +259,11 @@ struct RenderArgs {
     /// instead of the split sum: slow, converges to the path-traced reference.
     #[arg(long, default_value_t = 0)]
     ibl_mc: u32,
+    /// Image-light quality: `fast` (split sum, the default), `fis:N` (filtered importance
+    /// sampling of the prefiltered cube, N fixed GGX samples per pixel, no noise; `fis` is
+    /// fis:8) or `mc:N` (Monte Carlo, N random samples; as --ibl-mc N).
+    #[arg(long = "ibl", value_parser = IblMode::parse)]
+    ibl_mode: Option<IblMode>,
     /// Switch off every work-skipping optimisation (mesh culling, hierarchical depth, light
     /// culling, shader specialisation, background skip) — same image, more work.
     #[arg(long)]
@@ -574,6 +580,17 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         ssaa: a.ssaa,
         ibl_mc_samples: a.ibl_mc,
         ..base
+    };
+    let opts = match a.ibl_mode {
+        None => opts,
+        Some(m) => {
+            let (fis, mc) = m.samples();
+            RenderOptions {
+                ibl_fis_samples: fis,
+                ibl_mc_samples: mc.max(a.ibl_mc),
+                ..opts
+            }
+        }
     };
     let light = ibl.as_ref().map(|i| i as &dyn ImageLight);
     let mut last: Option<(render::Frame, Stats)> = None;

@@ -94,6 +94,9 @@ pub struct RenderOptions {
     /// Image light by per-pixel importance sampling with this many samples instead of the
     /// split sum (0: split sum).
     pub ibl_mc_samples: u32,
+    /// Image light by filtered importance sampling of the prepared cube with this many
+    /// fixed GGX samples per pixel (0: split sum; `ibl_mc_samples` wins when both are set).
+    pub ibl_fis_samples: u32,
 }
 
 impl Default for RenderOptions {
@@ -114,6 +117,7 @@ impl RenderOptions {
         debug: DebugView::Off,
         ssaa: 1,
         ibl_mc_samples: 0,
+        ibl_fis_samples: 0,
     };
     /// Every skip off except back-face culling, which decides what is visible: the
     /// reference point for "skips change no pixel".
@@ -127,6 +131,7 @@ impl RenderOptions {
         debug: DebugView::Off,
         ssaa: 1,
         ibl_mc_samples: 0,
+        ibl_fis_samples: 0,
     };
 }
 
@@ -255,6 +260,10 @@ fn render_once(
                 seed: 0,
                 geometry: scene.geometry,
             }),
+        },
+        fis: match (opts.ibl_fis_samples, ibl.and_then(|l| l.prepared())) {
+            (0, _) | (_, None) => None,
+            (n, Some(l)) => Some(crate::shade::ibl_fis::FisIbl::new(l, n)),
         },
     };
     stats.variant = Some(ctx.variant);

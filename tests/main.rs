@@ -13,6 +13,7 @@ mod gltf;
 mod gltf_gen;
 #[cfg(feature = "gpu")]
 mod gpu;
+mod ibl_fis;
 mod ibl_mc;
 mod layers;
 mod pathtrace;

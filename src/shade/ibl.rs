@@ -156,4 +156,7 @@ impl ImageLight for Ibl {
     fn geometry(&self) -> crate::brdf::Geometry {
         self.settings().geometry
     }
+    fn prepared(&self) -> Option<&Ibl> {
+        Some(self)
+    }
 }

@@ -12,7 +12,8 @@
 //!
 //! The files: [`tile`] runs this shader over a tile's visibility buffer (light lists,
 //! background spans, debug overlays); [`materials`] holds the material table it gathers
-//! from; [`ibl`] is the split-sum image light and [`ibl_mc`] the importance-sampled one;
+//! from; [`ibl`] is the split-sum image light, [`ibl_fis`] its filtered-importance-sampled
+//! refinement and [`ibl_mc`] the Monte Carlo one;
 //! [`tile_lights`] culls lights per tile; [`debug`] names the debug views.
 //!
 //! No NaN or Inf leaves this module: a lane whose result is not finite is written as 0
@@ -20,6 +21,7 @@
 
 pub mod debug;
 pub mod ibl;
+pub mod ibl_fis;
 pub mod ibl_mc;
 pub mod materials;
 pub mod tile;
@@ -56,6 +58,10 @@ pub trait ImageLight: Sync {
     /// The geometry term the image light was prepared for (its DFG table); a frame's
     /// scene must use the same one.
     fn geometry(&self) -> brdf::Geometry;
+    /// The prepared split-sum data, when this image light has it (what [`ibl_fis`] reads).
+    fn prepared(&self) -> Option<&crate::env::Ibl> {
+        None
+    }
 }
 
 /// What the shader needs for a frame.
@@ -93,6 +99,8 @@ pub struct ShadeCtx<'a> {
     pub variant: Variant,
     /// Importance-sampled image light instead of the split sum (when set).
     pub mc: Option<ibl_mc::McIbl<'a>>,
+    /// Filtered importance sampling of the prepared cube instead of the split sum (when set).
+    pub fis: Option<ibl_fis::FisIbl<'a>>,
 }
 
 /// The shader variants compiled (const generics): each drops the code a scene does not
@@ -309,12 +317,13 @@ impl<'a> ShadeCtx<'a> {
             }
         }
         if let (true, Some(ibl), true) = (IBL, self.environment, self.env_lighting) {
-            let e = match &self.mc {
-                Some(mc) => {
+            let e = match (&self.mc, &self.fis) {
+                (Some(mc), _) => {
                     let row = y * self.width + x;
                     mc.shade8(&params, n, v, std::array::from_fn(|i| row + i as u32))
                 }
-                None => ibl.shade8(&params, n, v, surf.nv),
+                (None, Some(fis)) => fis.shade8(&params, n, v, surf.nv),
+                (None, None) => ibl.shade8(&params, n, v, surf.nv),
             };
             // Occlusion (textured variant; 1 otherwise) dims the image light only.
             c += if TEX { e * ao } else { e };

@@ -1,0 +1,297 @@
+//! Filtered importance sampling (FIS) of the image light: the glossy mode between the split
+//! sum and Monte Carlo, deterministic (no noise), a few cube lookups per pixel.
+//!
+//! Takes: the prepared [`Ibl`] (its radiance cube with its full mip chain, its DFG table and
+//! irradiance), a sample count N and per pixel the material, n and v. Produces: outgoing
+//! radiance towards v, with the split sum's diffuse term and energy bookkeeping but the
+//! specular radiance integrated over the *actual* lobe for this view:
+//!
+//! ```text
+//! h_i    = GGX visible normal for (v, α) at the fixed point u_i   (Dupuy & Benyoub 2023)
+//! l_i    = reflect(−v, h_i),  pdf_i = G1(v) D(h_i) / (4 n·v)
+//! lod_i  = ½ log2(Ω_s / Ω_texel),  Ω_s = 1 / (N pdf_i),  Ω_texel = 4π / (6 face²)
+//! w_i    = Vis(n·v, n·l_i) (n·l_i)                 (∝ f cos / pdf without D and F)
+//! spec   = Σ w_i L(l_i, lod_i) / Σ w_i              (the radiance the lobe sees)
+//! out    = spec · E · comp + c_diff · E_irr/π · (1 − E·comp)    (as [`Ibl::shade8`])
+//! ```
+//!
+//! Why this way: the split sum's prefiltered cube assumes n = v = r, so the lobe it reads
+//! is round and centred on r; at grazing view the true lobe is stretched and pulled off r
+//! (polished metals at silhouettes, a flat floor seen at a low angle), which the dominant
+//! direction only partly mends. FIS (Křivánek & Colbert 2008) follows the true lobe with
+//! visible-normal samples and hides the few-sample noise by reading each sample from the
+//! mip level whose texel covers the sample's share of the lobe (Ω_s). The points u_i are
+//! one fixed 2D pattern (a Hammersley set, φ stratified), the same for every pixel, so the
+//! image has no noise and is the same for every thread count. The ratio Σ w L / Σ w
+//! normalises the weights: a constant environment gives exactly the split sum's white
+//! furnace answer for any N (F and the normalisation stay the DFG table's, measured and
+//! exact), and the error left is in the lobe's *shape*, which is what N buys.
+//! Measured (tests/ibl_fis.rs, `spheres` 96×54 at pixel centres, against a reference of
+//! noise 0.0195): split sum FLIP 0.131; FIS 2/8/32 samples 0.119/0.131/0.114 without lod
+//! bias, 0.148/0.169/0.145 with Colbert's +1 bias (too blurry: the mips are box filtered,
+//! wider than the lobe share they stand for), so there is none.
+//! [`FisIbl::shade`] is the scalar twin, sample for sample.
+
+use crate::brdf::{self, BrdfParams, BrdfParams8, Geometry, KMode, shading_nv};
+use crate::env::Ibl;
+use crate::simd::{F8, V3x8, select, splat};
+use glam::Vec3;
+use std::f32::consts::{PI, TAU};
+
+/// The most samples per pixel (the pattern is fixed per frame, the cost is linear in N).
+pub const MAX_SAMPLES: u32 = 256;
+
+/// The FIS image light of a frame.
+pub struct FisIbl<'a> {
+    pub ibl: &'a Ibl,
+    /// The scene's geometry term (the image light's).
+    pub geometry: Geometry,
+    /// Per sample: (cos φ, sin φ, u2).
+    pattern: Vec<(f32, f32, f32)>,
+    /// log2 of the texel solid angle at mip 0.
+    log2_texel: f32,
+    max_lod: f32,
+}
+
+/// Van der Corput radical inverse in base 2.
+fn radical_inverse(i: u32) -> f32 {
+    i.reverse_bits() as f32 * (1.0 / 4_294_967_296.0)
+}
+
+impl<'a> FisIbl<'a> {
+    /// `samples` in 1..=[`MAX_SAMPLES`] (clamped).
+    pub fn new(ibl: &'a Ibl, samples: u32) -> Self {
+        let n = samples.clamp(1, MAX_SAMPLES);
+        let pattern = (0..n)
+            .map(|i| {
+                let phi = TAU * (i as f32 + 0.5) / n as f32;
+                let u2 = (radical_inverse(i) + 0.5 / n as f32).fract();
+                (phi.cos(), phi.sin(), u2)
+            })
+            .collect();
+        let (face, levels) = ibl.cubes().map_or((1, 1), |c| {
+            (c.radiance.levels[0].size.max(1), c.radiance.levels.len())
+        });
+        let texel = 4.0 * PI / (6.0 * (face * face) as f32);
+        Self {
+            ibl,
+            geometry: ibl.settings().geometry,
+            pattern,
+            log2_texel: texel.log2(),
+            max_lod: (levels - 1) as f32,
+        }
+    }
+
+    pub fn samples(&self) -> u32 {
+        self.pattern.len() as u32
+    }
+
+    /// Outgoing radiance towards `v` for one pixel; scalar twin of [`Self::shade8`].
+    pub fn shade(&self, p: &BrdfParams, n: Vec3, v: Vec3) -> Vec3 {
+        let Some(cubes) = self.ibl.cubes() else {
+            return self.ibl.shade(p, n, v);
+        };
+        let nv = shading_nv(n.dot(v));
+        let alpha = p.alpha;
+        let k = brdf::smith_k(p.roughness, KMode::Ibl);
+        let gv = brdf::geometry_view(self.geometry, nv, k, alpha);
+        let g1v = brdf::smith_g1(nv, alpha);
+        // Frame around n (Duff et al. 2017).
+        let sign = 1.0f32.copysign(n.z);
+        let a = -1.0 / (sign + n.z);
+        let b = n.x * n.y * a;
+        let t = Vec3::new(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
+        let bt = Vec3::new(b, sign + n.y * n.y * a, -n.y);
+        let vl = Vec3::new(v.dot(t), v.dot(bt), nv);
+        let vs = Vec3::new(alpha * vl.x, alpha * vl.y, vl.z).normalize_or_zero();
+        let n_s = self.pattern.len() as f32;
+        let (mut sum, mut wsum) = (Vec3::ZERO, 0.0f32);
+        for &(c, s, u2) in &self.pattern {
+            let z = (1.0 - u2).mul_add(1.0 + vs.z, -vs.z);
+            let st = (1.0 - z * z).max(0.0).sqrt();
+            let hs = Vec3::new(st * c + vs.x, st * s + vs.y, z + vs.z);
+            let h = Vec3::new(alpha * hs.x, alpha * hs.y, hs.z.max(0.0)).normalize_or_zero();
+            let vh = vl.dot(h);
+            let l = h * (2.0 * vh) - vl;
+            let nl = l.z;
+            if nl <= 0.0 {
+                continue;
+            }
+            let w = brdf::geometry_vis_view(self.geometry, gv, nv, nl, k, alpha) * nl;
+            let pdf = g1v * brdf::ggx_d(h.z, alpha) / (4.0 * nv);
+            let lod =
+                (0.5 * (-(pdf * n_s).max(1e-30).log2() - self.log2_texel)).clamp(0.0, self.max_lod);
+            let lw = t * l.x + bt * l.y + n * l.z;
+            sum += cubes.radiance.sample(lw, lod) * w;
+            wsum += w;
+        }
+        let spec = if wsum > 0.0 {
+            sum / wsum
+        } else {
+            self.ibl.specular(n * (2.0 * n.dot(v)) - v, p.roughness)
+        };
+        let (a, b) = self.ibl.dfg(nv, p.roughness);
+        let irr = self.ibl.irradiance(n);
+        let inv_ess = if self.ibl.settings().multiscatter {
+            1.0 / (a + b).max(1e-4) - 1.0
+        } else {
+            0.0
+        };
+        let fb = p.f90 * b;
+        let chan = |f0: f32, c: f32, l: f32, e_irr: f32| {
+            let ec = f0.mul_add(a, fb) * f0.mul_add(inv_ess, 1.0);
+            let out = l.mul_add(
+                ec,
+                c * e_irr * std::f32::consts::FRAC_1_PI * (1.0 - ec).max(0.0),
+            );
+            if out.is_nan() { 0.0 } else { out }
+        };
+        Vec3::new(
+            chan(p.f0.x, p.diffuse.x, spec.x, irr.x),
+            chan(p.f0.y, p.diffuse.y, spec.y, irr.y),
+            chan(p.f0.z, p.diffuse.z, spec.z, irr.z),
+        )
+    }
+
+    /// [`Self::shade`], 8 lanes (`nv` is the clamped n·v).
+    pub fn shade8(&self, p: &BrdfParams8, n: V3x8, v: V3x8, nv: F8) -> V3x8 {
+        let Some(cubes) = self.ibl.cubes() else {
+            return self.ibl.shade8(p, n, v, nv);
+        };
+        let alpha = p.alpha;
+        let k = p.roughness * p.roughness * splat(0.5); // smith_k(_, Ibl) = α/2
+        let gv = brdf::geometry_view8(self.geometry, nv, k, alpha);
+        let g1v = brdf::smith_g1_8(nv, alpha);
+        let sign = select(n.z.simd_ge(F8::ZERO), F8::ONE, -F8::ONE);
+        let a = -F8::ONE / (sign + n.z);
+        let b = n.x * n.y * a;
+        let t = V3x8::new(sign * n.x * n.x * a + F8::ONE, sign * b, -sign * n.x);
+        let bt = V3x8::new(b, n.y * n.y * a + sign, -n.y);
+        let (vx, vy, vz) = (v.dot(t), v.dot(bt), nv);
+        let vs = V3x8::new(alpha * vx, alpha * vy, vz).normalize_or_zero();
+        let n_s = splat(self.pattern.len() as f32);
+        let inv_ln2 = splat(std::f32::consts::LOG2_E);
+        let mut sum = V3x8::zero();
+        let mut wsum = F8::ZERO;
+        for &(c, s, u2) in &self.pattern {
+            let z = splat(1.0 - u2).mul_add(F8::ONE + vs.z, -vs.z);
+            let st = (F8::ONE - z * z).max(F8::ZERO).sqrt();
+            let hs = V3x8::new(
+                st.mul_add(splat(c), vs.x),
+                st.mul_add(splat(s), vs.y),
+                z + vs.z,
+            );
+            let h = V3x8::new(alpha * hs.x, alpha * hs.y, hs.z.max(F8::ZERO)).normalize_or_zero();
+            let vh = vx * h.x + vy * h.y + vz * h.z;
+            let two_vh = splat(2.0) * vh;
+            let (lx, ly, lz) = (h.x * two_vh - vx, h.y * two_vh - vy, h.z * two_vh - vz);
+            let ok = lz.simd_gt(F8::ZERO);
+            if crate::simd::mask_bits(ok) == 0 {
+                continue;
+            }
+            let nl = select(ok, lz, F8::ONE);
+            let w = select(
+                ok,
+                brdf::geometry_vis_view8(self.geometry, gv, nv, nl, k, alpha) * nl,
+                F8::ZERO,
+            );
+            let pdf = g1v * brdf::ggx_d8(h.z, alpha) / (splat(4.0) * nv);
+            let lod = (splat(0.5)
+                * (-((pdf * n_s).max(splat(1e-30)).ln() * inv_ln2) - splat(self.log2_texel)))
+            .max(F8::ZERO)
+            .min(splat(self.max_lod));
+            let lw = t * lx + bt * ly + n * lz;
+            sum = cubes.radiance.sample8(lw, lod).mul_add(w, sum);
+            wsum += w;
+        }
+        let has = wsum.simd_gt(F8::ZERO);
+        let fallback = self
+            .ibl
+            .specular8(n * (splat(2.0) * n.dot(v)) - v, p.roughness);
+        let inv_w = F8::ONE / select(has, wsum, F8::ONE);
+        let spec = V3x8::select(has, sum * inv_w, fallback);
+        let (a, b) = self.ibl.dfg8(nv, p.roughness);
+        let irr = self.ibl.irradiance8(n);
+        let inv_ess = if self.ibl.settings().multiscatter {
+            F8::ONE / (a + b).max(splat(1e-4)) - F8::ONE
+        } else {
+            F8::ZERO
+        };
+        let inv_pi = splat(std::f32::consts::FRAC_1_PI);
+        let fb = p.f90 * b;
+        let chan = |f0: F8, c: F8, l: F8, e_irr: F8| {
+            let ec = f0.mul_add(a, fb) * f0.mul_add(inv_ess, F8::ONE);
+            let wd = (F8::ONE - ec).max(F8::ZERO);
+            let out = l.mul_add(ec, c * e_irr * inv_pi * wd);
+            select(out.simd_eq(out), out, F8::ZERO)
+        };
+        V3x8::new(
+            chan(p.f0.x, p.diffuse.x, spec.x, irr.x),
+            chan(p.f0.y, p.diffuse.y, spec.y, irr.y),
+            chan(p.f0.z, p.diffuse.z, spec.z, irr.z),
+        )
+    }
+}
+
+/// How the image light is integrated: the quality setting `--ibl fast|fis[:N]|mc[:N]`
+/// (TOML `[render] ibl`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IblMode {
+    /// The split sum (the default).
+    Fast,
+    /// Filtered importance sampling with N fixed samples per pixel ([`FisIbl`]).
+    Fis(u32),
+    /// Monte Carlo with N random samples per pixel ([`super::ibl_mc::McIbl`]).
+    Mc(u32),
+}
+
+/// Samples of `fis` without a count: the bench's "high" point (see docs/quality.md).
+pub const FIS_DEFAULT_SAMPLES: u32 = 8;
+/// Samples of `mc` without a count.
+pub const MC_DEFAULT_SAMPLES: u32 = 64;
+
+impl IblMode {
+    /// `fast`, `fis`, `fis:N`, `mc`, `mc:N` (N ≥ 1; FIS at most [`MAX_SAMPLES`]).
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let (name, n) = match s.split_once(':') {
+            Some((a, b)) => (a, Some(b)),
+            None => (s, None),
+        };
+        let count = |default: u32, max: u32| -> Result<u32, String> {
+            match n {
+                None => Ok(default),
+                Some(t) => match t.trim().parse::<u32>() {
+                    Ok(v) if (1..=max).contains(&v) => Ok(v),
+                    _ => Err(format!(
+                        "image-light mode '{s}': the sample count must be in 1..={max}"
+                    )),
+                },
+            }
+        };
+        match name.trim() {
+            "fast" if n.is_none() => Ok(Self::Fast),
+            "fis" => count(FIS_DEFAULT_SAMPLES, MAX_SAMPLES).map(Self::Fis),
+            "mc" => count(MC_DEFAULT_SAMPLES, 1 << 20).map(Self::Mc),
+            _ => Err(format!(
+                "unknown image-light mode '{s}' (use fast, fis, fis:N, mc or mc:N)"
+            )),
+        }
+    }
+
+    /// (FIS samples, MC samples) for the render options (0: off).
+    pub fn samples(self) -> (u32, u32) {
+        match self {
+            Self::Fast => (0, 0),
+            Self::Fis(n) => (n, 0),
+            Self::Mc(n) => (0, n),
+        }
+    }
+
+    pub fn name(self) -> String {
+        match self {
+            Self::Fast => "fast".into(),
+            Self::Fis(n) => format!("fis:{n}"),
+            Self::Mc(n) => format!("mc:{n}"),
+        }
+    }
+}

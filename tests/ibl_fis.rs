@@ -1,0 +1,206 @@
+//! The filtered-importance-sampled image light: lanes equal the scalar twin, a constant
+//! environment gives the split sum's answer exactly (the ratio estimator), the mode parses,
+//! and on a glossy scene it is closer to the path tracer than the split sum.
+
+use crate::common::{Rng, builtin};
+use glam::Vec3;
+use specula::internals::brdf::{BrdfParams, BrdfParams8, Geometry};
+use specula::internals::env::ibl::{Ibl, IblSettings};
+use specula::internals::pathtrace::{ReferenceSettings, render_reference};
+use specula::internals::render::{self, RenderOptions};
+use specula::internals::scene::EnvSource;
+use specula::internals::shade::ibl_fis::{FisIbl, IblMode};
+use specula::internals::simd::V3x8;
+
+fn ibl_for(scene: &str, geometry: Geometry) -> Ibl {
+    let s = builtin(scene, 8, 8);
+    Ibl::uncached(
+        &s.environment,
+        &IblSettings {
+            face_size: 32,
+            prefilter_samples: 64,
+            geometry,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn fis_lanes_equal_the_scalar_twin() {
+    let mut rng = Rng(9);
+    for g in Geometry::ALL {
+        let ibl = ibl_for("bunny", g);
+        for samples in [1, 4, 16] {
+            let fis = FisIbl::new(&ibl, samples);
+            for _ in 0..20 {
+                let mats: [BrdfParams; 8] = std::array::from_fn(|_| {
+                    BrdfParams::new(
+                        Vec3::new(rng.f32(), rng.f32(), rng.f32()),
+                        rng.f32().round(),
+                        rng.f32(),
+                        0.5,
+                    )
+                });
+                // Normals all round the sphere (both signs of z: the frame's two branches),
+                // views from head-on to grazing, some below the horizon (clamped n·v).
+                let n: [Vec3; 8] = std::array::from_fn(|_| {
+                    Vec3::new(
+                        rng.range(-1.0, 1.0),
+                        rng.range(-1.0, 1.0),
+                        rng.range(-1.0, 1.0),
+                    )
+                    .normalize()
+                });
+                let v: [Vec3; 8] = std::array::from_fn(|i| {
+                    (n[i] * rng.range(-0.1, 1.0)
+                        + Vec3::new(
+                            rng.range(-1.0, 1.0),
+                            rng.range(-1.0, 1.0),
+                            rng.range(-1.0, 1.0),
+                        ))
+                    .normalize()
+                });
+                let nv = specula::internals::brdf::shading_nv8(
+                    V3x8::from_lanes(n).dot(V3x8::from_lanes(v)),
+                );
+                let out = fis.shade8(
+                    &BrdfParams8::from_lanes(&mats),
+                    V3x8::from_lanes(n),
+                    V3x8::from_lanes(v),
+                    nv,
+                );
+                for i in 0..8 {
+                    let s = fis.shade(&mats[i], n[i], v[i]);
+                    let l = out.lane(i);
+                    assert!(l.is_finite() && l.min_element() >= 0.0, "{l:?}");
+                    // Same samples and lods; differences are f32 rounding (FMA order, wide's
+                    // ln polynomial in the lod) amplified where a sample reads the sun:
+                    // measured up to 5e-3 relative here.
+                    let e = ((l - s).abs() / s.max(Vec3::splat(1e-2))).max_element();
+                    assert!(
+                        e < 2e-2,
+                        "{g:?} N={samples} lane {i}: {l:?} vs scalar {s:?}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn fis_is_the_split_sum_under_a_constant_environment() {
+    // A uniform map has no cube: FIS falls back to the split sum exactly. A constant map
+    // *with* a cube (a flat equirect) gives the split sum's energy for any N because the
+    // radiance ratio Σ w L / Σ w is then the constant.
+    let mut s = builtin("spheres", 8, 8);
+    let dir = std::env::temp_dir().join("specula_fis_flat");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("flat.exr");
+    let flat = vec![Vec3::splat(0.75); 64 * 32];
+    specula::internals::output::write_exr(&path, 64, 32, &flat).unwrap();
+    s.environment.source = EnvSource::Map(path);
+    let ibl = Ibl::uncached(
+        &s.environment,
+        &IblSettings {
+            face_size: 16,
+            prefilter_samples: 64,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut rng = Rng(3);
+    for n_samples in [1, 3, 8] {
+        let fis = FisIbl::new(&ibl, n_samples);
+        for _ in 0..200 {
+            let p = BrdfParams::new(
+                Vec3::new(rng.f32(), rng.f32(), rng.f32()),
+                rng.f32().round(),
+                rng.f32(),
+                0.5,
+            );
+            let n = Vec3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            )
+            .normalize();
+            let v = (n + Vec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), 0.1)).normalize();
+            let a = fis.shade(&p, n, v);
+            let b = ibl.shade(&p, n, v);
+            // Both read cubes of a constant map (trilinear of equal texels): f32 rounding.
+            assert!(
+                ((a - b).abs() / b.max(Vec3::splat(1e-3))).max_element() < 2e-3,
+                "{a:?} vs split sum {b:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn ibl_mode_parses_and_rejects() {
+    assert_eq!(IblMode::parse("fast"), Ok(IblMode::Fast));
+    assert_eq!(IblMode::parse("fis"), Ok(IblMode::Fis(8)));
+    assert_eq!(IblMode::parse("fis:4"), Ok(IblMode::Fis(4)));
+    assert_eq!(IblMode::parse("mc:16"), Ok(IblMode::Mc(16)));
+    assert_eq!(IblMode::Fis(4).name(), "fis:4");
+    for bad in [
+        "",
+        "fis:0",
+        "fis:x",
+        "fis:100000",
+        "fast:2",
+        "split",
+        "mc:-1",
+    ] {
+        let e = IblMode::parse(bad).unwrap_err();
+        assert!(e.contains(bad), "{bad}: {e}");
+    }
+}
+
+#[test]
+fn fis_is_closer_to_the_reference_than_the_split_sum() {
+    let (w, h) = (96, 54);
+    let mut s = builtin("spheres", w, h);
+    s.lights.clear();
+    let ibl = Ibl::uncached(
+        &s.environment,
+        &IblSettings {
+            face_size: 64,
+            prefilter_samples: 64,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let set = ReferenceSettings {
+        visibility: false,
+        pixel_centres: true,
+        noise: Some(0.02),
+        ..ReferenceSettings::for_scene(&s, 4096)
+    };
+    let reference = render_reference(&s, ibl.env_map(), &set, false).unwrap();
+    let flip = |opts: RenderOptions| {
+        let (f, _) = render::render(&s, w, h, Some(&ibl), opts);
+        specula::internals::compare::compare(&reference.radiance, &f.linear(), w, h)
+            .unwrap()
+            .0
+            .flip_mean
+    };
+    let fast = flip(RenderOptions::default());
+    let fis: Vec<f64> = [2, 8, 32]
+        .iter()
+        .map(|&n| {
+            flip(RenderOptions {
+                ibl_fis_samples: n,
+                ..Default::default()
+            })
+        })
+        .collect();
+    println!(
+        "spheres {w}x{h} pixel centres, reference noise {:.4}: split sum FLIP {fast:.4}, fis 2/8/32 {fis:?}",
+        reference.mean_rel_std_error
+    );
+    // Measured (reference noise 0.0195): split sum 0.131, fis 2/8/32 0.119/0.131/0.114.
+    // The fixed pattern is not monotonic in N; 32 samples must beat the split sum.
+    assert!(fis[2] < fast - 0.01, "{fast} vs {fis:?}");
+}
