@@ -11,6 +11,7 @@ fn tiny() -> Config {
         width: 64,
         height: 36,
         ref_spp: 4,
+        ref_noise: None,
         runs: 1,
         scenes: vec![SceneSpec::new("lights", None)],
         knobs: Knobs {
@@ -20,6 +21,7 @@ fn tiny() -> Config {
             multiscatter: vec![],
             ssaa: vec![1, 2],
             ibl_mc_samples: vec![],
+            ibl_fis_samples: vec![],
         },
         skips: false,
         gpu: false,
@@ -107,4 +109,34 @@ fn pareto_front_on_hand_made_points() {
     assert!(pareto_front(&[]).is_empty());
     // Equal points dominate neither each other: both stay.
     assert_eq!(pareto_front(&[(1.0, 1.0), (1.0, 1.0)]), vec![0, 1]);
+}
+
+#[test]
+fn tiny_bench_with_a_noise_target_states_the_two_seed_floor() {
+    let dir = std::env::temp_dir().join(format!("specula-bench-floor-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let config = Config {
+        ref_spp: 256,
+        ref_noise: Some(0.3),
+        ..tiny()
+    };
+    let res = run_config(&config, &dir, "specula bench (test)").unwrap();
+    let r = &res.refs[0];
+    assert_eq!(r.noise_target, Some(0.3));
+    assert!(r.mean_rel_std_error <= 0.3 && r.spp % 16 == 0, "{r:?}");
+    let floor = r.floor_flip.expect("two seeds give a floor");
+    assert!(floor > 0.0 && floor < 0.5, "{floor}");
+    // Both seeds are cached under their own names.
+    assert!(dir.join("refs/lights-none-64x36-256-n0.3.exr").exists());
+    assert!(dir.join("refs/lights-none-64x36-256-n0.3-s1.exr").exists());
+    let md = std::fs::read_to_string(dir.join("results.md")).unwrap();
+    assert!(md.contains("two-seed FLIP floor"), "{md}");
+    let again = run_config(&config, &dir, "specula bench (test)").unwrap();
+    assert_eq!(
+        again.refs[0].floor_flip,
+        Some(floor),
+        "the same from the cache"
+    );
+    assert_eq!(again.refs[0].seconds, None);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -87,6 +87,8 @@ pub struct Knobs {
     pub multiscatter: Vec<bool>,
     pub ssaa: Vec<u32>,
     pub ibl_mc_samples: Vec<u32>,
+    /// Filtered importance sampling (`--ibl fis:N`).
+    pub ibl_fis_samples: Vec<u32>,
 }
 
 /// The resolutions, triangle counts and thread counts of the scaling runs.
@@ -118,8 +120,11 @@ pub struct Config {
     /// Size of the error sweeps, the skips and the lavapipe comparison.
     pub width: u32,
     pub height: u32,
-    /// Samples per pixel of the references.
+    /// Samples per pixel of the references: the cap when `ref_noise` is set.
     pub ref_spp: u32,
+    /// References render progressively to this mean relative standard error (two seeds:
+    /// the second gives the FLIP floor); `None`: `ref_spp` samples, one seed.
+    pub ref_noise: Option<f64>,
     /// Timed runs per measurement (the median is reported).
     pub runs: usize,
     pub scenes: Vec<SceneSpec>,
@@ -155,7 +160,8 @@ impl Config {
             quick: true,
             width: 480,
             height: 270,
-            ref_spp: 64,
+            ref_spp: 256,
+            ref_noise: Some(0.08),
             runs: 3,
             scenes: Self::default_scenes(),
             knobs: Knobs {
@@ -165,6 +171,7 @@ impl Config {
                 multiscatter: vec![false, true],
                 ssaa: vec![1, 2],
                 ibl_mc_samples: vec![16, 64],
+                ibl_fis_samples: vec![4],
             },
             skips: true,
             gpu: true,
@@ -192,7 +199,8 @@ impl Config {
             quick: false,
             width: 960,
             height: 540,
-            ref_spp: 256,
+            ref_spp: 1024,
+            ref_noise: Some(0.04),
             runs: 7,
             scenes: Self::default_scenes(),
             knobs: Knobs {
@@ -202,6 +210,7 @@ impl Config {
                 multiscatter: vec![false, true],
                 ssaa: vec![1, 2, 3],
                 ibl_mc_samples: vec![16, 64, 256],
+                ibl_fis_samples: vec![2, 8, 32],
             },
             skips: true,
             gpu: true,
@@ -261,6 +270,11 @@ pub struct RefInfo {
     pub height: u32,
     pub spp: u32,
     pub mean_rel_std_error: f64,
+    /// The noise target it was rendered to, if any.
+    pub noise_target: Option<f64>,
+    /// FLIP mean between this reference and an independent one (another seed, same
+    /// settings): the floor no renderer's error against it can go below.
+    pub floor_flip: Option<f64>,
     pub path: PathBuf,
     /// Render time in seconds, or `None` when read from the cache.
     pub seconds: Option<f64>,

@@ -125,6 +125,7 @@ const KNOB_COLOURS: &[(&str, RGBColor)] = &[
     ("multiscatter", RGBColor(148, 103, 189)),
     ("ssaa", RGBColor(140, 86, 75)),
     ("ibl_mc_samples", RGBColor(227, 119, 194)),
+    ("ibl_fis_samples", RGBColor(23, 190, 207)),
 ];
 
 /// Time against FLIP for one scene's sweep, its Pareto front and lavapipe.

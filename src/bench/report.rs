@@ -301,16 +301,19 @@ pub fn markdown(config: &Config, machine: &Machine, command_line: &str, res: &Re
     }
     s.push('\n');
 
-    s.push_str("## References\n\n| scene | size | spp | mean rel. std. error | render |\n|---|---|---|---|---|\n");
+    s.push_str("## References\n\nPath traced, visibility off. The floor is the FLIP mean between two references of different seeds at the same settings: no error measured against a reference can be trusted below it.\n\n| scene | size | spp | noise target | mean rel. std. error | two-seed FLIP floor | render |\n|---|---|---|---|---|---|---|\n");
     for r in &res.refs {
         let _ = writeln!(
             s,
-            "| {} | {}x{} | {} | {:.4} | {} |",
+            "| {} | {}x{} | {} | {} | {:.4} | {} | {} |",
             r.scene,
             r.width,
             r.height,
             r.spp,
+            r.noise_target.map_or_else(|| "-".into(), |t| t.to_string()),
             r.mean_rel_std_error,
+            r.floor_flip
+                .map_or_else(|| "-".into(), |f| format!("{f:.4}")),
             r.seconds
                 .map(|x| format!("{x:.1} s"))
                 .unwrap_or_else(|| "cached".into())
@@ -458,6 +461,7 @@ pub fn summary(config: &Config, machine: &Machine, command_line: &str, res: &Res
             json!({
                 "scene": r.scene, "width": r.width, "height": r.height, "spp": r.spp,
                 "mean_rel_std_error": r.mean_rel_std_error,
+                "noise_target": r.noise_target, "floor_flip": r.floor_flip,
                 "path": r.path.display().to_string(),
             })
         })

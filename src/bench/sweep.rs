@@ -28,59 +28,106 @@ pub fn bar(n: u64, msg: &str, show: bool) -> ProgressBar {
     pb
 }
 
-/// Where the reference of `label` at `w×h` and `spp` is cached.
-pub fn reference_path(out: &Path, label: &str, w: u32, h: u32, spp: u32) -> PathBuf {
-    out.join("refs").join(format!("{label}-{w}x{h}-{spp}.exr"))
+/// Where the reference of `label` at `w×h`, `spp` (the cap with a noise target) and `seed`
+/// is cached.
+pub fn reference_path(
+    out: &Path,
+    label: &str,
+    w: u32,
+    h: u32,
+    spp: u32,
+    noise: Option<f64>,
+    seed: u64,
+) -> PathBuf {
+    let n = noise.map_or_else(String::new, |t| format!("-n{t}"));
+    let s = if seed == 0 {
+        String::new()
+    } else {
+        format!("-s{seed}")
+    };
+    out.join("refs")
+        .join(format!("{label}-{w}x{h}-{spp}{n}{s}.exr"))
 }
 
-/// The path-traced reference of `scene` (visibility off: the rasterizer's integral) at the
-/// scene's image size: read from `out/refs/` when there, else rendered and written there
-/// with its noise JSON.
-pub fn reference(
+/// One cached reference image: (pixels, spp, mean rel. std. error, render seconds).
+fn reference_seed(
     scene: &Scene,
     label: &str,
     spp: u32,
+    noise: Option<f64>,
+    seed: u64,
     out: &Path,
     progress: bool,
-) -> Result<(Vec<Vec3>, RefInfo)> {
+) -> Result<(Vec<Vec3>, u32, f64, Option<f64>, PathBuf)> {
     let (w, h) = (scene.image.width, scene.image.height);
-    let path = reference_path(out, label, w, h, spp);
-    let noise = crate::pathtrace::noise_path(&path);
-    if path.exists() && noise.exists() {
+    let path = reference_path(out, label, w, h, spp, noise, seed);
+    let noise_file = crate::pathtrace::noise_path(&path);
+    if path.exists() && noise_file.exists() {
         let (rw, rh, px, _) = crate::output::read_image(&path)?;
-        let text = std::fs::read_to_string(&noise).map_err(|e| Error::file(&noise, e))?;
+        let text = std::fs::read_to_string(&noise_file).map_err(|e| Error::file(&noise_file, e))?;
         let json: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| Error::file(&noise, e))?;
+            serde_json::from_str(&text).map_err(|e| Error::file(&noise_file, e))?;
         let rel = json["mean_rel_std_error"].as_f64();
+        let got = json["spp"].as_u64().unwrap_or(spp as u64) as u32;
         if let (true, Some(rel)) = ((rw, rh) == (w, h), rel) {
-            let info = RefInfo {
-                scene: label.into(),
-                width: w,
-                height: h,
-                spp,
-                mean_rel_std_error: rel,
-                path,
-                seconds: None,
-            };
-            return Ok((px, info));
+            return Ok((px, got, rel, None, path));
         }
     }
     let (env, _) = crate::env::load::load_environment(&scene.environment)?;
     let settings = crate::pathtrace::ReferenceSettings {
         visibility: false,
+        noise,
+        seed,
         ..crate::pathtrace::ReferenceSettings::for_scene(scene, spp)
     };
     let img = crate::pathtrace::run_reference(scene, &env, &settings, &path, progress)?;
+    Ok((
+        img.radiance,
+        img.spp,
+        img.mean_rel_std_error,
+        Some(img.seconds),
+        path,
+    ))
+}
+
+/// The path-traced reference of `scene` (visibility off: the rasterizer's integral) at the
+/// scene's image size: read from `out/refs/` when there, else rendered and written there
+/// with its noise JSON. With a noise target a second reference (seed 1) is rendered too and
+/// the FLIP between the two is the floor ([`RefInfo::floor_flip`]); the error is measured
+/// against the seed-0 one.
+pub fn reference(
+    scene: &Scene,
+    label: &str,
+    spp: u32,
+    noise: Option<f64>,
+    out: &Path,
+    progress: bool,
+) -> Result<(Vec<Vec3>, RefInfo)> {
+    let (w, h) = (scene.image.width, scene.image.height);
+    let (px, got, rel, secs, path) = reference_seed(scene, label, spp, noise, 0, out, progress)?;
+    let (floor_flip, secs) = if noise.is_some() {
+        let (px1, _, _, secs1, _) = reference_seed(scene, label, spp, noise, 1, out, progress)?;
+        let (m, _) = compare(&px, &px1, w, h)?;
+        let secs = match (secs, secs1) {
+            (None, None) => None,
+            (a, b) => Some(a.unwrap_or(0.0) + b.unwrap_or(0.0)),
+        };
+        (Some(m.flip_mean), secs)
+    } else {
+        (None, secs)
+    };
     let info = RefInfo {
         scene: label.into(),
         width: w,
         height: h,
-        spp,
-        mean_rel_std_error: img.mean_rel_std_error,
+        spp: got,
+        mean_rel_std_error: rel,
+        noise_target: noise,
+        floor_flip,
         path,
-        seconds: Some(img.seconds),
+        seconds: secs,
     };
-    Ok((img.radiance, info))
+    Ok((px, info))
 }
 
 /// Prepare the image light for `settings` (None when the environment gives no light), its
@@ -226,6 +273,13 @@ fn settings_for(config: &Config, has_ibl: bool) -> Vec<Setting> {
             };
             add("ibl_mc_samples", n.to_string(), d.clone(), opts);
         }
+        for &n in &k.ibl_fis_samples {
+            let opts = RenderOptions {
+                ibl_fis_samples: n,
+                ..o
+            };
+            add("ibl_fis_samples", n.to_string(), d.clone(), opts);
+        }
     }
     v
 }
@@ -248,8 +302,16 @@ pub fn run_sweeps(config: &Config, out: &Path, res: &mut Results) -> Result<()> 
     for (spec, scene, settings) in &plans {
         let label = spec.label();
         pb.set_message(format!("{label}: reference"));
-        let (reference, info) =
-            pb.suspend(|| reference(scene, &label, config.ref_spp, out, config.progress))?;
+        let (reference, info) = pb.suspend(|| {
+            reference(
+                scene,
+                &label,
+                config.ref_spp,
+                config.ref_noise,
+                out,
+                config.progress,
+            )
+        })?;
         res.refs.push(info);
         pb.inc(1);
         pb.set_message(format!("{label}: default"));
@@ -270,7 +332,11 @@ pub fn run_sweeps(config: &Config, out: &Path, res: &mut Results) -> Result<()> 
         pb.inc(1);
         for s in settings {
             pb.set_message(format!("{label}: {} {}", s.knob, s.value));
-            let row = if s.ibl == default_ibl && s.opts.ssaa == 1 && s.opts.ibl_mc_samples == 0 {
+            let row = if s.ibl == default_ibl
+                && s.opts.ssaa == 1
+                && s.opts.ibl_mc_samples == 0
+                && s.opts.ibl_fis_samples == 0
+            {
                 // The default itself: the same measurement, not a second one.
                 Row {
                     knob: s.knob.into(),
@@ -464,7 +530,8 @@ pub fn run_gpu(config: &Config, out: &Path, res: &mut Results) -> Result<()> {
             let label = spec.label();
             pb.set_message(label.clone());
             let scene = spec.load(config.width, config.height)?;
-            let (reference, _) = reference(&scene, &label, config.ref_spp, out, false)?;
+            let (reference, _) =
+                reference(&scene, &label, config.ref_spp, config.ref_noise, out, false)?;
             let (ibl, _, _) = prepare(&scene, &IblSettings::default())?;
             match measure_gpu(&scene, ibl.as_ref(), config.runs, &reference) {
                 Ok((row, adapter)) => {
@@ -490,8 +557,16 @@ pub fn run_gpu(config: &Config, out: &Path, res: &mut Results) -> Result<()> {
         let label = hl.scene.label();
         let scene = hl.scene.load(hl.width, hl.height)?;
         pb.set_message(format!("{label} {}x{}: reference", hl.width, hl.height));
-        let (reference, info) =
-            pb.suspend(|| reference(&scene, &label, hl.ref_spp, out, config.progress))?;
+        let (reference, info) = pb.suspend(|| {
+            reference(
+                &scene,
+                &label,
+                hl.ref_spp,
+                config.ref_noise,
+                out,
+                config.progress,
+            )
+        })?;
         res.refs.push(info);
         let (ibl, prep_ms, _) = prepare(&scene, &IblSettings::default())?;
         pb.set_message(format!("{label} {}x{}: cpu", hl.width, hl.height));
