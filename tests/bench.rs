@@ -123,7 +123,10 @@ fn tiny_bench_with_a_noise_target_states_the_two_seed_floor() {
     let res = run_config(&config, &dir, "specula bench (test)").unwrap();
     let r = &res.refs[0];
     assert_eq!(r.noise_target, Some(0.3));
-    assert!(r.mean_rel_std_error <= 0.3 && r.spp % 16 == 0, "{r:?}");
+    assert!(
+        r.mean_rel_std_error <= 0.3 && r.spp.is_multiple_of(16),
+        "{r:?}"
+    );
     let floor = r.floor_flip.expect("two seeds give a floor");
     assert!(floor > 0.0 && floor < 0.5, "{floor}");
     // Both seeds are cached under their own names.

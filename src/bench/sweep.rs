@@ -49,7 +49,11 @@ pub fn reference_path(
         .join(format!("{label}-{w}x{h}-{spp}{n}{s}.exr"))
 }
 
-/// One cached reference image: (pixels, spp, mean rel. std. error, render seconds).
+/// One reference image: pixels, spp, mean rel. std. error, render seconds (`None`: read
+/// from the cache) and its path.
+type SeedRef = (Vec<Vec3>, u32, f64, Option<f64>, PathBuf);
+
+/// One cached reference image ([`SeedRef`]).
 fn reference_seed(
     scene: &Scene,
     label: &str,
@@ -58,7 +62,7 @@ fn reference_seed(
     seed: u64,
     out: &Path,
     progress: bool,
-) -> Result<(Vec<Vec3>, u32, f64, Option<f64>, PathBuf)> {
+) -> Result<SeedRef> {
     let (w, h) = (scene.image.width, scene.image.height);
     let path = reference_path(out, label, w, h, spp, noise, seed);
     let noise_file = crate::pathtrace::noise_path(&path);
