@@ -8,6 +8,7 @@ use specula::internals::env::ibl::{DiffuseMode, Ibl, IblSettings};
 use specula::internals::error::{Error, Result};
 use specula::internals::render::{RenderOptions, Stats};
 use specula::internals::scene::{self, Geometry, Scene};
+use specula::internals::shade::ibl_fis::IblMode;
 use specula::internals::shade::{DebugView, ImageLight};
 use specula::internals::{output, render, resolve};
 use std::fmt;
@@ -167,12 +168,21 @@ struct ViewArgs {
 
 #[derive(clap::Args)]
 struct ReferenceArgs {
-    /// Output EXR (linear radiance); the noise estimate goes next to it as .noise.json.
+    /// Output image: .exr (linear radiance) or .png (tone mapped and sRGB encoded, as
+    /// `render` writes it, for looking at); the noise estimate goes next to it as
+    /// .noise.json.
     #[arg(short, long, default_value = "reference.exr")]
     output: PathBuf,
-    /// Samples per pixel.
-    #[arg(long, default_value_t = 256)]
-    spp: u32,
+    /// Samples per pixel; with --noise, the most samples per pixel (default then 65536).
+    #[arg(long)]
+    spp: Option<u32>,
+    /// Render progressively (passes of 16 samples per pixel) until the mean relative
+    /// standard error of luminance is at most this, e.g. 0.005.
+    #[arg(long)]
+    noise: Option<f64>,
+    /// Exposure in EV for a .png output (overrides the scene's).
+    #[arg(long)]
+    exposure: Option<f32>,
     /// Shadow rays for light and environment (`on`: the true one-bounce image) or none
     /// (`off`: exactly the integral the rasterizer approximates).
     #[arg(long, value_enum, default_value_t = OnOff::On)]
@@ -271,6 +281,11 @@ struct RenderArgs {
     /// instead of the split sum: slow, converges to the path-traced reference.
     #[arg(long, default_value_t = 0)]
     ibl_mc: u32,
+    /// Image-light quality: `fast` (split sum, the default), `fis:N` (filtered importance
+    /// sampling of the prefiltered cube, N fixed GGX samples per pixel, no noise; `fis` is
+    /// fis:8) or `mc:N` (Monte Carlo, N random samples; as --ibl-mc N).
+    #[arg(long = "ibl", value_parser = IblMode::parse)]
+    ibl_mode: Option<IblMode>,
     /// Switch off every work-skipping optimisation (mesh culling, hierarchical depth, light
     /// culling, shader specialisation, background skip) — same image, more work.
     #[arg(long)]
@@ -455,32 +470,54 @@ fn prepare_light(scene: &Scene, settings: IblSettings) -> Result<(Option<Ibl>, P
 }
 
 fn reference_cmd(a: ReferenceArgs) -> Result<()> {
-    if a.spp == 0 {
+    let spp = a.spp.unwrap_or(if a.noise.is_some() { 65536 } else { 256 });
+    if spp == 0 {
         return Err(Error::invalid("--spp must be at least 1"));
     }
-    output::Format::from_path(&a.output).and_then(|f| {
-        if f == output::Format::Exr {
-            Ok(())
-        } else {
-            Err(Error::file(
-                &a.output,
-                "the reference is written as .exr (linear radiance)",
-            ))
-        }
-    })?;
+    if let Some(t) = a.noise
+        && !(t.is_finite() && t > 0.0 && t < 1.0)
+    {
+        return Err(Error::invalid(format!(
+            "--noise must be in (0, 1), got {t}"
+        )));
+    }
+    let format = output::Format::from_path(&a.output)?;
+    if a.exposure.is_some_and(|e| !e.is_finite()) {
+        return Err(Error::invalid("--exposure must be finite"));
+    }
     let pool = a.scene.thread_pool()?;
     let scene = a.scene.load()?;
     let (env, warnings) = specula::internals::env::load::load_environment(&scene.environment)?;
     warn_all(&warnings);
-    let mut settings = specula::internals::pathtrace::ReferenceSettings::for_scene(&scene, a.spp);
+    let mut settings = specula::internals::pathtrace::ReferenceSettings::for_scene(&scene, spp);
+    settings.noise = a.noise;
     settings.visibility = a.visibility.is_on();
     settings.seed = a.seed;
     settings.pixel_centres = a.pixel_centres;
-    let img = pool.install(|| {
-        specula::internals::pathtrace::run_reference(&scene, &env, &settings, &a.output, !a.quiet)
+    let img = pool.install(|| -> Result<_> {
+        use specula::internals::pathtrace;
+        match format {
+            output::Format::Exr => {
+                pathtrace::run_reference(&scene, &env, &settings, &a.output, !a.quiet)
+            }
+            output::Format::Png => {
+                let img = pathtrace::render_reference(&scene, &env, &settings, !a.quiet)?;
+                let exposure = a.exposure.unwrap_or(scene.image.exposure);
+                let rgb = resolve::resolve_linear(&img.radiance, exposure, scene.image.tonemap);
+                output::write_png_rgb8(&a.output, img.width, img.height, &rgb)?;
+                output::write_atomic(
+                    &pathtrace::noise_path(&a.output),
+                    img.noise_json().as_bytes(),
+                )?;
+                Ok(img)
+            }
+        }
     })?;
+    let target = a
+        .noise
+        .map_or_else(String::new, |t| format!(" (target {t})"));
     println!(
-        "reference '{}' {}x{}, {} spp, geometry {}, visibility {}: {:.2} s ({:.2} M samples/s, BVH {:.0} ms), mean relative standard error {:.4} -> {} (+ {})",
+        "reference '{}' {}x{}, {} spp, geometry {}, visibility {}: {:.2} s ({:.2} M samples/s, BVH {:.0} ms), mean relative standard error {:.4}{target} -> {} (+ {})",
         scene.name,
         img.width,
         img.height,
@@ -494,6 +531,13 @@ fn reference_cmd(a: ReferenceArgs) -> Result<()> {
         a.output.display(),
         specula::internals::pathtrace::noise_path(&a.output).display()
     );
+    if let Some(t) = a.noise
+        && img.mean_rel_std_error > t
+    {
+        warn(format_args!(
+            "the noise target {t} was not reached within {spp} samples per pixel (raise --spp)"
+        ));
+    }
     if img.rejected_samples > 0 {
         warn(format_args!(
             "{} non-finite or negative samples were replaced by 0",
@@ -564,6 +608,17 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         ssaa: a.ssaa,
         ibl_mc_samples: a.ibl_mc,
         ..base
+    };
+    let opts = match a.ibl_mode {
+        None => opts,
+        Some(m) => {
+            let (fis, mc) = m.samples();
+            RenderOptions {
+                ibl_fis_samples: fis,
+                ibl_mc_samples: mc.max(a.ibl_mc),
+                ..opts
+            }
+        }
     };
     let light = ibl.as_ref().map(|i| i as &dyn ImageLight);
     let mut last: Option<(render::Frame, Stats)> = None;
