@@ -548,6 +548,7 @@ fn the_stage_report_has_its_lines_in_order() {
         "  prepare    skipped (no environment light or background)",
         "  transform  ",
         "  setup+bin  ",
+        "  shadows    skipped (no light casts a shadow, or shadows off)",
         "  tiles      ",
         "  shading    ",
         "  skips      shader variant '",
@@ -560,7 +561,7 @@ fn the_stage_report_has_its_lines_in_order() {
         assert!(l.starts_with(s), "{l:?} does not start with {s:?}\n{text}");
     }
     assert!(
-        lines[10].contains(" of 2 runs (min ") && text.ends_with(" ms)\n"),
+        lines[11].contains(" of 2 runs (min ") && text.ends_with(" ms)\n"),
         "{text:?}"
     );
 }
