@@ -26,11 +26,14 @@ pub fn icd() -> Option<PathBuf> {
     p.is_file().then_some(p)
 }
 
-/// The value in milliseconds on the stage-report line that starts with `key`.
+/// The value in milliseconds on the stage-report line whose first word is `key` (not the
+/// `rendered …` headline, which also starts with "render").
 fn ms_after(report: &str, key: &str) -> Option<f64> {
-    let line = report.lines().find(|l| l.trim_start().starts_with(key))?;
-    let rest = line.trim_start()[key.len()..].trim_start();
-    rest.split_whitespace().next()?.parse().ok()
+    let mut words = report
+        .lines()
+        .map(str::split_whitespace)
+        .find(|w| w.clone().next() == Some(key))?;
+    words.nth(1)?.parse().ok()
 }
 
 /// Render `scene` (a built-in name) at `width × height` on SwiftShader `runs` times in a
@@ -81,7 +84,7 @@ mod tests {
 
     #[test]
     fn reads_the_stage_report() {
-        let r = "adapter: x\n  render     12.50 ms (submit + wait; median of 3 runs)\n  readback   3.25 ms (copy + map)\n";
+        let r = "adapter: x\nrendered 'spheres' 320x180 with wgpu: 1 triangles -> o.png\n  render     12.50 ms (submit + wait; median of 3 runs)\n  readback   3.25 ms (copy + map)\n";
         assert_eq!(ms_after(r, "render"), Some(12.5));
         assert_eq!(ms_after(r, "readback"), Some(3.25));
         assert_eq!(ms_after(r, "upload"), None);
