@@ -7,9 +7,11 @@
 //! Why this way: the files are read as bytes through [`crate::assets::read`], so built-in maps
 //! embedded in the binary load the same way as files on disk, and the same bytes are hashed
 //! for the on-disk IBL cache ([`super::cache`]). The header is checked (size, zero or absurd
-//! dimensions) before any pixel buffer is allocated. The shared maps carry thousands of
-//! negative texels from lossy source compression (`esplanade` reaches −3890 next to its sun):
-//! negative values become 0 and NaN/±Inf become 0, and the count is reported as
+//! dimensions) before any pixel buffer is allocated. Real HDRIs carry negative texels from
+//! lossy source compression (the shared `esplanade` reached −3890 next to its sun; the
+//! bundled copies in assets/env were cleaned once by `examples/clean_env_maps.rs`, the same
+//! rule, so they load without a warning): negative values become 0 and NaN/±Inf become 0, and
+//! the count is reported as
 //! `"<file>: replaced N negative and M non-finite texels with 0"`. A texel is counted once, as
 //! non-finite if any channel is non-finite, else as negative if any channel is negative.
 //! Decoder failures (missing file, truncated or garbage data, no RGB channels) are one-line
