@@ -113,6 +113,36 @@ fn view_takes_the_geometry_flag() {
     );
 }
 
+#[test]
+fn view_takes_the_shadows_flag() {
+    let (default, _) = screenshot_and_offline_render("view_shadows_default", &[]);
+    let (a, b) = screenshot_and_offline_render("view_shadows_on", &["--shadows", "on"]);
+    // As for --geometry: the orbit-rebuilt camera is a few ulp from the scene's, so allow
+    // one level on few pixels (the shadow maps are fitted to that camera's frustum too);
+    // shadows themselves change far more (measured with `specula render lights` at 160×90:
+    // FLIP mean 0.038 between --shadows off and on).
+    let off: Vec<u8> = a
+        .as_raw()
+        .iter()
+        .zip(b.as_raw())
+        .map(|(p, q)| p.abs_diff(*q))
+        .filter(|&d| d > 0)
+        .collect();
+    assert!(
+        off.iter().all(|&d| d <= 1) && off.len() < 30,
+        "the window with --shadows on is not `specula render --shadows on`: {} channels differ, by up to {}",
+        off.len(),
+        off.iter().max().unwrap_or(&0)
+    );
+    let changed = a
+        .as_raw()
+        .iter()
+        .zip(default.as_raw())
+        .filter(|(p, q)| p.abs_diff(**q) > 1)
+        .count();
+    assert!(changed > 300, "shadows changed only {changed} channels");
+}
+
 /// A scripted `view` of `lights` with `extra` flags, and `render` with the same flags:
 /// (screenshot, offline render).
 fn screenshot_and_offline_render(name: &str, extra: &[&str]) -> (image::RgbImage, image::RgbImage) {

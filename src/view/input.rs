@@ -120,6 +120,8 @@ pub enum Action {
     Debug(usize),
     /// Flip `TOGGLES[i]`.
     Toggle(usize),
+    /// Shadow maps on / off (the scene's `[render] shadows`).
+    ToggleShadows,
 }
 
 /// Exposure step of one key press, EV.
@@ -183,6 +185,11 @@ const BINDINGS: &[Binding] = &[
         shift: Some(true),
         action: Action::CycleDebug(-1),
     },
+    Binding {
+        keys: &[Key::S],
+        shift: None,
+        action: Action::ToggleShadows,
+    },
 ];
 
 /// Number keys select `DebugView::ALL[i]` directly.
@@ -237,6 +244,7 @@ pub fn help_text() -> String {
         "E, Shift+E   next / previous environment map (assets/env)".into(),
         format!("+, -         exposure up / down by {EXPOSURE_STEP} EV"),
         "D, Shift+D   next / previous debug view".into(),
+        "S            shadows on / off".into(),
         format!(
             "0-{}          debug view: {}",
             n_debug - 1,
@@ -253,7 +261,7 @@ pub fn help_text() -> String {
 pub fn help_line() -> String {
     let toggles: Vec<&str> = TOGGLES.iter().map(|t| t.key_name).collect();
     format!(
-        "drag orbit/pan, wheel zoom, E env, +/- exposure, D debug, {} skips, P shot, H help, Q quit",
+        "drag orbit/pan, wheel zoom, E env, +/- exposure, D debug, S shadows, {} skips, P shot, H help, Q quit",
         toggles.join("/")
     )
 }
@@ -261,6 +269,14 @@ pub fn help_line() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn s_toggles_shadows_with_or_without_shift() {
+        assert_eq!(actions(&[(Key::S, false)]), vec![Action::ToggleShadows]);
+        assert_eq!(actions(&[(Key::S, true)]), vec![Action::ToggleShadows]);
+        assert!(help_text().contains("S            shadows on / off"));
+        assert!(!TOGGLES.iter().any(|t| t.key == Key::S));
+    }
 
     #[test]
     fn the_queue_keeps_taps_and_shift_and_drops_auto_repeat() {

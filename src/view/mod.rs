@@ -54,6 +54,8 @@ pub struct ViewConfig {
     pub threads: Option<usize>,
     /// Geometry term (default: the scene's `[render] geometry`).
     pub geometry: Option<crate::scene::Geometry>,
+    /// Shadow maps on or off (default: the scene's `[render] shadows`; `S` flips them).
+    pub shadows: Option<bool>,
     /// Render this many frames, then exit (the last at full quality).
     pub frames: Option<u32>,
     /// Where the last frame of a scripted run is saved, and where `P` saves.
@@ -88,6 +90,9 @@ pub fn run(cfg: &ViewConfig) -> Result<()> {
     let display = check_display()?;
 
     let mut scene = scene::load(&cfg.scene)?;
+    if let Some(on) = cfg.shadows {
+        scene.shadows = on;
+    }
     if let Some(g) = cfg.geometry {
         scene.geometry = g;
     }
@@ -293,6 +298,12 @@ impl Viewer {
                         println!("{}: {}", t.name, if *f { "on" } else { "off" });
                         changed = true;
                     }
+                    Action::ToggleShadows => {
+                        self.scene.shadows = !self.scene.shadows;
+                        let on = if self.scene.shadows { "on" } else { "off" };
+                        println!("shadows: {on}");
+                        changed = true;
+                    }
                 }
             }
 
@@ -464,7 +475,7 @@ impl Viewer {
             format!(" | off: {}", off.join(" "))
         };
         format!(
-            "specula view {} | {} {:.1} ms ({:.1} fps) | {:+.1} EV | env {} | debug {}{} | {}",
+            "specula view {} | {} {:.1} ms ({:.1} fps) | {:+.1} EV | env {} | debug {} | shadows {}{} | {}",
             self.scene.name,
             quality_name(quality),
             ms,
@@ -472,6 +483,7 @@ impl Viewer {
             self.exposure,
             envs.label(),
             self.opts.debug.name(),
+            if self.scene.shadows { "on" } else { "off" },
             skips,
             input::help_line()
         )
