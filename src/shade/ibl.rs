@@ -37,6 +37,21 @@ impl Ibl {
         let (a, b) = self.dfg8(nv, p.roughness);
         let spec = self.specular8(r, p.roughness);
         let irr = self.irradiance8(n);
+        self.combine8(p, (a, b), spec, irr)
+    }
+
+    /// The split sum's last step, shared by every specular estimate of the prepared light
+    /// (the split sum's prefiltered lookup, [`super::ibl_fis`]'s filtered samples): specular
+    /// radiance `spec` × the DFG energy `(a, b)` (with multiscatter compensation when on),
+    /// plus Lambert diffuse from irradiance `irr` weighted by the energy the specular lobe
+    /// leaves. No NaN leaves it.
+    pub(crate) fn combine8(
+        &self,
+        p: &BrdfParams8,
+        (a, b): (F8, F8),
+        spec: V3x8,
+        irr: V3x8,
+    ) -> V3x8 {
         let ms = self.settings().multiscatter;
         let inv_ess = if ms {
             F8::ONE / (a + b).max(splat(1e-4)) - F8::ONE

@@ -212,29 +212,12 @@ impl<'a> FisIbl<'a> {
         let spec = V3x8::select(has, sum * inv_w, fallback);
         let (a, b) = self.ibl.dfg8(nv, p.roughness);
         let irr = self.ibl.irradiance8(n);
-        let inv_ess = if self.ibl.settings().multiscatter {
-            F8::ONE / (a + b).max(splat(1e-4)) - F8::ONE
-        } else {
-            F8::ZERO
-        };
-        let inv_pi = splat(std::f32::consts::FRAC_1_PI);
-        let fb = p.f90 * b;
-        let chan = |f0: F8, c: F8, l: F8, e_irr: F8| {
-            let ec = f0.mul_add(a, fb) * f0.mul_add(inv_ess, F8::ONE);
-            let wd = (F8::ONE - ec).max(F8::ZERO);
-            let out = l.mul_add(ec, c * e_irr * inv_pi * wd);
-            select(out.simd_eq(out), out, F8::ZERO)
-        };
-        V3x8::new(
-            chan(p.f0.x, p.diffuse.x, spec.x, irr.x),
-            chan(p.f0.y, p.diffuse.y, spec.y, irr.y),
-            chan(p.f0.z, p.diffuse.z, spec.z, irr.z),
-        )
+        self.ibl.combine8(p, (a, b), spec, irr)
     }
 }
 
 /// How the image light is integrated: the quality setting `--ibl fast|fis[:N]|mc[:N]`
-/// (TOML `[render] ibl`).
+/// (CLI only; no TOML key yet).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum IblMode {
     /// The split sum (the default).
