@@ -82,45 +82,25 @@ fn view_screenshot_is_the_offline_render() {
 
 #[test]
 fn view_takes_the_geometry_flag() {
-    let (default, _) = screenshot_and_offline_render("view_geometry_default", &[]);
-    let (a, b) = screenshot_and_offline_render("view_geometry_smith", &["--geometry", "smith"]);
-    // The viewer's camera is rebuilt from its orbit (eye = target + distance · direction),
-    // a few ulp from the scene's: measured 2 of 14 400 pixels one level apart with `smith`
-    // (none with the default, by luck of rounding). So: at most one level, on few pixels,
-    // while the term itself changes the image by far more.
-    let off: Vec<u8> = a
-        .as_raw()
-        .iter()
-        .zip(b.as_raw())
-        .map(|(p, q)| p.abs_diff(*q))
-        .filter(|&d| d > 0)
-        .collect();
-    assert!(
-        off.iter().all(|&d| d <= 1) && off.len() < 30,
-        "the window with --geometry smith is not `specula render --geometry smith`: {} channels differ, by up to {}",
-        off.len(),
-        off.iter().max().unwrap_or(&0)
-    );
-    let changed = a
-        .as_raw()
-        .iter()
-        .zip(default.as_raw())
-        .filter(|(p, q)| p.abs_diff(**q) > 1)
-        .count();
-    assert!(
-        changed > 1000,
-        "the geometry term changed only {changed} channels"
-    );
+    // The geometry term itself changes the image by far more than 1000 channels.
+    view_follows_the_flag("view_geometry", &["--geometry", "smith"], 1000);
 }
 
 #[test]
 fn view_takes_the_shadows_flag() {
-    let (default, _) = screenshot_and_offline_render("view_shadows_default", &[]);
-    let (a, b) = screenshot_and_offline_render("view_shadows_on", &["--shadows", "on"]);
-    // As for --geometry: the orbit-rebuilt camera is a few ulp from the scene's, so allow
-    // one level on few pixels (the shadow maps are fitted to that camera's frustum too);
-    // shadows themselves change far more (measured with `specula render lights` at 160×90:
-    // FLIP mean 0.038 between --shadows off and on).
+    // Measured with `specula render lights` at 160×90: FLIP mean 0.038 between --shadows off
+    // and on, so well over 300 channels change.
+    view_follows_the_flag("view_shadows", &["--shadows", "on"], 300);
+}
+
+/// The window with `flags` shows what `specula render` with `flags` writes, and more than
+/// `min_changed` channels differ from the window without them.
+fn view_follows_the_flag(name: &str, flags: &[&str], min_changed: usize) {
+    let (default, _) = screenshot_and_offline_render(&format!("{name}_default"), &[]);
+    let (a, b) = screenshot_and_offline_render(&format!("{name}_on"), flags);
+    // The viewer's camera is rebuilt from its orbit (eye = target + distance · direction),
+    // a few ulp from the scene's: measured 2 of 14 400 pixels one level apart with `smith`
+    // (none with the default, by luck of rounding). So: at most one level, on few pixels.
     let off: Vec<u8> = a
         .as_raw()
         .iter()
@@ -130,7 +110,7 @@ fn view_takes_the_shadows_flag() {
         .collect();
     assert!(
         off.iter().all(|&d| d <= 1) && off.len() < 30,
-        "the window with --shadows on is not `specula render --shadows on`: {} channels differ, by up to {}",
+        "the window with {flags:?} is not `specula render` with them: {} channels differ, by up to {}",
         off.len(),
         off.iter().max().unwrap_or(&0)
     );
@@ -140,7 +120,10 @@ fn view_takes_the_shadows_flag() {
         .zip(default.as_raw())
         .filter(|(p, q)| p.abs_diff(**q) > 1)
         .count();
-    assert!(changed > 300, "shadows changed only {changed} channels");
+    assert!(
+        changed > min_changed,
+        "{flags:?} changed only {changed} channels"
+    );
 }
 
 /// A scripted `view` of `lights` with `extra` flags, and `render` with the same flags:
