@@ -143,3 +143,100 @@ fn tiny_bench_with_a_noise_target_states_the_two_seed_floor() {
     assert_eq!(again.refs[0].seconds, None);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A hand-made run: one swept scene with a reference whose two-seed floor is known, and a
+/// headline pair (CPU, lavapipe) at its own size with its own reference.
+fn hand_made_results(floor: Option<f64>) -> specula::internals::bench::Results {
+    use specula::internals::bench::{RefInfo, Results, Row};
+    let row = |section: &str, knob: &str, value: &str, backend: &str, w, h, ms, flip| Row {
+        section: section.into(),
+        scene: "lights-none".into(),
+        knob: knob.into(),
+        value: value.into(),
+        backend: backend.into(),
+        width: w,
+        height: h,
+        median_ms: ms,
+        flip_mean: Some(flip),
+        relmse: Some(0.01),
+        psnr: Some(30.0),
+        ..Row::default()
+    };
+    let reference = |w, h, floor_flip| RefInfo {
+        scene: "lights-none".into(),
+        width: w,
+        height: h,
+        spp: 256,
+        mean_rel_std_error: 0.0123,
+        noise_target: Some(0.04),
+        floor_flip,
+        path: "refs/x.exr".into(),
+        seconds: None,
+    };
+    Results {
+        rows: vec![
+            row("sweep", "default", "default", "cpu", 64, 36, 2.0, 0.08),
+            row("sweep", "ssaa", "1", "cpu", 64, 36, 2.0, 0.08),
+            row("sweep", "ssaa", "2", "cpu", 64, 36, 6.0, 0.05),
+            row(
+                "headline", "default", "default", "cpu", 128, 72, 4.0, 0.0625,
+            ),
+            row(
+                "headline", "default", "default", "lavapipe", 128, 72, 40.0, 0.0750,
+            ),
+        ],
+        refs: vec![reference(64, 36, floor), reference(128, 72, Some(0.0200))],
+        gpu_note: "lavapipe: test".into(),
+        notes: vec![],
+    }
+}
+
+#[test]
+fn headline_error_table_states_the_reference_noise_and_floor() {
+    use specula::internals::bench::report::headline_errors;
+    let md = headline_errors(&hand_made_results(Some(0.01)));
+    // The headline's own (128×72) reference, not the sweep's.
+    assert!(md.contains("lights-none 128x72"), "{md}");
+    assert!(md.contains("mean relative standard error 0.0123"), "{md}");
+    assert!(md.contains("two-seed FLIP floor 0.0200"), "{md}");
+    // FLIP above the floor: 0.0625 − 0.02 and 0.0750 − 0.02.
+    assert!(md.contains("| CPU | 4.00 | 0.0625 | 0.0425 |"), "{md}");
+    assert!(
+        md.contains("| lavapipe | 40.00 | 0.0750 | 0.0550 |"),
+        "{md}"
+    );
+    // No headline, no table.
+    let mut res = hand_made_results(None);
+    res.rows.retain(|r| r.section != "headline");
+    assert!(headline_errors(&res).is_empty());
+}
+
+#[test]
+fn time_vs_error_plot_draws_the_reference_floor() {
+    use specula::internals::bench::plot::write_plots;
+    let dir = std::env::temp_dir().join(format!("specula-bench-plot-{}", std::process::id()));
+    let config = specula::internals::bench::Config {
+        scaling: None,
+        ..tiny()
+    };
+    let draw = |floor: Option<f64>, name: &str| {
+        let d = dir.join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        write_plots(&config, &d, &hand_made_results(floor))
+            .map(|_| image::open(d.join("time_vs_error.png")).unwrap().to_rgb8())
+    };
+    match (draw(Some(0.01), "floor"), draw(None, "none")) {
+        (Ok(with), Ok(without)) => {
+            // The dashed floor is drawn in grey (120, 120, 120) across the plot (~900 px
+            // wide, 2 px thick, dashes 8 on 5 off: ~1100 px); anti-aliased text may hold a
+            // few pixels of that grey too, so count the difference.
+            let grey =
+                |img: &image::RgbImage| img.pixels().filter(|p| p.0 == [120, 120, 120]).count();
+            let (a, b) = (grey(&with), grey(&without));
+            assert!(a > b + 500, "{a} grey pixels with the floor, {b} without");
+        }
+        // A machine without a TrueType font writes no plots, and says which files it tried.
+        (Err(e), _) | (_, Err(e)) => assert!(e.to_string().contains("TrueType"), "{e}"),
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -154,8 +154,13 @@ fn time_vs_error(path: &Path, res: &Results, scene: &str) -> Result<()> {
         .iter()
         .copied()
         .chain(gpu.map(|g| (g.median_ms, g.flip_mean.unwrap_or(f64::NAN))));
+    // The two-seed floor of the scene's reference: no error below it can be resolved.
+    let floor = rows
+        .first()
+        .and_then(|r| super::report::reference_of(res, scene, r.width, r.height))
+        .and_then(|r| r.floor_flip.map(|f| (f, r.mean_rel_std_error)));
     let xs = log_range(all.clone().map(|p| p.0));
-    let ys = lin_range(all.map(|p| p.1));
+    let ys = lin_range(all.map(|p| p.1).chain(floor.map(|f| f.0)));
     png(path, |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(
@@ -174,6 +179,21 @@ fn time_vs_error(path: &Path, res: &Results, scene: &str) -> Result<()> {
             .x_label_formatter(&|v| format!("{v}"))
             .draw()
             .map_err(pe)?;
+        if let Some((f, noise)) = floor {
+            let grey = RGBColor(120, 120, 120);
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(xs.start, f), (xs.end, f)],
+                    8,
+                    5,
+                    grey.stroke_width(2),
+                ))
+                .map_err(pe)?
+                .label(format!(
+                    "reference floor (two seeds): FLIP {f:.4}, noise {noise:.4}"
+                ))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+        }
         let line: Vec<(f64, f64)> = front.iter().map(|&i| pts[i]).collect();
         chart
             .draw_series(LineSeries::new(line, BLACK.stroke_width(2)))
@@ -293,8 +313,16 @@ fn time_vs(
 /// Write the three plots into `out`.
 pub fn write_plots(config: &Config, out: &Path, res: &Results) -> Result<()> {
     ensure_font()?;
-    if let Some(first) = config.scenes.first() {
-        time_vs_error(&out.join("time_vs_error.png"), res, &first.label())?;
+    // The first scene's plot keeps the plain name (README and docs show it); every other
+    // swept scene gets its own, named after its label.
+    for (i, sc) in config.scenes.iter().enumerate() {
+        let label = sc.label();
+        let name = if i == 0 {
+            "time_vs_error.png".to_string()
+        } else {
+            format!("time_vs_error_{}.png", label.replace(['/', ' '], "_"))
+        };
+        time_vs_error(&out.join(name), res, &label)?;
     }
     time_vs(
         &out.join("time_vs_triangles.png"),

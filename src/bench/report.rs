@@ -2,7 +2,7 @@
 //! `summary.json` (CPU against lavapipe per scene and size, machine info).
 
 use super::plot::pareto_front;
-use super::{Config, Results, Row};
+use super::{Config, RefInfo, Results, Row};
 use crate::error::{Error, Result};
 use crate::output::write_atomic;
 use serde_json::{Value, json};
@@ -257,6 +257,64 @@ pub fn headline_targets(res: &Results) -> Vec<(String, Option<bool>)> {
     v
 }
 
+/// The reference of `scene` at `width`×`height` the run used, if any.
+pub fn reference_of<'a>(
+    res: &'a Results,
+    scene: &str,
+    width: u32,
+    height: u32,
+) -> Option<&'a RefInfo> {
+    res.refs
+        .iter()
+        .find(|r| r.scene == scene && (r.width, r.height) == (width, height))
+}
+
+/// The headline's error table: CPU and lavapipe against the headline's own reference (at
+/// the headline size, 1080p in the full run), with that reference's noise and two-seed
+/// floor beside the figures, so that an error can be read against what the reference can
+/// resolve. Empty when there is no headline.
+pub fn headline_errors(res: &Results) -> String {
+    let Some(p) = pairs(&res.rows, "headline", "headline").into_iter().next() else {
+        return String::new();
+    };
+    let c = p.cpu;
+    let mut s = format!(
+        "## Headline error ({} {}x{})\n\n",
+        c.scene, c.width, c.height
+    );
+    match reference_of(res, &c.scene, c.width, c.height) {
+        Some(r) => {
+            let _ = writeln!(
+                s,
+                "Against the path-traced reference at the same size: {} spp, mean relative standard error {:.4}, two-seed FLIP floor {}.\n",
+                r.spp,
+                r.mean_rel_std_error,
+                f4(r.floor_flip)
+            );
+        }
+        None => s.push_str("Reference: not recorded.\n\n"),
+    }
+    s.push_str("| renderer | median ms | FLIP mean | FLIP mean − floor | relMSE | PSNR dB |\n|---|---|---|---|---|---|\n");
+    let floor = reference_of(res, &c.scene, c.width, c.height).and_then(|r| r.floor_flip);
+    let above = |f: Option<f64>| match (f, floor) {
+        (Some(f), Some(fl)) => format!("{:.4}", f - fl),
+        _ => "–".into(),
+    };
+    for (name, r) in std::iter::once(("CPU", c)).chain(p.gpu.map(|g| ("lavapipe", g))) {
+        let _ = writeln!(
+            s,
+            "| {name} | {:.2} | {} | {} | {} | {} |",
+            r.median_ms,
+            f4(r.flip_mean),
+            above(r.flip_mean),
+            f4(r.relmse),
+            f2(r.psnr)
+        );
+    }
+    s.push('\n');
+    s
+}
+
 fn verdict(m: Option<bool>) -> &'static str {
     match m {
         Some(true) => "met",
@@ -300,6 +358,7 @@ pub fn markdown(config: &Config, machine: &Machine, command_line: &str, res: &Re
         let _ = writeln!(s, "- {line}: **{}**", verdict(met));
     }
     s.push('\n');
+    s.push_str(&headline_errors(res));
 
     s.push_str("## References\n\nPath traced, visibility off. The floor is the FLIP mean between two references of different seeds at the same settings: no error measured against a reference can be trusted below it.\n\n| scene | size | spp | noise target | mean rel. std. error | two-seed FLIP floor | render |\n|---|---|---|---|---|---|---|\n");
     for r in &res.refs {
