@@ -76,6 +76,63 @@ pub fn gather8(table: &[f32], idx: [u32; 8]) -> F8 {
     F8::from(lanes)
 }
 
+/// Gather `table[idx[i]]` for each lane of a table of 32-bit words (packed RGBA8 texels),
+/// as the bits of an `I8`. Indices out of range panic (checked once for all lanes).
+#[inline(always)]
+pub fn gather_u32_8(table: &[u32], idx: [u32; 8]) -> I8 {
+    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    assert!(
+        max < table.len(),
+        "gather_u32_8: index {max} out of {}",
+        table.len()
+    );
+    // SAFETY: every index is <= max, and max < table.len() was asserted above.
+    let lanes: [i32; 8] =
+        std::array::from_fn(|i| unsafe { *table.get_unchecked(idx[i] as usize) } as i32);
+    I8::from(lanes)
+}
+
+/// Gather 8 packed RGBA8 texels (`table[idx[i]]`, R in the low byte) and decode R, G, B
+/// through `lut` (256 entries, e.g. the sRGB curve): three lane vectors. One load and three
+/// table reads per lane, straight into lane arrays; the byte masks keep every table index
+/// below 256, so only the texel indices need the (one) bounds check.
+#[inline(always)]
+pub fn gather_rgba8_lut(table: &[u32], idx: [u32; 8], lut: &[f32; 256]) -> [F8; 3] {
+    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    assert!(
+        max < table.len(),
+        "gather_rgba8_lut: index {max} out of {}",
+        table.len()
+    );
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: AVX2 is enabled at compile time (this block exists only then). Every texel
+        // index is <= max < table.len() (asserted above), so the word gather reads inside
+        // `table`; the table indices are masked to 0..=255 and `lut` has 256 entries.
+        unsafe {
+            let vi: __m256i = bytemuck::cast(idx);
+            let w = _mm256_i32gather_epi32::<4>(table.as_ptr() as *const i32, vi);
+            let m = _mm256_set1_epi32(0xff);
+            let p = lut.as_ptr();
+            let r = _mm256_i32gather_ps::<4>(p, _mm256_and_si256(w, m));
+            let g = _mm256_i32gather_ps::<4>(p, _mm256_and_si256(_mm256_srli_epi32::<8>(w), m));
+            let b = _mm256_i32gather_ps::<4>(p, _mm256_and_si256(_mm256_srli_epi32::<16>(w), m));
+            return [bytemuck::cast(r), bytemuck::cast(g), bytemuck::cast(b)];
+        }
+    }
+    #[allow(unreachable_code)]
+    let (mut r, mut g, mut b) = ([0.0f32; 8], [0.0f32; 8], [0.0f32; 8]);
+    for i in 0..8 {
+        // SAFETY: idx[i] <= max < table.len(), asserted above.
+        let w = unsafe { *table.get_unchecked(idx[i] as usize) };
+        r[i] = lut[(w & 0xff) as usize];
+        g[i] = lut[((w >> 8) & 0xff) as usize];
+        b[i] = lut[((w >> 16) & 0xff) as usize];
+    }
+    [F8::from(r), F8::from(g), F8::from(b)]
+}
+
 /// Gather one field of a struct per lane: `f(&items[idx[i]])`. Used to transpose
 /// per-triangle records (array of structs) into lanes (structure of arrays).
 #[inline(always)]

@@ -1,15 +1,20 @@
 //! Material textures: storage, mip chains and trilinear sampling, scalar and 8 lanes.
 //!
 //! Takes: decoded images (8-bit sRGB or linear, or linear f32) with a wrap mode per axis.
-//! Produces: a [`TextureSet`] — every level of every texture in one pool of linear RGBA f32
-//! texels, so a lane's fetch is one index into one slice whatever texture it reads — and the
-//! sampler the rasterizer, the path tracer and the tests share ([`TextureSet::sample_grad`] /
-//! [`TextureSet::sample_grad8`]).
+//! Produces: a [`TextureSet`] — every level of every texture in one of two pools (8-bit
+//! images as packed RGBA8, 16-bit and float images as linear RGBA f32), so a lane's fetch is
+//! one index into one slice — and the sampler the rasterizer, the path tracer and the tests
+//! share ([`TextureSet::sample_grad`] / [`TextureSet::sample_grad8`]).
 //!
-//! Colour textures are decoded from sRGB to linear *before* filtering and mip generation
-//! (glTF's rule: base colour and emissive are sRGB, everything else linear), so a mip level
-//! is the true average of the linear texels under it. Mips are 2×2 box averages down to 1×1
-//! (odd sizes: the last row/column is folded into the one before).
+//! 8-bit images stay 8-bit ([`TexelFormat::Srgb8`] / [`TexelFormat::Unorm8`]): 4 bytes a
+//! texel, 5.3 with the mip chain, where linear f32 took 16 and 21.3 (a 2048² base colour map
+//! 85 MiB → 21 MiB). A fetch decodes each texel *before* filtering (glTF's rule: base colour
+//! and emissive are sRGB, everything else linear, and filtering happens in linear): sRGB
+//! channels through a 256-entry table of the exact curve, linear ones as `byte / 255` —
+//! the values the f32 pool held, so level 0 samples exactly as before. Mips are 2×2 box
+//! averages of the *linear* values (odd sizes: the last row/column is folded into the one
+//! before), re-encoded to the nearest 8-bit code, as GPUs build sRGB mip chains; a level
+//! therefore differs from the true linear average by at most half a code.
 //!
 //! Sampling is trilinear: the level comes from screen-space derivatives of the texture
 //! coordinates, `lod = log2 max(|∂uv/∂x|, |∂uv/∂y|)` in texels of level 0 (the isotropic
@@ -21,11 +26,15 @@
 //! blends are SIMD. Spans whose lanes all sit below level 0 (magnification) skip the second
 //! level's four gathers.
 //!
-//! Storage is RGBA f32, 16 bytes a texel (alpha kept for alignment of the 128-bit loads, not
-//! read): a 2048² texture with its mips takes 85 MiB. Half floats would halve that at the
-//! cost of a conversion per fetch; not done.
+//! The 8-bit fetch gathers one 32-bit word per texel and decodes it in registers (sRGB: three
+//! table reads per lane; linear: an int→float conversion and a division, bit-equal to the
+//! table). The f32 pool (alpha kept for alignment of the 128-bit loads) serves 16-bit and float
+//! images and the two built-in 1×1 textures (whose 0.5 is not an 8-bit value).
 
-use crate::simd::{F8, I8, V3x8, f8_bits_to_i8, gather_rgba8, i8_bits_to_f8, select, splat};
+use crate::simd::{
+    F8, I8, V3x8, f8_bits_to_i8, gather_rgba8, gather_rgba8_lut, gather_u32_8, i8_bits_to_f8,
+    select, splat,
+};
 use glam::{Vec2, Vec3};
 
 /// Texture inputs of a source triangle (in the rasterizer, a table parallel to its `ShadeTri`s, filled only
@@ -63,6 +72,81 @@ pub enum ColorSpace {
     Linear,
 }
 
+/// How a texture's texels are stored, and so how a fetch decodes them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TexelFormat {
+    /// Packed RGBA8 in [`TextureSet::texels8`]; R, G, B sRGB-encoded, A linear.
+    Srgb8,
+    /// Packed RGBA8 in [`TextureSet::texels8`]; every channel linear (`byte / 255`).
+    Unorm8,
+    /// Linear RGBA f32 in [`TextureSet::texels`].
+    Float,
+}
+
+/// 8-bit decode table: `[0, 256)` the sRGB curve of `i / 255`, `[256, 512)` `i / 255`.
+fn decode_lut() -> &'static [f32; 512] {
+    static LUT: std::sync::OnceLock<[f32; 512]> = std::sync::OnceLock::new();
+    LUT.get_or_init(|| {
+        std::array::from_fn(|i| {
+            let c = (i % 256) as f32 / 255.0;
+            if i < 256 { srgb_to_linear(c) } else { c }
+        })
+    })
+}
+
+/// The sRGB half of [`decode_lut`].
+#[inline(always)]
+fn srgb_lut() -> &'static [f32; 256] {
+    decode_lut()[..256].try_into().expect("256 entries")
+}
+
+/// Where a format's colour channels start in [`decode_lut`].
+#[inline(always)]
+fn lut_base(format: TexelFormat) -> usize {
+    if format == TexelFormat::Srgb8 { 0 } else { 256 }
+}
+
+/// Decode a packed RGBA8 word (R in the low byte) with the table at `base`; alpha is linear.
+#[inline(always)]
+fn unpack8(v: u32, base: usize) -> [f32; 4] {
+    let l = decode_lut();
+    let b = |s: u32| ((v >> s) & 0xff) as usize;
+    [
+        l[base + b(0)],
+        l[base + b(8)],
+        l[base + b(16)],
+        l[256 + b(24)],
+    ]
+}
+
+/// Linear value → the nearest sRGB 8-bit code (nearest in linear terms, through a 64 Ki
+/// table on the value quantised to 16 bits; a slot is 1.5e-5 wide, a twentieth of the
+/// narrowest code's).
+fn encode_srgb8(x: f32) -> u8 {
+    static ENC: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    let t = ENC.get_or_init(|| {
+        let l = decode_lut();
+        let mut k = 0usize;
+        (0..65536u32)
+            .map(|s| {
+                let x = s as f32 / 65535.0;
+                while k < 255 && (l[k + 1] - x).abs() <= (l[k] - x).abs() {
+                    k += 1;
+                }
+                k as u8
+            })
+            .collect()
+    });
+    let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
+    t[(x * 65535.0 + 0.5) as usize]
+}
+
+/// Linear value in [0, 1] → the nearest `byte / 255`.
+fn encode_unorm8(x: f32) -> u8 {
+    let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
+    (x * 255.0 + 0.5) as u8
+}
+
 /// One mip level's place in the pool.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MipLevel {
@@ -75,8 +159,10 @@ pub struct MipLevel {
 #[derive(Clone, Debug, PartialEq)]
 pub struct TexInfo {
     pub name: String,
+    /// Level offsets index the pool of `format`.
     pub levels: Vec<MipLevel>,
     pub wrap: [Wrap; 2],
+    pub format: TexelFormat,
 }
 
 impl TexInfo {
@@ -91,8 +177,10 @@ impl TexInfo {
 /// Every texture of a scene.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TextureSet {
-    /// All levels of all textures, linear RGBA.
+    /// All levels of the [`TexelFormat::Float`] textures, linear RGBA.
     pub texels: Vec<[f32; 4]>,
+    /// All levels of the 8-bit textures, packed RGBA8 (R in the low byte).
+    pub texels8: Vec<u32>,
     pub textures: Vec<TexInfo>,
 }
 
@@ -135,6 +223,7 @@ impl TextureSet {
     pub fn new() -> Self {
         let mut s = Self {
             texels: Vec::new(),
+            texels8: Vec::new(),
             textures: Vec::new(),
         };
         s.add_linear("white", 1, 1, vec![[1.0; 4]], [Wrap::Repeat; 2]);
@@ -163,28 +252,100 @@ impl TextureSet {
         space: ColorSpace,
         wrap: [Wrap; 2],
     ) -> u32 {
-        let lut: Vec<f32> = (0..256)
-            .map(|i| {
-                let c = i as f32 / 255.0;
-                match space {
-                    ColorSpace::Srgb => srgb_to_linear(c),
-                    ColorSpace::Linear => c,
-                }
-            })
-            .collect();
+        assert!(width >= 1 && height >= 1 && rgba.len() == 4 * (width * height) as usize);
         use rayon::prelude::*;
-        let texels = rgba
-            .par_chunks_exact(4)
-            .map(|p| {
-                [
-                    lut[p[0] as usize],
-                    lut[p[1] as usize],
-                    lut[p[2] as usize],
-                    p[3] as f32 / 255.0,
-                ]
+        let format = match space {
+            ColorSpace::Srgb => TexelFormat::Srgb8,
+            ColorSpace::Linear => TexelFormat::Unorm8,
+        };
+        let dims = mip_dims(width, height);
+        let total: usize = dims.iter().map(|&(w, h)| (w * h) as usize).sum();
+        self.texels8.reserve(total);
+        let base = self.texels8.len();
+        self.texels8.par_extend(
+            rgba.par_chunks_exact(4)
+                .map(|p| u32::from_le_bytes([p[0], p[1], p[2], p[3]])),
+        );
+        let mut levels = vec![MipLevel {
+            offset: base as u32,
+            width,
+            height,
+        }];
+        for &(w, h) in &dims[1..] {
+            let prev = *levels.last().unwrap();
+            let offset = self.texels8.len();
+            let src = &self.texels8[prev.offset as usize..offset];
+            let next = downsample8(src, prev.width, prev.height, w, h, format);
+            self.texels8.extend_from_slice(&next);
+            levels.push(MipLevel {
+                offset: offset as u32,
+                width: w,
+                height: h,
+            });
+        }
+        self.textures.push(TexInfo {
+            name: name.to_string(),
+            levels,
+            wrap,
+            format,
+        });
+        (self.textures.len() - 1) as u32
+    }
+
+    /// Add a texture from 8-bit rows of 1 (grey), 2 (grey, alpha), 3 (RGB) or 4 (RGBA)
+    /// channels; returns its index. Grey fills R, G and B; a missing alpha is 255.
+    #[allow(clippy::too_many_arguments)]
+    pub fn add_u8(
+        &mut self,
+        name: &str,
+        width: u32,
+        height: u32,
+        pixels: &[u8],
+        channels: usize,
+        space: ColorSpace,
+        wrap: [Wrap; 2],
+    ) -> u32 {
+        use rayon::prelude::*;
+        assert!((1..=4).contains(&channels));
+        assert_eq!(pixels.len(), channels * (width * height) as usize);
+        if channels == 4 {
+            return self.add_rgba8(name, width, height, pixels, space, wrap);
+        }
+        let rgba: Vec<u8> = pixels
+            .par_chunks_exact(channels)
+            .flat_map_iter(|p| match *p {
+                [g] => [g, g, g, 255],
+                [g, a] => [g, g, g, a],
+                [r, g, b] => [r, g, b, 255],
+                _ => unreachable!("1 to 3 channels here"),
             })
             .collect();
-        self.add_linear(name, width, height, texels, wrap)
+        self.add_rgba8(name, width, height, &rgba, space, wrap)
+    }
+
+    /// Bytes the texel pools hold (every level of every texture).
+    pub fn resident_bytes(&self) -> usize {
+        self.texels.len() * 16 + self.texels8.len() * 4
+    }
+
+    /// Texel `i` of a texture of `format` (an absolute pool index), decoded to linear RGBA.
+    #[inline(always)]
+    pub fn texel(&self, format: TexelFormat, i: u32) -> [f32; 4] {
+        match format {
+            TexelFormat::Float => self.texels[i as usize],
+            f => unpack8(self.texels8[i as usize], lut_base(f)),
+        }
+    }
+
+    /// Level `level` of texture `tex`, decoded to linear RGBA (top row first): what a fetch
+    /// reads, for uploads to a GPU.
+    pub fn level_texels(&self, tex: u32, level: usize) -> Vec<[f32; 4]> {
+        let info = &self.textures[tex as usize];
+        let l = info.levels[level];
+        let n = l.width * l.height;
+        (l.offset..l.offset + n)
+            .map(|i| self.texel(info.format, i))
+            .collect()
     }
 
     /// Decode an image (PNG, JPEG, Radiance HDR) already in memory and add it; `path` names
@@ -255,10 +416,7 @@ impl TextureSet {
         wrap: [Wrap; 2],
     ) -> u32 {
         assert!(width >= 1 && height >= 1 && texels.len() == (width * height) as usize);
-        let mut dims = vec![(width, height)];
-        while let Some(&(w, h)) = dims.last().filter(|&&(w, h)| w > 1 || h > 1) {
-            dims.push(((w / 2).max(1), (h / 2).max(1)));
-        }
+        let dims = mip_dims(width, height);
         // The whole chain at once: no reallocation (a 4096² map's level 0 alone is 256 MiB),
         // each level computed from the previous one in place.
         let total: usize = dims.iter().map(|&(w, h)| (w * h) as usize).sum();
@@ -284,6 +442,7 @@ impl TextureSet {
             name: name.to_string(),
             levels,
             wrap,
+            format: TexelFormat::Float,
         });
         (self.textures.len() - 1) as u32
     }
@@ -291,8 +450,9 @@ impl TextureSet {
     /// Trilinear sample of texture `tex` at `uv` with screen-space derivatives `dx`, `dy`
     /// (pass zeros for level 0, bilinear). Returns linear RGB.
     pub fn sample_grad(&self, tex: u32, uv: Vec2, dx: Vec2, dy: Vec2) -> Vec3 {
-        let t = taps(&self.textures[tex as usize], uv, dx, dy);
-        let fetch = |i: u32| Vec3::from_slice(&self.texels[i as usize][..3]);
+        let info = &self.textures[tex as usize];
+        let t = taps(info, uv, dx, dy);
+        let fetch = |i: u32| Vec3::from_slice(&self.texel(info.format, i)[..3]);
         let lerp = |a: Vec3, b: Vec3, t: f32| {
             Vec3::new(
                 (b.x - a.x).mul_add(t, a.x),
@@ -316,8 +476,9 @@ impl TextureSet {
     /// The alpha channel of [`Self::sample_grad`]'s trilinear sample (the same taps and
     /// weights, 4th channel).
     pub fn sample_alpha_grad(&self, tex: u32, uv: Vec2, dx: Vec2, dy: Vec2) -> f32 {
-        let t = taps(&self.textures[tex as usize], uv, dx, dy);
-        let fetch = |i: u32| self.texels[i as usize][3];
+        let info = &self.textures[tex as usize];
+        let t = taps(info, uv, dx, dy);
+        let fetch = |i: u32| self.texel(info.format, i)[3];
         let lerp = |a: f32, b: f32, t: f32| (b - a).mul_add(t, a);
         let level = |k: usize| {
             let [i00, i10, i01, i11] = t.idx[k];
@@ -350,27 +511,18 @@ impl TextureSet {
             let f = self.footprint8(tex[0], u, v, [dudx, dvdx, dudy, dvdy]);
             return self.fetch8(tex[0], &f);
         }
-        let t = {
-            // Lanes read different textures (a span across a material edge): per lane.
-            let (u, v) = (u.to_array(), v.to_array());
-            let d = [dudx, dvdx, dudy, dvdy].map(F8::to_array);
-            let lanes: [Taps; 8] = std::array::from_fn(|i| {
-                taps(
-                    &self.textures[tex[i] as usize],
-                    Vec2::new(u[i], v[i]),
-                    Vec2::new(d[0][i], d[1][i]),
-                    Vec2::new(d[2][i], d[3][i]),
-                )
-            });
-            Taps8 {
-                idx: std::array::from_fn(|k| std::array::from_fn(|c| lanes.map(|t| t.idx[k][c]))),
-                fx: std::array::from_fn(|k| F8::from(lanes.map(|t| t.fx[k]))),
-                fy: std::array::from_fn(|k| F8::from(lanes.map(|t| t.fy[k]))),
-                t: F8::from(lanes.map(|t| t.t)),
-                level: [[0; 8]; 2],
-            }
-        };
-        self.blend8(&t)
+        // Lanes read different textures, perhaps of different formats (a span across a
+        // material edge, rare): the scalar sampler per lane, which the 8-lane one equals.
+        let (u, v) = (u.to_array(), v.to_array());
+        let d = [dudx, dvdx, dudy, dvdy].map(F8::to_array);
+        V3x8::from_lanes(std::array::from_fn(|i| {
+            self.sample_grad(
+                tex[i],
+                Vec2::new(u[i], v[i]),
+                Vec2::new(d[0][i], d[1][i]),
+                Vec2::new(d[2][i], d[3][i]),
+            )
+        }))
     }
 
     /// Where 8 lanes that all read texture `tex` fetch from it: texel positions within the
@@ -416,17 +568,32 @@ impl TextureSet {
                 t.idx[k][c] = std::array::from_fn(|i| f.idx[k][c][i] + off[i]);
             }
         }
-        self.blend8(&t)
+        self.blend8(info.format, &t)
     }
 
-    /// Gather and blend the taps (absolute indices).
+    /// Gather 8 texels of `format` (absolute indices) as linear R, G, B lanes.
     #[inline(always)]
-    fn blend8(&self, t: &Taps8) -> V3x8 {
+    fn gather8(&self, format: TexelFormat, idx: [u32; 8]) -> V3x8 {
+        if format == TexelFormat::Float {
+            let [r, g, b] = gather_rgba8(&self.texels, idx);
+            return V3x8::new(r, g, b);
+        }
+        if format == TexelFormat::Unorm8 {
+            let v = gather_u32_8(&self.texels8, idx);
+            let byte = |s: i32| (v >> s) & I8::splat(0xff);
+            // The same correctly rounded division as the table's `i / 255`.
+            let ch = |s: i32| F8::from_i32x8(byte(s)) / splat(255.0);
+            return V3x8::new(ch(0), ch(8), ch(16));
+        }
+        let [r, g, b] = gather_rgba8_lut(&self.texels8, idx, srgb_lut());
+        V3x8::new(r, g, b)
+    }
+
+    /// Gather and blend the taps (absolute indices into the pool of `format`).
+    #[inline(always)]
+    fn blend8(&self, format: TexelFormat, t: &Taps8) -> V3x8 {
         let level = |k: usize| {
-            let g = |c: usize| {
-                let [r, g, b] = gather_rgba8(&self.texels, t.idx[k][c]);
-                V3x8::new(r, g, b)
-            };
+            let g = |c: usize| self.gather8(format, t.idx[k][c]);
             let top = lerp8(g(0), g(1), t.fx[k]);
             let bot = lerp8(g(2), g(3), t.fx[k]);
             lerp8(top, bot, t.fy[k])
@@ -694,6 +861,54 @@ pub fn wrap_index(i: i64, n: u32, wrap: Wrap) -> u32 {
             if m >= n { 2 * n - 1 - m } else { m }
         }
     }) as u32
+}
+
+/// The sizes of a `width`×`height` texture's mip chain, level 0 first, down to 1×1.
+fn mip_dims(width: u32, height: u32) -> Vec<(u32, u32)> {
+    let mut dims = vec![(width, height)];
+    while let Some(&(w, h)) = dims.last().filter(|&&(w, h)| w > 1 || h > 1) {
+        dims.push(((w / 2).max(1), (h / 2).max(1)));
+    }
+    dims
+}
+
+/// [`downsample`] of packed RGBA8 texels of `format`: decoded to linear, averaged (the same
+/// footprints and f64 sums), re-encoded to the nearest code.
+fn downsample8(src: &[u32], w: u32, h: u32, nw: u32, nh: u32, format: TexelFormat) -> Vec<u32> {
+    let span = |i: u32, n: u32, nn: u32| {
+        let lo = i * n / nn;
+        let hi = if i + 1 == nn { n } else { (i + 1) * n / nn };
+        lo..hi
+    };
+    let base = lut_base(format);
+    let enc = |x: f32| match format {
+        TexelFormat::Srgb8 => encode_srgb8(x),
+        _ => encode_unorm8(x),
+    };
+    use rayon::prelude::*;
+    let mut out = vec![0u32; (nw * nh) as usize];
+    out.par_chunks_mut(nw as usize)
+        .enumerate()
+        .for_each(|(y, row)| {
+            let ys = span(y as u32, h, nh);
+            for (x, o) in row.iter_mut().enumerate() {
+                let xs = span(x as u32, w, nw);
+                let mut acc = [0.0f64; 4];
+                let mut count = 0.0;
+                for sy in ys.clone() {
+                    for sx in xs.clone() {
+                        let t = unpack8(src[(sy * w + sx) as usize], base);
+                        for c in 0..4 {
+                            acc[c] += t[c] as f64;
+                        }
+                        count += 1.0;
+                    }
+                }
+                let m = acc.map(|a| (a / count) as f32);
+                *o = u32::from_le_bytes([enc(m[0]), enc(m[1]), enc(m[2]), encode_unorm8(m[3])]);
+            }
+        });
+    out
 }
 
 /// 2×2 box filter from `w`×`h` to `nw`×`nh` (each side halved, or 1 kept at 1). An odd

@@ -25,7 +25,7 @@ fn load_err(p: &Path) -> String {
 fn texel(s: &Scene, id: Option<u32>, x: u32, y: u32) -> [f32; 4] {
     let t = &s.textures.textures[id.expect("slot is set") as usize];
     let l = t.levels[0];
-    s.textures.texels[(l.offset + y * l.width + x) as usize]
+    s.textures.texel(t.format, l.offset + y * l.width + x)
 }
 
 fn push(array: &mut serde_json::Value, v: serde_json::Value) {

@@ -567,9 +567,10 @@ fn gpu_uploads_every_texture_level() {
                 wgpu::TextureFormat::Rgba16Float
             }
         );
-        for (k, l) in t.levels.iter().enumerate() {
+        for k in 0..t.levels.len() {
             let got = r.read_texture_level(i, k as u32).expect("read level");
-            let want = &set.texels[l.offset as usize..(l.offset + l.width * l.height) as usize];
+            // What the CPU's fetch decodes (8-bit textures: through the sRGB/linear table).
+            let want = &set.level_texels(i as u32, k);
             assert_eq!(got.len(), want.len(), "texture {i} level {k}");
             for (j, (a, b)) in got.iter().zip(want).enumerate() {
                 for c in 0..4 {

@@ -9,7 +9,7 @@ use specula::internals::brdf::{BrdfParams, BrdfParams8};
 use specula::internals::render::{self, RenderOptions};
 use specula::internals::scene::procedural;
 use specula::internals::simd::{F8, V3x8};
-use specula::internals::texture::{TextureSet, Wrap, wrap_index};
+use specula::internals::texture::{ColorSpace, TexelFormat, TextureSet, Wrap, wrap_index};
 
 #[test]
 fn builtin_textures_are_what_the_generator_makes() {
@@ -45,6 +45,15 @@ fn test_set(rng: &mut Rng) -> TextureSet {
         ];
         s.add_linear("t", w, h, texels, wrap);
     }
+    // 8-bit textures (how PNG and JPEG maps are kept): sRGB and linear, odd sizes.
+    for (i, (w, h)) in [(9u32, 6u32), (16, 8), (5, 17)].into_iter().enumerate() {
+        let rgba: Vec<u8> = (0..4 * w * h)
+            .map(|_| (rng.next_u64() % 256) as u8)
+            .collect();
+        let space = [ColorSpace::Srgb, ColorSpace::Linear][i % 2];
+        let wrap = [[Wrap::Repeat, Wrap::Mirror], [Wrap::Clamp, Wrap::Repeat]][i % 2];
+        s.add_rgba8("t8", w, h, &rgba, space, wrap);
+    }
     s
 }
 
@@ -66,7 +75,7 @@ fn oracle(s: &TextureSet, tex: u32, uv: Vec2, dx: Vec2, dy: Vec2) -> DVec3 {
         let t = |i: f64, j: f64| {
             let xi = wrap_index(i as i64, lv.width, info.wrap[0]);
             let yi = wrap_index(j as i64, lv.height, info.wrap[1]);
-            let p = s.texels[(lv.offset + yi * lv.width + xi) as usize];
+            let p = s.texel(info.format, lv.offset + yi * lv.width + xi);
             DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
         };
         let a = t(x0, y0) * (1.0 - fx) + t(x0 + 1.0, y0) * fx;
@@ -134,6 +143,93 @@ fn sampler_lanes_equal_scalar_and_match_the_f64_oracle() {
     // levels whose texels differ by up to 4 that moves a result by ≤ 1e-4. Measured 1.8e-5
     // (3.6e-7 with an exact log2: the f32 weights alone).
     assert!(worst < 1e-4, "worst {worst}");
+}
+
+/// 8-bit textures stay 8-bit: level 0 decodes to exactly the values the f32 pool held
+/// (sRGB curve of `byte / 255`, linear `byte / 255`), mips are the linear mean within half a
+/// code, every code survives a decode/encode round trip, and a 2048² map with its mips
+/// takes ≤ 6 bytes a texel.
+#[test]
+fn eight_bit_textures_decode_exactly_and_stay_small() {
+    use specula::internals::texture::srgb_to_linear;
+    let mut s = TextureSet::new();
+    let (w, h) = (256u32, 4u32);
+    // Every code in every channel.
+    let rgba: Vec<u8> = (0..w * h)
+        .flat_map(|i| {
+            let c = (i % 256) as u8;
+            [c, 255 - c, c.wrapping_mul(7), c]
+        })
+        .collect();
+    let srgb = s.add_rgba8("srgb", w, h, &rgba, ColorSpace::Srgb, [Wrap::Repeat; 2]);
+    let lin = s.add_rgba8("lin", w, h, &rgba, ColorSpace::Linear, [Wrap::Repeat; 2]);
+    for (tex, decode) in [
+        (srgb, srgb_to_linear as fn(f32) -> f32),
+        (lin, (|c| c) as fn(f32) -> f32),
+    ] {
+        let info = s.textures[tex as usize].clone();
+        assert_ne!(info.format, TexelFormat::Float);
+        let l0 = s.level_texels(tex, 0);
+        for (i, t) in l0.iter().enumerate() {
+            let p = &rgba[4 * i..4 * i + 4];
+            let want = [
+                decode(p[0] as f32 / 255.0),
+                decode(p[1] as f32 / 255.0),
+                decode(p[2] as f32 / 255.0),
+                p[3] as f32 / 255.0,
+            ];
+            assert_eq!(*t, want, "texel {i} of {}", info.name);
+        }
+        // Level 1 (128×2): each texel the mean of a 2×2 block of level 0, re-quantised to
+        // the nearest code: no code's value lies nearer the exact mean (up to the encoder's
+        // 16-bit quantisation of the mean, 1.5e-5 wide).
+        let codes = |c: usize| -> Vec<f64> {
+            (0..256)
+                .map(|k| {
+                    let v = k as f32 / 255.0;
+                    (if c < 3 { decode(v) } else { v }) as f64
+                })
+                .collect()
+        };
+        let l1 = s.level_texels(tex, 1);
+        let (w1, _) = (info.levels[1].width, info.levels[1].height);
+        for (i, t) in l1.iter().enumerate() {
+            let (x, y) = (i as u32 % w1, i as u32 / w1);
+            let mut mean = [0.0f64; 4];
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                let q = l0[((2 * y + dy) * w + 2 * x + dx) as usize];
+                for c in 0..4 {
+                    mean[c] += q[c] as f64 / 4.0;
+                }
+            }
+            for c in 0..4 {
+                let best = codes(c)
+                    .iter()
+                    .map(|v| (v - mean[c]).abs())
+                    .fold(f64::INFINITY, f64::min);
+                assert!(
+                    (t[c] as f64 - mean[c]).abs() <= best + 1.6e-5,
+                    "{}: level 1 texel {i} channel {c}: {} vs mean {}",
+                    info.name,
+                    t[c],
+                    mean[c]
+                );
+            }
+        }
+    }
+    // A uniform texture keeps its code on every level (decode → mean → encode is exact).
+    let grey: Vec<u8> = (0..64 * 64).flat_map(|_| [3u8, 128, 250, 77]).collect();
+    let g = s.add_rgba8("grey", 64, 64, &grey, ColorSpace::Srgb, [Wrap::Clamp; 2]);
+    let levels = s.textures[g as usize].levels.len();
+    let top = s.level_texels(g, levels - 1);
+    assert_eq!(top, vec![s.level_texels(g, 0)[0]]);
+    // Memory: a 2048² 8-bit map with its 12 levels.
+    let mut big = TextureSet::new();
+    let before = big.resident_bytes();
+    let px = vec![200u8; 2048 * 2048 * 4];
+    big.add_rgba8("big", 2048, 2048, &px, ColorSpace::Srgb, [Wrap::Repeat; 2]);
+    let per_texel = (big.resident_bytes() - before) as f64 / (2048.0 * 2048.0);
+    assert!(per_texel <= 6.0, "{per_texel} bytes a texel");
 }
 
 #[test]

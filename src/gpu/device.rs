@@ -226,14 +226,14 @@ impl Gpu {
     pub fn material_texture(&self, set: &TextureSet, id: usize) -> wgpu::Texture {
         let info = &set.textures[id];
         let mut bytes: Vec<u8> = Vec::new();
-        for l in &info.levels {
-            let start = l.offset as usize;
-            let texels = &set.texels[start..start + (l.width * l.height) as usize];
+        for level in 0..info.levels.len() {
+            // Decoded as the CPU's fetch decodes them (8-bit textures: sRGB or linear).
+            let texels = set.level_texels(id as u32, level);
             if self.float32_filterable {
-                bytes.extend_from_slice(bytemuck::cast_slice(texels));
+                bytes.extend_from_slice(bytemuck::cast_slice(&texels));
             } else {
                 for t in texels {
-                    self.push_rgba(&mut bytes, *t);
+                    self.push_rgba(&mut bytes, t);
                 }
             }
         }

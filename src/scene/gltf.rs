@@ -139,11 +139,12 @@ pub fn import_bytes(
     precheck(document.as_json()).map_err(err)?;
     let base = path.parent().unwrap_or(Path::new("."));
     let buffers = load_buffers(&document, base, blob).map_err(err)?;
+    let images = predecode_images(&document, &buffers, base);
     let mut ctx = Ctx {
         document: &document,
         buffers: &buffers,
         base,
-        images: vec![None; document.images().count()],
+        images,
         cache: Vec::new(),
         warned_samplers: Vec::new(),
         textures,
@@ -154,6 +155,40 @@ pub fn import_bytes(
         *w = format!("{}: {w}", path.display());
     }
     Ok(imp)
+}
+
+/// Decode every image a texture uses, in parallel (PNG and JPEG decoding is most of a
+/// textured model's load; two 2048² maps: see docs/performance.md). An image that fails here
+/// (a bad buffer view, a broken file) is left out and decoded again where a material uses it,
+/// which reports the error as before; an image no texture uses is never decoded.
+fn predecode_images(
+    document: &gltf::Document,
+    buffers: &[gltf::buffer::Data],
+    base: &Path,
+) -> Vec<Option<std::rc::Rc<gltf::image::Data>>> {
+    use rayon::prelude::*;
+    let used: Vec<usize> = document.textures().map(|t| t.source().index()).collect();
+    let images: Vec<gltf::Image> = document.images().collect();
+    let decoded: Vec<Option<gltf::image::Data>> = images
+        .par_iter()
+        .map(|image| {
+            if !used.contains(&image.index()) {
+                return None;
+            }
+            if let gltf::image::Source::View { view, .. } = image.source() {
+                let end = view.offset().checked_add(view.length());
+                let len = buffers.get(view.buffer().index()).map(|b| b.len());
+                if !matches!((end, len), (Some(e), Some(l)) if e <= l) {
+                    return None;
+                }
+            }
+            gltf::image::Data::from_source(image.source(), Some(base), buffers).ok()
+        })
+        .collect();
+    decoded
+        .into_iter()
+        .map(|d| d.map(std::rc::Rc::new))
+        .collect()
 }
 
 /// Each warning once, and one line per kind: warnings `"<subject>: <problem>"` that share
@@ -1279,19 +1314,7 @@ fn add_image(
         }
     };
     match bytes {
-        1 => {
-            let rgba: Vec<u8> = d
-                .pixels
-                .chunks_exact(channels)
-                .flat_map(|p| {
-                    let q = expand(std::array::from_fn(|c| {
-                        p.get(c).copied().unwrap_or(0) as f32
-                    }));
-                    q.map(|v| v as u8)
-                })
-                .collect();
-            Ok(set.add_rgba8(name, w, h, &rgba, space, wrap))
-        }
+        1 => Ok(set.add_u8(name, w, h, &d.pixels, channels, space, wrap)),
         2 => {
             let decode = |v: f32| match space {
                 ColorSpace::Srgb => crate::texture::srgb_to_linear(v),
