@@ -797,3 +797,41 @@ fn gpu_reads_the_second_uv_set() {
     wrong.materials[0].tex_coords = [0; 5];
     assert_ne!(gpu_frame(&wrong, None).radiance, a.radiance);
 }
+
+/// Mean FLIP allowed between the renderers on the built-in `shadows` scene (sun, spot and
+/// point light all casting, each with a size: PCSS on every light; sky light) at 256×144.
+/// The GPU reads the CPU's own maps and ports its scalar lookup op for op, so what differs
+/// is float rounding (the CPU's FMAs) flipping a tap's depth test at a few penumbra pixels.
+/// Measured on lavapipe (Mesa 22.3.6): 0.00143 (p99 0.0137; the unshadowed scenes measure
+/// about the same), so the bound for every scene, 0.005, holds unchanged.
+const MAX_SHADOWS_FLIP: f64 = MAX_FLIP;
+
+/// CPU vs wgpu on the `shadows` scene: the shadows are drawn (maps uploaded, and the frame
+/// differs from the unshadowed one far more than the bound), and the two renderers agree.
+#[test]
+fn gpu_matches_cpu_shadows() {
+    let mut scene = common::builtin("shadows", W, H);
+    scene.shadows = true;
+    let ibl = prepare(&scene);
+    let r = gpu::GpuRenderer::new(&scene, ibl.as_ref(), W, H).unwrap_or_else(|e| panic!("{e}"));
+    // One sun map, one spot map and a point light's six cube faces.
+    assert_eq!(r.shadow_maps(), 8);
+    let on = r.render().expect("frame");
+    let m = assert_cpu_matches_gpu("shadows", &scene, MAX_SHADOWS_FLIP);
+    assert!(m.flip_mean > 0.0);
+    scene.shadows = false;
+    let r = gpu::GpuRenderer::new(&scene, ibl.as_ref(), W, H).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(r.shadow_maps(), 0);
+    let off = r.render().expect("frame");
+    let (d, _) = compare::compare(&off.radiance, &on.radiance, W, H).expect("compare");
+    eprintln!(
+        "gpu 'shadows': shadows on vs off mean FLIP {:.5}",
+        d.flip_mean
+    );
+    // Measured 0.0381 on lavapipe: 5× the bound still tells a GPU that draws no shadow.
+    assert!(
+        d.flip_mean > 5.0 * MAX_SHADOWS_FLIP,
+        "the GPU's shadows change the frame by only {:.5}",
+        d.flip_mean
+    );
+}

@@ -19,13 +19,16 @@ const LAYERS: &[(&str, u32, Option<&str>)] = &[
     ("brdf", 4, None),
     ("env", 5, None),
     ("raster", 6, Some("rasterizer")),
-    ("shadow", 7, Some("rasterizer")),
+    // Shadow maps are drawn by the rasterizer's front end but read by two renderers (the
+    // rasterizer's shader and the WGSL renderer, which uploads the same maps so the two
+    // agree): a shared stage of no renderer group, below both.
+    ("shadow", 7, None),
     ("shade", 8, Some("rasterizer")),
     ("frame", 9, Some("rasterizer")),
     ("render", 10, Some("rasterizer")),
     ("resolve", 11, None),
     ("pathtrace", 6, Some("pathtracer")),
-    ("gpu", 6, Some("gpu")),
+    ("gpu", 8, Some("gpu")),
     ("compare", 12, None),
     ("api", 13, None),
     ("bench", 14, None),

@@ -343,6 +343,8 @@ pub(super) struct SceneBuffers {
     pub draws: Vec<Draw>,
     /// The vertices carry uvs, tangents and colours (the scene is textured).
     pub textured: bool,
+    /// The CPU's shadow maps (group 0, bindings 10–12).
+    pub shadows: super::shadow::ShadowBuffers,
 }
 
 impl Gpu {
@@ -401,6 +403,7 @@ impl Gpu {
             indices,
             draws: pack::draws(scene, &ranges, textured),
             textured,
+            shadows: super::shadow::shadow_buffers(self, scene, width, height),
         }
     }
 }

@@ -25,6 +25,10 @@
 //!            authored factors (base, metallic, roughness, reflectance, normal_scale,
 //!            occlusion_strength) and the double-sided flag, storage buffer
 //! lights     storage buffer (kind, position, normalised direction, range, cone, radiance)
+//! shadows    the shadow maps the CPU draws with its own rasterizer (crate::shadow) and the
+//!            filter's kernel, three storage buffers (see shadow.rs); the fragment shader
+//!            ports shadow::filter::visibility, so the maps, taps, rotations and biases
+//!            are the CPU's
 //! IBL        prefiltered specular cube with its mips (level m = roughness m/(N−1), sampled
 //!            trilinearly at lod = roughness·(N−1)), the equirectangular map itself (background, bilinear, as `EnvMap::radiance`), the
 //!            irradiance cube or SH9 (uniform), the DFG table (Rg32Float, bilinear in the
@@ -85,6 +89,8 @@
 //!               assertions that its row and word counts are the WGSL's
 //! pipelines.rs  bind-group layouts and groups, render pipelines, the render pass
 //! readback.rs   render targets, texture-to-buffer copies, mapping and unpacking
+//! shadow.rs     the CPU's shadow maps (crate::shadow::prepare) and the filter's kernel
+//!               packed into the three storage buffers pbr.wgsl's shadow_visibility reads
 //! kernels.rs    compute kernels for the tests: eval_cos, texture sampling
 //! pbr.wgsl      the shaders
 //! ```
@@ -94,6 +100,7 @@ mod kernels;
 mod pack;
 mod pipelines;
 mod readback;
+mod shadow;
 
 pub use device::INSTALL_HINT;
 pub use kernels::{BrdfCase, eval_cos_gpu, sample_texture_gpu};
@@ -148,6 +155,8 @@ pub struct GpuRenderer {
     /// Every texture of `scene.textures`, in pool order.
     textures: Vec<wgpu::Texture>,
     targets: Targets,
+    /// Shadow maps uploaded (0: shadows off or no light casts).
+    shadow_maps: u32,
 }
 
 impl GpuRenderer {
@@ -205,6 +214,7 @@ impl GpuRenderer {
             indexed,
         );
         let targets = Targets::new(&gpu.device, width, height);
+        let shadow_maps = buffers.shadows.map_count;
         // Finish the uploads before the first timed frame.
         gpu.wait("upload")?;
         Ok(Self {
@@ -221,6 +231,7 @@ impl GpuRenderer {
             },
             textures,
             targets,
+            shadow_maps,
         })
     }
 
@@ -232,6 +243,12 @@ impl GpuRenderer {
     /// True when the geometry is drawn indexed (shared vertices).
     pub fn indexed(&self) -> bool {
         self.drawables.indices.is_some()
+    }
+
+    /// Shadow maps on the device (the CPU's, [`crate::shadow::prepare`]); 0 when shadows
+    /// are off or no light casts one.
+    pub fn shadow_maps(&self) -> u32 {
+        self.shadow_maps
     }
 
     /// True when the cubes are stored as Rgba32Float (else Rgba16Float, clamped at 65504).

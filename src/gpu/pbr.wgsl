@@ -139,6 +139,11 @@ struct Light {
 @group(0) @binding(7) var dfg_lut: texture_2d<f32>;
 @group(0) @binding(8) var cube_sampler: sampler;
 @group(0) @binding(9) var env_sampler: sampler;
+// The CPU's shadow maps (gpu::shadow): a row per light, a row per map, and the kernel
+// followed by every map's depth.
+@group(0) @binding(10) var<storage, read> shadow_lights: array<ShadowLight>;
+@group(0) @binding(11) var<storage, read> shadow_maps: array<ShadowMapRow>;
+@group(0) @binding(12) var<storage, read> shadow_data: array<f32>;
 
 // Group 1 (textured scenes only): the material's five textures, each with its own sampler
 // (its wrap modes; trilinear). Empty slots bind the built-in white / flat-normal texture.
@@ -333,6 +338,152 @@ fn incident(li: Light, p: vec3<f32>) -> Incident {
 }
 
 // ---------------------------------------------------------------------------------------
+// shadows (shadow/filter.rs, `visibility`, the scalar twin, op for op; the maps are the
+// CPU's, drawn by its rasterizer and uploaded by gpu::shadow)
+
+// Words of ShadowLight and ShadowMapRow, of the kernel at the start of shadow_data, and the
+// side of the depth tiles (gpu::shadow::SHADOW_*_WORDS, shadow::map::TILE_SIDE).
+const SHADOW_LIGHT_WORDS: u32 = 8u;
+const SHADOW_MAP_WORDS: u32 = 24u;
+const SHADOW_KERNEL_WORDS: u32 = 72u;
+const SHADOW_TILE: u32 = 64u;
+const_assert SHADOW_LIGHT_WORDS == 4u + 4u;
+const_assert SHADOW_MAP_WORDS == 6u * 4u;
+const_assert SHADOW_KERNEL_WORDS == 2u * 16u + 2u * 16u + 8u;
+
+// filter::Soft
+const SOFT_HARD: u32 = 0u;
+const SOFT_RADIUS: u32 = 1u;
+
+struct ShadowLight {
+    // first map (index into shadow_maps) and how many: 0 (no shadow), 1, or 6 cube faces
+    first: u32,
+    count: u32,
+    // SOFT_* and its value (radius; or tan of half the angular diameter)
+    soft_kind: u32,
+    soft: f32,
+    // xyz the cube's centre
+    cube_at: vec4<f32>,
+}
+
+struct ShadowMapRow {
+    // rows 0, 1 and 3 of the light's view-projection
+    row0: vec4<f32>,
+    row1: vec4<f32>,
+    row3: vec4<f32>,
+    // xyz origin, w texel size (at unit depth for a perspective map)
+    origin_texel: vec4<f32>,
+    // xyz unit axis, w near plane
+    axis_near: vec4<f32>,
+    // x size, y orthographic (1) or perspective (0), z first depth word in shadow_data
+    info: vec4<u32>,
+}
+
+// Kernel words in shadow_data: Poisson taps at 0, rotations at 32, then these scalars.
+const K_ROTATIONS: u32 = 32u;
+const K_NORMAL_OFFSET: u32 = 64u;
+const K_CONST_BIAS: u32 = 65u;
+const K_SLOPE_BIAS: u32 = 66u;
+const K_PCF_RADIUS: u32 = 67u;
+const K_MAX_FILTER: u32 = 68u;
+
+// Depth of texel (tx, ty), tile-major (ShadowMap::offset).
+fn shadow_texel(m: ShadowMapRow, tx: u32, ty: u32) -> f32 {
+    let tiles_x = m.info.x / SHADOW_TILE;
+    let off = (ty / SHADOW_TILE * tiles_x + tx / SHADOW_TILE) * (SHADOW_TILE * SHADOW_TILE)
+        + (ty % SHADOW_TILE) * SHADOW_TILE + tx % SHADOW_TILE;
+    return shadow_data[m.info.z + off];
+}
+
+// Tap k of the rotated Poisson disk of radius r (texels) around (u, v).
+fn shadow_tap(m: ShadowMapRow, uv: vec2<f32>, rot: vec2<f32>, k: u32, r: f32) -> f32 {
+    let px = shadow_data[2u * k];
+    let py = shadow_data[2u * k + 1u];
+    let o = vec2<f32>(px * rot.x - py * rot.y, px * rot.y + py * rot.x) * r;
+    let hi = f32(m.info.x) - 1.0;
+    let tx = u32(clamp(floor(uv.x + o.x), 0.0, hi));
+    let ty = u32(clamp(floor(uv.y + o.y), 0.0, hi));
+    return shadow_texel(m, tx, ty);
+}
+
+// Visibility of light `li` at `p` (unit normal n, unit direction to the light l) seen at
+// pixel `pix`: 1 where the light casts no shadow.
+fn shadow_visibility(li: u32, p: vec3<f32>, n: vec3<f32>, l: vec3<f32>, pix: vec2<u32>) -> f32 {
+    let s = shadow_lights[li];
+    if s.count == 0u {
+        return 1.0;
+    }
+    var f = 0u;
+    if s.count == 6u {
+        let d = p - s.cube_at.xyz;
+        let a = abs(d);
+        if a.x >= a.y && a.x >= a.z {
+            f = select(1u, 0u, d.x >= 0.0);
+        } else if a.y >= a.z {
+            f = select(3u, 2u, d.y >= 0.0);
+        } else {
+            f = select(5u, 4u, d.z >= 0.0);
+        }
+    }
+    let m = shadow_maps[s.first + f];
+    let ortho = m.info.y != 0u;
+    let nl = clamp(dot(n, l), 0.0, 1.0);
+    let sin_t = sqrt(max(1.0 - nl * nl, 0.0));
+    let d0 = dot(p - m.origin_texel.xyz, m.axis_near.xyz);
+    let tw = select(m.origin_texel.w * max(d0, 1e-6), m.origin_texel.w, ortho);
+    let q = p + n * (tw * shadow_data[K_NORMAL_OFFSET] * sin_t);
+    let q4 = vec4<f32>(q, 1.0);
+    let cx = dot(m.row0, q4);
+    let cy = dot(m.row1, q4);
+    let cw = dot(m.row3, q4);
+    let inv_w = 1.0 / cw;
+    let size = f32(m.info.x);
+    let u = (cx * inv_w * 0.5 + 0.5) * size;
+    let v = (0.5 - cy * inv_w * 0.5) * size;
+    let d = dot(q - m.origin_texel.xyz, m.axis_near.xyz);
+    let behind = select(d, max(d - m.axis_near.w, 0.0), ortho);
+    let tan_t = min(sin_t / max(nl, 1e-3), 10.0);
+    let dr = d - tw * (shadow_data[K_CONST_BIAS] + shadow_data[K_SLOPE_BIAS] * tan_t);
+    let inside = u >= 0.0 && u < size && v >= 0.0 && v < size && (ortho || cw > 0.0);
+    if !inside {
+        return 1.0;
+    }
+    let ri = K_ROTATIONS + 2u * ((pix.y & 3u) * 4u + (pix.x & 3u));
+    let rot = vec2<f32>(shadow_data[ri], shadow_data[ri + 1u]);
+    let uv = vec2<f32>(u, v);
+    let pcf = shadow_data[K_PCF_RADIUS];
+    let max_r = shadow_data[K_MAX_FILTER];
+    var radius = pcf;
+    if s.soft_kind != SOFT_HARD {
+        // PCSS: blocker search over the light's footprint, then the penumbra's width.
+        let search = select(s.soft * behind, s.soft, s.soft_kind == SOFT_RADIUS);
+        let rs_tex = clamp(search / tw, pcf, max_r);
+        var sum = 0.0;
+        var count = 0.0;
+        for (var k = 0u; k < 16u; k += 2u) {
+            let z = shadow_tap(m, uv, rot, k, rs_tex);
+            if z < dr {
+                sum += z;
+                count += 1.0;
+            }
+        }
+        if count == 0.0 {
+            return 1.0;
+        }
+        let db = max(sum / count, 1e-6);
+        let w = select(s.soft * (dr - db), s.soft * (dr - db) / db, s.soft_kind == SOFT_RADIUS);
+        radius = clamp(w / tw, pcf, max_r);
+    }
+    var lit = 0.0;
+    for (var k = 0u; k < 16u; k++) {
+        if shadow_tap(m, uv, rot, k, radius) >= dr {
+            lit += 1.0;
+        }
+    }
+    return lit * (1.0 / 16.0);
+}
+
+// ---------------------------------------------------------------------------------------
 // image light (env/ibl.rs, Ibl::shade8)
 
 // DFG (A, B) at (n·v, roughness): bilinear between texel centres, clamped at the edges,
@@ -492,7 +643,7 @@ fn vs_indexed(in: VertexIn, @builtin(instance_index) first: u32) -> VertexOut {
 // Emission + Σ punctual lights + ao × image light at world point `p` seen along `ray`
 // (ShadeCtx::shade8's sum; the untextured path passes ao = 1, which changes nothing).
 fn shade_point(brdf: Brdf, n: vec3<f32>, ray: vec3<f32>, p: vec3<f32>, emissive: vec3<f32>,
-    ao: f32) -> vec3<f32> {
+    ao: f32, pix: vec2<u32>) -> vec3<f32> {
     let v = normalize_or_zero(-ray);
     let nv = shading_nv(dot(n, v));
     let k = smith_k_punctual(brdf.roughness);
@@ -500,8 +651,13 @@ fn shade_point(brdf: Brdf, n: vec3<f32>, ray: vec3<f32>, p: vec3<f32>, emissive:
     for (var i = 0u; i < frame.flags.x; i++) {
         let li = lights[i];
         let inc = incident(li, p);
+        var atten = inc.atten;
+        // Only points the light reaches, facing it, ask the map (as shade's light loop).
+        if atten > 0.0 && dot(n, inc.l) > 0.0 {
+            atten *= shadow_visibility(i, p, n, inc.l, pix);
+        }
         let f = eval_cos(brdf, n, v, inc.l, frame.flags2.z, k);
-        c += f * li.radiance.xyz * inc.atten;
+        c += f * li.radiance.xyz * atten;
     }
     if frame.flags.z != 0u {
         c += ibl_shade(brdf, n, v, nv) * ao;
@@ -530,8 +686,8 @@ fn shade_geometry(in: VertexOut, front: bool) -> FragmentOut {
         n = -n;
     }
     var out: FragmentOut;
-    out.radiance = vec4<f32>(shade_point(material_brdf(m), n, ray, p, m.emissive_alpha.xyz, 1.0),
-        1.0);
+    out.radiance = vec4<f32>(shade_point(material_brdf(m), n, ray, p, m.emissive_alpha.xyz, 1.0,
+        vec2<u32>(in.clip.xy)), 1.0);
     out.id = in.triangle;
     return out;
 }
@@ -677,7 +833,8 @@ fn shade_textured(in: TexVertexOut, front: bool) -> FragmentOut {
     let emissive = m.emissive_alpha.xyz * emissive_texel;
     let ao = 1.0 + m.factors.w * (occlusion_texel - 1.0);
     var out: FragmentOut;
-    out.radiance = vec4<f32>(shade_point(brdf, n, ray, p, emissive, ao), 1.0);
+    out.radiance = vec4<f32>(shade_point(brdf, n, ray, p, emissive, ao, vec2<u32>(in.clip.xy)),
+        1.0);
     out.id = in.triangle;
     return out;
 }

@@ -78,7 +78,7 @@ fn bind_entries<'a, const N: usize>(
 }
 
 /// Group 0's layout: the frame uniform, MVPs, materials, lights, the image light's textures
-/// and its two samplers.
+/// and its two samplers, then the shadow maps' three buffers.
 pub(super) fn frame_layout(dev: &wgpu::Device) -> wgpu::BindGroupLayout {
     let fv = wgpu::ShaderStages::FRAGMENT;
     dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -103,6 +103,9 @@ pub(super) fn frame_layout(dev: &wgpu::Device) -> wgpu::BindGroupLayout {
             texture_entry(7, wgpu::TextureViewDimension::D2, false),
             sampler_entry(8, fv),
             sampler_entry(9, fv),
+            storage_entry(10, fv, true),
+            storage_entry(11, fv, true),
+            storage_entry(12, fv, true),
         ],
     })
 }
@@ -138,6 +141,9 @@ pub(super) fn frame_bind_group(
             (7, TextureView(&lut_view)),
             (8, Sampler(&light.cube_sampler)),
             (9, Sampler(&light.env_sampler)),
+            (10, buffers.shadows.lights.as_entire_binding()),
+            (11, buffers.shadows.maps.as_entire_binding()),
+            (12, buffers.shadows.data.as_entire_binding()),
         ]),
     })
 }

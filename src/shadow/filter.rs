@@ -70,7 +70,7 @@ pub enum Soft {
 /// The kernel rotations of a 4×4 pixel block: (cos, sin) of (k + ½)·2π/16 with k in 4×4
 /// Bayer order, so neighbouring pixels get far-apart angles (no per-pixel sin/cos: those
 /// cost more than the 16 taps).
-const ROTATIONS: [[f32; 2]; 16] = [
+pub const ROTATIONS: [[f32; 2]; 16] = [
     [0.98078525, 0.19509032],
     [-0.98078525, -0.19509032],
     [0.55557024, 0.8314696],

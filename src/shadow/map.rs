@@ -193,3 +193,7 @@ pub fn render(
         counters,
     }
 }
+
+/// Side of the tiles the depth is stored in (the raster's tile), for readers outside the
+/// rasterizer (the WGSL renderer addresses [`ShadowMap::depth`] the same way).
+pub const TILE_SIDE: u32 = TILE;
