@@ -103,7 +103,7 @@ struct SceneArgs {
     #[arg(long, value_enum)]
     geometry: Option<Geometry>,
     /// Shadow maps for the lights that cast shadows (overrides the scene's `[render]
-    /// shadows`; default off, the built-in `shadows` scene turns them on).
+    /// shadows`, which defaults to on).
     #[arg(long, value_enum)]
     shadows: Option<OnOff>,
 }

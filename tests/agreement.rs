@@ -24,6 +24,8 @@ fn punctual_agreement(g: Geometry) {
     let (w, h) = (160, 90);
     let mut s = builtin("lights", w, h);
     s.geometry = g;
+    // The reference below has visibility off: the rasterizer without shadows.
+    s.shadows = false;
     let (frame, _) = render::render(&s, w, h, None, RenderOptions::default());
     let (env, _) = specula::internals::env::load::load_environment(&s.environment).unwrap();
     let set = ReferenceSettings {
@@ -87,6 +89,8 @@ fn image_light_error_on_spheres(g: Geometry) {
     let (w, h) = (96, 54);
     let mut s = builtin("spheres", w, h);
     s.geometry = g;
+    // The reference below has visibility off: the rasterizer without shadows.
+    s.shadows = false;
     let settings = IblSettings::for_geometry(g);
     let ibl = Ibl::uncached(&s.environment, &settings).unwrap();
     let (frame, _) = render::render(

@@ -312,3 +312,164 @@ fn bad_shadow_keys_are_one_line_errors() {
         assert!(!e.contains('\n'), "case {i}: one line: {e}");
     }
 }
+
+/// Shadows are on by default: a scene file without `[render] shadows`, and a model file
+/// loaded on its own; a scene whose lights all have `cast_shadows = false` skips the pass.
+#[test]
+fn shadows_are_on_by_default() {
+    let dir = temp_dir("shadows_default");
+    let p = dir.join("s.toml");
+    std::fs::write(
+        &p,
+        "[camera]\neye = [0.0, 2.0, 5.0]\ntarget = [0.0, 0.0, 0.0]\n\
+         [[material]]\nname = \"m\"\n[[mesh]]\nsphere = { radius = 1.0 }\nmaterial = \"m\"\n\
+         [[light]]\ntype = \"point\"\nposition = [0.0, 3.0, 0.0]\n",
+    )
+    .unwrap();
+    let s = scene::load(p.to_str().unwrap()).expect("scene loads");
+    assert!(s.shadows, "[render] shadows defaults to on");
+    let (_, st) = render(&s, 32, 18, None, RenderOptions::default());
+    assert_eq!(
+        (st.shadows_skipped, st.shadow.maps),
+        (0, 6),
+        "a point light's cube"
+    );
+    let model = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/suzi.obj");
+    assert!(scene::load(model.to_str().unwrap()).unwrap().shadows);
+    std::fs::write(
+        &p,
+        "[camera]\neye = [0.0, 2.0, 5.0]\ntarget = [0.0, 0.0, 0.0]\n\
+         [[material]]\nname = \"m\"\n[[mesh]]\nsphere = { radius = 1.0 }\nmaterial = \"m\"\n\
+         [[light]]\ntype = \"point\"\nposition = [0.0, 3.0, 0.0]\ncast_shadows = false\n",
+    )
+    .unwrap();
+    let s = scene::load(p.to_str().unwrap()).expect("scene loads");
+    let (_, st) = render(&s, 32, 18, None, RenderOptions::default());
+    assert_eq!(st.shadows_skipped, 1, "no light casts: skipped");
+}
+
+/// The path tracer samples a light with a size over its emitter: the penumbra of a straight
+/// edge (a half-plane at height 1 over the floor, edge at x = −0.5) under a sun of angular
+/// diameter 8° and under a sphere light of radius 0.2 matches the analytic visibility — the
+/// fraction of the emitter's cone the edge leaves open, integrated here by quadrature over
+/// the cone (no BVH, no integrator code). Both lights put the shadow's centre line at
+/// x = 0.5, under the camera looking straight down.
+#[test]
+fn reference_penumbrae_match_the_emitters_cone() {
+    use specula::internals::pathtrace::{ReferenceSettings, render_reference};
+    let (w, h) = (64, 16);
+    let lights = [
+        "type = \"directional\"\ndirection = [1.0, -1.0, 0.0]\nangular_diameter = 8.0",
+        "type = \"point\"\nposition = [-1.5, 2.0, 0.0]\nintensity = 4.0\nradius = 0.2",
+    ];
+    for (k, light) in lights.iter().enumerate() {
+        let dir = temp_dir(&format!("pt_penumbra_{k}"));
+        let p = dir.join("s.toml");
+        std::fs::write(
+            &p,
+            format!(
+                r#"
+[camera]
+eye = [0.5, 5.0, 0.0]
+target = [0.5, 0.0, 0.0]
+up = [0.0, 0.0, -1.0]
+fov_y = 3.0
+[image]
+width = {w}
+height = {h}
+[environment]
+color = [0.0, 0.0, 0.0]
+lighting = false
+background = false
+[[material]]
+name = "m"
+base_color = [0.8, 0.8, 0.8]
+roughness = 1.0
+[[mesh]]
+plane = {{ size = [20.0, 20.0] }}
+material = "m"
+[[mesh]]
+plane = {{ size = [10.0, 10.0] }}
+material = "m"
+translate = [-5.5, 1.0, 0.0]
+[[light]]
+{light}
+"#
+            ),
+        )
+        .unwrap();
+        let s = scene::load(p.to_str().unwrap()).expect("test scene loads");
+        let (env, _) = specula::internals::env::load::load_environment(&s.environment).unwrap();
+        let set = |visibility, spp| ReferenceSettings {
+            visibility,
+            pixel_centres: true,
+            ..ReferenceSettings::for_scene(&s, spp)
+        };
+        let shadowed = render_reference(&s, &env, &set(true, 256), false).unwrap();
+        let open = render_reference(&s, &env, &set(false, 1), false).unwrap();
+        // The emitter's cone from a floor point: axis and cosine of its half-angle.
+        let cone = |q: Vec3| -> (Vec3, f64) {
+            match s.lights[0].kind {
+                LightKind::Directional { direction } => (
+                    -direction.normalize(),
+                    (f64::from(s.lights[0].size) * 0.5).cos(),
+                ),
+                LightKind::Point { position, .. } | LightKind::Spot { position, .. } => {
+                    let d = f64::from((position - q).length());
+                    let sin = f64::from(s.lights[0].size) / d;
+                    ((position - q).normalize(), (1.0 - sin * sin).sqrt())
+                }
+            }
+        };
+        // Fraction of the cone's directions (uniform in solid angle) that pass the edge.
+        let analytic = |q: Vec3| -> f64 {
+            let (axis, cos_max) = cone(q);
+            let t = if axis.x.abs() < 0.9 { Vec3::X } else { Vec3::Y };
+            let b1 = axis.cross(t).normalize();
+            let b2 = axis.cross(b1);
+            let n = 200;
+            let mut open = 0usize;
+            for i in 0..n {
+                let c = 1.0 - (i as f64 + 0.5) / n as f64 * (1.0 - cos_max);
+                let sn = (1.0 - c * c).sqrt();
+                for j in 0..n {
+                    let phi = std::f64::consts::TAU * (j as f64 + 0.5) / n as f64;
+                    let d = b1 * (sn * phi.cos()) as f32
+                        + b2 * (sn * phi.sin()) as f32
+                        + axis * c as f32;
+                    let x = q.x + d.x / d.y;
+                    let z = q.z + d.z / d.y;
+                    let blocked = d.y > 0.0 && (-10.5..-0.5).contains(&x) && z.abs() < 5.0;
+                    open += !blocked as usize;
+                }
+            }
+            open as f64 / (n * n) as f64
+        };
+        let (mut worst, mut penumbra) = (0.0f64, 0usize);
+        for x in 0..w {
+            let (mut sum, mut count) = (0.0f64, 0usize);
+            for y in 0..h {
+                let i = (y * w + x) as usize;
+                let base = f64::from(open.radiance[i].max_element());
+                assert!(
+                    base > 1e-4,
+                    "light {k}: pixel ({x}, {y}) is lit without shadows"
+                );
+                sum += f64::from(shadowed.radiance[i].max_element()) / base;
+                count += 1;
+            }
+            let measured = sum / count as f64;
+            let q = floor_point(&s, w, h, x, h / 2).expect("the camera sees the floor");
+            let expected = analytic(q);
+            worst = worst.max((measured - expected).abs());
+            penumbra += (0.1..0.9).contains(&expected) as usize;
+        }
+        eprintln!(
+            "light {k}: worst |measured − analytic| visibility over {w} columns {worst:.4}, {penumbra} penumbra columns"
+        );
+        // A point-sampled light would give a step (error up to 0.5 next to x = 0.5) and no
+        // penumbra columns. Noise: 256 samples × 16 rows per column, σ ≤ 0.5/64 ≈ 0.008.
+        assert!(penumbra >= 8, "light {k}: only {penumbra} penumbra columns");
+        assert!(worst < 0.04, "light {k}: visibility off by {worst:.4}");
+    }
+}

@@ -319,6 +319,8 @@ fn punctual_agreement(
 ) -> (usize, f32, f64) {
     s.environment.lighting = false;
     s.environment.background = false;
+    // The reference below has visibility off: the rasterizer without shadows.
+    s.shadows = false;
     let (frame, _) = render::render(&s, w, h, None, RenderOptions::default());
     let (env, _) = specula::internals::env::load::load_environment(&s.environment).unwrap();
     let set = specula::internals::pathtrace::ReferenceSettings {
@@ -487,7 +489,9 @@ fn textured_image_light_error_is_bounded() {
     use specula::internals::env::ibl::{Ibl, IblSettings};
     use specula::internals::shade::ImageLight;
     let (w, h) = (96, 54);
-    let s = builtin("textured", w, h);
+    let mut s = builtin("textured", w, h);
+    // The reference below has visibility off: the rasterizer without shadows.
+    s.shadows = false;
     let ibl = Ibl::uncached(&s.environment, &IblSettings::default()).unwrap();
     let (frame, _) = render::render(
         &s,

@@ -89,8 +89,9 @@ fn view_takes_the_geometry_flag() {
 #[test]
 fn view_takes_the_shadows_flag() {
     // Measured with `specula render lights` at 160×90: FLIP mean 0.038 between --shadows off
-    // and on, so well over 300 channels change.
-    view_follows_the_flag("view_shadows", &["--shadows", "on"], 300);
+    // and on, so well over 300 channels change. Shadows are on by default: the flag turns
+    // them off.
+    view_follows_the_flag("view_shadows", &["--shadows", "off"], 300);
 }
 
 /// The window with `flags` shows what `specula render` with `flags` writes, and more than

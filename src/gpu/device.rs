@@ -394,6 +394,13 @@ impl Gpu {
             bytemuck::cast_slice(&vwords)
         };
         let vertices = self.buffer("vertices", vbytes, wgpu::BufferUsages::VERTEX);
+        let w = super::shadow::scene_shadow_words(scene, width, height);
+        let shadows = super::shadow::ShadowBuffers {
+            lights: self.buffer("shadow lights", bytemuck::cast_slice(&w.lights), storage),
+            maps: self.buffer("shadow maps", bytemuck::cast_slice(&w.maps), storage),
+            data: self.buffer("shadow depth", bytemuck::cast_slice(&w.data), storage),
+            map_count: w.map_count,
+        };
         SceneBuffers {
             frame,
             mvps,
@@ -403,7 +410,7 @@ impl Gpu {
             indices,
             draws: pack::draws(scene, &ranges, textured),
             textured,
-            shadows: super::shadow::shadow_buffers(self, scene, width, height),
+            shadows,
         }
     }
 }

@@ -17,7 +17,6 @@
 //! coarse-block early-out is not ported: it is exact (the taps it skips would all pass),
 //! so the GPU reads the taps and gets the same answer.
 
-use super::device::Gpu;
 use crate::scene::Scene;
 use crate::shadow::filter::{
     CONST_BIAS, MAX_FILTER, NORMAL_OFFSET, PCF_RADIUS, POISSON, ROTATIONS, SLOPE_BIAS, Soft,
@@ -113,7 +112,7 @@ fn push_map(maps: &mut Vec<u32>, data: &mut Vec<f32>, m: &ShadowMap) {
     data.extend_from_slice(&m.depth);
 }
 
-/// The shadow buffers on the device.
+/// The shadow buffers on the device (uploaded by `Gpu::scene_buffers`).
 pub(super) struct ShadowBuffers {
     pub lights: wgpu::Buffer,
     pub maps: wgpu::Buffer,
@@ -121,18 +120,11 @@ pub(super) struct ShadowBuffers {
     pub map_count: u32,
 }
 
-/// Draw the scene's shadow maps on the CPU ([`prepare`]: nothing when shadows are off or no
-/// light casts) and upload them.
-pub(super) fn shadow_buffers(gpu: &Gpu, scene: &Scene, width: u32, height: u32) -> ShadowBuffers {
+/// The scene's shadow words for a `width × height` frame: the maps [`prepare`] draws on the
+/// CPU (none when shadows are off or no light casts).
+pub(super) fn scene_shadow_words(scene: &Scene, width: u32, height: u32) -> ShadowWords {
     let shadows = prepare(scene, width, height);
-    let w = shadow_words(shadows.as_ref(), scene.lights.len());
-    let storage = wgpu::BufferUsages::STORAGE;
-    ShadowBuffers {
-        lights: gpu.buffer("shadow lights", bytemuck::cast_slice(&w.lights), storage),
-        maps: gpu.buffer("shadow maps", bytemuck::cast_slice(&w.maps), storage),
-        data: gpu.buffer("shadow depth", bytemuck::cast_slice(&w.data), storage),
-        map_count: w.map_count,
-    }
+    shadow_words(shadows.as_ref(), scene.lights.len())
 }
 
 use super::pack::{SHADER, wgsl_const};

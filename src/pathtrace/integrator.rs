@@ -10,7 +10,13 @@
 //! ```
 //!
 //! at the first surface x the ray hits, or the background where it misses. Punctual lights
-//! are deltas: evaluated exactly, with a shadow ray when visibility is on. The environment
+//! are deltas: evaluated exactly, with a shadow ray when visibility is on. A light with a
+//! size (`radius` of a point or spot light, `angular_diameter` of the sun) keeps that
+//! closed-form shading, and its visibility V becomes the fraction of its emitter's cone
+//! that is unoccluded: the shadow ray aims at a direction drawn uniformly in the cone the
+//! sphere (or the sun's disk) subtends ([`sample_emitter`]), which is what the
+//! rasterizer's PCSS approximates; with visibility off, or size 0, nothing changes (no
+//! random number is drawn). The environment
 //! integral takes two samples combined by multiple importance sampling (power heuristic,
 //! β = 2, Veach 1995): one from the environment distribution, one from the BRDF lobe mixture
 //! (GGX visible normals + cosine). The geometry term is the scene's ([`Geometry`], as in
@@ -221,18 +227,26 @@ impl<'a> Prepared<'a> {
                 continue;
             }
             if self.visibility {
-                let t_max = if inc.distance.is_finite() {
-                    inc.distance * (1.0 - 1e-4) - eps
+                // The shadow ray aims at the light's centre, or, for a light with a size, at
+                // a uniformly chosen direction of the cone its emitter subtends (the light's
+                // shading stays the punctual closed form: only its visibility is an area's).
+                let aim = if light.size > 0.0 {
+                    sample_emitter(light, &inc, rng.next_2d())
                 } else {
-                    f32::INFINITY
+                    Some((inc.l, inc.distance))
                 };
-                if self
-                    .bvh
-                    .occluded_with(origin(inc.l), inc.l, 0.0, t_max, |p, b1, b2| {
-                        self.covers(p, b1, b2)
-                    })
-                {
-                    continue;
+                if let Some((l, dist)) = aim {
+                    let t_max = if dist.is_finite() {
+                        dist * (1.0 - 1e-4) - eps
+                    } else {
+                        f32::INFINITY
+                    };
+                    if self
+                        .bvh
+                        .occluded_with(origin(l), l, 0.0, t_max, |p, b1, b2| self.covers(p, b1, b2))
+                    {
+                        continue;
+                    }
                 }
             }
             l_out += f * inc.irradiance;
@@ -282,6 +296,62 @@ impl<'a> Prepared<'a> {
         }
         l_out
     }
+}
+
+/// Half-angle cosine of the cone an emitter with a size subtends from `p` (directional:
+/// half its angular diameter; sphere of radius `size` at `distance`), or `None` when `p` is
+/// inside the sphere (every direction reaches it).
+fn emitter_cos_max(light: &Light, distance: f32) -> Option<f64> {
+    match light.kind {
+        crate::scene::LightKind::Directional { .. } => Some(
+            (f64::from(light.size) * 0.5)
+                .min(std::f64::consts::FRAC_PI_4)
+                .cos(),
+        ),
+        _ => {
+            let (r, d) = (f64::from(light.size), f64::from(distance));
+            if d <= r || d.is_nan() {
+                return None;
+            }
+            let sin = r / d;
+            Some((1.0 - sin * sin).max(0.0).sqrt())
+        }
+    }
+}
+
+/// A shadow-ray direction towards the emitter of a light with a size (a sphere of radius
+/// `light.size` for point and spot lights, a disk of angular diameter `light.size` for a
+/// directional one), uniform over the cone it subtends from the shaded point (`inc` is
+/// the light's [`lights::incident`] there), with the distance to the
+/// emitter's surface along it (infinite for a directional light). `None`: `p` is inside the
+/// sphere, nothing can occlude it. Its density is [`pdf_emitter`].
+pub fn sample_emitter(light: &Light, inc: &lights::Incident, u: Vec2) -> Option<(Vec3, f32)> {
+    let cos_max = emitter_cos_max(light, inc.distance)?;
+    let cos = 1.0 - f64::from(u.x) * (1.0 - cos_max);
+    let sin = (1.0 - cos * cos).max(0.0).sqrt();
+    let phi = std::f64::consts::TAU * f64::from(u.y);
+    let local = Vec3::new(
+        (sin * phi.cos()) as f32,
+        (sin * phi.sin()) as f32,
+        cos as f32,
+    );
+    let l = Onb::new(inc.l).to_world(local).normalize_or_zero();
+    let dist = if inc.distance.is_finite() {
+        // Near intersection of the ray from p along l with the sphere around the centre.
+        let (d, r) = (f64::from(inc.distance), f64::from(light.size));
+        let disc = (r * r - d * d * sin * sin).max(0.0);
+        (d * cos - disc.sqrt()) as f32
+    } else {
+        f32::INFINITY
+    };
+    Some((l, dist))
+}
+
+/// Density (per steradian) of [`sample_emitter`]'s directions: 1 / the cone's solid angle.
+pub fn pdf_emitter(light: &Light, distance: f32) -> f64 {
+    emitter_cos_max(light, distance).map_or(0.0, |c| {
+        1.0 / (std::f64::consts::TAU * (1.0 - c).max(f64::MIN_POSITIVE))
+    })
 }
 
 impl Prepared<'_> {

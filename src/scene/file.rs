@@ -371,7 +371,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         meshes,
         lights,
         geometry,
-        shadows: fs.render.shadows.unwrap_or(false),
+        shadows: fs.render.shadows.unwrap_or(true),
         textures: std::sync::Arc::new(textures),
         warnings,
     };

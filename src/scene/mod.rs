@@ -462,7 +462,8 @@ pub struct Scene {
     /// The specular geometry term every renderer uses (TOML `[render] geometry`).
     pub geometry: Geometry,
     /// Shadow maps for the lights that cast shadows (TOML `[render] shadows`, CLI
-    /// `--shadows`). Off by default until every renderer draws them (see docs/shadows.md).
+    /// `--shadows`). On by default: the rasterizer and the WGSL renderer draw the same maps
+    /// (see docs/shadows.md); the pass is skipped when no light or no mesh casts.
     pub shadows: bool,
     /// The materials' textures (shared: cloning a scene does not copy texels).
     pub textures: std::sync::Arc<crate::texture::TextureSet>,
@@ -657,7 +658,7 @@ pub fn standalone_scene(
         meshes,
         lights,
         geometry: Geometry::default(),
-        shadows: false,
+        shadows: true,
         textures: std::sync::Arc::new(textures),
         warnings,
     };
