@@ -548,7 +548,8 @@ fn the_stage_report_has_its_lines_in_order() {
         "  prepare    skipped (no environment light or background)",
         "  transform  ",
         "  setup+bin  ",
-        "  shadows    skipped (no light casts a shadow, or shadows off)",
+        // Shadows are on by default: the pass's time and counters (`--shadows off`: skipped).
+        "  shadows    ",
         "  tiles      ",
         "  shading    ",
         "  skips      shader variant '",
