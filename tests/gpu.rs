@@ -29,13 +29,14 @@ const MAX_FLIP: f64 = 0.005;
 /// construction (the GPU's derivatives come from 2×2 pixel quads and the driver's own lod
 /// and filter arithmetic, the CPU's are analytic per pixel), and at this size most texels
 /// are minified, so texture edges land on different mip blends. Measured on lavapipe
-/// (Mesa 22.3.6): 0.00486; bound = 1.5 × that. (The same scene at 1024×576 measures
+/// (Mesa 22.3.6): 0.00486 (0.00484 with shadows on by default); bound = 1.5 × that. (The same scene at 1024×576 measures
 /// 0.0002, at 2048×1152 0.0001: the model agrees, the filtering footprint does not.)
 const MAX_TEXTURED_FLIP: f64 = 0.0075;
 /// The built-in `textured` scene at 256×144: a 4× tiled checker whose squares switch between
 /// metal (gold, roughness 0.4) and rough dielectric, and emissive bricks at 4×, so a
 /// different mip blend at a square's edge changes the shading a lot. Measured on lavapipe:
-/// 0.01035 (960×540: 0.0026, 1920×1080: 0.0012); bound = 1.5 × that.
+/// 0.01035, 0.01038 with shadows on by default (960×540: 0.0026, 1920×1080: 0.0012);
+/// bound = 1.5 × that.
 const MAX_TEXTURED_BUILTIN_FLIP: f64 = 0.0155;
 /// Mean FLIP allowed on the glTF cube at 256×144: its maps are 4×4 and 2×2, minified to
 /// their last levels, where the two lods pick nearly the same blend. Measured on lavapipe:
