@@ -473,3 +473,74 @@ translate = [-5.5, 1.0, 0.0]
         assert!(worst < 0.04, "light {k}: visibility off by {worst:.4}");
     }
 }
+
+/// `sample_emitter` draws directions inside the emitter's cone, uniformly in solid angle
+/// (mean cosine to the axis (1 + cos_max)/2, as a uniform cone has), reaching the sphere's
+/// near surface; its pdf is one over the cone's solid angle; inside the sphere nothing can
+/// occlude (None).
+#[test]
+fn emitter_samples_fill_the_cone_uniformly() {
+    use specula::internals::brdf::lights::incident;
+    use specula::internals::pathtrace::integrator::{pdf_emitter, sample_emitter};
+    let mut rng = Rng(7);
+    let p = Vec3::new(0.3, 0.0, -0.2);
+    let mut sphere = scene::Light::new(
+        LightKind::Point {
+            position: Vec3::new(1.0, 3.0, 0.5),
+            range: 0.0,
+        },
+        Vec3::ONE,
+    );
+    sphere.size = 0.5;
+    let mut sun = scene::Light::new(
+        LightKind::Directional {
+            direction: Vec3::new(0.2, -1.0, 0.1),
+        },
+        Vec3::ONE,
+    );
+    sun.size = 10f32.to_radians();
+    for light in [sphere, sun] {
+        let inc = incident(&light, p).expect("the light reaches p");
+        let cos_max = match light.kind {
+            LightKind::Directional { .. } => (f64::from(light.size) * 0.5).cos(),
+            _ => {
+                let s = f64::from(light.size) / f64::from(inc.distance);
+                (1.0 - s * s).sqrt()
+            }
+        };
+        let n = 20_000;
+        let mut mean = 0.0f64;
+        for _ in 0..n {
+            let u = glam::Vec2::new(rng.f32(), rng.f32());
+            let (l, dist) = sample_emitter(&light, &inc, u).expect("outside the sphere");
+            let c = f64::from(l.dot(inc.l));
+            assert!(
+                c >= cos_max - 1e-5,
+                "direction outside the cone: {c} < {cos_max}"
+            );
+            mean += c / n as f64;
+            if let LightKind::Point { position, .. } = light.kind {
+                // The ray's end lies on the sphere.
+                let r = (p + l * dist - position).length();
+                assert!((r - light.size).abs() < 1e-3, "end at radius {r}");
+            } else {
+                assert!(dist.is_infinite());
+            }
+        }
+        let expected = (1.0 + cos_max) * 0.5;
+        // σ of the mean of n uniform cosines ≤ (1 − cos_max)/√(12 n).
+        assert!(
+            (mean - expected).abs() < 4.0 * (1.0 - cos_max) / (12.0 * n as f64).sqrt() + 1e-7,
+            "mean cosine {mean} vs {expected}"
+        );
+        let pdf = pdf_emitter(&light, inc.distance);
+        let solid = std::f64::consts::TAU * (1.0 - cos_max);
+        assert!(
+            (pdf * solid - 1.0).abs() < 1e-6,
+            "pdf {pdf} × solid angle {solid}"
+        );
+    }
+    // A point inside the sphere is lit whatever lies around it.
+    let inc = incident(&sphere, Vec3::new(1.0, 3.2, 0.5)).unwrap();
+    assert!(sample_emitter(&sphere, &inc, glam::Vec2::splat(0.5)).is_none());
+}
