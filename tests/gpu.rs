@@ -29,13 +29,14 @@ const MAX_FLIP: f64 = 0.005;
 /// construction (the GPU's derivatives come from 2×2 pixel quads and the driver's own lod
 /// and filter arithmetic, the CPU's are analytic per pixel), and at this size most texels
 /// are minified, so texture edges land on different mip blends. Measured on lavapipe
-/// (Mesa 22.3.6): 0.00486; bound = 1.5 × that. (The same scene at 1024×576 measures
+/// (Mesa 22.3.6): 0.00486 (0.00484 with shadows on by default); bound = 1.5 × that. (The same scene at 1024×576 measures
 /// 0.0002, at 2048×1152 0.0001: the model agrees, the filtering footprint does not.)
 const MAX_TEXTURED_FLIP: f64 = 0.0075;
 /// The built-in `textured` scene at 256×144: a 4× tiled checker whose squares switch between
 /// metal (gold, roughness 0.4) and rough dielectric, and emissive bricks at 4×, so a
 /// different mip blend at a square's edge changes the shading a lot. Measured on lavapipe:
-/// 0.01035 (960×540: 0.0026, 1920×1080: 0.0012); bound = 1.5 × that.
+/// 0.01035, 0.01038 with shadows on by default (960×540: 0.0026, 1920×1080: 0.0012);
+/// bound = 1.5 × that.
 const MAX_TEXTURED_BUILTIN_FLIP: f64 = 0.0155;
 /// Mean FLIP allowed on the glTF cube at 256×144: its maps are 4×4 and 2×2, minified to
 /// their last levels, where the two lods pick nearly the same blend. Measured on lavapipe:
@@ -797,4 +798,42 @@ fn gpu_reads_the_second_uv_set() {
     let mut wrong = moved.clone();
     wrong.materials[0].tex_coords = [0; 5];
     assert_ne!(gpu_frame(&wrong, None).radiance, a.radiance);
+}
+
+/// Mean FLIP allowed between the renderers on the built-in `shadows` scene (sun, spot and
+/// point light all casting, each with a size: PCSS on every light; sky light) at 256×144.
+/// The GPU reads the CPU's own maps and ports its scalar lookup op for op, so what differs
+/// is float rounding (the CPU's FMAs) flipping a tap's depth test at a few penumbra pixels.
+/// Measured on lavapipe (Mesa 22.3.6): 0.00143 (p99 0.0137; the unshadowed scenes measure
+/// about the same), so the bound for every scene, 0.005, holds unchanged.
+const MAX_SHADOWS_FLIP: f64 = MAX_FLIP;
+
+/// CPU vs wgpu on the `shadows` scene: the shadows are drawn (maps uploaded, and the frame
+/// differs from the unshadowed one far more than the bound), and the two renderers agree.
+#[test]
+fn gpu_matches_cpu_shadows() {
+    let mut scene = common::builtin("shadows", W, H);
+    scene.shadows = true;
+    let ibl = prepare(&scene);
+    let r = gpu::GpuRenderer::new(&scene, ibl.as_ref(), W, H).unwrap_or_else(|e| panic!("{e}"));
+    // One sun map, one spot map and a point light's six cube faces.
+    assert_eq!(r.shadow_maps(), 8);
+    let on = r.render().expect("frame");
+    let m = assert_cpu_matches_gpu("shadows", &scene, MAX_SHADOWS_FLIP);
+    assert!(m.flip_mean > 0.0);
+    scene.shadows = false;
+    let r = gpu::GpuRenderer::new(&scene, ibl.as_ref(), W, H).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(r.shadow_maps(), 0);
+    let off = r.render().expect("frame");
+    let (d, _) = compare::compare(&off.radiance, &on.radiance, W, H).expect("compare");
+    eprintln!(
+        "gpu 'shadows': shadows on vs off mean FLIP {:.5}",
+        d.flip_mean
+    );
+    // Measured 0.0381 on lavapipe: 5× the bound still tells a GPU that draws no shadow.
+    assert!(
+        d.flip_mean > 5.0 * MAX_SHADOWS_FLIP,
+        "the GPU's shadows change the frame by only {:.5}",
+        d.flip_mean
+    );
 }

@@ -343,6 +343,8 @@ pub(super) struct SceneBuffers {
     pub draws: Vec<Draw>,
     /// The vertices carry uvs, tangents and colours (the scene is textured).
     pub textured: bool,
+    /// The CPU's shadow maps (group 0, bindings 10–12).
+    pub shadows: super::shadow::ShadowBuffers,
 }
 
 impl Gpu {
@@ -392,6 +394,13 @@ impl Gpu {
             bytemuck::cast_slice(&vwords)
         };
         let vertices = self.buffer("vertices", vbytes, wgpu::BufferUsages::VERTEX);
+        let w = super::shadow::scene_shadow_words(scene, width, height);
+        let shadows = super::shadow::ShadowBuffers {
+            lights: self.buffer("shadow lights", bytemuck::cast_slice(&w.lights), storage),
+            maps: self.buffer("shadow maps", bytemuck::cast_slice(&w.maps), storage),
+            data: self.buffer("shadow depth", bytemuck::cast_slice(&w.data), storage),
+            map_count: w.map_count,
+        };
         SceneBuffers {
             frame,
             mvps,
@@ -401,6 +410,7 @@ impl Gpu {
             indices,
             draws: pack::draws(scene, &ranges, textured),
             textured,
+            shadows,
         }
     }
 }
