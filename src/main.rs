@@ -299,6 +299,11 @@ struct RenderArgs {
     /// PNG compression: fast (default) or best (smallest files, far slower).
     #[arg(long, value_enum, default_value_t = PngLevel::Fast)]
     png_compression: PngLevel,
+    /// Behind the geometry: env (the environment, default), transparent (PNG with alpha,
+    /// EXR with an A channel) or #rrggbb (exactly that sRGB colour in the PNG). Overrides
+    /// the scene's `[render] background`. CPU backend only.
+    #[arg(long)]
+    background: Option<String>,
     #[command(flatten)]
     ibl: IblArgs,
 }
@@ -576,7 +581,11 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     }
     let pool = a.scene.thread_pool()?;
     let t_load = Instant::now();
-    let scene = a.scene.load()?;
+    let mut scene = a.scene.load()?;
+    if let Some(b) = &a.background {
+        scene.background = output::Background::parse(b)
+            .map_err(|e| Error::invalid(format!("--background: {e}")))?;
+    }
     let load = t_load.elapsed();
     let (ibl, prepared) = prepare_light(&scene, a.ibl.settings())?;
     let (w, h) = (scene.image.width, scene.image.height);
@@ -585,6 +594,12 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         return Err(Error::invalid("--exposure must be finite"));
     }
     if a.backend == Backend::Wgpu {
+        if scene.background != output::Background::Env {
+            return Err(Error::invalid(format!(
+                "--background {}: the wgpu backend draws only the environment (use --backend cpu)",
+                scene.background
+            )));
+        }
         #[cfg(feature = "gpu")]
         return render_with_wgpu(&scene, ibl.as_ref(), &prepared, &a, format, exposure);
         #[cfg(not(feature = "gpu"))]
@@ -639,15 +654,23 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     let t = Instant::now();
     let resolve_t = match format {
         output::Format::Png => {
-            let rgb = pool.install(|| resolve::resolve(&frame, exposure, tonemap));
+            let bg = scene.background;
+            let (px, ch) =
+                pool.install(|| resolve::resolve_background(&frame, exposure, tonemap, bg));
             let resolve_t = t.elapsed();
-            output::write_png(&a.output, w, h, &rgb, a.png_compression.compression())?;
+            pool.install(|| {
+                output::write_png_px(&a.output, w, h, ch, &px, a.png_compression.compression())
+            })?;
             resolve_t
         }
         output::Format::Exr => {
-            let lin = frame.linear();
+            let lin = resolve::linear_background(&frame, scene.background);
             let resolve_t = t.elapsed();
-            output::write_exr(&a.output, w, h, &lin)?;
+            if scene.background == output::Background::Transparent {
+                output::write_exr_rgba(&a.output, w, h, &lin, &resolve::coverage(&frame))?;
+            } else {
+                output::write_exr(&a.output, w, h, &lin)?;
+            }
             resolve_t
         }
     };

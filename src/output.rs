@@ -7,7 +7,9 @@
 //! saying whether the file was linear to begin with.
 //!
 //! Reproducible bytes: the same pixels always give the same file, so that `cmp`, content
-//! hashes (`specula batch`'s manifest) and caches agree run after run. PNG is so by nature.
+//! hashes (`specula batch`'s manifest) and caches agree run after run. PNG is so by
+//! construction: the parallel encoder below splits the image into bands by its height
+//! alone, never by the thread count.
 //! EXR is compressed in 64×64 RLE tiles on a thread pool; with the exr crate's default
 //! line order (`Unspecified`) each tile was stored in the order its compression finished,
 //! and four runs of one render gave files that differed in 133 315 bytes. The tiles are
@@ -134,6 +136,49 @@ pub fn encode_exr(path: &Path, width: u32, height: u32, rgb: &[Vec3]) -> Result<
     Ok(bytes.into_inner())
 }
 
+/// [`encode_exr`] with a fourth channel `A` (straight alpha, one value per pixel): what
+/// `--background transparent` writes.
+pub fn encode_exr_rgba(
+    path: &Path,
+    width: u32,
+    height: u32,
+    rgb: &[Vec3],
+    alpha: &[f32],
+) -> Result<Vec<u8>> {
+    use exr::prelude::*;
+    check_len(path, width, height, rgb.len())?;
+    check_len(path, width, height, alpha.len())?;
+    let w = width as usize;
+    let channels = SpecificChannels::rgba(|Vec2(x, y): Vec2<usize>| {
+        let c = rgb[y * w + x];
+        (c.x, c.y, c.z, alpha[y * w + x])
+    });
+    let encoding = Encoding {
+        line_order: LineOrder::Increasing,
+        ..Encoding::FAST_LOSSLESS
+    };
+    let image = Image::from_encoded_channels((w, height as usize), encoding, channels);
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    image
+        .write()
+        .to_buffered(&mut bytes)
+        .map_err(|e| crate::error::Error::file(path, format!("cannot encode EXR: {e}")))?;
+    Ok(bytes.into_inner())
+}
+
+/// Write a linear f32 RGBA EXR ([`encode_exr_rgba`], then [`write_atomic`]).
+pub fn write_exr_rgba(
+    path: impl AsRef<Path>,
+    width: u32,
+    height: u32,
+    rgb: &[Vec3],
+    alpha: &[f32],
+) -> Result<()> {
+    let path = path.as_ref();
+    let bytes = encode_exr_rgba(path, width, height, rgb, alpha)?;
+    write_atomic(path, &bytes)
+}
+
 /// Write a linear f32 RGB EXR ([`encode_exr`], then [`write_atomic`]).
 pub fn write_exr(path: impl AsRef<Path>, width: u32, height: u32, rgb: &[Vec3]) -> Result<()> {
     let path = path.as_ref();
@@ -143,16 +188,17 @@ pub fn write_exr(path: impl AsRef<Path>, width: u32, height: u32, rgb: &[Vec3]) 
 
 /// How hard PNG encoding compresses. Measured on the 1080p `spheres` image (6.2 MB of RGB8;
 /// CPU time per encode from `perf stat -e task-clock` over 10 encodes, png 0.18 on one core
-/// of the loaded 2-core machine): `Fast` (fdeflate, Paeth filter) 8.7 ms and 927 KB;
-/// `Best` (zlib level 9, adaptive filter) 765 ms and 702 KB. The `image` crate's default
-/// that this replaced (fdeflate, adaptive filter) took 9.9 ms for 975 KB: Paeth on every
-/// row is both smaller and faster here than choosing a filter per row.
+/// of the loaded 2-core machine): fdeflate + Paeth through the `png` crate 8.7 ms and
+/// 927 KB; `Best` (zlib level 9, adaptive filter) 765 ms and 702 KB. The `image` crate's
+/// default that this replaced (fdeflate, adaptive filter) took 9.9 ms for 975 KB: Paeth on
+/// every row is both smaller and faster here than choosing a filter per row. `Fast` is now
+/// the same coding split into bands on all cores ([`encode_png_px`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum PngCompression {
-    /// Fast (fdeflate, Paeth filter): the default.
+    /// Fast (fdeflate's coding, Paeth filter, bands on every core): the default.
     #[default]
     Fast,
-    /// Smallest files (zlib's highest level, adaptive filter): ~90× slower.
+    /// Smallest files (zlib's highest level, adaptive filter, one thread): ~90× slower.
     Best,
 }
 
@@ -165,24 +211,353 @@ pub fn encode_png(
     rgb8: &[u8],
     compression: PngCompression,
 ) -> Result<Vec<u8>> {
-    check_len(path, width, height, rgb8.len() / 3)?;
-    let (level, filter) = match compression {
-        PngCompression::Fast => (png::Compression::Fast, png::Filter::Paeth),
-        PngCompression::Best => (png::Compression::High, png::Filter::Adaptive),
+    encode_png_px(path, width, height, 3, rgb8, compression)
+}
+
+/// Encode an 8-bit PNG of `channels` = 3 (RGB) or 4 (RGBA, straight alpha) interleaved
+/// values per pixel, row-major. `Fast` runs [`deflate_bands`] on the rayon pool; `Best` the
+/// `png` crate's zlib at its highest level.
+pub fn encode_png_px(
+    path: &Path,
+    width: u32,
+    height: u32,
+    channels: usize,
+    px: &[u8],
+    compression: PngCompression,
+) -> Result<Vec<u8>> {
+    let color = match channels {
+        3 => png::ColorType::Rgb,
+        4 => png::ColorType::Rgba,
+        _ => return Err(Error::file(path, format!("{channels} channels per pixel"))),
     };
-    let mut bytes = Vec::with_capacity(rgb8.len() / 4);
+    check_len(path, width, height, px.len() / channels)?;
+    if !px.len().is_multiple_of(channels) {
+        return Err(Error::file(path, "pixel data is not whole pixels"));
+    }
+    if compression == PngCompression::Fast {
+        return Ok(png_file(
+            width,
+            height,
+            channels,
+            &deflate_bands(width, height, channels, px),
+        ));
+    }
+    let mut bytes = Vec::with_capacity(px.len() / 4);
     let mut e = png::Encoder::new(&mut bytes, width, height);
-    e.set_color(png::ColorType::Rgb);
+    e.set_color(color);
     e.set_depth(png::BitDepth::Eight);
-    e.set_compression(level);
-    e.set_filter(filter);
+    e.set_compression(png::Compression::High);
+    e.set_filter(png::Filter::Adaptive);
     e.write_header()
         .and_then(|mut w| {
-            w.write_image_data(rgb8)?;
+            w.write_image_data(px)?;
             w.finish()
         })
         .map_err(|e| Error::file(path, format!("cannot encode PNG: {e}")))?;
     Ok(bytes)
+}
+
+/// A PNG file around one zlib stream of filtered rows: signature, IHDR, one IDAT, IEND.
+fn png_file(width: u32, height: u32, channels: usize, zlib: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(zlib.len() + 64);
+    out.extend_from_slice(&[0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n']);
+    let mut ihdr = Vec::with_capacity(13);
+    ihdr.extend_from_slice(&width.to_be_bytes());
+    ihdr.extend_from_slice(&height.to_be_bytes());
+    // Bit depth 8; colour type 2 (RGB) or 6 (RGBA); deflate; adaptive filtering; no interlace.
+    ihdr.extend_from_slice(&[8, if channels == 4 { 6 } else { 2 }, 0, 0, 0]);
+    let mut chunk = |kind: &[u8; 4], data: &[u8]| {
+        out.extend_from_slice(&(data.len() as u32).to_be_bytes());
+        out.extend_from_slice(kind);
+        out.extend_from_slice(data);
+        let mut crc = crc32fast::Hasher::new();
+        crc.update(kind);
+        crc.update(data);
+        out.extend_from_slice(&crc.finalize().to_be_bytes());
+    };
+    chunk(b"IHDR", &ihdr);
+    chunk(b"IDAT", zlib);
+    chunk(b"IEND", &[]);
+    out
+}
+
+/// Rows per band of [`deflate_bands`] for an image `height` rows high: about 16 bands, at
+/// least 8 rows each. A function of the size alone, so the bytes never depend on the
+/// number of threads.
+pub fn band_rows(height: u32) -> usize {
+    (height as usize).div_ceil(16).max(8)
+}
+
+/// The zlib stream of a PNG's filtered rows, compressed band by band in parallel.
+///
+/// Each band of [`band_rows`] rows is Paeth-filtered (its first row against the raw row
+/// above it, as a decoder sees it) and coded as one deflate block with fdeflate's fixed
+/// code for filtered image data (literals, and runs of zeros as distance-1 matches: what
+/// `png::Compression::Fast` does, ported here because fdeflate writes only whole zlib
+/// streams). Every band but the last then ends with an empty stored block, which brings the
+/// stream to a byte boundary (a zlib "sync flush"), so the bands' bytes simply concatenate.
+/// The Adler-32 of the whole is combined from the bands' own. Measured (1080p `spheres`,
+/// see docs/performance.md, "Cold CLI"): the same size as the one-thread fdeflate file
+/// within a few hundred bytes, in half the wall time on 2 cores.
+pub fn deflate_bands(width: u32, height: u32, channels: usize, px: &[u8]) -> Vec<u8> {
+    use rayon::prelude::*;
+    let stride = width as usize * channels;
+    let rows = band_rows(height);
+    let bands: Vec<(Vec<u8>, u32, usize)> = px
+        .par_chunks(stride * rows)
+        .enumerate()
+        .map(|(b, band)| {
+            let first = b * rows;
+            let mut filtered = vec![0u8; band.len() + band.len() / stride];
+            for (r, (row, out)) in band
+                .chunks(stride)
+                .zip(filtered.chunks_mut(stride + 1))
+                .enumerate()
+            {
+                let y = first + r;
+                let prev = (y > 0).then(|| &px[(y - 1) * stride..y * stride]);
+                paeth_row(prev, row, channels, out);
+            }
+            let last = first + rows >= height as usize;
+            let mut adler = simd_adler32::Adler32::new();
+            adler.write(&filtered);
+            let coded = fdeflate_block(&filtered, last);
+            (coded, adler.finish(), filtered.len())
+        })
+        .collect();
+    let mut out = Vec::with_capacity(bands.iter().map(|b| b.0.len()).sum::<usize>() + 6);
+    out.extend_from_slice(&[0x78, 0x01]);
+    let mut adler = 1u32;
+    for (coded, a, len) in &bands {
+        out.extend_from_slice(coded);
+        adler = adler32_combine(adler, *a, *len);
+    }
+    out.extend_from_slice(&adler.to_be_bytes());
+    out
+}
+
+/// The Adler-32 of a concatenation from the parts' (zlib's `adler32_combine`).
+pub fn adler32_combine(a1: u32, a2: u32, len2: usize) -> u32 {
+    const BASE: u64 = 65521;
+    let rem = len2 as u64 % BASE;
+    let (s1a, s2a) = ((a1 & 0xffff) as u64, (a1 >> 16) as u64);
+    let (s1b, s2b) = ((a2 & 0xffff) as u64, (a2 >> 16) as u64);
+    let s1 = (s1a + s1b + BASE - 1) % BASE;
+    let s2 = (s2a + s2b + rem * s1a % BASE + BASE - rem) % BASE;
+    ((s2 << 16) | s1) as u32
+}
+
+/// PNG filter type 4 (Paeth) of one row into `out` (the type byte, then the row).
+fn paeth_row(prev: Option<&[u8]>, row: &[u8], bpp: usize, out: &mut [u8]) {
+    out[0] = 4;
+    let out = &mut out[1..];
+    match prev {
+        // No row above: the predictor sees zeros there, and Paeth is the left neighbour.
+        None => {
+            out[..bpp].copy_from_slice(&row[..bpp]);
+            for i in bpp..row.len() {
+                out[i] = row[i].wrapping_sub(row[i - bpp]);
+            }
+        }
+        Some(up) => {
+            for i in 0..bpp {
+                out[i] = row[i].wrapping_sub(up[i]);
+            }
+            for i in bpp..row.len() {
+                out[i] = row[i].wrapping_sub(paeth(row[i - bpp], up[i], up[i - bpp]));
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn paeth(a: u8, b: u8, c: u8) -> u8 {
+    let (ia, ib, ic) = (a as i16, b as i16, c as i16);
+    let pa = (ib - ic).abs();
+    let pb = (ia - ic).abs();
+    let pc = (ia + ib - 2 * ic).abs();
+    if pa <= pb && pa <= pc {
+        a
+    } else if pb <= pc {
+        b
+    } else {
+        c
+    }
+}
+
+/// fdeflate 0.3's fixed literal/length code lengths, tuned for filtered PNG rows (MIT OR
+/// Apache-2.0, the image-rs developers; copied because the crate keeps them private). The
+/// block header below declares exactly this code, and one distance code (distance 1).
+const HUFFMAN_LENGTHS: [u8; 286] = [
+    2, 3, 4, 5, 5, 6, 6, 7, 7, 7, 8, 8, 8, 8, 8, 9, 9, 9, 9, 9, 9, 9, 10, 10, 10, 10, 10, 10, 10,
+    10, 10, 11, 11, 11, 11, 11, 11, 11, 11, 11, 11, 11, 11, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12,
+    12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12,
+    12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12,
+    12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12,
+    12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12,
+    12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12,
+    12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12,
+    12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 11, 11, 11, 11, 11, 11, 11,
+    11, 11, 11, 10, 11, 10, 10, 10, 10, 10, 10, 10, 10, 10, 9, 9, 9, 9, 9, 8, 9, 8, 8, 8, 8, 8, 7,
+    7, 7, 6, 6, 6, 5, 4, 3, 12, 12, 12, 9, 9, 11, 10, 11, 11, 10, 11, 11, 11, 11, 11, 11, 12, 11,
+    12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 12, 9,
+];
+
+/// The dynamic block header (after the 2-byte zlib header) that declares
+/// [`HUFFMAN_LENGTHS`]: 51 bytes and 5 bits, BFINAL in bit 0 of the first byte (fdeflate's).
+const BLOCK_HEADER: [u8; 52] = [
+    237, 192, 3, 160, 36, 89, 150, 198, 241, 255, 119, 238, 141, 200, 204, 167, 114, 75, 99, 174,
+    109, 219, 182, 109, 219, 182, 109, 219, 182, 109, 105, 140, 158, 150, 74, 175, 158, 50, 51, 34,
+    238, 249, 118, 183, 106, 122, 166, 135, 59, 107, 213, 15,
+];
+
+/// Canonical (bit-reversed, LSB-first) codes of a set of lengths, as deflate stores them.
+const fn huffman_codes(lengths: &[u8; 286]) -> [u16; 286] {
+    let mut codes = [0u16; 286];
+    let mut code = 0u32;
+    let mut len = 1;
+    while len <= 15 {
+        let mut i = 0;
+        while i < 286 {
+            if lengths[i] == len {
+                codes[i] = (code as u16).reverse_bits() >> (16 - len);
+                code += 1;
+            }
+            i += 1;
+        }
+        code <<= 1;
+        len += 1;
+    }
+    codes
+}
+const HUFFMAN_CODES: [u16; 286] = huffman_codes(&HUFFMAN_LENGTHS);
+
+/// Deflate length symbols 257..=285: base length and extra bits.
+const LEN_BASE: [u16; 29] = [
+    3, 4, 5, 6, 7, 8, 9, 10, 11, 13, 15, 17, 19, 23, 27, 31, 35, 43, 51, 59, 67, 83, 99, 115, 131,
+    163, 195, 227, 258,
+];
+const LEN_EXTRA: [u8; 29] = [
+    0, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 4, 4, 4, 4, 5, 5, 5, 5, 0,
+];
+
+/// Little-endian bit writer into a byte vector.
+struct Bits {
+    out: Vec<u8>,
+    acc: u64,
+    n: u32,
+}
+
+impl Bits {
+    #[inline(always)]
+    fn put(&mut self, bits: u64, n: u32) {
+        // n ≤ 18 at every call site and self.n < 32 between calls: no bit is lost.
+        self.acc |= bits << self.n;
+        self.n += n;
+        if self.n >= 32 {
+            self.out.extend_from_slice(&(self.acc as u32).to_le_bytes());
+            self.acc >>= 32;
+            self.n -= 32;
+        }
+    }
+    /// Pad with zero bits to a byte boundary and write what is left.
+    fn align(&mut self) {
+        let bytes = self.n.div_ceil(8);
+        self.out
+            .extend_from_slice(&self.acc.to_le_bytes()[..bytes as usize]);
+        self.acc = 0;
+        self.n = 0;
+    }
+    #[inline(always)]
+    fn literal(&mut self, b: u8) {
+        self.put(
+            HUFFMAN_CODES[b as usize] as u64,
+            HUFFMAN_LENGTHS[b as usize] as u32,
+        );
+    }
+    /// A run of `run` ≥ 1 zero bytes: a literal zero, then distance-1 matches.
+    fn zeros(&mut self, run: u32) {
+        self.literal(0);
+        let mut run = run - 1;
+        while run >= 258 {
+            // Length 258 (symbol 285), then the one-bit distance code `0`.
+            self.put(HUFFMAN_CODES[285] as u64, HUFFMAN_LENGTHS[285] as u32 + 1);
+            run -= 258;
+        }
+        if run >= 3 {
+            let s = LEN_BASE.partition_point(|&b| b as u32 <= run) - 1;
+            let sym = 257 + s;
+            let extra = (run - LEN_BASE[s] as u32) as u64;
+            let code = HUFFMAN_CODES[sym] as u64;
+            let n = HUFFMAN_LENGTHS[sym] as u32;
+            // Length code, its extra bits, then the distance code `0`.
+            self.put(code | (extra << n), n + LEN_EXTRA[s] as u32 + 1);
+        } else {
+            for _ in 0..run {
+                self.literal(0);
+            }
+        }
+    }
+}
+
+/// One deflate block of `data` with fdeflate's fixed code, final or followed by an empty
+/// stored block (byte-aligned end, so that the next band's block can follow).
+fn fdeflate_block(data: &[u8], last: bool) -> Vec<u8> {
+    let mut w = Bits {
+        out: Vec::with_capacity(data.len() / 4 + 64),
+        acc: 0,
+        n: 0,
+    };
+    let mut header = BLOCK_HEADER;
+    if !last {
+        header[0] &= !1;
+    }
+    w.out.extend_from_slice(&header[..51]);
+    w.put(header[51] as u64, 5);
+    let mut run = 0u32;
+    let mut chunks = data.chunks_exact(8);
+    for chunk in &mut chunks {
+        let word = u64::from_le_bytes(chunk.try_into().expect("8 bytes"));
+        if word == 0 {
+            run += 8;
+            continue;
+        }
+        // Leading zero bytes of this chunk continue the run; trailing ones start the next.
+        let lead = (word.trailing_zeros() / 8) as usize;
+        let trail = (word.leading_zeros() / 8) as usize;
+        if run + lead as u32 > 0 {
+            w.zeros(run + lead as u32);
+        }
+        for &b in &chunk[lead..8 - trail] {
+            w.literal(b);
+        }
+        run = trail as u32;
+    }
+    for &b in chunks.remainder() {
+        if b == 0 {
+            run += 1;
+        } else {
+            if run > 0 {
+                w.zeros(run);
+                run = 0;
+            }
+            w.literal(b);
+        }
+    }
+    if run > 0 {
+        w.zeros(run);
+    }
+    // End of block.
+    w.put(HUFFMAN_CODES[256] as u64, HUFFMAN_LENGTHS[256] as u32);
+    if !last {
+        // An empty stored block: BFINAL 0, BTYPE 00, pad to a byte, LEN 0, NLEN 0xffff.
+        w.put(0, 3);
+        w.align();
+        w.out.extend_from_slice(&[0, 0, 0xff, 0xff]);
+    } else {
+        w.align();
+    }
+    w.out
 }
 
 /// [`encode_png`] with the default (fast) compression.
@@ -203,9 +578,80 @@ pub fn write_png(
     write_atomic(path, &bytes)
 }
 
+/// Write an 8-bit PNG of 3 or 4 channels ([`encode_png_px`], then [`write_atomic`]).
+pub fn write_png_px(
+    path: impl AsRef<Path>,
+    width: u32,
+    height: u32,
+    channels: usize,
+    px: &[u8],
+    compression: PngCompression,
+) -> Result<()> {
+    let path = path.as_ref();
+    let bytes = encode_png_px(path, width, height, channels, px, compression)?;
+    write_atomic(path, &bytes)
+}
+
 /// Write an 8-bit RGB PNG with the default compression ([`write_png`]).
 pub fn write_png_rgb8(path: impl AsRef<Path>, width: u32, height: u32, rgb8: &[u8]) -> Result<()> {
     write_png(path, width, height, rgb8, PngCompression::Fast)
+}
+
+/// What is drawn where no geometry covers a pixel (`--background`, TOML `[render]
+/// background`).
+///
+/// `Env` (the default) draws the environment as before: images are unchanged. The other two
+/// switch the environment's background off in the shader (so those pixels are not even
+/// shaded) and are applied after the tone map, by the triangle ids of the frame:
+/// `Transparent` writes RGBA with straight alpha = the pixel's coverage (255 covered, 0
+/// where only background; EXR gains an `A` channel), `Colour` writes the given sRGB bytes
+/// exactly — a user who asks for `#808080` finds 128 in the PNG whatever the exposure and
+/// tone curve (an EXR gets the colour decoded to linear, also untouched by exposure).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Background {
+    #[default]
+    Env,
+    Transparent,
+    /// sRGB-encoded 8-bit colour, as written `#rrggbb`.
+    Colour([u8; 3]),
+}
+
+impl Background {
+    /// `env`, `transparent` or `#rrggbb` (hex digits, either case). The error names the value.
+    pub fn parse(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "env" => return Ok(Self::Env),
+            "transparent" => return Ok(Self::Transparent),
+            _ => {}
+        }
+        let bad = || format!("unknown background '{s}' (one of: env, transparent, #rrggbb)");
+        let hex = s.strip_prefix('#').ok_or_else(bad)?;
+        if hex.len() != 6 || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(bad());
+        }
+        let byte = |i: usize| u8::from_str_radix(&hex[i..i + 2], 16).map_err(|_| bad());
+        Ok(Self::Colour([byte(0)?, byte(2)?, byte(4)?]))
+    }
+
+    /// Linear RGB of a `Colour` (sRGB decoded), for linear outputs (EXR).
+    pub fn linear(self) -> Option<Vec3> {
+        match self {
+            Self::Colour(c) => Some(Vec3::from_array(
+                c.map(|v| srgb_to_linear(v as f32 / 255.0)),
+            )),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Background {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Env => write!(f, "env"),
+            Self::Transparent => write!(f, "transparent"),
+            Self::Colour([r, g, b]) => write!(f, "#{r:02x}{g:02x}{b:02x}"),
+        }
+    }
 }
 
 /// sRGB transfer function, encoded [0, 1] → linear.

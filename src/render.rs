@@ -238,8 +238,11 @@ fn render_once(
     let (right, up, back) = cam.basis();
     let t = (cam.fov_y.to_radians() * 0.5).tan();
     let env = &scene.environment;
+    // `--background transparent|#rrggbb`: the environment is not drawn behind the geometry
+    // (those pixels are filled after the tone map, in `resolve`), so it is not shaded.
+    let env_behind = env.background && scene.background == crate::output::Background::Env;
     let uniform_bg = match env.source {
-        crate::scene::EnvSource::Color(c) if env.background => c * env.intensity,
+        crate::scene::EnvSource::Color(c) if env_behind => c * env.intensity,
         _ => Vec3::ZERO,
     };
     let ctx = ShadeCtx {
@@ -257,7 +260,7 @@ fn render_once(
         geometry: scene.geometry,
         environment: ibl,
         background: uniform_bg,
-        env_background: env.background,
+        env_background: env_behind,
         env_lighting: env.lighting,
         debug: opts.debug,
         variant: if opts.specialise {

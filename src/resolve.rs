@@ -5,10 +5,21 @@
 //!
 //! The sRGB transfer function goes through a 64 Ki-entry table indexed by the tone-mapped
 //! value (in [0, 1]) quantised to 16 bits: the table's worst error is 0.05 of an 8-bit
-//! level (at the steepest, darkest end), and it replaces 3 `powf` per pixel.
+//! level (at the steepest, darkest end), and it replaces 3 `powf` per pixel. The table is
+//! built by bisection at the 255 steps of its (monotone) value instead of 65 536 `powf`
+//! (~1.3 ms of a cold process's resolve); a test checks it equals the direct table entry
+//! for entry.
+//!
+//! Rows are resolved in bands of 16 on the rayon pool, each 64-pixel tile row straight from
+//! the tile-major frame into the output, with no allocation per pixel or row. The
+//! `--background` modes other than `env` ([`Background`]) are applied here, after the tone
+//! map, from the frame's triangle ids: a plain colour is written as the exact bytes asked
+//! for, and `transparent` gives RGBA with alpha = coverage.
 
 use crate::frame::Frame;
-use crate::raster::tile::TILE;
+use crate::output::Background;
+use crate::raster::tile::{TILE, TILE_PIXELS};
+use crate::scene::NO_TRIANGLE;
 use crate::scene::Tonemap;
 use crate::simd::{F8, select, splat};
 use glam::Vec3;
@@ -35,12 +46,41 @@ pub fn srgb_decode(x: f32) -> f32 {
     }
 }
 
-fn lut() -> &'static [u8] {
+/// Entry `i` of the sRGB table: the 8-bit level of `i / 65535`.
+#[inline]
+pub fn lut_entry(i: u32) -> u8 {
+    (srgb_encode(i as f32 / 65535.0) * 255.0).round() as u8
+}
+
+/// The sRGB table built entry by entry ([`lut_entry`] 65 536 times): the oracle of
+/// [`lut`]'s bisection.
+pub fn lut_direct() -> Vec<u8> {
+    (0..=65535u32).map(lut_entry).collect()
+}
+
+/// The sRGB table: for each level k, the first entry with value ≥ k by bisection
+/// (the curve is monotone), then runs filled — equal to [`lut_direct`] (tested).
+pub fn lut() -> &'static [u8] {
     static LUT: OnceLock<Vec<u8>> = OnceLock::new();
     LUT.get_or_init(|| {
-        (0..=65535u32)
-            .map(|i| (srgb_encode(i as f32 / 65535.0) * 255.0).round() as u8)
-            .collect()
+        let mut t = vec![0u8; 65536];
+        let mut start = 0usize;
+        for k in 1..=255u32 {
+            // First i in [start, 65536) with lut_entry(i) >= k (65536: none).
+            let (mut lo, mut hi) = (start, 65536usize);
+            while lo < hi {
+                let mid = (lo + hi) / 2;
+                if (lut_entry(mid as u32) as u32) >= k {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            t[start..lo].fill((k - 1) as u8);
+            start = lo;
+        }
+        t[start..].fill(255);
+        t
     })
 }
 
@@ -89,7 +129,7 @@ pub fn tonemap8(x: F8, op: Tonemap) -> F8 {
 
 /// Encode linear channel values (any channel order) to 8-bit sRGB: 8 at a time through
 /// [`tonemap8`], the rest one by one.
-fn encode_values(src: &[f32], dst: &mut [u8], scale: f32, op: Tonemap) {
+pub fn encode_values(src: &[f32], dst: &mut [u8], scale: f32, op: Tonemap) {
     let t = lut();
     let mut i = 0;
     while i + 8 <= src.len() {
@@ -107,23 +147,108 @@ fn encode_values(src: &[f32], dst: &mut [u8], scale: f32, op: Tonemap) {
     }
 }
 
+/// Image rows per rayon task of [`resolve`].
+const BAND: usize = 16;
+
 /// Resolve a frame to row-major RGB8. Each image row is assembled from the 64-pixel tile
 /// rows it crosses (contiguous in the tile-major frame), so the layout change costs nothing
 /// beyond the one pass that tone maps.
 pub fn resolve(frame: &Frame, exposure: f32, op: Tonemap) -> Vec<u8> {
+    resolve_background(frame, exposure, op, Background::Env).0
+}
+
+/// [`resolve`] with a `--background` mode: (pixels, channels per pixel). `Env`: RGB8, the
+/// frame as shaded. `Colour(c)`: RGB8 with `c` exactly where no triangle covers the pixel.
+/// `Transparent`: RGBA8, alpha 255 where a triangle covers the pixel and 0 elsewhere (RGB
+/// as shaded: black there, since the shader drew no background).
+pub fn resolve_background(
+    frame: &Frame,
+    exposure: f32,
+    op: Tonemap,
+    bg: Background,
+) -> (Vec<u8>, usize) {
     let w = frame.width as usize;
     let scale = exposure.exp2();
-    let mut out = vec![0u8; w * frame.height as usize * 3];
-    out.par_chunks_mut(w * 3).enumerate().for_each(|(y, row)| {
-        for tx in 0..frame.grid.tiles_x {
-            let x0 = (tx * TILE) as usize;
-            let n = (w - x0).min(TILE as usize);
-            let src = frame.tile_row(tx, y as u32);
-            let vals: &[f32] = bytemuck::cast_slice(&src[..n]);
-            encode_values(vals, &mut row[x0 * 3..(x0 + n) * 3], scale, op);
+    let ch = if bg == Background::Transparent { 4 } else { 3 };
+    let mut out = vec![0u8; w * frame.height as usize * ch];
+    out.par_chunks_mut(w * ch * BAND)
+        .enumerate()
+        .for_each(|(b, band)| {
+            for (r, row) in band.chunks_mut(w * ch).enumerate() {
+                resolve_row(frame, (b * BAND + r) as u32, scale, op, bg, row);
+            }
+        });
+    (out, ch)
+}
+
+/// One image row of [`resolve_background`].
+fn resolve_row(frame: &Frame, y: u32, scale: f32, op: Tonemap, bg: Background, row: &mut [u8]) {
+    let w = frame.width as usize;
+    for tx in 0..frame.grid.tiles_x {
+        let x0 = (tx * TILE) as usize;
+        let n = (w - x0).min(TILE as usize);
+        let src = frame.tile_row(tx, y);
+        let vals: &[f32] = bytemuck::cast_slice(&src[..n]);
+        // The tile row's triangle ids (same tile-major offset as its colours); a frame
+        // without ids (built from pixels alone, e.g. by the library's `Image`) counts as
+        // covered everywhere.
+        let t = ((y / TILE) * frame.grid.tiles_x + tx) as usize;
+        let start = t * TILE_PIXELS + ((y % TILE) * TILE) as usize;
+        const COVERED: [u32; TILE as usize] = [0; TILE as usize];
+        let ids = frame.ids.get(start..start + n).unwrap_or(&COVERED[..n]);
+        match bg {
+            Background::Env => encode_values(vals, &mut row[x0 * 3..(x0 + n) * 3], scale, op),
+            Background::Colour(c) => {
+                let dst = &mut row[x0 * 3..(x0 + n) * 3];
+                encode_values(vals, dst, scale, op);
+                for (px, id) in dst.chunks_exact_mut(3).zip(ids) {
+                    if *id == NO_TRIANGLE {
+                        px.copy_from_slice(&c);
+                    }
+                }
+            }
+            Background::Transparent => {
+                let mut rgb = [0u8; TILE as usize * 3];
+                encode_values(vals, &mut rgb[..n * 3], scale, op);
+                let dst = &mut row[x0 * 4..(x0 + n) * 4];
+                for ((px, c), id) in dst.chunks_exact_mut(4).zip(rgb.chunks_exact(3)).zip(ids) {
+                    px[..3].copy_from_slice(c);
+                    px[3] = coverage8(*id);
+                }
+            }
         }
-    });
-    out
+    }
+}
+
+/// The 8-bit alpha of a pixel from its triangle id: its coverage, 255 when a triangle
+/// covers it, 0 when only background (one sample per pixel; a multisampled frame would
+/// give the covered fraction).
+#[inline]
+pub fn coverage8(id: u32) -> u8 {
+    if id == NO_TRIANGLE { 0 } else { 255 }
+}
+
+/// Row-major coverage in [0, 1] of a frame (the `A` channel of a transparent EXR).
+pub fn coverage(frame: &Frame) -> Vec<f32> {
+    frame
+        .id_rows()
+        .into_iter()
+        .map(|id| coverage8(id) as f32 / 255.0)
+        .collect()
+}
+
+/// Row-major linear radiance for a linear output with background `bg`: `Colour` pixels
+/// without a triangle get the colour decoded to linear (no exposure, no tone curve).
+pub fn linear_background(frame: &Frame, bg: Background) -> Vec<Vec3> {
+    let mut lin = frame.linear();
+    if let Some(c) = bg.linear() {
+        for (px, id) in lin.iter_mut().zip(frame.id_rows()) {
+            if id == NO_TRIANGLE {
+                *px = c;
+            }
+        }
+    }
+    lin
 }
 
 /// Resolve row-major linear radiance to RGB8 (for images that are not frames: references).
@@ -146,6 +271,11 @@ mod tests {
             let got = encode_pixel(Vec3::splat(x), 1.0, Tonemap::None)[0] as f32;
             assert!((exact - got).abs() <= 0.55, "x={x}: {exact} vs {got}");
         }
+    }
+
+    #[test]
+    fn bisected_lut_equals_direct_table() {
+        assert_eq!(lut(), &lut_direct()[..]);
     }
 
     #[test]

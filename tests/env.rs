@@ -625,8 +625,9 @@ fn dfg_table_matches_monte_carlo() {
 #[test]
 fn prefiltered_texels_match_brute_force() {
     let env = studio();
+    // 256 → the levels sum over the 16² mip of this 32² cube (prefilter::source_size).
     let s = IblSettings {
-        prefilter_samples: 1024,
+        prefilter_samples: 256,
         ..small()
     };
     let ibl = Ibl::from_env_map(env.clone(), &s).unwrap();
@@ -643,6 +644,7 @@ fn prefiltered_texels_match_brute_force() {
     for m in 1..s.specular_mips as usize {
         let lvl = cubes.specular.levels[m];
         let r = prefilter::level_roughness(m, s.specular_mips as usize) as f64;
+        assert_eq!(prefilter::source_size(r as f32, 256, 32), 16);
         for _ in 0..8 {
             let (f, i, j) = (
                 (rng.next() % 6) as usize,
@@ -657,19 +659,47 @@ fn prefiltered_texels_match_brute_force() {
             // absolute error there is invisible next to the lights that cause it).
             let e = (got - want).abs().max_element() / want.max_element().max(0.1 * mean);
             worst = worst.max(e);
-            // Filtered importance sampling reads low-pdf (lobe-tail) samples from coarse
-            // mips, which over-blurs bright lights into their surroundings; the bias shrinks
-            // with the sample count. Measured on studio (face 32, random directions, the
-            // same estimator): worst 0.3 at 256 samples, 0.16 at 1024, 0.06 at 8192; without
-            // FIS, 256 samples are off by 25× near a light (fireflies). 0.25 at 1024 fails
-            // on a lobe of the wrong width (the neighbouring level's roughness is off by > 0.3).
+            // The levels are the exact sum over a coarser mip, so the error is that mip's
+            // box filter under the lobe. Measured here: worst 0.049 (16² source of a 32²
+            // cube, r ≥ 0.25). The filtered importance sampling this replaced, at 1024
+            // samples: worst 0.16 on this test (0.06 at 8192). 0.25 still fails a lobe of
+            // the wrong width (the neighbouring level's roughness is off by > 0.3).
             assert!(
-                e < 0.25,
+                e < 0.1,
                 "level {m} (r = {r}) texel {f},{i},{j}: {got} vs {want}"
             );
         }
     }
-    eprintln!("prefilter vs brute force (1024 samples): worst error {worst:.4}");
+    eprintln!("prefilter vs brute force (16² source): worst error {worst:.4}");
+}
+
+#[test]
+fn convolve8_lanes_equal_the_f64_sum() {
+    // Same source texels, same weights: only f32 lanes against f64 differ. 5² faces give
+    // a last chunk with padded lanes; the directions cover every face.
+    let env = studio();
+    let src = Faces::from_env(env, 5);
+    let source = prefilter::Source::new(&src);
+    let mut rng = Pcg::new(5);
+    for r in [0.05f64, 0.2, 0.5, 1.0] {
+        for _ in 0..24 {
+            let d = DVec3::new(
+                rng.next() as f64 / u32::MAX as f64 - 0.5,
+                rng.next() as f64 / u32::MAX as f64 - 0.5,
+                rng.next() as f64 / u32::MAX as f64 - 0.5,
+            )
+            .normalize();
+            let want = prefilter::convolve_brute(&src, d, r);
+            let got = prefilter::convolve8(&source, d.as_vec3(), (r * r) as f32).as_dvec3();
+            let e = (got - want).abs().max_element() / want.max_element();
+            // f32 sums of ≤ 150 terms with weights spanning 1e6: measured ≤ 2e-6.
+            assert!(e < 1e-4, "r {r} dir {d}: {got} vs {want}");
+            let want = sh::irradiance_faces_brute(&src, d);
+            let got = prefilter::cosine8(&source, d.as_vec3()).as_dvec3();
+            let e = (got - want).abs().max_element() / want.max_element();
+            assert!(e < 1e-4, "irradiance dir {d}: {got} vs {want}");
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------------------

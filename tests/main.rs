@@ -6,6 +6,7 @@ mod batch;
 mod bench;
 mod brdf;
 mod cli;
+mod cold;
 mod common;
 mod compare;
 mod env;

@@ -549,6 +549,7 @@ fn scene(
         lights: Vec::new(),
         geometry: Default::default(),
         shadows: false,
+        background: Default::default(),
         textures: Default::default(),
         warnings: Vec::new(),
     }

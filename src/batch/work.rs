@@ -214,17 +214,28 @@ pub fn render_frames(
             let path = out.join(&f.spec.file);
             let light = ibl.map(|i| i as &dyn ImageLight);
             let (frame, _) = pool.install(|| render::render(&scene, w, h, light, opts));
+            // The scene's `[render] background` (env unless the file says otherwise).
+            let bg = scene.background;
             let pixels = if s.format == "exr" {
-                Pixels::Linear(frame.linear())
+                let alpha = (bg == crate::output::Background::Transparent)
+                    .then(|| crate::resolve::coverage(&frame));
+                Pixels::Linear(crate::resolve::linear_background(&frame, bg), alpha)
             } else {
-                Pixels::Srgb8(pool.install(|| crate::resolve::resolve(&frame, exposure, tonemap)))
+                let (px, ch) = pool
+                    .install(|| crate::resolve::resolve_background(&frame, exposure, tonemap, bg));
+                Pixels::Srgb8(px, ch)
             };
             drop(frame);
             let t_write = Instant::now();
             totals.render += t_write - t;
             let bytes = match &pixels {
-                Pixels::Linear(lin) => crate::output::encode_exr(&path, w, h, lin)?,
-                Pixels::Srgb8(rgb) => crate::output::encode_png_rgb8(&path, w, h, rgb)?,
+                Pixels::Linear(lin, None) => crate::output::encode_exr(&path, w, h, lin)?,
+                Pixels::Linear(lin, Some(a)) => {
+                    crate::output::encode_exr_rgba(&path, w, h, lin, a)?
+                }
+                Pixels::Srgb8(px, ch) => pool.install(|| {
+                    crate::output::encode_png_px(&path, w, h, *ch, px, Default::default())
+                })?,
             };
             if let Some(dir) = path.parent() {
                 std::fs::create_dir_all(dir)
@@ -262,8 +273,10 @@ pub fn render_frames(
 }
 
 enum Pixels {
-    Linear(Vec<glam::Vec3>),
-    Srgb8(Vec<u8>),
+    /// Linear RGB, and the alpha of a transparent background.
+    Linear(Vec<glam::Vec3>, Option<Vec<f32>>),
+    /// 8-bit pixels of 3 or 4 channels.
+    Srgb8(Vec<u8>, usize),
 }
 
 fn tonemap_name(t: scene::Tonemap) -> &'static str {

@@ -30,8 +30,10 @@ use glam::Vec3;
 use std::path::{Path, PathBuf};
 
 const MAGIC: &[u8; 8] = b"SPECIBL\0";
-/// Bump when the content of the prepared data changes meaning.
-pub const VERSION: u32 = 1;
+/// Bump when the content of the prepared data changes meaning. 2: the specular levels
+/// are the exact sum over a radiance mip, not filtered importance sampling, and the
+/// irradiance cube is summed in f32 lanes (`prefilter.rs`).
+pub const VERSION: u32 = 2;
 
 /// Whether a prepare used the cache.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

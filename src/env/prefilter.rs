@@ -1,14 +1,18 @@
-//! Prefiltered specular radiance: one cube level per roughness, GGX-convolved with filtered
-//! importance sampling.
+//! Prefiltered specular radiance: one cube level per roughness, the GGX convolution summed
+//! exactly over the texels of a radiance mip.
 //!
-//! Takes: the radiance cube with its full mip chain ([`CubeMips`], mip 0 of size n₀), the
-//! number of levels N, the face size of level 0 and a sample count M. Produces: N levels
-//! ([`Faces`]); level m is for perceptual roughness r_m = m/(N−1) and has face size
-//! max(n₀ >> m, min(n₀, 4)) (rougher lobes need fewer texels).
+//! Takes: the radiance cube's mip chain ([`Faces`], mip 0 of size n₀, a power of two), the
+//! number of levels N, the face size of level 0 and a budget M (`prefilter_samples`).
+//! Produces: N levels ([`Faces`]); level m is for perceptual roughness r_m = m/(N−1) and
+//! has face size max(n₀ >> m, min(n₀, 4)) (rougher lobes need fewer texels).
 //!
-//! Level m texel with direction N holds Σ L(l_i)(n·l_i) / Σ (n·l_i) over GGX-sampled l_i with
-//! n = v = r = N (Karis 2013): the split sum's "prefiltered radiance". Level 0 (r = 0) is the
-//! radiance cube's mip 0 itself, a mirror.
+//! Level m texel with direction N holds Σ L(l)·D(h)·(n·l)·dω / Σ D(h)·(n·l)·dω with
+//! n = v = r = N (Karis 2013: the split sum's "prefiltered radiance"), summed over every
+//! texel l of one source mip ([`convolve8`]). Level 0 (r = 0) is mip 0 itself, a mirror.
+//! The source mip has face size S = √M (rounded up to a power of two; M = 1024 → 32), finer
+//! for lobes sharper than r = 0.2 (S·0.2/r), at most n₀ ([`source_size`]): M still buys
+//! accuracy with time, as a sample count did. With n = v the half vector's cos²θ_h is
+//! (1 + n·l)/2, so D needs no square root, and its constant α²/π cancels in the ratio.
 //!
 //! No geometry term appears: with n = v the masking G1(v) is 1 for every term, and Karis'
 //! weight (n·l) leaves the shadowing G1(l) to the DFG table, which carries the scene's
@@ -16,24 +20,23 @@
 //! same for `schlick-ggx`, `smith` and `smith-correlated`; a scene's term changes only the
 //! table (the cache keeps both in one file, keyed by the term).
 //!
-//! Filtered importance sampling (Křivánek & Colbert 2008): each sample reads the source at
-//! lod = ½·log2(Ω_s/Ω_p) + 1, where Ω_s = 1/(M·pdf(l)) is the solid angle the sample stands
-//! for (pdf(l) = D(h)/4 when n = v) and Ω_p = 4π/(6n₀²) a source texel's; so each sample
-//! averages over its own footprint instead of point-sampling. Without it, a 256-sample
-//! convolution of `esplanade` puts the 30000-nit sun into a few samples of some texels and
-//! not others (fireflies, blotches); with it the sun is already spread over the sample's
-//! footprint. Because n = v, pdf and lod depend only on the sample, not the texel: the
-//! sample set (tangent-space l, n·l, lod) is computed once per level and rotated into each
-//! texel's frame; samples run 8 at a time through [`CubeMips::sample8`], texels in parallel
-//! (rayon, rows).
-//!
-//! The estimator's bias (FIS blurs slightly more than the exact lobe) and its noise are
-//! measured against a brute-force convolution over every mip-0 texel in `tests/env.rs`
-//! (`prefiltered_texels_match_brute_force`).
+//! Why a sum over texels and not importance sampling: the previous prefilter drew M = 1024
+//! GGX samples per texel through the trilinear cube sampler with filtered importance
+//! sampling (Křivánek & Colbert 2008; [`level_samples`], [`prefilter_dir`], kept as the
+//! measured alternative). Against the exact convolution over all of mip 0 (studio map, the
+//! default 128² cube, 48 random texels per level, `examples/prefilter_error.rs`) its error
+//! was 0.31–0.93 worst and 0.08–0.20 RMS (relative, per level), from FIS's blur of lobe
+//! tails read at coarse mips; fewer samples were worse (256: 0.66–3.9 worst). The sum over
+//! mip 2 (32²) is 0.004–0.037 worst, 0.001–0.008 RMS, and costs 6·32² = 6144 weighted
+//! texels per output texel, 8 lanes at a time with no gathers — versus 1024 trilinear
+//! lookups: the cold prepare's prefilter went from ~75% of it to a few per cent (numbers in
+//! docs/performance.md, "Cold CLI"). Chunks of 8 source texels wholly behind the output
+//! direction are skipped by a bounding cone ([`Source`]). All levels' texels run on the
+//! rayon pool (rows).
 
-use super::cubemap::{CubeMips, Faces, Texel, texel_dir};
+use super::cubemap::{CubeMips, FACES, Faces, Texel, texel_dir, texel_solid_angle};
 use crate::brdf::sampling::{hammersley, sample_ggx_h};
-use crate::simd::{F8, V3x8};
+use crate::simd::{F8, V3x8, splat};
 use glam::{DVec3, Vec3};
 
 /// Face size of prefiltered level `m` for a mip-0 size `n0`.
@@ -68,6 +71,17 @@ pub fn level_samples(
     n0: usize,
     top_lod: f32,
 ) -> Vec<(Vec3, f32, f32)> {
+    level_samples_with(roughness, samples, n0, top_lod, 1.0)
+}
+
+/// [`level_samples`] with the lod bias `bias` in place of Křivánek & Colbert's +1.
+pub fn level_samples_with(
+    roughness: f32,
+    samples: u32,
+    n0: usize,
+    top_lod: f32,
+    bias: f32,
+) -> Vec<(Vec3, f32, f32)> {
     let alpha = (roughness as f64).powi(2);
     let omega_p = 4.0 * std::f64::consts::PI / (6.0 * (n0 * n0) as f64);
     (0..samples)
@@ -80,7 +94,7 @@ pub fn level_samples(
             let d = crate::brdf::oracle::ggx_d(h.z, alpha);
             let pdf = d / 4.0;
             let omega_s = 1.0 / (samples as f64 * pdf);
-            let lod = (0.5 * (omega_s / omega_p).log2() + 1.0).clamp(0.0, top_lod as f64);
+            let lod = (0.5 * (omega_s / omega_p).log2() + bias as f64).clamp(0.0, top_lod as f64);
             Some((l.as_vec3(), l.z as f32, lod as f32))
         })
         .collect()
@@ -115,33 +129,158 @@ pub fn prefilter_dir<T: Texel>(src: &CubeMips<T>, n: Vec3, set: &[(Vec3, f32, f3
     }
 }
 
-/// All prefiltered levels. `mip0` is the radiance cube's mip 0 as [`Faces`] (level 0 is a copy,
-/// resampled if `face_size` differs), `src` the stored radiance cube with its chain.
+/// Face size of the source mip that level `roughness` sums over, for a budget of
+/// `samples` and a mip 0 of `n0` (see the module doc).
+pub fn source_size(roughness: f32, samples: u32, n0: usize) -> usize {
+    let base = (samples.max(1) as f64).sqrt();
+    let want = base * (0.2 / roughness.max(1e-3) as f64).max(1.0);
+    (want.ceil() as usize).next_power_of_two().min(n0).max(1)
+}
+
+/// All prefiltered levels. `chain` is the radiance cube's mip chain as [`Faces`] (mip 0
+/// first; level 0 is a copy, resampled if `face_size` differs), `src` the stored radiance
+/// cube (only read to resample level 0).
 pub fn prefilter<T: Texel>(
     src: &CubeMips<T>,
-    mip0: &Faces,
+    chain: &[Faces],
     levels: usize,
     face_size: usize,
     samples: u32,
 ) -> Vec<Faces> {
-    let n0 = src.levels[0].size as usize;
-    let top = (src.level_count() - 1) as f32;
+    let n0 = chain[0].size;
+    let mut sources: Vec<Option<Source>> = (0..chain.len()).map(|_| None).collect();
     (0..levels.max(1))
         .map(|m| {
             let size = level_size(face_size, m);
             let r = level_roughness(m, levels);
-            if m == 0 && size == mip0.size {
-                return mip0.clone();
+            if m == 0 && size == n0 {
+                return chain[0].clone();
             }
             if m == 0 {
                 return Faces::from_fn(size, |f, i, j| src.sample(texel_dir(f, size, i, j), 0.0));
             }
-            let set = level_samples(r, samples.max(1), n0, top);
+            let want = source_size(r, samples, n0);
+            let k = chain.iter().rposition(|f| f.size >= want).unwrap_or(0);
+            let source = sources[k].get_or_insert_with(|| Source::new(&chain[k]));
+            let alpha = r * r;
             Faces::from_fn(size, |f, i, j| {
-                prefilter_dir(src, texel_dir(f, size, i, j), &set)
+                convolve8(source, texel_dir(f, size, i, j), alpha)
             })
         })
         .collect()
+}
+
+/// The texels of one radiance mip as 8-lane chunks: unit direction, radiance and solid
+/// angle (structure of arrays; the last chunk padded with zero solid angle), and per chunk
+/// a cone (unit axis, sine of its half angle) that holds its 8 directions.
+pub struct Source {
+    dir: Vec<[F8; 3]>,
+    rgb: Vec<[F8; 3]>,
+    omega: Vec<F8>,
+    cone: Vec<(Vec3, f32)>,
+}
+
+impl Source {
+    pub fn new(faces: &Faces) -> Self {
+        let m = faces.size;
+        let all: Vec<(Vec3, Vec3, f32)> = (0..FACES)
+            .flat_map(|f| (0..m * m).map(move |k| (f, k % m, k / m)))
+            .map(|(f, i, j)| {
+                (
+                    texel_dir(f, m, i, j),
+                    faces.at(f, i, j),
+                    texel_solid_angle(m, i, j) as f32,
+                )
+            })
+            .collect();
+        let mut out = Source {
+            dir: Vec::new(),
+            rgb: Vec::new(),
+            omega: Vec::new(),
+            cone: Vec::new(),
+        };
+        for chunk in all.chunks(8) {
+            let mut d = [[0.0f32; 8]; 3];
+            let mut c = [[0.0f32; 8]; 3];
+            let mut w = [0.0f32; 8];
+            let mut axis = Vec3::ZERO;
+            for (k, (dir, rgb, om)) in chunk.iter().enumerate() {
+                (d[0][k], d[1][k], d[2][k]) = (dir.x, dir.y, dir.z);
+                (c[0][k], c[1][k], c[2][k]) = (rgb.x, rgb.y, rgb.z);
+                w[k] = *om;
+                axis += *dir;
+            }
+            let axis = axis.normalize_or(chunk[0].0);
+            let cos = chunk
+                .iter()
+                .map(|(dir, _, _)| axis.dot(*dir))
+                .fold(1.0f32, f32::min);
+            // Widened a little against rounding: a chunk is skipped only when surely behind.
+            // A cone wider than a hemisphere (chunks of a cube of 1 or 2 texels a face) is
+            // never skipped.
+            let sin = if cos <= 0.0 {
+                2.0
+            } else {
+                (1.0 - cos * cos).max(0.0).sqrt() + 1e-4
+            };
+            out.dir.push(d.map(F8::from));
+            out.rgb.push(c.map(F8::from));
+            out.omega.push(F8::from(w));
+            out.cone.push((axis, sin));
+        }
+        out
+    }
+}
+
+/// The GGX convolution (n = v = r = `n`, unit; `alpha` = roughness²) over every texel of
+/// a [`Source`], 8 texels at a time: Σ L·D·(n·l)·dω / Σ D·(n·l)·dω. Its scalar f64 twin is
+/// [`convolve_brute`] (tested lane for lane in `tests/env.rs`).
+pub fn convolve8(src: &Source, n: Vec3, alpha: f32) -> Vec3 {
+    let (nx, ny, nz) = (splat(n.x), splat(n.y), splat(n.z));
+    // D ∝ 1 / (cos²θ_h (α² − 1) + 1)², cos²θ_h = (1 + n·l)/2: t = (n·l)·k + (k + 1).
+    let k = 0.5 * (alpha * alpha - 1.0);
+    let (vk, vk1) = (splat(k), splat(k + 1.0));
+    let (mut sr, mut sg, mut sb, mut sw) = (F8::ZERO, F8::ZERO, F8::ZERO, F8::ZERO);
+    for (c, &(axis, sin)) in src.cone.iter().enumerate() {
+        // Every direction of the chunk is more than 90° from n: no weight.
+        if n.dot(axis) < -sin {
+            continue;
+        }
+        let [dx, dy, dz] = src.dir[c];
+        let nl = dz.mul_add(nz, dy.mul_add(ny, dx * nx)).max(F8::ZERO);
+        let t = nl.mul_add(vk, vk1);
+        let w = nl * src.omega[c] / (t * t);
+        let [r, g, b] = src.rgb[c];
+        sr = w.mul_add(r, sr);
+        sg = w.mul_add(g, sg);
+        sb = w.mul_add(b, sb);
+        sw += w;
+    }
+    let total = sw.reduce_add();
+    if total > 0.0 {
+        Vec3::new(sr.reduce_add(), sg.reduce_add(), sb.reduce_add()) / total
+    } else {
+        Vec3::ZERO
+    }
+}
+
+/// Irradiance-style cosine convolution Σ L·max(0, n·l)·dω over every texel of a
+/// [`Source`], 8 texels at a time (the irradiance cube, `sh::irradiance_faces`).
+pub fn cosine8(src: &Source, n: Vec3) -> Vec3 {
+    let (nx, ny, nz) = (splat(n.x), splat(n.y), splat(n.z));
+    let (mut sr, mut sg, mut sb) = (F8::ZERO, F8::ZERO, F8::ZERO);
+    for (c, &(axis, sin)) in src.cone.iter().enumerate() {
+        if n.dot(axis) < -sin {
+            continue;
+        }
+        let [dx, dy, dz] = src.dir[c];
+        let w = dz.mul_add(nz, dy.mul_add(ny, dx * nx)).max(F8::ZERO) * src.omega[c];
+        let [r, g, b] = src.rgb[c];
+        sr = w.mul_add(r, sr);
+        sg = w.mul_add(g, sg);
+        sb = w.mul_add(b, sb);
+    }
+    Vec3::new(sr.reduce_add(), sg.reduce_add(), sb.reduce_add())
 }
 
 /// The exact GGX convolution (n = v = r = `n`) over every texel of a radiance level

@@ -2,9 +2,9 @@
 //! on-disk cache) the cubes and tables of [`IblData`].
 //!
 //! Takes: a scene [`Environment`] and [`IblSettings`]. Produces: an [`Ibl`] and a
-//! [`PrepareReport`] (time, cache hit or miss, warnings). Built once per scene: the
-//! prefilter dominates (~0.4 s for the default settings on a 512×256 map on 2 cores), the
-//! cache read ~30 ms.
+//! [`PrepareReport`] (time, cache hit or miss, warnings). Built once per scene (the build's
+//! stages and their measured costs: docs/performance.md, "Cold CLI"), read back from the
+//! cache otherwise.
 
 use super::cache::{self, CacheStatus};
 use super::cubemap::{CubeMips, Faces, radiance_cube};
@@ -45,7 +45,7 @@ impl IblData {
         let (chain, radiance) = radiance_cube::<CubeTexel>(env, n);
         let spec = prefilter::prefilter(
             &radiance,
-            &chain[0],
+            &chain,
             s.specular_mips as usize,
             n,
             s.prefilter_samples,

@@ -194,28 +194,33 @@ pub fn irradiance_brute(env: &EnvMap, n: DVec3) -> DVec3 {
     sum * (4.0 * PI / wsum)
 }
 
-/// Irradiance cube of face size `size` from a radiance level `src` (exact convolution).
+/// Irradiance cube of face size `size` from a radiance level `src` (exact convolution:
+/// Σ L·max(0, n·l)·dω over every source texel, 8 texels at a time through
+/// [`super::prefilter::cosine8`], f32 sums). Its f64 scalar twin is [`irradiance_faces_brute`].
+/// Measured (6·32² outputs × 6·32² texels, the default): the scalar f64 loop this replaced
+/// cost ~4× the CPU time (docs/performance.md, "Cold CLI").
 pub fn irradiance_faces(src: &Faces, size: usize) -> Faces {
-    let m = src.size;
-    // Source texels as (direction, radiance × solid angle), flattened once.
-    let texels: Vec<(Vec3, Vec3)> = (0..FACES)
-        .flat_map(|f| (0..m * m).map(move |k| (f, k % m, k / m)))
-        .map(|(f, i, j)| {
-            (
-                texel_dir(f, m, i, j),
-                src.at(f, i, j) * texel_solid_angle(m, i, j) as f32,
-            )
-        })
-        .collect();
+    let source = super::prefilter::Source::new(src);
     Faces::from_fn(size, |face, i, j| {
-        let n = texel_dir(face, size, i, j);
-        let mut e = DVec3::ZERO;
-        for (d, l) in &texels {
-            let c = n.dot(*d);
-            if c > 0.0 {
-                e += (*l * c).as_dvec3();
+        super::prefilter::cosine8(&source, texel_dir(face, size, i, j))
+    })
+}
+
+/// [`irradiance_faces`]' value at one direction `n` (unit) in f64, one texel at a time:
+/// the oracle of its 8-lane sum.
+pub fn irradiance_faces_brute(src: &Faces, n: DVec3) -> DVec3 {
+    let m = src.size;
+    let mut e = DVec3::ZERO;
+    for f in 0..FACES {
+        for j in 0..m {
+            for i in 0..m {
+                let d = texel_dir(f, m, i, j).as_dvec3();
+                let c = n.dot(d);
+                if c > 0.0 {
+                    e += src.at(f, i, j).as_dvec3() * texel_solid_angle(m, i, j) * c;
+                }
             }
         }
-        e.as_vec3()
-    })
+    }
+    e
 }

@@ -45,6 +45,19 @@ struct FileRender {
     /// Shadow maps (`on`/`off`; default off).
     #[serde(default, deserialize_with = "on_off")]
     shadows: Option<bool>,
+    /// `env`, `transparent` or `#rrggbb` (default `env`).
+    #[serde(default, deserialize_with = "background_name")]
+    background: Option<crate::output::Background>,
+}
+
+/// A `--background` value; anything else is a parse error at its line.
+fn background_name<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<Option<crate::output::Background>, D::Error> {
+    let s = String::deserialize(d)?;
+    crate::output::Background::parse(&s)
+        .map(Some)
+        .map_err(serde::de::Error::custom)
 }
 
 /// `on` or `off`; anything else is a parse error at its line.
@@ -372,6 +385,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         lights,
         geometry,
         shadows: fs.render.shadows.unwrap_or(false),
+        background: fs.render.background.unwrap_or_default(),
         textures: std::sync::Arc::new(textures),
         warnings,
     };

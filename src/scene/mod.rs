@@ -464,6 +464,9 @@ pub struct Scene {
     /// Shadow maps for the lights that cast shadows (TOML `[render] shadows`, CLI
     /// `--shadows`). Off by default until every renderer draws them (see docs/shadows.md).
     pub shadows: bool,
+    /// What is drawn where no geometry is (TOML `[render] background`, CLI `--background`):
+    /// the environment (default), transparent or a plain colour.
+    pub background: crate::output::Background,
     /// The materials' textures (shared: cloning a scene does not copy texels).
     pub textures: std::sync::Arc<crate::texture::TextureSet>,
     /// Problems that were repaired while loading (dropped triangles, cleaned texels).
@@ -658,6 +661,7 @@ pub fn standalone_scene(
         lights,
         geometry: Geometry::default(),
         shadows: false,
+        background: crate::output::Background::Env,
         textures: std::sync::Arc::new(textures),
         warnings,
     };
