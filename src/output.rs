@@ -235,12 +235,7 @@ pub fn encode_png_px(
         return Err(Error::file(path, "pixel data is not whole pixels"));
     }
     if compression == PngCompression::Fast {
-        return Ok(png_file(
-            width,
-            height,
-            channels,
-            &deflate_bands(width, height, channels, px),
-        ));
+        return Ok(png_fast(width, height, channels, px));
     }
     let mut bytes = Vec::with_capacity(px.len() / 4);
     let mut e = png::Encoder::new(&mut bytes, width, height);
@@ -257,28 +252,34 @@ pub fn encode_png_px(
     Ok(bytes)
 }
 
-/// A PNG file around one zlib stream of filtered rows: signature, IHDR, one IDAT, IEND.
-fn png_file(width: u32, height: u32, channels: usize, zlib: &[u8]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(zlib.len() + 64);
+/// A PNG file of [`deflate_bands`]' zlib stream: signature, IHDR, one IDAT, IEND — the
+/// stream written straight into the file's buffer (no copy of it).
+fn png_fast(width: u32, height: u32, channels: usize, px: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(px.len() / 5 + 1024);
     out.extend_from_slice(&[0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1a, b'\n']);
-    let mut ihdr = Vec::with_capacity(13);
-    ihdr.extend_from_slice(&width.to_be_bytes());
-    ihdr.extend_from_slice(&height.to_be_bytes());
+    let mut ihdr = [0u8; 13];
+    ihdr[..4].copy_from_slice(&width.to_be_bytes());
+    ihdr[4..8].copy_from_slice(&height.to_be_bytes());
     // Bit depth 8; colour type 2 (RGB) or 6 (RGBA); deflate; adaptive filtering; no interlace.
-    ihdr.extend_from_slice(&[8, if channels == 4 { 6 } else { 2 }, 0, 0, 0]);
-    let mut chunk = |kind: &[u8; 4], data: &[u8]| {
-        out.extend_from_slice(&(data.len() as u32).to_be_bytes());
-        out.extend_from_slice(kind);
-        out.extend_from_slice(data);
-        let mut crc = crc32fast::Hasher::new();
-        crc.update(kind);
-        crc.update(data);
-        out.extend_from_slice(&crc.finalize().to_be_bytes());
-    };
-    chunk(b"IHDR", &ihdr);
-    chunk(b"IDAT", zlib);
-    chunk(b"IEND", &[]);
+    ihdr[8..].copy_from_slice(&[8, if channels == 4 { 6 } else { 2 }, 0, 0, 0]);
+    chunk(&mut out, b"IHDR", |o| o.extend_from_slice(&ihdr));
+    chunk(&mut out, b"IDAT", |o| {
+        deflate_bands_into(o, width, height, channels, px)
+    });
+    chunk(&mut out, b"IEND", |_| {});
     out
+}
+
+/// Append a PNG chunk whose data `fill` appends: length, type, data, CRC-32.
+fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], fill: impl FnOnce(&mut Vec<u8>)) {
+    let at = out.len();
+    out.extend_from_slice(&[0; 4]);
+    out.extend_from_slice(kind);
+    fill(out);
+    let len = (out.len() - at - 8) as u32;
+    out[at..at + 4].copy_from_slice(&len.to_be_bytes());
+    let crc = crc32fast::hash(&out[at + 4..]);
+    out.extend_from_slice(&crc.to_be_bytes());
 }
 
 /// Rows per band of [`deflate_bands`] for an image `height` rows high: about 16 bands, at
@@ -300,6 +301,16 @@ pub fn band_rows(height: u32) -> usize {
 /// see docs/performance.md, "Cold CLI"): the same size as the one-thread fdeflate file
 /// within a few hundred bytes, in half the wall time on 2 cores.
 pub fn deflate_bands(width: u32, height: u32, channels: usize, px: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    deflate_bands_into(&mut out, width, height, channels, px);
+    out
+}
+
+/// [`deflate_bands`], appended to `out`. Each band filters one row at a time into a small
+/// reused buffer and codes it at once (the coder's state runs on across rows), so no
+/// filtered copy of the image is made (its fresh pages cost more than its arithmetic in a
+/// cold process).
+pub fn deflate_bands_into(out: &mut Vec<u8>, width: u32, height: u32, channels: usize, px: &[u8]) {
     use rayon::prelude::*;
     let stride = width as usize * channels;
     let rows = band_rows(height);
@@ -308,24 +319,25 @@ pub fn deflate_bands(width: u32, height: u32, channels: usize, px: &[u8]) -> Vec
         .enumerate()
         .map(|(b, band)| {
             let first = b * rows;
-            let mut filtered = vec![0u8; band.len() + band.len() / stride];
-            for (r, (row, out)) in band
-                .chunks(stride)
-                .zip(filtered.chunks_mut(stride + 1))
-                .enumerate()
-            {
+            let last = first + rows >= height as usize;
+            let mut coder = BlockCoder::new(last, band.len() / 5 + 64);
+            let mut filtered = vec![0u8; stride + 1];
+            let mut adler = simd_adler32::Adler32::new();
+            for (r, row) in band.chunks(stride).enumerate() {
                 let y = first + r;
                 let prev = (y > 0).then(|| &px[(y - 1) * stride..y * stride]);
-                paeth_row(prev, row, channels, out);
+                paeth_row(prev, row, channels, &mut filtered);
+                adler.write(&filtered);
+                coder.feed(&filtered);
             }
-            let last = first + rows >= height as usize;
-            let mut adler = simd_adler32::Adler32::new();
-            adler.write(&filtered);
-            let coded = fdeflate_block(&filtered, last);
-            (coded, adler.finish(), filtered.len())
+            (
+                coder.finish(),
+                adler.finish(),
+                band.len() + band.len() / stride,
+            )
         })
         .collect();
-    let mut out = Vec::with_capacity(bands.iter().map(|b| b.0.len()).sum::<usize>() + 6);
+    out.reserve(bands.iter().map(|b| b.0.len()).sum::<usize>() + 6);
     out.extend_from_slice(&[0x78, 0x01]);
     let mut adler = 1u32;
     for (coded, a, len) in &bands {
@@ -333,7 +345,6 @@ pub fn deflate_bands(width: u32, height: u32, channels: usize, px: &[u8]) -> Vec
         adler = adler32_combine(adler, *a, *len);
     }
     out.extend_from_slice(&adler.to_be_bytes());
-    out
 }
 
 /// The Adler-32 of a concatenation from the parts' (zlib's `adler32_combine`).
@@ -500,64 +511,82 @@ impl Bits {
     }
 }
 
-/// One deflate block of `data` with fdeflate's fixed code, final or followed by an empty
-/// stored block (byte-aligned end, so that the next band's block can follow).
-fn fdeflate_block(data: &[u8], last: bool) -> Vec<u8> {
-    let mut w = Bits {
-        out: Vec::with_capacity(data.len() / 4 + 64),
-        acc: 0,
-        n: 0,
-    };
-    let mut header = BLOCK_HEADER;
-    if !last {
-        header[0] &= !1;
+/// One deflate block with fdeflate's fixed code, fed in pieces: final, or followed by an
+/// empty stored block (a byte-aligned end, so that the next band's block can follow).
+struct BlockCoder {
+    w: Bits,
+    /// Zero bytes seen and not yet coded.
+    run: u32,
+    last: bool,
+}
+
+impl BlockCoder {
+    fn new(last: bool, capacity: usize) -> Self {
+        let mut w = Bits {
+            out: Vec::with_capacity(capacity),
+            acc: 0,
+            n: 0,
+        };
+        let mut header = BLOCK_HEADER;
+        if !last {
+            header[0] &= !1;
+        }
+        w.out.extend_from_slice(&header[..51]);
+        w.put(header[51] as u64, 5);
+        Self { w, run: 0, last }
     }
-    w.out.extend_from_slice(&header[..51]);
-    w.put(header[51] as u64, 5);
-    let mut run = 0u32;
-    let mut chunks = data.chunks_exact(8);
-    for chunk in &mut chunks {
-        let word = u64::from_le_bytes(chunk.try_into().expect("8 bytes"));
-        if word == 0 {
-            run += 8;
-            continue;
-        }
-        // Leading zero bytes of this chunk continue the run; trailing ones start the next.
-        let lead = (word.trailing_zeros() / 8) as usize;
-        let trail = (word.leading_zeros() / 8) as usize;
-        if run + lead as u32 > 0 {
-            w.zeros(run + lead as u32);
-        }
-        for &b in &chunk[lead..8 - trail] {
-            w.literal(b);
-        }
-        run = trail as u32;
-    }
-    for &b in chunks.remainder() {
-        if b == 0 {
-            run += 1;
-        } else {
-            if run > 0 {
-                w.zeros(run);
-                run = 0;
+
+    fn feed(&mut self, data: &[u8]) {
+        let (w, mut run) = (&mut self.w, self.run);
+        let mut chunks = data.chunks_exact(8);
+        for chunk in &mut chunks {
+            let word = u64::from_le_bytes(chunk.try_into().expect("8 bytes"));
+            if word == 0 {
+                run += 8;
+                continue;
             }
-            w.literal(b);
+            // Leading zero bytes of this chunk continue the run; trailing ones start the next.
+            let lead = (word.trailing_zeros() / 8) as usize;
+            let trail = (word.leading_zeros() / 8) as usize;
+            if run + lead as u32 > 0 {
+                w.zeros(run + lead as u32);
+            }
+            for &b in &chunk[lead..8 - trail] {
+                w.literal(b);
+            }
+            run = trail as u32;
         }
+        for &b in chunks.remainder() {
+            if b == 0 {
+                run += 1;
+            } else {
+                if run > 0 {
+                    w.zeros(run);
+                    run = 0;
+                }
+                w.literal(b);
+            }
+        }
+        self.run = run;
     }
-    if run > 0 {
-        w.zeros(run);
+
+    fn finish(mut self) -> Vec<u8> {
+        let w = &mut self.w;
+        if self.run > 0 {
+            w.zeros(self.run);
+        }
+        // End of block.
+        w.put(HUFFMAN_CODES[256] as u64, HUFFMAN_LENGTHS[256] as u32);
+        if !self.last {
+            // An empty stored block: BFINAL 0, BTYPE 00, pad to a byte, LEN 0, NLEN 0xffff.
+            w.put(0, 3);
+            w.align();
+            w.out.extend_from_slice(&[0, 0, 0xff, 0xff]);
+        } else {
+            w.align();
+        }
+        self.w.out
     }
-    // End of block.
-    w.put(HUFFMAN_CODES[256] as u64, HUFFMAN_LENGTHS[256] as u32);
-    if !last {
-        // An empty stored block: BFINAL 0, BTYPE 00, pad to a byte, LEN 0, NLEN 0xffff.
-        w.put(0, 3);
-        w.align();
-        w.out.extend_from_slice(&[0, 0, 0xff, 0xff]);
-    } else {
-        w.align();
-    }
-    w.out
 }
 
 /// [`encode_png`] with the default (fast) compression.

@@ -660,7 +660,7 @@ fn prefiltered_texels_match_brute_force() {
             let e = (got - want).abs().max_element() / want.max_element().max(0.1 * mean);
             worst = worst.max(e);
             // The levels are the exact sum over a coarser mip, so the error is that mip's
-            // box filter under the lobe. Measured here: worst 0.049 (16² source of a 32²
+            // box filter under the lobe. Measured here: worst 0.028 (16² source of a 32²
             // cube, r ≥ 0.25). The filtered importance sampling this replaced, at 1024
             // samples: worst 0.16 on this test (0.06 at 8192). 0.25 still fails a lobe of
             // the wrong width (the neighbouring level's roughness is off by > 0.3).
@@ -681,6 +681,7 @@ fn convolve8_lanes_equal_the_f64_sum() {
     let src = Faces::from_env(env, 5);
     let source = prefilter::Source::new(&src);
     let mut rng = Pcg::new(5);
+    let mut worst = 0.0f64;
     for r in [0.05f64, 0.2, 0.5, 1.0] {
         for _ in 0..24 {
             let d = DVec3::new(
@@ -692,14 +693,18 @@ fn convolve8_lanes_equal_the_f64_sum() {
             let want = prefilter::convolve_brute(&src, d, r);
             let got = prefilter::convolve8(&source, d.as_vec3(), (r * r) as f32).as_dvec3();
             let e = (got - want).abs().max_element() / want.max_element();
-            // f32 sums of ≤ 150 terms with weights spanning 1e6: measured ≤ 2e-6.
+            worst = worst.max(e);
+            // f32 sums of 150 terms (weights spanning ~1e6 at r = 0.05) against f64; the
+            // measured worst, printed below, is 2.9e-5 (a lane or weight error is far above).
             assert!(e < 1e-4, "r {r} dir {d}: {got} vs {want}");
             let want = sh::irradiance_faces_brute(&src, d);
             let got = prefilter::cosine8(&source, d.as_vec3()).as_dvec3();
             let e = (got - want).abs().max_element() / want.max_element();
+            worst = worst.max(e);
             assert!(e < 1e-4, "irradiance dir {d}: {got} vs {want}");
         }
     }
+    eprintln!("convolve8 / cosine8 vs f64: worst relative error {worst:.2e}");
 }
 
 // ---------------------------------------------------------------------------------------
