@@ -387,13 +387,10 @@ fn paeth(a: u8, b: u8, c: u8) -> u8 {
     let pa = (ib - ic).abs();
     let pb = (ia - ic).abs();
     let pc = (ia + ib - 2 * ic).abs();
-    if pa <= pb && pa <= pc {
-        a
-    } else if pb <= pc {
-        b
-    } else {
-        c
-    }
+    // The spec's `pa <= pb && pa <= pc → a, else pb <= pc → b, else c`, as two selects
+    // (no branch: the row loop vectorises).
+    let (ab, pab) = if pa <= pb { (a, pa) } else { (b, pb) };
+    if pab <= pc { ab } else { c }
 }
 
 /// fdeflate 0.3's fixed literal/length code lengths, tuned for filtered PNG rows (MIT OR
@@ -462,7 +459,7 @@ struct Bits {
 impl Bits {
     #[inline(always)]
     fn put(&mut self, bits: u64, n: u32) {
-        // n ≤ 18 at every call site and self.n < 32 between calls: no bit is lost.
+        // n ≤ 24 at every call site and self.n < 32 between calls: no bit is lost.
         self.acc |= bits << self.n;
         self.n += n;
         if self.n >= 32 {
@@ -486,6 +483,13 @@ impl Bits {
             HUFFMAN_LENGTHS[b as usize] as u32,
         );
     }
+    /// Two literals in one write (≤ 24 bits).
+    #[inline(always)]
+    fn literal2(&mut self, a: u8, b: u8) {
+        let na = HUFFMAN_LENGTHS[a as usize] as u32;
+        let bits = HUFFMAN_CODES[a as usize] as u64 | ((HUFFMAN_CODES[b as usize] as u64) << na);
+        self.put(bits, na + HUFFMAN_LENGTHS[b as usize] as u32);
+    }
     /// A run of `run` ≥ 1 zero bytes: a literal zero, then distance-1 matches.
     fn zeros(&mut self, run: u32) {
         self.literal(0);
@@ -498,15 +502,18 @@ impl Bits {
         if run >= 3 {
             let s = LEN_BASE.partition_point(|&b| b as u32 <= run) - 1;
             let sym = 257 + s;
-            let extra = (run - LEN_BASE[s] as u32) as u64;
-            let code = HUFFMAN_CODES[sym] as u64;
             let n = HUFFMAN_LENGTHS[sym] as u32;
-            // Length code, its extra bits, then the distance code `0`.
-            self.put(code | (extra << n), n + LEN_EXTRA[s] as u32 + 1);
-        } else {
-            for _ in 0..run {
-                self.literal(0);
+            let bits = n + LEN_EXTRA[s] as u32 + 1;
+            // A short run is cheaper as zero literals (2 bits each) than as a match.
+            if bits < run * HUFFMAN_LENGTHS[0] as u32 {
+                let extra = (run - LEN_BASE[s] as u32) as u64;
+                // Length code, its extra bits, then the distance code `0`.
+                self.put(HUFFMAN_CODES[sym] as u64 | (extra << n), bits);
+                return;
             }
+        }
+        for _ in 0..run {
+            self.literal(0);
         }
     }
 }
@@ -551,7 +558,11 @@ impl BlockCoder {
             if run + lead as u32 > 0 {
                 w.zeros(run + lead as u32);
             }
-            for &b in &chunk[lead..8 - trail] {
+            let mut lits = chunk[lead..8 - trail].chunks_exact(2);
+            for p in &mut lits {
+                w.literal2(p[0], p[1]);
+            }
+            for &b in lits.remainder() {
                 w.literal(b);
             }
             run = trail as u32;
