@@ -159,7 +159,7 @@ fn ibl_mode_parses_and_rejects() {
 }
 
 #[test]
-fn fis_is_closer_to_the_reference_than_the_split_sum() {
+fn split_sum_and_fis_against_the_reference() {
     let (w, h) = (96, 54);
     let mut s = builtin("spheres", w, h);
     s.lights.clear();
@@ -200,7 +200,12 @@ fn fis_is_closer_to_the_reference_than_the_split_sum() {
         "spheres {w}x{h} pixel centres, reference noise {:.4}: split sum FLIP {fast:.4}, fis 2/8/32 {fis:?}",
         reference.mean_rel_std_error
     );
-    // Measured (reference noise 0.0195): split sum 0.131, fis 2/8/32 0.119/0.131/0.114.
-    // The fixed pattern is not monotonic in N; 32 samples must beat the split sum.
-    assert!(fis[2] < fast - 0.01, "{fast} vs {fis:?}");
+    // Measured (reference noise 0.0195): split sum 0.067, fis 2/8/32 0.119/0.131/0.114.
+    // Until the prefiltered cube was summed exactly (env/prefilter.rs), the split sum was
+    // 0.131 here and 32 FIS samples beat it; now the split sum is the closer of the two
+    // (FIS per pixel keeps its blur of lobe tails read at coarse mips). The fixed pattern
+    // is not monotonic in N. Bounds: the measured values plus about 0.02.
+    assert!(fast < 0.09, "split sum {fast}");
+    assert!(fis[2] < 0.14, "fis:32 {fis:?}");
+    assert!(fast < fis[2], "{fast} vs {fis:?}");
 }
