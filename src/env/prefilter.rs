@@ -29,8 +29,8 @@
 //! tails read at coarse mips; fewer samples were worse (256: 0.66–3.9 worst). The sum over
 //! mip 2 (32²) is 0.004–0.037 worst, 0.001–0.008 RMS, and costs 6·32² = 6144 weighted
 //! texels per output texel, 8 lanes at a time with no gathers — versus 1024 trilinear
-//! lookups: the cold prepare's prefilter went from ~75% of it to a few per cent (numbers in
-//! docs/performance.md, "Cold CLI"). Chunks of 8 source texels wholly behind the output
+//! lookups: a cold run's prefilter went from ~550 ms to ~75 ms of CPU (docs/performance.md,
+//! "Cold CLI"). Chunks of 8 source texels wholly behind the output
 //! direction are skipped by a bounding cone ([`Source`]). All levels' texels run on the
 //! rayon pool (rows).
 

@@ -197,8 +197,8 @@ pub fn irradiance_brute(env: &EnvMap, n: DVec3) -> DVec3 {
 /// Irradiance cube of face size `size` from a radiance level `src` (exact convolution:
 /// Σ L·max(0, n·l)·dω over every source texel, 8 texels at a time through
 /// [`super::prefilter::cosine8`], f32 sums). Its f64 scalar twin is [`irradiance_faces_brute`].
-/// Measured (6·32² outputs × 6·32² texels, the default): the scalar f64 loop this replaced
-/// cost ~4× the CPU time (docs/performance.md, "Cold CLI").
+/// It replaced a scalar f64 loop over the same 6·32² × 6·32² pairs (not timed on its own;
+/// the whole cold prepare is measured in docs/performance.md, "Cold CLI").
 pub fn irradiance_faces(src: &Faces, size: usize) -> Faces {
     let source = super::prefilter::Source::new(src);
     Faces::from_fn(size, |face, i, j| {
