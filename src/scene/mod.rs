@@ -465,6 +465,9 @@ pub struct Scene {
     /// `--shadows`). On by default: the rasterizer and the WGSL renderer draw the same maps
     /// (see docs/shadows.md); the pass is skipped when no light or no mesh casts.
     pub shadows: bool,
+    /// What is drawn where no geometry is (TOML `[render] background`, CLI `--background`):
+    /// the environment (default), transparent or a plain colour.
+    pub background: crate::output::Background,
     /// The materials' textures (shared: cloning a scene does not copy texels).
     pub textures: std::sync::Arc<crate::texture::TextureSet>,
     /// Problems that were repaired while loading (dropped triangles, cleaned texels).
@@ -659,6 +662,7 @@ pub fn standalone_scene(
         lights,
         geometry: Geometry::default(),
         shadows: true,
+        background: crate::output::Background::Env,
         textures: std::sync::Arc::new(textures),
         warnings,
     };
