@@ -71,6 +71,11 @@ impl SceneSpec {
         s.image.width = width;
         s.image.height = height;
         scene::validate_size(width, height).map_err(Error::invalid)?;
+        // The references are path traced with visibility off (the integral the rasterizer
+        // approximates without shadows), so every renderer here draws no shadow maps: the
+        // CPU and lavapipe alike. Shadows are measured in docs/shadows.md, against
+        // references with visibility on.
+        s.shadows = false;
         if let Some(m) = &self.map {
             s.environment.source =
                 EnvSource::Map(crate::assets::root().join(format!("env/{m}.exr")));

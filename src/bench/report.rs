@@ -346,7 +346,7 @@ pub fn markdown(config: &Config, machine: &Machine, command_line: &str, res: &Re
     );
     let _ = writeln!(
         s,
-        "- error: FLIP mean, relMSE, PSNR of the linear frame against a path-traced reference with visibility off (the integral the rasterizer approximates)\n"
+        "- error: FLIP mean, relMSE, PSNR of the linear frame against a path-traced reference with visibility off (the integral the rasterizer approximates); so shadow maps are off in every row (CPU and lavapipe), though `specula render` draws them by default\n"
     );
 
     s.push_str("## Targets (headline)\n\n");

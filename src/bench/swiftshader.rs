@@ -43,7 +43,7 @@ pub fn measure(scene: &str, (width, height): (u32, u32), runs: usize) -> Option<
     let out = std::env::temp_dir().join(format!("specula-swiftshader-{}.png", std::process::id()));
     let exe = std::env::current_exe().ok()?;
     let run = Command::new(exe)
-        .args(["render", scene, "--backend", "wgpu"])
+        .args(["render", scene, "--backend", "wgpu", "--shadows", "off"])
         .args([
             "--width",
             &width.to_string(),
