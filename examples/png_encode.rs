@@ -1,8 +1,7 @@
 //! CPU cost of PNG encoding: `perf stat -e task-clock cargo run --release --example
 //! png_encode -- IMAGE.png MODE N` encodes the (RGB8) image N times with MODE = `fast`
-//! (specula's banded parallel encoder, the default), `crate` (the `png` crate's fdeflate
-//! path with the Paeth filter: what `fast` replaced), `best`, or `none` (decode only: the
-//! baseline to subtract). Prints the encoded size.
+//! (the default: the `png` crate's fdeflate path with the Paeth filter), `best`, or `none`
+//! (decode only: the baseline to subtract). Prints the encoded size.
 use specula::internals::output::{self, PngCompression};
 use std::path::Path;
 
@@ -22,18 +21,6 @@ fn main() {
             "best" => output::encode_png(p, w, h, &px, PngCompression::Best)
                 .unwrap()
                 .len(),
-            "crate" => {
-                let mut bytes = Vec::new();
-                let mut e = png::Encoder::new(&mut bytes, w, h);
-                e.set_color(png::ColorType::Rgb);
-                e.set_depth(png::BitDepth::Eight);
-                e.set_compression(png::Compression::Fast);
-                e.set_filter(png::Filter::Paeth);
-                let mut wr = e.write_header().unwrap();
-                wr.write_image_data(&px).unwrap();
-                wr.finish().unwrap();
-                bytes.len()
-            }
             _ => 0,
         };
     }

@@ -41,7 +41,7 @@ fn decode_png(bytes: &[u8]) -> (u32, u32, png::ColorType, Vec<u8>) {
 }
 
 #[test]
-fn parallel_png_round_trips_at_every_size() {
+fn fast_png_round_trips_at_every_size() {
     let sizes = [
         (1, 1),
         (1, 9),
@@ -85,48 +85,6 @@ fn parallel_png_round_trips_at_every_size() {
             };
             assert!(raw == px, "{w}x{h}x{ch}: image crate decodes other pixels");
         }
-    }
-}
-
-#[test]
-fn parallel_png_bytes_do_not_depend_on_the_thread_count() {
-    let (w, h) = (150, 200);
-    let px = test_pixels(w, h, 3, 7);
-    let enc = |threads| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| output::deflate_bands(w, h, 3, &px))
-    };
-    let one = enc(1);
-    assert_eq!(one, enc(2));
-    assert_eq!(one, enc(3));
-    // Several bands, so the sync-flushed joins and the combined Adler-32 were exercised
-    // (the png crate checks the Adler-32: a wrong one fails the round trip above).
-    assert!(h as usize > output::band_rows(h));
-}
-
-#[test]
-fn adler32_combine_equals_the_checksum_of_the_whole() {
-    let data: Vec<u8> = (0..100_000u32).map(|i| (i * 7919 % 251) as u8).collect();
-    let whole = {
-        let mut a = simd_adler32::Adler32::new();
-        a.write(&data);
-        a.finish()
-    };
-    for cut in [0usize, 1, 5551, 5552, 65521, 99_999, 100_000] {
-        let part = |d: &[u8]| {
-            let mut a = simd_adler32::Adler32::new();
-            a.write(d);
-            a.finish()
-        };
-        let (x, y) = data.split_at(cut);
-        assert_eq!(
-            output::adler32_combine(part(x), part(y), y.len()),
-            whole,
-            "cut {cut}"
-        );
     }
 }
 
