@@ -143,6 +143,141 @@ pub fn gather_rgba8(table: &[[f32; 4]], idx: [u32; 8]) -> [F8; 3] {
     }
 }
 
+/// Gather 8 pairs of neighbouring RGBA texels, `table[idx[i]]` and `table[idx[i] + 1]`, as
+/// two sets of R, G, B lanes (the two horizontal taps of a bilinear lookup; alpha ignored).
+/// Same values as two [`gather_rgba8`] calls. Indices with `idx[i] + 1` out of range are a
+/// programming error and panic.
+///
+/// With AVX each pair is one 32-byte load (the two texels are adjacent), transposed as in
+/// [`gather_rgba8`] and regrouped by 128-bit halves: 8 loads, 14 shuffles and 6 lane
+/// permutes with one bounds check, where two `gather_rgba8` calls take 16 loads, 8 inserts,
+/// 14 shuffles and two checks.
+#[inline(always)]
+pub fn gather_rgba_pair8(table: &[[f32; 4]], idx: [u32; 8]) -> ([F8; 3], [F8; 3]) {
+    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    assert!(
+        max + 1 < table.len(),
+        "gather_rgba_pair8: index {max} + 1 out of {}",
+        table.len()
+    );
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use safe_arch::*;
+        let pair = |k: usize| -> m256 {
+            // SAFETY: idx[k] + 1 <= max + 1 < table.len() (asserted above): the 8 floats
+            // from texel idx[k] are texels idx[k] and idx[k] + 1; [f32; 8] needs only the
+            // alignment of f32.
+            load_unaligned_m256(unsafe {
+                &*(table.as_ptr().add(idx[k] as usize) as *const [f32; 8])
+            })
+        };
+        let lo = transpose_rgb(pair(0), pair(1), pair(2), pair(3)); // left 0..3 | right 0..3
+        let hi = transpose_rgb(pair(4), pair(5), pair(6), pair(7)); // left 4..7 | right 4..7
+        let half = |a: F8, b: F8| -> (F8, F8) {
+            let (a, b): (m256, m256) = (bytemuck::cast(a), bytemuck::cast(b));
+            (
+                bytemuck::cast(permute2z_m256::<0x20>(a, b)),
+                bytemuck::cast(permute2z_m256::<0x31>(a, b)),
+            )
+        };
+        let (lr, rr) = half(lo[0], hi[0]);
+        let (lg, rg) = half(lo[1], hi[1]);
+        let (lb, rb) = half(lo[2], hi[2]);
+        ([lr, lg, lb], [rr, rg, rb])
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        (
+            gather_rgba8(table, idx),
+            gather_rgba8(table, idx.map(|i| i + 1)),
+        )
+    }
+}
+
+/// Gather 8 pairs of neighbouring two-float records (`table[idx[i]]`, `table[idx[i] + 1]`,
+/// e.g. a 2-channel lookup table's two horizontal taps) as four lane vectors: first record's
+/// x and y, second record's x and y. Same values as two [`gather_with`] calls; indices with
+/// `idx[i] + 1` out of range panic. With AVX: one 16-byte load per lane and a 4×4 transpose
+/// per 128-bit half.
+#[inline(always)]
+pub fn gather_pair2x8(table: &[[f32; 2]], idx: [u32; 8]) -> [F8; 4] {
+    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    assert!(
+        max + 1 < table.len(),
+        "gather_pair2x8: index {max} + 1 out of {}",
+        table.len()
+    );
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use safe_arch::*;
+        let load = |i: u32| -> m128 {
+            // SAFETY: i + 1 <= max + 1 < table.len() (asserted above): the 4 floats from
+            // record i are records i and i + 1; [f32; 4] needs only the alignment of f32.
+            load_unaligned_m128(unsafe { &*(table.as_ptr().add(i as usize) as *const [f32; 4]) })
+        };
+        let row = |k: usize| set_m128_m256(load(idx[k + 4]), load(idx[k]));
+        let (t0, t1, t2, t3) = (row(0), row(1), row(2), row(3));
+        let u0 = unpack_lo_m256(t0, t1);
+        let u1 = unpack_hi_m256(t0, t1);
+        let u2 = unpack_lo_m256(t2, t3);
+        let u3 = unpack_hi_m256(t2, t3);
+        [
+            bytemuck::cast(shuffle_m256::<0x44>(u0, u2)),
+            bytemuck::cast(shuffle_m256::<0xEE>(u0, u2)),
+            bytemuck::cast(shuffle_m256::<0x44>(u1, u3)),
+            bytemuck::cast(shuffle_m256::<0xEE>(u1, u3)),
+        ]
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        let [a, b] = gather_with(table, idx, |t| *t);
+        let [c, d] = gather_with(table, idx.map(|i| i + 1), |t| *t);
+        [a, b, c, d]
+    }
+}
+
+/// Gather 8 pairs of neighbouring RGB texels (12 bytes each, e.g. `glam::Vec3`):
+/// `table[idx[i]]` and `table[idx[i] + 1]` as two sets of R, G, B lanes — the two
+/// horizontal taps of a bilinear lookup in a row-major image. Same values as two
+/// [`gather_with`] calls. Indices with `idx[i] + 1` out of range are a programming error and
+/// panic.
+///
+/// With AVX each texel is one unaligned 16-byte load (its fourth float, the next texel's
+/// red, is ignored) and the 8 rows are transposed as in [`gather_rgba8`]; a load that would
+/// end past the table (the last texel's) falls back to the generic gather. Measured on the
+/// background of `spheres` at 1080p (callgrind, 1 thread): see docs/performance.md,
+/// "Optimisations measured".
+#[inline(always)]
+pub fn gather_rgb_pair8(table: &[[f32; 3]], idx: [u32; 8]) -> ([F8; 3], [F8; 3]) {
+    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    assert!(
+        max + 1 < table.len(),
+        "gather_rgb_pair8: index {max} + 1 out of {}",
+        table.len()
+    );
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    if max + 3 <= table.len() {
+        use safe_arch::*;
+        let flat: &[f32] = bytemuck::cast_slice(table);
+        let load = |i: u32, off: usize| -> m128 {
+            let at = 3 * i as usize + off;
+            // SAFETY: i <= max and off <= 3, so at + 4 <= 3·max + 7 <= 3·table.len() =
+            // flat.len() (max + 3 <= table.len() checked above); [f32; 4] needs only the
+            // alignment of f32.
+            load_unaligned_m128(unsafe { &*(flat.as_ptr().add(at) as *const [f32; 4]) })
+        };
+        let row = |k: usize, off: usize| set_m128_m256(load(idx[k + 4], off), load(idx[k], off));
+        let left = transpose_rgb(row(0, 0), row(1, 0), row(2, 0), row(3, 0));
+        let right = transpose_rgb(row(0, 3), row(1, 3), row(2, 3), row(3, 3));
+        return (left, right);
+    }
+    let next = idx.map(|i| i + 1);
+    (
+        gather_with(table, idx, |t| *t),
+        gather_with(table, next, |t| *t),
+    )
+}
+
 /// Rows (texel i | texel i + 4, four floats each, the fourth ignored) to R, G, B lanes:
 /// a 4×4 transpose inside each 128-bit half (4 unpacks, 3 shuffles).
 #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]

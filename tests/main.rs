@@ -9,6 +9,7 @@ mod cli;
 mod common;
 mod compare;
 mod env;
+mod gathers;
 mod gltf;
 mod gltf_gen;
 #[cfg(feature = "gpu")]

@@ -259,6 +259,14 @@ pub trait Texel: Copy + Send + Sync + Default + PartialEq + std::fmt::Debug + 's
     fn encode(c: Vec3) -> Self;
     fn decode(self) -> Vec3;
     fn gather8(table: &[Self], idx: [u32; 8]) -> V3x8;
+    /// Texels `idx[i]` and `idx[i] + 1` (a bilinear lookup's two horizontal taps).
+    #[inline(always)]
+    fn gather_pair8(table: &[Self], idx: [u32; 8]) -> (V3x8, V3x8) {
+        (
+            Self::gather8(table, idx),
+            Self::gather8(table, idx.map(|i| i + 1)),
+        )
+    }
     fn words(self) -> [u32; 4];
     fn from_words(w: &[u32]) -> Self;
 }
@@ -284,6 +292,12 @@ impl Texel for Rgba32f {
         let rows: &[[f32; 4]] = bytemuck::cast_slice(table);
         let [x, y, z] = crate::simd::gather_rgba8(rows, idx);
         V3x8::new(x, y, z)
+    }
+    #[inline(always)]
+    fn gather_pair8(table: &[Self], idx: [u32; 8]) -> (V3x8, V3x8) {
+        let rows: &[[f32; 4]] = bytemuck::cast_slice(table);
+        let ([lr, lg, lb], [rr, rg, rb]) = crate::simd::gather_rgba_pair8(rows, idx);
+        (V3x8::new(lr, lg, lb), V3x8::new(rr, rg, rb))
     }
     fn words(self) -> [u32; 4] {
         self.0.map(f32::to_bits)
@@ -522,16 +536,11 @@ impl<T: Texel> CubeMips<T> {
         let y0 = y.floor().min(nf);
         let (fx, fy) = (x - x0, y - y0);
         let base = f8_bits_to_i8(offb) + (face * stride + y0.trunc_int()) * stride + x0.trunc_int();
-        // The four corners in integer lanes, converted once each.
+        // The two rows' left corners in integer lanes; each row's right corner is the next
+        // texel (the border makes x0 + 1 valid), fetched with it as a pair.
         let lanes = |v: I8| v.to_array().map(|i| i as u32);
-        let i00 = lanes(base);
-        let i10 = lanes(base + I8::ONE);
-        let i01 = lanes(base + stride);
-        let i11 = lanes(base + stride + I8::ONE);
-        let a = T::gather8(&self.texels, i00);
-        let b = T::gather8(&self.texels, i10);
-        let c = T::gather8(&self.texels, i01);
-        let d = T::gather8(&self.texels, i11);
+        let (a, b) = T::gather_pair8(&self.texels, lanes(base));
+        let (c, d) = T::gather_pair8(&self.texels, lanes(base + stride));
         let lerp = |p: V3x8, q: V3x8, w: F8| (q - p).mul_add(w, p);
         lerp(lerp(a, b, fx), lerp(c, d, fx), fy)
     }

@@ -27,7 +27,7 @@
 
 use crate::brdf::Geometry;
 use crate::brdf::sampling::{hammersley, sample_ggx_h};
-use crate::simd::{F8, gather_with, splat, to_u32_lanes};
+use crate::simd::{F8, gather_pair2x8, gather_with, mask_bits, splat, to_u32_lanes};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -159,10 +159,19 @@ impl DfgLut {
         };
         let ((x0, x1, fx), (y0, y1, fy)) = (c(nv), c(roughness));
         let row = |y: F8, x: F8| to_u32_lanes(y.mul_add(s, x));
-        let [a00, b00] = gather_with(&self.ab, row(y0, x0), |t| *t);
-        let [a10, b10] = gather_with(&self.ab, row(y0, x1), |t| *t);
-        let [a01, b01] = gather_with(&self.ab, row(y1, x0), |t| *t);
-        let [a11, b11] = gather_with(&self.ab, row(y1, x1), |t| *t);
+        // Each row's two taps are neighbours unless x0 is the last column (x1 clamps to it):
+        // then one pair load per row, else four generic gathers. Same texels either way.
+        let (a00, b00, a10, b10, a01, b01, a11, b11) = if mask_bits(x0.simd_lt(top)) == 0xFF {
+            let [a00, b00, a10, b10] = gather_pair2x8(&self.ab, row(y0, x0));
+            let [a01, b01, a11, b11] = gather_pair2x8(&self.ab, row(y1, x0));
+            (a00, b00, a10, b10, a01, b01, a11, b11)
+        } else {
+            let [a00, b00] = gather_with(&self.ab, row(y0, x0), |t| *t);
+            let [a10, b10] = gather_with(&self.ab, row(y0, x1), |t| *t);
+            let [a01, b01] = gather_with(&self.ab, row(y1, x0), |t| *t);
+            let [a11, b11] = gather_with(&self.ab, row(y1, x1), |t| *t);
+            (a00, b00, a10, b10, a01, b01, a11, b11)
+        };
         let lerp = |p: F8, q: F8, w: F8| (q - p).mul_add(w, p);
         (
             lerp(lerp(a00, a10, fx), lerp(a01, a11, fx), fy),

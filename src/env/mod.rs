@@ -38,7 +38,7 @@ pub use ibl::{DiffuseMode, Ibl, IblSettings};
 pub use load::load_environment;
 pub use prepare::{PrepareReport, prepare_scene_light};
 
-use crate::simd::{F8, I8, V3x8, gather_with, splat};
+use crate::simd::{F8, I8, V3x8, gather_rgb_pair8, gather_with, i8_bits_to_f8, mask_bits, splat};
 use glam::Vec3;
 use std::f32::consts::{PI, TAU};
 
@@ -197,12 +197,26 @@ impl EnvMap {
             let [r, gg, bb] = gather_with(&m.texels, i, |t| [t.x, t.y, t.z]);
             V3x8::new(r, gg, bb)
         };
+        let lerp = |a: V3x8, b: V3x8, t: F8| (b - a).mul_add(t, a);
+        // Fast path: no lane at the wrap column (i1 = i0 + 1) and no NaN lane, so each row's
+        // two taps are neighbours: one pair gather per row instead of two generic gathers.
+        // Same texels, same lerps: the same bits as the general path below.
+        let inside =
+            !i0.simd_lt(I8::ZERO) & i0.simd_lt(wmax) & !j0.simd_lt(I8::ZERO) & !j0.simd_gt(hi);
+        if mask_bits(i8_bits_to_f8(inside)) == 0xFF {
+            let texels: &[[f32; 3]] = bytemuck::cast_slice(&m.texels);
+            let at = |j: I8| (j * wi + i0).to_array().map(|v| v as u32);
+            let ([tlr, tlg, tlb], [trr, trg, trb]) = gather_rgb_pair8(texels, at(j0));
+            let ([blr, blg, blb], [brr, brg, brb]) = gather_rgb_pair8(texels, at(j1));
+            let top = lerp(V3x8::new(tlr, tlg, tlb), V3x8::new(trr, trg, trb), fx);
+            let bot = lerp(V3x8::new(blr, blg, blb), V3x8::new(brr, brg, brb), fx);
+            return lerp(top, bot, fy);
+        }
         let (r0, r1) = (j0, j1);
         let top_l = g(idx(i0, r0));
         let top_r = g(idx(i1, r0));
         let bot_l = g(idx(i0, r1));
         let bot_r = g(idx(i1, r1));
-        let lerp = |a: V3x8, b: V3x8, t: F8| (b - a).mul_add(t, a);
         let top = lerp(top_l, top_r, fx);
         let bot = lerp(bot_l, bot_r, fx);
         lerp(top, bot, fy)
