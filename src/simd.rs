@@ -61,11 +61,26 @@ pub fn pow5_8(x: F8) -> F8 {
     x2 * x2 * x
 }
 
+/// The largest of 8 indices (unsigned), in vector registers: the one bounds check of every
+/// gather below. (The scalar `iter().max()` was 8 loads, 7 compares and 7 conditional
+/// moves per gather, 6 gathers per image-light lookup.)
+#[inline(always)]
+pub fn max_index(idx: [u32; 8]) -> usize {
+    wide::u32x8::from(idx).reduce_max() as usize
+}
+
+/// True when all 8 indices are equal (one compare and a mask test).
+#[inline(always)]
+pub fn all_same(idx: [u32; 8]) -> bool {
+    let v = wide::u32x8::from(idx);
+    v.simd_eq(wide::u32x8::splat(idx[0])).all()
+}
+
 /// Gather `table[idx[i]]` for each lane. Indices out of range are a programming error and
 /// panic (checked once for all lanes before the unchecked loads).
 #[inline(always)]
 pub fn gather8(table: &[f32], idx: [u32; 8]) -> F8 {
-    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    let max = max_index(idx);
     assert!(
         max < table.len(),
         "gather8: index {max} out of {}",
@@ -84,13 +99,13 @@ pub fn gather_with<T, const N: usize>(
     idx: [u32; 8],
     f: impl Fn(&T) -> [f32; N],
 ) -> [F8; N] {
-    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    let max = max_index(idx);
     assert!(
         max < items.len(),
         "gather_with: index {max} out of {}",
         items.len()
     );
-    if idx.iter().all(|&i| i == idx[0]) {
+    if all_same(idx) {
         // One record for all lanes (a span inside one triangle, a magnified texel): one
         // load and broadcasts instead of eight loads and a transpose.
         return f(&items[idx[0] as usize]).map(F8::splat);
@@ -106,6 +121,92 @@ pub fn gather_with<T, const N: usize>(
     out.map(F8::from)
 }
 
+/// [`gather_with`] for records of 8 fields: `f(&items[idx[i]])` transposed into 8 lane
+/// vectors. With AVX each lane's 8 fields become one register and the 8×8 transpose is done
+/// in registers (8 unpacks, 8 shuffles, 8 lane permutes) instead of 64 scalar stores and
+/// reloads through a stack array. Same values, same bits.
+#[inline(always)]
+pub fn gather_rows8<T>(items: &[T], idx: [u32; 8], f: impl Fn(&T) -> [f32; 8]) -> [F8; 8] {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use safe_arch::*;
+        let max = max_index(idx);
+        assert!(
+            max < items.len(),
+            "gather_rows8: index {max} out of {}",
+            items.len()
+        );
+        if all_same(idx) {
+            return f(&items[idx[0] as usize]).map(F8::splat);
+        }
+        // SAFETY: idx[k] <= max < items.len(), asserted above.
+        let r = |k: usize| -> m256 {
+            bytemuck::cast(f(unsafe { items.get_unchecked(idx[k] as usize) }))
+        };
+        let (r0, r1, r2, r3, r4, r5, r6, r7) = (r(0), r(1), r(2), r(3), r(4), r(5), r(6), r(7));
+        let (t0, t1) = (unpack_lo_m256(r0, r1), unpack_hi_m256(r0, r1));
+        let (t2, t3) = (unpack_lo_m256(r2, r3), unpack_hi_m256(r2, r3));
+        let (t4, t5) = (unpack_lo_m256(r4, r5), unpack_hi_m256(r4, r5));
+        let (t6, t7) = (unpack_lo_m256(r6, r7), unpack_hi_m256(r6, r7));
+        // Field c of lanes 0..3 | field c + 4 of lanes 0..3 (and likewise for lanes 4..7).
+        let q = [
+            shuffle_m256::<0x44>(t0, t2),
+            shuffle_m256::<0xEE>(t0, t2),
+            shuffle_m256::<0x44>(t1, t3),
+            shuffle_m256::<0xEE>(t1, t3),
+        ];
+        let p = [
+            shuffle_m256::<0x44>(t4, t6),
+            shuffle_m256::<0xEE>(t4, t6),
+            shuffle_m256::<0x44>(t5, t7),
+            shuffle_m256::<0xEE>(t5, t7),
+        ];
+        let lo = |c: usize| -> F8 { bytemuck::cast(permute2z_m256::<0x20>(q[c], p[c])) };
+        let hi = |c: usize| -> F8 { bytemuck::cast(permute2z_m256::<0x31>(q[c], p[c])) };
+        [lo(0), lo(1), lo(2), lo(3), hi(0), hi(1), hi(2), hi(3)]
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        gather_with(items, idx, f)
+    }
+}
+
+/// [`gather_rows8`] for records of 4 fields (a 4×4 transpose per 128-bit half).
+#[inline(always)]
+pub fn gather_rows4<T>(items: &[T], idx: [u32; 8], f: impl Fn(&T) -> [f32; 4]) -> [F8; 4] {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use safe_arch::*;
+        let max = max_index(idx);
+        assert!(
+            max < items.len(),
+            "gather_rows4: index {max} out of {}",
+            items.len()
+        );
+        if all_same(idx) {
+            return f(&items[idx[0] as usize]).map(F8::splat);
+        }
+        // SAFETY: idx[k] <= max < items.len(), asserted above.
+        let r = |k: usize| -> m128 {
+            bytemuck::cast(f(unsafe { items.get_unchecked(idx[k] as usize) }))
+        };
+        let row = |k: usize| set_m128_m256(r(k + 4), r(k));
+        let (t0, t1, t2, t3) = (row(0), row(1), row(2), row(3));
+        let (u0, u1) = (unpack_lo_m256(t0, t1), unpack_hi_m256(t0, t1));
+        let (u2, u3) = (unpack_lo_m256(t2, t3), unpack_hi_m256(t2, t3));
+        [
+            bytemuck::cast(shuffle_m256::<0x44>(u0, u2)),
+            bytemuck::cast(shuffle_m256::<0xEE>(u0, u2)),
+            bytemuck::cast(shuffle_m256::<0x44>(u1, u3)),
+            bytemuck::cast(shuffle_m256::<0xEE>(u1, u3)),
+        ]
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        gather_with(items, idx, f)
+    }
+}
+
 /// Gather 8 RGBA texels (`table[idx[i]]`, 16 bytes each) as three lane vectors R, G, B.
 ///
 /// With AVX the 8 texels are loaded as 128-bit rows (texel i and i + 4 share one 256-bit
@@ -115,7 +216,7 @@ pub fn gather_with<T, const N: usize>(
 /// 1 thread): 114 M → see DESIGN.md for the after figure.
 #[inline(always)]
 pub fn gather_rgba8(table: &[[f32; 4]], idx: [u32; 8]) -> [F8; 3] {
-    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    let max = max_index(idx);
     assert!(
         max < table.len(),
         "gather_rgba8: index {max} out of {}",
@@ -154,7 +255,7 @@ pub fn gather_rgba8(table: &[[f32; 4]], idx: [u32; 8]) -> [F8; 3] {
 /// 14 shuffles and two checks.
 #[inline(always)]
 pub fn gather_rgba_pair8(table: &[[f32; 4]], idx: [u32; 8]) -> ([F8; 3], [F8; 3]) {
-    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    let max = max_index(idx);
     assert!(
         max + 1 < table.len(),
         "gather_rgba_pair8: index {max} + 1 out of {}",
@@ -201,7 +302,7 @@ pub fn gather_rgba_pair8(table: &[[f32; 4]], idx: [u32; 8]) -> ([F8; 3], [F8; 3]
 /// per 128-bit half.
 #[inline(always)]
 pub fn gather_pair2x8(table: &[[f32; 2]], idx: [u32; 8]) -> [F8; 4] {
-    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    let max = max_index(idx);
     assert!(
         max + 1 < table.len(),
         "gather_pair2x8: index {max} + 1 out of {}",
@@ -249,7 +350,7 @@ pub fn gather_pair2x8(table: &[[f32; 2]], idx: [u32; 8]) -> [F8; 4] {
 /// "Optimisations measured".
 #[inline(always)]
 pub fn gather_rgb_pair8(table: &[[f32; 3]], idx: [u32; 8]) -> ([F8; 3], [F8; 3]) {
-    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    let max = max_index(idx);
     assert!(
         max + 1 < table.len(),
         "gather_rgb_pair8: index {max} + 1 out of {}",

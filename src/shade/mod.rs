@@ -42,7 +42,9 @@ use crate::brdf::surface::normal_map8;
 use crate::brdf::{self as brdf, BrdfParams8, Surface8};
 use crate::raster::setup::ShadeTri;
 use crate::scene::Light;
-use crate::simd::{F8, V3x8, gather_with, gather8, iota8, select, splat};
+use crate::simd::{
+    F8, V3x8, gather_rows4, gather_rows8, gather_with, gather8, iota8, select, splat,
+};
 use crate::texture::TexTri;
 use crate::texture::TextureSet;
 use glam::Vec3;
@@ -239,31 +241,33 @@ impl<'a> ShadeCtx<'a> {
 
         let sx = splat(x as f32 + 0.5) + iota8();
         let sy = splat(y as f32 + 0.5);
-        let [m0x, m0y, m0z, m1x, m1y, m1z, m2x, m2y, m2z] = gather_with(tris, idx, |t| {
+        // The triangle record (barycentric matrix, vertex normals, material: 19 floats)
+        // transposed into lanes as 8 + 8 + 4 fields, in registers (`simd::gather_rows8`).
+        let [m0x, m0y, m0z, m1x, m1y, m1z, m2x, m2y] = gather_rows8(tris, idx, |t| {
             [
                 t.m[0].x, t.m[0].y, t.m[0].z, t.m[1].x, t.m[1].y, t.m[1].z, t.m[2].x, t.m[2].y,
-                t.m[2].z,
             ]
+        });
+        let [m2z, n0x, n0y, n0z, n1x, n1y, n1z, n2x] = gather_rows8(tris, idx, |t| {
+            [
+                t.m[2].z, t.n[0].x, t.n[0].y, t.n[0].z, t.n[1].x, t.n[1].y, t.n[1].z, t.n[2].x,
+            ]
+        });
+        let [n2y, n2z, mat, _] = gather_rows4(tris, idx, |t| {
+            [t.n[2].y, t.n[2].z, f32::from_bits(t.material), 0.0]
         });
         let u0 = m0x.mul_add(sx, m0y.mul_add(sy, m0z));
         let u1 = m1x.mul_add(sx, m1y.mul_add(sy, m1z));
         let u2 = m2x.mul_add(sx, m2y.mul_add(sy, m2z));
         let inv = F8::ONE / (u0 + u1 + u2);
         let (b0, b1, b2) = (u0 * inv, u1 * inv, u2 * inv);
-        let [n0x, n0y, n0z, n1x, n1y, n1z, n2x, n2y, n2z] = gather_with(tris, idx, |t| {
-            [
-                t.n[0].x, t.n[0].y, t.n[0].z, t.n[1].x, t.n[1].y, t.n[1].z, t.n[2].x, t.n[2].y,
-                t.n[2].z,
-            ]
-        });
         let n = V3x8::new(
             n0x.mul_add(b0, n1x.mul_add(b1, n2x * b2)),
             n0y.mul_add(b0, n1y.mul_add(b1, n2y * b2)),
             n0z.mul_add(b0, n1z.mul_add(b1, n2z * b2)),
         )
         .normalize_or_zero();
-        let mat = gather_with(tris, idx, |t| [f32::from_bits(t.material)]);
-        let mat_idx = mat[0].to_array().map(f32::to_bits);
+        let mat_idx = mat.to_array().map(f32::to_bits);
 
         // World position from depth: distance along forward = near / (z/w).
         let dist = splat(self.near) / depth.max(splat(1e-30));
