@@ -318,6 +318,12 @@ impl<'a> ShadeCtx<'a> {
                                 falloff *= s.visibility8(li as usize, p, n, l, x, y);
                             }
                         }
+                        // No lane lit (all behind the surface or out of range): the term
+                        // is exactly zero, skip the BRDF (same bits: c + 0 = c).
+                        let any = n.dot(l).simd_gt(F8::ZERO) & falloff.simd_gt(F8::ZERO);
+                        if any.to_bitmask() == 0 {
+                            continue;
+                        }
                         let f = brdf::eval_cos8(&params, &surf, l);
                         c += f.hadamard(V3x8::splat(light.radiance)) * falloff;
                     }
