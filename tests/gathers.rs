@@ -1,8 +1,11 @@
 //! The pair gathers of `simd` (a bilinear lookup's two horizontal taps in one load per
 //! lane): every lane, bit for bit, equals reading the table, on the fast path and on the
-//! fallback at the table's end.
+//! fallback at the table's end; the record transposes and the vector index checks.
 
-use specula::internals::simd::{F8, gather_pair2x8, gather_rgb_pair8, gather_rgba_pair8};
+use specula::internals::simd::{
+    F8, all_same, gather_pair2x8, gather_rgb_pair8, gather_rgba_pair8, gather_rows4, gather_rows8,
+    max_index,
+};
 
 /// Index sets: scattered, all equal (a magnified texel), and ending at the largest index
 /// allowed (`len − 2`, whose second tap is the last record: the RGB gather's fallback) and
@@ -80,4 +83,47 @@ fn two_float_pair_gather_reads_both_records_of_every_lane() {
 fn pair_gather_past_the_end_panics() {
     let table = vec![[0.0f32; 4]; 4];
     gather_rgba_pair8(&table, [0, 0, 0, 3, 0, 0, 0, 0]);
+}
+
+/// A record of 19 fields like the shader's triangle record (`ShadeTri`).
+struct Rec {
+    f: [f32; 12],
+}
+
+#[test]
+fn row_gathers_transpose_every_field_of_every_lane() {
+    let items: Vec<Rec> = (0..23)
+        .map(|i| Rec {
+            f: std::array::from_fn(|k| i as f32 * 100.0 + k as f32 + 0.5),
+        })
+        .collect();
+    for idx in index_sets(items.len() as u32) {
+        let r8 = gather_rows8(&items, idx, |r| std::array::from_fn(|k| r.f[k]));
+        let r4 = gather_rows4(&items, idx, |r| std::array::from_fn(|k| r.f[8 + k]));
+        for k in 0..8 {
+            let want = idx.map(|i| items[i as usize].f[k].to_bits());
+            assert_eq!(bits(r8[k]), want, "field {k}, {idx:?}");
+        }
+        for k in 0..4 {
+            let want = idx.map(|i| items[i as usize].f[8 + k].to_bits());
+            assert_eq!(bits(r4[k]), want, "field {}, {idx:?}", 8 + k);
+        }
+    }
+}
+
+#[test]
+fn index_checks_are_unsigned_and_exact() {
+    assert_eq!(max_index([3, 0, 17, 5, 5, 9, 1, 12]), 17);
+    // An index of 2³¹ or more must not read as negative (the bounds check would pass).
+    assert_eq!(max_index([0, 0, 0, 0x8000_0000, 0, 0, 0, 0]), 0x8000_0000);
+    assert_eq!(
+        max_index([u32::MAX, 0, 0, 0, 0, 0, 0, 1]),
+        u32::MAX as usize
+    );
+    assert!(all_same([7; 8]));
+    for lane in 0..8 {
+        let mut idx = [7; 8];
+        idx[lane] = 8;
+        assert!(!all_same(idx), "lane {lane}");
+    }
 }
