@@ -100,13 +100,9 @@ fn row_gathers_transpose_every_field_of_every_lane() {
     for idx in index_sets(items.len() as u32) {
         let r8 = gather_rows8(&items, idx, |r| std::array::from_fn(|k| r.f[k]));
         let r4 = gather_rows4(&items, idx, |r| std::array::from_fn(|k| r.f[8 + k]));
-        for k in 0..8 {
+        for (k, got) in r8.iter().chain(&r4).enumerate() {
             let want = idx.map(|i| items[i as usize].f[k].to_bits());
-            assert_eq!(bits(r8[k]), want, "field {k}, {idx:?}");
-        }
-        for k in 0..4 {
-            let want = idx.map(|i| items[i as usize].f[8 + k].to_bits());
-            assert_eq!(bits(r4[k]), want, "field {}, {idx:?}", 8 + k);
+            assert_eq!(bits(*got), want, "field {k}, {idx:?}");
         }
     }
 }
