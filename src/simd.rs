@@ -6,8 +6,13 @@
 //! Why this way: `wide` picks AVX2 at compile time when `.cargo/config.toml` sets
 //! `target-cpu=x86-64-v3`; without it each `f32x8` is two SSE halves, still correct. All
 //! `unsafe` of the crate's hot code lives here, each with a `// SAFETY:` line. Gathers are
-//! scalar loads into a lane array: AVX2's `vgatherdps` measured no faster for the 3–9 floats
-//! a lane fetches per triangle, and it would need `unsafe` intrinsics at every call site.
+//! row loads transposed in registers (`gather_rgba8`, the pair gathers that fetch a bilinear
+//! lookup's two horizontal taps with one load, `gather_rows8/4` for records) or, generically,
+//! scalar loads into a lane array (`gather_with`): AVX2's `vgatherdps` measured no faster for
+//! the 3–9 floats a lane fetches per triangle, and it would need `unsafe` intrinsics at every
+//! call site. Every gather checks its indices once, in vector registers (`max_index`).
+//! Measured: docs/performance.md, "Second pass" (663.6 M → 578.3 M instructions per 1080p
+//! `spheres` frame, the same pixels).
 
 use std::ops::{Add, AddAssign, Mul, Neg, Sub};
 
@@ -346,8 +351,8 @@ pub fn gather_pair2x8(table: &[[f32; 2]], idx: [u32; 8]) -> [F8; 4] {
 /// With AVX each texel is one unaligned 16-byte load (its fourth float, the next texel's
 /// red, is ignored) and the 8 rows are transposed as in [`gather_rgba8`]; a load that would
 /// end past the table (the last texel's) falls back to the generic gather. Measured on the
-/// background of `spheres` at 1080p (callgrind, 1 thread): see docs/performance.md,
-/// "Optimisations measured".
+/// background of `spheres` at 1080p (callgrind, 1 thread, with the other pair gathers):
+/// 85.6 M → 68.6 M (docs/performance.md, "Second pass").
 #[inline(always)]
 pub fn gather_rgb_pair8(table: &[[f32; 3]], idx: [u32; 8]) -> ([F8; 3], [F8; 3]) {
     let max = max_index(idx);

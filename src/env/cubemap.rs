@@ -33,7 +33,9 @@
 //! values are continuous across edges; a border corner is the mean of the three texels that
 //! meet there (continuous to within that average at the 8 cube corners).
 //!
-//! Texel layout: one load per texel; chosen by measurement (then an ignored test, now the
+//! Texel layout: one load per texel (with [`Rgba32f`], one 32-byte load per pair of
+//! horizontal taps: the border makes x0 + 1 valid in every row, `simd::gather_rgba_pair8`);
+//! chosen by measurement (then an ignored test, now the
 //! `cube lookups` benches in `benches/stages.rs`; at the time 4 Mi random trilinear lookups of the 8-lane sampler on a 128² studio cube,
 //! release build, x86-64-v3, this 2-core shared machine, median of 5 runs):
 //!
