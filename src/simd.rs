@@ -11,7 +11,7 @@
 //! scalar loads into a lane array (`gather_with`): AVX2's `vgatherdps` measured no faster for
 //! the 3–9 floats a lane fetches per triangle, and it would need `unsafe` intrinsics at every
 //! call site. Every gather checks its indices once, in vector registers (`max_index`).
-//! Measured: docs/performance.md, "Second pass" (663.6 M → 578.3 M instructions per 1080p
+//! Measured: docs/performance.md, "Second pass" (663.6 M → 574.4 M instructions per 1080p
 //! `spheres` frame, the same pixels).
 
 use std::ops::{Add, AddAssign, Mul, Neg, Sub};
@@ -525,7 +525,8 @@ pub fn f8_bits_to_i8(v: F8) -> I8 {
 #[inline(always)]
 pub fn to_u32_lanes(v: F8) -> [u32; 8] {
     let v = select(v.simd_ge(F8::ZERO), v, F8::ZERO);
-    v.trunc_int().to_array().map(|i| i.max(0) as u32)
+    // The max in vector registers (a lane past i32::MAX truncates to i32::MIN → 0).
+    v.trunc_int().max(I8::ZERO).to_array().map(|i| i as u32)
 }
 
 /// Replace NaN lanes by `fallback`.

@@ -557,7 +557,7 @@ impl<T: Texel> CubeMips<T> {
         let f = lod - l0;
         let l1 = (l0 + F8::ONE).min(top);
         let a = self.bilinear8(to_u32_lanes(l0), face, s, t);
-        if f.to_array().iter().all(|x| *x == 0.0) {
+        if crate::simd::mask_bits(f.simd_eq(F8::ZERO)) == 0xFF {
             return a;
         }
         let b = self.bilinear8(to_u32_lanes(l1), face, s, t);
