@@ -6,8 +6,13 @@
 //! Why this way: `wide` picks AVX2 at compile time when `.cargo/config.toml` sets
 //! `target-cpu=x86-64-v3`; without it each `f32x8` is two SSE halves, still correct. All
 //! `unsafe` of the crate's hot code lives here, each with a `// SAFETY:` line. Gathers are
-//! scalar loads into a lane array: AVX2's `vgatherdps` measured no faster for the 3–9 floats
-//! a lane fetches per triangle, and it would need `unsafe` intrinsics at every call site.
+//! row loads transposed in registers (`gather_rgba8`, the pair gathers that fetch a bilinear
+//! lookup's two horizontal taps with one load, `gather_rows8/4` for records) or, generically,
+//! scalar loads into a lane array (`gather_with`): AVX2's `vgatherdps` measured no faster for
+//! the 3–9 floats a lane fetches per triangle, and it would need `unsafe` intrinsics at every
+//! call site. Every gather checks its indices once, in vector registers (`max_index`).
+//! Measured: docs/performance.md, "Second pass" (663.6 M → 574.4 M instructions per 1080p
+//! `spheres` frame, the same pixels).
 
 use std::ops::{Add, AddAssign, Mul, Neg, Sub};
 
@@ -61,11 +66,26 @@ pub fn pow5_8(x: F8) -> F8 {
     x2 * x2 * x
 }
 
+/// The largest of 8 indices (unsigned), in vector registers: the one bounds check of every
+/// gather below. (The scalar `iter().max()` was 8 loads, 7 compares and 7 conditional
+/// moves per gather, 6 gathers per image-light lookup.)
+#[inline(always)]
+pub fn max_index(idx: [u32; 8]) -> usize {
+    wide::u32x8::from(idx).reduce_max() as usize
+}
+
+/// True when all 8 indices are equal (one compare and a mask test).
+#[inline(always)]
+pub fn all_same(idx: [u32; 8]) -> bool {
+    let v = wide::u32x8::from(idx);
+    v.simd_eq(wide::u32x8::splat(idx[0])).all()
+}
+
 /// Gather `table[idx[i]]` for each lane. Indices out of range are a programming error and
 /// panic (checked once for all lanes before the unchecked loads).
 #[inline(always)]
 pub fn gather8(table: &[f32], idx: [u32; 8]) -> F8 {
-    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    let max = max_index(idx);
     assert!(
         max < table.len(),
         "gather8: index {max} out of {}",
@@ -141,13 +161,13 @@ pub fn gather_with<T, const N: usize>(
     idx: [u32; 8],
     f: impl Fn(&T) -> [f32; N],
 ) -> [F8; N] {
-    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    let max = max_index(idx);
     assert!(
         max < items.len(),
         "gather_with: index {max} out of {}",
         items.len()
     );
-    if idx.iter().all(|&i| i == idx[0]) {
+    if all_same(idx) {
         // One record for all lanes (a span inside one triangle, a magnified texel): one
         // load and broadcasts instead of eight loads and a transpose.
         return f(&items[idx[0] as usize]).map(F8::splat);
@@ -163,6 +183,92 @@ pub fn gather_with<T, const N: usize>(
     out.map(F8::from)
 }
 
+/// [`gather_with`] for records of 8 fields: `f(&items[idx[i]])` transposed into 8 lane
+/// vectors. With AVX each lane's 8 fields become one register and the 8×8 transpose is done
+/// in registers (8 unpacks, 8 shuffles, 8 lane permutes) instead of 64 scalar stores and
+/// reloads through a stack array. Same values, same bits.
+#[inline(always)]
+pub fn gather_rows8<T>(items: &[T], idx: [u32; 8], f: impl Fn(&T) -> [f32; 8]) -> [F8; 8] {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use safe_arch::*;
+        let max = max_index(idx);
+        assert!(
+            max < items.len(),
+            "gather_rows8: index {max} out of {}",
+            items.len()
+        );
+        if all_same(idx) {
+            return f(&items[idx[0] as usize]).map(F8::splat);
+        }
+        // SAFETY: idx[k] <= max < items.len(), asserted above.
+        let r = |k: usize| -> m256 {
+            bytemuck::cast(f(unsafe { items.get_unchecked(idx[k] as usize) }))
+        };
+        let (r0, r1, r2, r3, r4, r5, r6, r7) = (r(0), r(1), r(2), r(3), r(4), r(5), r(6), r(7));
+        let (t0, t1) = (unpack_lo_m256(r0, r1), unpack_hi_m256(r0, r1));
+        let (t2, t3) = (unpack_lo_m256(r2, r3), unpack_hi_m256(r2, r3));
+        let (t4, t5) = (unpack_lo_m256(r4, r5), unpack_hi_m256(r4, r5));
+        let (t6, t7) = (unpack_lo_m256(r6, r7), unpack_hi_m256(r6, r7));
+        // Field c of lanes 0..3 | field c + 4 of lanes 0..3 (and likewise for lanes 4..7).
+        let q = [
+            shuffle_m256::<0x44>(t0, t2),
+            shuffle_m256::<0xEE>(t0, t2),
+            shuffle_m256::<0x44>(t1, t3),
+            shuffle_m256::<0xEE>(t1, t3),
+        ];
+        let p = [
+            shuffle_m256::<0x44>(t4, t6),
+            shuffle_m256::<0xEE>(t4, t6),
+            shuffle_m256::<0x44>(t5, t7),
+            shuffle_m256::<0xEE>(t5, t7),
+        ];
+        let lo = |c: usize| -> F8 { bytemuck::cast(permute2z_m256::<0x20>(q[c], p[c])) };
+        let hi = |c: usize| -> F8 { bytemuck::cast(permute2z_m256::<0x31>(q[c], p[c])) };
+        [lo(0), lo(1), lo(2), lo(3), hi(0), hi(1), hi(2), hi(3)]
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        gather_with(items, idx, f)
+    }
+}
+
+/// [`gather_rows8`] for records of 4 fields (a 4×4 transpose per 128-bit half).
+#[inline(always)]
+pub fn gather_rows4<T>(items: &[T], idx: [u32; 8], f: impl Fn(&T) -> [f32; 4]) -> [F8; 4] {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use safe_arch::*;
+        let max = max_index(idx);
+        assert!(
+            max < items.len(),
+            "gather_rows4: index {max} out of {}",
+            items.len()
+        );
+        if all_same(idx) {
+            return f(&items[idx[0] as usize]).map(F8::splat);
+        }
+        // SAFETY: idx[k] <= max < items.len(), asserted above.
+        let r = |k: usize| -> m128 {
+            bytemuck::cast(f(unsafe { items.get_unchecked(idx[k] as usize) }))
+        };
+        let row = |k: usize| set_m128_m256(r(k + 4), r(k));
+        let (t0, t1, t2, t3) = (row(0), row(1), row(2), row(3));
+        let (u0, u1) = (unpack_lo_m256(t0, t1), unpack_hi_m256(t0, t1));
+        let (u2, u3) = (unpack_lo_m256(t2, t3), unpack_hi_m256(t2, t3));
+        [
+            bytemuck::cast(shuffle_m256::<0x44>(u0, u2)),
+            bytemuck::cast(shuffle_m256::<0xEE>(u0, u2)),
+            bytemuck::cast(shuffle_m256::<0x44>(u1, u3)),
+            bytemuck::cast(shuffle_m256::<0xEE>(u1, u3)),
+        ]
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        gather_with(items, idx, f)
+    }
+}
+
 /// Gather 8 RGBA texels (`table[idx[i]]`, 16 bytes each) as three lane vectors R, G, B.
 ///
 /// With AVX the 8 texels are loaded as 128-bit rows (texel i and i + 4 share one 256-bit
@@ -172,7 +278,7 @@ pub fn gather_with<T, const N: usize>(
 /// 1 thread): 114 M → see DESIGN.md for the after figure.
 #[inline(always)]
 pub fn gather_rgba8(table: &[[f32; 4]], idx: [u32; 8]) -> [F8; 3] {
-    let max = idx.iter().copied().max().unwrap_or(0) as usize;
+    let max = max_index(idx);
     assert!(
         max < table.len(),
         "gather_rgba8: index {max} out of {}",
@@ -198,6 +304,141 @@ pub fn gather_rgba8(table: &[[f32; 4]], idx: [u32; 8]) -> [F8; 3] {
     {
         gather_with(table, idx, |t| [t[0], t[1], t[2]])
     }
+}
+
+/// Gather 8 pairs of neighbouring RGBA texels, `table[idx[i]]` and `table[idx[i] + 1]`, as
+/// two sets of R, G, B lanes (the two horizontal taps of a bilinear lookup; alpha ignored).
+/// Same values as two [`gather_rgba8`] calls. Indices with `idx[i] + 1` out of range are a
+/// programming error and panic.
+///
+/// With AVX each pair is one 32-byte load (the two texels are adjacent), transposed as in
+/// [`gather_rgba8`] and regrouped by 128-bit halves: 8 loads, 14 shuffles and 6 lane
+/// permutes with one bounds check, where two `gather_rgba8` calls take 16 loads, 8 inserts,
+/// 14 shuffles and two checks.
+#[inline(always)]
+pub fn gather_rgba_pair8(table: &[[f32; 4]], idx: [u32; 8]) -> ([F8; 3], [F8; 3]) {
+    let max = max_index(idx);
+    assert!(
+        max + 1 < table.len(),
+        "gather_rgba_pair8: index {max} + 1 out of {}",
+        table.len()
+    );
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use safe_arch::*;
+        let pair = |k: usize| -> m256 {
+            // SAFETY: idx[k] + 1 <= max + 1 < table.len() (asserted above): the 8 floats
+            // from texel idx[k] are texels idx[k] and idx[k] + 1; [f32; 8] needs only the
+            // alignment of f32.
+            load_unaligned_m256(unsafe {
+                &*(table.as_ptr().add(idx[k] as usize) as *const [f32; 8])
+            })
+        };
+        let lo = transpose_rgb(pair(0), pair(1), pair(2), pair(3)); // left 0..3 | right 0..3
+        let hi = transpose_rgb(pair(4), pair(5), pair(6), pair(7)); // left 4..7 | right 4..7
+        let half = |a: F8, b: F8| -> (F8, F8) {
+            let (a, b): (m256, m256) = (bytemuck::cast(a), bytemuck::cast(b));
+            (
+                bytemuck::cast(permute2z_m256::<0x20>(a, b)),
+                bytemuck::cast(permute2z_m256::<0x31>(a, b)),
+            )
+        };
+        let (lr, rr) = half(lo[0], hi[0]);
+        let (lg, rg) = half(lo[1], hi[1]);
+        let (lb, rb) = half(lo[2], hi[2]);
+        ([lr, lg, lb], [rr, rg, rb])
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        (
+            gather_rgba8(table, idx),
+            gather_rgba8(table, idx.map(|i| i + 1)),
+        )
+    }
+}
+
+/// Gather 8 pairs of neighbouring two-float records (`table[idx[i]]`, `table[idx[i] + 1]`,
+/// e.g. a 2-channel lookup table's two horizontal taps) as four lane vectors: first record's
+/// x and y, second record's x and y. Same values as two [`gather_with`] calls; indices with
+/// `idx[i] + 1` out of range panic. With AVX: one 16-byte load per lane and a 4×4 transpose
+/// per 128-bit half.
+#[inline(always)]
+pub fn gather_pair2x8(table: &[[f32; 2]], idx: [u32; 8]) -> [F8; 4] {
+    let max = max_index(idx);
+    assert!(
+        max + 1 < table.len(),
+        "gather_pair2x8: index {max} + 1 out of {}",
+        table.len()
+    );
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use safe_arch::*;
+        let load = |i: u32| -> m128 {
+            // SAFETY: i + 1 <= max + 1 < table.len() (asserted above): the 4 floats from
+            // record i are records i and i + 1; [f32; 4] needs only the alignment of f32.
+            load_unaligned_m128(unsafe { &*(table.as_ptr().add(i as usize) as *const [f32; 4]) })
+        };
+        let row = |k: usize| set_m128_m256(load(idx[k + 4]), load(idx[k]));
+        let (t0, t1, t2, t3) = (row(0), row(1), row(2), row(3));
+        let u0 = unpack_lo_m256(t0, t1);
+        let u1 = unpack_hi_m256(t0, t1);
+        let u2 = unpack_lo_m256(t2, t3);
+        let u3 = unpack_hi_m256(t2, t3);
+        [
+            bytemuck::cast(shuffle_m256::<0x44>(u0, u2)),
+            bytemuck::cast(shuffle_m256::<0xEE>(u0, u2)),
+            bytemuck::cast(shuffle_m256::<0x44>(u1, u3)),
+            bytemuck::cast(shuffle_m256::<0xEE>(u1, u3)),
+        ]
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        let [a, b] = gather_with(table, idx, |t| *t);
+        let [c, d] = gather_with(table, idx.map(|i| i + 1), |t| *t);
+        [a, b, c, d]
+    }
+}
+
+/// Gather 8 pairs of neighbouring RGB texels (12 bytes each, e.g. `glam::Vec3`):
+/// `table[idx[i]]` and `table[idx[i] + 1]` as two sets of R, G, B lanes — the two
+/// horizontal taps of a bilinear lookup in a row-major image. Same values as two
+/// [`gather_with`] calls. Indices with `idx[i] + 1` out of range are a programming error and
+/// panic.
+///
+/// With AVX each texel is one unaligned 16-byte load (its fourth float, the next texel's
+/// red, is ignored) and the 8 rows are transposed as in [`gather_rgba8`]; a load that would
+/// end past the table (the last texel's) falls back to the generic gather. Measured on the
+/// background of `spheres` at 1080p (callgrind, 1 thread, with the other pair gathers):
+/// 85.6 M → 68.6 M (docs/performance.md, "Second pass").
+#[inline(always)]
+pub fn gather_rgb_pair8(table: &[[f32; 3]], idx: [u32; 8]) -> ([F8; 3], [F8; 3]) {
+    let max = max_index(idx);
+    assert!(
+        max + 1 < table.len(),
+        "gather_rgb_pair8: index {max} + 1 out of {}",
+        table.len()
+    );
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    if max + 3 <= table.len() {
+        use safe_arch::*;
+        let flat: &[f32] = bytemuck::cast_slice(table);
+        let load = |i: u32, off: usize| -> m128 {
+            let at = 3 * i as usize + off;
+            // SAFETY: i <= max and off <= 3, so at + 4 <= 3·max + 7 <= 3·table.len() =
+            // flat.len() (max + 3 <= table.len() checked above); [f32; 4] needs only the
+            // alignment of f32.
+            load_unaligned_m128(unsafe { &*(flat.as_ptr().add(at) as *const [f32; 4]) })
+        };
+        let row = |k: usize, off: usize| set_m128_m256(load(idx[k + 4], off), load(idx[k], off));
+        let left = transpose_rgb(row(0, 0), row(1, 0), row(2, 0), row(3, 0));
+        let right = transpose_rgb(row(0, 3), row(1, 3), row(2, 3), row(3, 3));
+        return (left, right);
+    }
+    let next = idx.map(|i| i + 1);
+    (
+        gather_with(table, idx, |t| *t),
+        gather_with(table, next, |t| *t),
+    )
 }
 
 /// Rows (texel i | texel i + 4, four floats each, the fourth ignored) to R, G, B lanes:
@@ -341,7 +582,8 @@ pub fn f8_bits_to_i8(v: F8) -> I8 {
 #[inline(always)]
 pub fn to_u32_lanes(v: F8) -> [u32; 8] {
     let v = select(v.simd_ge(F8::ZERO), v, F8::ZERO);
-    v.trunc_int().to_array().map(|i| i.max(0) as u32)
+    // The max in vector registers (a lane past i32::MAX truncates to i32::MIN → 0).
+    v.trunc_int().max(I8::ZERO).to_array().map(|i| i as u32)
 }
 
 /// Replace NaN lanes by `fallback`.

@@ -10,6 +10,7 @@ mod cold;
 mod common;
 mod compare;
 mod env;
+mod gathers;
 mod gltf;
 mod gltf_gen;
 #[cfg(feature = "gpu")]
