@@ -296,6 +296,15 @@ pub struct Results {
     pub notes: Vec<String>,
 }
 
+impl Results {
+    /// The reference of `scene` at `width`×`height` the run used, if any.
+    pub fn reference_of(&self, scene: &str, width: u32, height: u32) -> Option<&RefInfo> {
+        self.refs
+            .iter()
+            .find(|r| r.scene == scene && (r.width, r.height) == (width, height))
+    }
+}
+
 /// Median, min and max of `v`: the one median of the bench and the CLI (`render
 /// --repeat`, `--backend wgpu`). Sorts `v` in place. The median of an even count is the
 /// upper of the two middle values (a measured value, not a mean of two).

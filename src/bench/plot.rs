@@ -157,7 +157,7 @@ fn time_vs_error(path: &Path, res: &Results, scene: &str) -> Result<()> {
     // The two-seed floor of the scene's reference: no error below it can be resolved.
     let floor = rows
         .first()
-        .and_then(|r| super::report::reference_of(res, scene, r.width, r.height))
+        .and_then(|r| res.reference_of(scene, r.width, r.height))
         .and_then(|r| r.floor_flip.map(|f| (f, r.mean_rel_std_error)));
     let xs = log_range(all.clone().map(|p| p.0));
     let ys = lin_range(all.map(|p| p.1).chain(floor.map(|f| f.0)));

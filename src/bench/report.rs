@@ -2,7 +2,7 @@
 //! `summary.json` (CPU against lavapipe per scene and size, machine info).
 
 use super::plot::pareto_front;
-use super::{Config, RefInfo, Results, Row};
+use super::{Config, Results, Row};
 use crate::error::{Error, Result};
 use crate::output::write_atomic;
 use serde_json::{Value, json};
@@ -257,18 +257,6 @@ pub fn headline_targets(res: &Results) -> Vec<(String, Option<bool>)> {
     v
 }
 
-/// The reference of `scene` at `width`×`height` the run used, if any.
-pub fn reference_of<'a>(
-    res: &'a Results,
-    scene: &str,
-    width: u32,
-    height: u32,
-) -> Option<&'a RefInfo> {
-    res.refs
-        .iter()
-        .find(|r| r.scene == scene && (r.width, r.height) == (width, height))
-}
-
 /// The headline's error table: CPU and lavapipe against the headline's own reference (at
 /// the headline size, 1080p in the full run), with that reference's noise and two-seed
 /// floor beside the figures, so that an error can be read against what the reference can
@@ -282,7 +270,7 @@ pub fn headline_errors(res: &Results) -> String {
         "## Headline error ({} {}x{})\n\n",
         c.scene, c.width, c.height
     );
-    match reference_of(res, &c.scene, c.width, c.height) {
+    match res.reference_of(&c.scene, c.width, c.height) {
         Some(r) => {
             let _ = writeln!(
                 s,
@@ -295,7 +283,9 @@ pub fn headline_errors(res: &Results) -> String {
         None => s.push_str("Reference: not recorded.\n\n"),
     }
     s.push_str("| renderer | median ms | FLIP mean | FLIP mean − floor | relMSE | PSNR dB |\n|---|---|---|---|---|---|\n");
-    let floor = reference_of(res, &c.scene, c.width, c.height).and_then(|r| r.floor_flip);
+    let floor = res
+        .reference_of(&c.scene, c.width, c.height)
+        .and_then(|r| r.floor_flip);
     let above = |f: Option<f64>| match (f, floor) {
         (Some(f), Some(fl)) => format!("{:.4}", f - fl),
         _ => "–".into(),
