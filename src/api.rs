@@ -127,7 +127,7 @@ impl Prepared {
     /// tone curve — as `specula render` writes it.
     ///
     /// # Errors
-    /// A zero or absurd size, `options.ssaa` outside 1..=4.
+    /// A zero or absurd size, `options.ssaa` outside 1..=4, `options.msaa` not 1, 4 or 8.
     ///
     /// [`DebugView::is_false_colour`]: crate::DebugView::is_false_colour
     pub fn render_size(&self, width: u32, height: u32, options: &RenderOptions) -> Result<Image> {
@@ -138,6 +138,7 @@ impl Prepared {
                 options.ssaa
             )));
         }
+        crate::raster::msaa::check(options.msaa).map_err(Error::invalid)?;
         let light = self.light.as_ref().map(|l| l as &dyn ImageLight);
         let (frame, stats) = crate::render::render(&self.scene, width, height, light, *options);
         let (exposure, tonemap) = if options.debug.is_false_colour() {

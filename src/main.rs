@@ -164,6 +164,17 @@ struct ViewArgs {
     /// PNG for the last frame of a --frames run (and for the P key).
     #[arg(long)]
     screenshot: Option<PathBuf>,
+    /// Multisampling: 1, 4 or 8 samples per pixel (overrides the scene's `[image] msaa`).
+    #[arg(long, value_parser = parse_msaa)]
+    msaa: Option<u32>,
+}
+
+/// `--msaa`: 1, 4 or 8.
+fn parse_msaa(s: &str) -> std::result::Result<u32, String> {
+    let n = s
+        .parse::<u32>()
+        .map_err(|_| format!("msaa = {s} must be 1, 4 or 8"))?;
+    specula::internals::raster::msaa::check(n)
 }
 
 #[derive(clap::Args)]
@@ -277,6 +288,10 @@ struct RenderArgs {
     /// Supersampling: S×S shaded samples per pixel, box filtered (1, 2, 3 or 4).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=4))]
     ssaa: u32,
+    /// Multisampling: coverage and depth at 1, 4 or 8 standard sample positions per pixel,
+    /// each (pixel, triangle) pair shaded once (overrides the scene's `[image] msaa`).
+    #[arg(long, value_parser = parse_msaa)]
+    msaa: Option<u32>,
     /// Image light by per-pixel importance sampling with N samples (GGX + cosine, MIS)
     /// instead of the split sum: slow, converges to the path-traced reference.
     #[arg(long, default_value_t = 0)]
@@ -361,6 +376,7 @@ fn view_cmd(a: ViewArgs) -> Result<()> {
         shadows: a.scene.shadows.map(|s| s.is_on()),
         frames: a.frames,
         screenshot: a.screenshot,
+        msaa: a.msaa,
     })
 }
 
@@ -607,6 +623,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     let opts = RenderOptions {
         debug: a.debug,
         ssaa: a.ssaa,
+        msaa: a.msaa.unwrap_or(scene.image.msaa),
         ibl_mc_samples: a.ibl_mc,
         ..base
     };

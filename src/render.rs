@@ -22,7 +22,9 @@ use crate::raster::tile::{RasterCounters, TILE, TILE_PIXELS};
 use crate::raster::transform;
 use crate::raster::visibility::{self, TileBuffers, VisibilityOptions};
 use crate::scene::{NO_TRIANGLE, Scene};
-use crate::shade::tile::{ShadeCounters, TileShadeOptions, TileVisible, shade_tile};
+use crate::shade::tile::{
+    ShadeCounters, TileShadeOptions, TileVisible, TileVisibleMs, shade_tile, shade_tile_ms,
+};
 use crate::shade::{DebugView, ImageLight, MaterialTable, ShadeCtx, Variant};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -104,6 +106,9 @@ pub struct RenderOptions {
     /// Image light by filtered importance sampling of the prepared cube with this many
     /// fixed GGX samples per pixel (0: split sum; `ibl_mc_samples` wins when both are set).
     pub ibl_fis_samples: u32,
+    /// Multisampling: coverage and depth at 1, 4 or 8 standard sample positions per pixel,
+    /// each (pixel, triangle) pair shaded once and resolved by coverage (1: off).
+    pub msaa: u32,
 }
 
 impl Default for RenderOptions {
@@ -125,6 +130,7 @@ impl RenderOptions {
         ssaa: 1,
         ibl_mc_samples: 0,
         ibl_fis_samples: 0,
+        msaa: 1,
     };
     /// Every skip off except back-face culling, which decides what is visible: the
     /// reference point for "skips change no pixel".
@@ -139,6 +145,7 @@ impl RenderOptions {
         ssaa: 1,
         ibl_mc_samples: 0,
         ibl_fis_samples: 0,
+        msaa: 1,
     };
 }
 
@@ -163,6 +170,11 @@ pub fn render(
             "the image light was prepared for another geometry term than the scene's"
         );
     }
+    // A sample count other than 1, 4 or 8 (refused by the CLI and the library API) reads 1.
+    let opts = RenderOptions {
+        msaa: crate::raster::msaa::check(opts.msaa).unwrap_or(1),
+        ..opts
+    };
     let s = opts.ssaa.max(1);
     if s == 1 {
         return render_once(scene, width, height, ibl, opts);
@@ -222,6 +234,7 @@ fn render_once(
             textured,
             double_sided: &double_sided,
             masked: &masked,
+            msaa: opts.msaa > 1,
         },
     );
     stats.front_end = t1.elapsed();
@@ -361,6 +374,9 @@ fn render_tile(
         hiz: opts.hiz,
         count_overdraw,
     };
+    if opts.msaa > 1 {
+        return render_tile_ms(ti, binned, ctx, opts, color, ids, vis_opts, overdraw, t0);
+    }
     let alpha =
         |id: usize, x: u32, y: u32| ctx.alpha_pass8(&binned.shade[id], &binned.tex[id], x, y);
     let mut buf = TileBuffers {
@@ -388,5 +404,78 @@ fn render_tile(
     };
     tt.shaded = shade_tile(ctx, binned, &vis, shade_opts, color);
     tt.shade = t1.elapsed();
+    tt
+}
+
+thread_local! {
+    /// A worker's multisampled tile planes (ids, sample depth, centre depth), reused from
+    /// tile to tile: 12 bytes × samples × 4096 pixels, too large to allocate per tile.
+    static MS_PLANES: std::cell::RefCell<(Vec<u32>, Vec<f32>, Vec<f32>)> =
+        const { std::cell::RefCell::new((Vec::new(), Vec::new(), Vec::new())) };
+}
+
+/// The multisampled tile: per-sample visibility, then shading per (pixel, triangle) pair
+/// and the coverage resolve (`shade::tile::shade_tile_ms`). The frame's id per pixel is its
+/// first sample's.
+#[allow(clippy::too_many_arguments)]
+fn render_tile_ms(
+    ti: usize,
+    binned: &Binned,
+    ctx: &ShadeCtx,
+    opts: &RenderOptions,
+    color: &mut [Vec3],
+    ids: &mut [u32],
+    vis_opts: VisibilityOptions,
+    mut overdraw: Vec<u32>,
+    t0: Instant,
+) -> TileTotals {
+    let mut tt = TileTotals::default();
+    let rect = binned.grid.rect(ti);
+    let samples = crate::raster::msaa::positions(opts.msaa);
+    let n = samples.len() * TILE_PIXELS;
+    MS_PLANES.with_borrow_mut(|(pid, pdepth, pzc)| {
+        pid.clear();
+        pid.resize(n, NO_TRIANGLE);
+        pdepth.clear();
+        pdepth.resize(n, 0.0);
+        pzc.resize(n, 0.0);
+        let alpha =
+            |id: usize, x: u32, y: u32| ctx.alpha_pass8(&binned.shade[id], &binned.tex[id], x, y);
+        let mut buf = visibility::MsBuffers {
+            ids: pid,
+            depth: pdepth,
+            zc: pzc,
+            overdraw: &mut overdraw,
+        };
+        let any = visibility::raster_tile_ms(
+            ti,
+            binned,
+            vis_opts,
+            samples,
+            alpha,
+            &mut buf,
+            &mut tt.counters,
+        );
+        ids.copy_from_slice(&pid[..TILE_PIXELS]);
+        tt.raster = t0.elapsed();
+        let t1 = Instant::now();
+        if !any {
+            tt.empty = 1;
+        }
+        let vis = TileVisibleMs {
+            rect,
+            samples: samples.len(),
+            ids: pid,
+            zc: pzc,
+            overdraw: &overdraw,
+            any,
+        };
+        let shade_opts = TileShadeOptions {
+            light_culling: opts.light_culling,
+            skip_black_background: opts.skip_black_background,
+        };
+        tt.shaded = shade_tile_ms(ctx, binned, &vis, shade_opts, color);
+        tt.shade = t1.elapsed();
+    });
     tt
 }

@@ -16,6 +16,7 @@ mod gpu;
 mod ibl_fis;
 mod ibl_mc;
 mod layers;
+mod msaa;
 mod pathtrace;
 mod raster;
 mod render;

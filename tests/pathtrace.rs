@@ -536,6 +536,7 @@ fn scene(
             height: h,
             exposure: 0.0,
             tonemap: Tonemap::None,
+            msaa: 1,
         },
         environment: Environment {
             source: EnvSource::Color(env),

@@ -61,6 +61,7 @@ struct FileSettings {
 #[serde(deny_unknown_fields)]
 struct FileQuality {
     ssaa: Option<u32>,
+    msaa: Option<u32>,
     ibl_mc: Option<u32>,
     ibl_face: Option<u32>,
     ibl_samples: Option<u32>,
@@ -161,6 +162,9 @@ pub enum CameraSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Quality {
     pub ssaa: u32,
+    /// Multisampling, 1, 4 or 8 (left out of the manifest when 1, so older manifests match).
+    #[serde(default = "msaa_one", skip_serializing_if = "is_msaa_one")]
+    pub msaa: u32,
     pub ibl_mc: u32,
     pub ibl_face: u32,
     pub ibl_samples: u32,
@@ -355,6 +359,13 @@ impl Moves {
             }
         }
     }
+}
+
+fn msaa_one() -> u32 {
+    1
+}
+fn is_msaa_one(n: &u32) -> bool {
+    *n == 1
 }
 
 fn pick<T: Clone>(job: &Option<T>, default: &Option<T>) -> Option<T> {
@@ -599,6 +610,7 @@ impl Expand<'_> {
         let base = crate::env::IblSettings::default();
         let q = Quality {
             ssaa: pick(&j.ssaa, &d.ssaa).unwrap_or(1),
+            msaa: pick(&j.msaa, &d.msaa).unwrap_or(1),
             ibl_mc: pick(&j.ibl_mc, &d.ibl_mc).unwrap_or(0),
             ibl_face: pick(&j.ibl_face, &d.ibl_face).unwrap_or(base.face_size),
             ibl_samples: pick(&j.ibl_samples, &d.ibl_samples).unwrap_or(base.prefilter_samples),
@@ -617,6 +629,9 @@ impl Expand<'_> {
                 name,
                 format!("quality.ssaa = {} must be 1, 2, 3 or 4", q.ssaa),
             ));
+        }
+        if let Err(m) = crate::raster::msaa::check(q.msaa) {
+            return Err(self.err(name, format!("quality.{m}")));
         }
         if q.ibl_mc > 65536 {
             return Err(self.err(

@@ -208,6 +208,7 @@ pub fn render_frames(
             scene.camera = cam.clone();
             let opts = RenderOptions {
                 ssaa: s.quality.ssaa,
+                msaa: s.quality.msaa,
                 ibl_mc_samples: s.quality.ibl_mc,
                 ..RenderOptions::ALL_SKIPS
             };

@@ -150,6 +150,9 @@ pub struct FrontOptions<'a> {
     pub double_sided: &'a [bool],
     /// Per material: alpha-masked ([`RasterTri::masked`]). Past the end: opaque.
     pub masked: &'a [bool],
+    /// The frame is multisampled: bounding boxes and tile lists cover every pixel with a
+    /// sample in the triangle ([`setup::setup_ms`]), not only pixel centres.
+    pub msaa: bool,
 }
 
 impl Default for FrontOptions<'_> {
@@ -159,6 +162,7 @@ impl Default for FrontOptions<'_> {
             textured: false,
             double_sided: &[],
             masked: &[],
+            msaa: false,
         }
     }
 }
@@ -353,7 +357,7 @@ fn process_chunk(
         if gcode == 0 {
             let s = p.map(|p| p.snapped);
             push(
-                setup::setup(s, grid.width, grid.height, id, cull_back),
+                setup::setup_ms(s, grid.width, grid.height, id, cull_back, opts.msaa),
                 &mut tris,
             );
         } else {
@@ -367,7 +371,14 @@ fn process_chunk(
                     let s1 = setup::snap(poly[k], grid.width, grid.height);
                     let s2 = setup::snap(poly[k + 1], grid.width, grid.height);
                     push(
-                        setup::setup([s0, s1, s2], grid.width, grid.height, id, cull_back),
+                        setup::setup_ms(
+                            [s0, s1, s2],
+                            grid.width,
+                            grid.height,
+                            id,
+                            cull_back,
+                            opts.msaa,
+                        ),
                         &mut tris,
                     );
                 }
@@ -412,12 +423,12 @@ fn process_chunk(
         }
     }
     st.raster_tris = tris.len() as u64;
-    let chunk = bin(tris, grid, &mut st);
+    let chunk = bin(tris, grid, opts.msaa, &mut st);
     (chunk, st)
 }
 
 /// Counting sort of a chunk's triangles into tiles.
-fn bin(tris: Vec<RasterTri>, grid: Grid, st: &mut FrontStats) -> Chunk {
+fn bin(tris: Vec<RasterTri>, grid: Grid, ms: bool, st: &mut FrontStats) -> Chunk {
     let nt = grid.tiles();
     let mut count = vec![0u32; nt + 1];
     let for_tiles = |t: &RasterTri, f: &mut dyn FnMut(usize)| {
@@ -426,7 +437,7 @@ fn bin(tris: Vec<RasterTri>, grid: Grid, st: &mut FrontStats) -> Chunk {
         let single = tx0 == tx1 && ty0 == ty1;
         for ty in ty0..=ty1 {
             for tx in tx0..=tx1 {
-                if single || touches_tile(t, tx * TILE, ty * TILE) {
+                if single || touches_tile(t, tx * TILE, ty * TILE, ms) {
                     f((ty * grid.tiles_x + tx) as usize);
                 }
             }
@@ -455,11 +466,16 @@ fn bin(tris: Vec<RasterTri>, grid: Grid, st: &mut FrontStats) -> Chunk {
 }
 
 /// False when one edge excludes the whole tile at (x, y) (its maximum over the tile's
-/// pixel centres is ≤ 0).
-fn touches_tile(t: &RasterTri, x: u32, y: u32) -> bool {
+/// pixel centres is ≤ 0; multisampled (`ms`), over every point within ½ px of them).
+fn touches_tile(t: &RasterTri, x: u32, y: u32, ms: bool) -> bool {
     let last = (TILE - 1) as i64;
     (0..3).all(|k| {
         let e = t.e0[k] + t.dx[k] * x as i64 + t.dy[k] * y as i64;
-        e + (t.dx[k] * last).max(0) + (t.dy[k] * last).max(0) > 0
+        let widen = if ms {
+            (t.dx[k].abs() + t.dy[k].abs()) / 2
+        } else {
+            0
+        };
+        e + (t.dx[k] * last).max(0) + (t.dy[k] * last).max(0) + widen > 0
     })
 }

@@ -4,6 +4,7 @@
 
 pub mod bin;
 pub mod clip;
+pub mod msaa;
 pub mod setup;
 pub mod tile;
 pub mod transform;

@@ -99,6 +99,20 @@ pub enum Setup {
 
 /// Set up a triangle from snapped vertices (fixed-point x, y and depth).
 pub fn setup(v: [(i64, i64, f32); 3], width: u32, height: u32, id: u32, cull_back: bool) -> Setup {
+    setup_ms(v, width, height, id, cull_back, false)
+}
+
+/// [`setup`] for a multisampled frame when `ms`: the bounding box then holds every pixel
+/// with a point within ½ px of its centre in the triangle's box (sample offsets are below
+/// ½ px), not only the pixels whose centre can be inside.
+pub fn setup_ms(
+    v: [(i64, i64, f32); 3],
+    width: u32,
+    height: u32,
+    id: u32,
+    cull_back: bool,
+    ms: bool,
+) -> Setup {
     let [a, mut b, mut c] = v;
     let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
     if area == 0 {
@@ -131,8 +145,10 @@ pub fn setup(v: [(i64, i64, f32); 3], width: u32, height: u32, id: u32, cull_bac
     let ymin = a.1.min(b.1).min(c.1);
     let ymax = a.1.max(b.1).max(c.1);
     // Pixel px can be covered only if its centre px·ONE + ONE/2 lies in [min, max].
-    let lo = |m: i64| ((m - ONE / 2 + ONE - 1).div_euclid(ONE)).max(0);
-    let hi = |m: i64, lim: u32| ((m - ONE / 2).div_euclid(ONE) + 1).min(lim as i64);
+    // Multisampled: a sample at ≤ ½ px from the centre, so widen by ½ px each way.
+    let r = if ms { ONE / 2 } else { 0 };
+    let lo = |m: i64| ((m - r - ONE / 2 + ONE - 1).div_euclid(ONE)).max(0);
+    let hi = |m: i64, lim: u32| ((m + r - ONE / 2).div_euclid(ONE) + 1).min(lim as i64);
     let (x0, x1, y0, y1) = (lo(xmin), hi(xmax, width), lo(ymin), hi(ymax, height));
     if x0 >= x1 || y0 >= y1 {
         return Setup::Empty;

@@ -17,6 +17,8 @@ use crate::simd::{EdgeSteps8, F8, edge_mask8, iota8, splat};
 pub const TILE: u32 = 64;
 /// Pixels of a tile (its buffers hold this many, row stride [`TILE`]).
 pub const TILE_PIXELS: usize = (TILE * TILE) as usize;
+/// Largest number of samples per pixel (multisampling, [`super::msaa`]).
+pub const MAX_SAMPLES: usize = 8;
 /// Block side in pixels (hierarchical coverage level; a block row is one 8-lane span).
 pub const BLOCK: u32 = 8;
 
@@ -174,6 +176,135 @@ pub fn raster_tri(
         }
         by += BLOCK;
     }
+}
+
+/// Multisampled [`raster_tri`]: coverage and depth at the sample positions `samples` (1/16
+/// px from the pixel centre, from [`super::msaa::positions`]). `span(y, x, masks, zc)`
+/// receives, per 8-pixel span the triangle touches, the covered lanes of each sample
+/// (`masks[s]`, 0 where none) and the triangle's depth at the 8 pixel *centres* (the depth
+/// at sample s is `zc + zx·ox_s + zy·oy_s`, see [`sample_dz`]).
+///
+/// The block tests of [`raster_tri`] run over the box of the block's sample positions (its
+/// pixel centres widened by the pattern's extent), so reject and full stay conservative for
+/// every sample; the hierarchical depth bounds the plane over that box too. Edge values at
+/// the samples are exact integers (sample offsets are multiples of 1/16 px, vertices of
+/// 1/256), and the top-left bias folded into `e0` applies to a sample on an edge as to a
+/// pixel centre, so a shared edge gives each sample to exactly one of its triangles.
+#[inline]
+pub fn raster_tri_ms(
+    t: &RasterTri,
+    tile: TileRect,
+    samples: &[(i32, i32)],
+    counters: &mut RasterCounters,
+    mut hiz: Option<&mut HiZ>,
+    mut span: impl FnMut(u32, u32, &[u32; MAX_SAMPLES], F8),
+) {
+    let x_lo = t.bbox[0].max(tile.x0);
+    let x_hi = t.bbox[1].min(tile.x1);
+    let y_lo = t.bbox[2].max(tile.y0);
+    let y_hi = t.bbox[3].min(tile.y1);
+    if x_lo >= x_hi || y_lo >= y_hi {
+        return;
+    }
+    let ns = samples.len().min(MAX_SAMPLES);
+    let steps = EdgeSteps8::new(t.dx);
+    let zlane = splat(t.zx) * iota8();
+    let edge_at = |k: usize, x: u32, y: u32| t.e0[k] + t.dx[k] * x as i64 + t.dy[k] * y as i64;
+    // Edge offset of each sample: dx, dy are multiples of ONE = 256, so /16 is exact.
+    let mut eoff = [[0i64; 3]; MAX_SAMPLES];
+    for (e, &(ox, oy)) in eoff.iter_mut().zip(samples.iter().take(ns)) {
+        *e = std::array::from_fn(|k| (t.dx[k] * ox as i64 + t.dy[k] * oy as i64) / 16);
+    }
+    let (oxmin, oxmax) = samples
+        .iter()
+        .fold((0, 0), |(a, b), p| (p.0.min(a), p.0.max(b)));
+    let (oymin, oymax) = samples
+        .iter()
+        .fold((0, 0), |(a, b), p| (p.1.min(a), p.1.max(b)));
+    let bx0 = x_lo & !(BLOCK - 1);
+    let by0 = y_lo & !(BLOCK - 1);
+    let last = (BLOCK - 1) as i64;
+    let mut masks = [0u32; MAX_SAMPLES];
+    let mut by = by0;
+    while by < y_hi {
+        let mut bx = bx0;
+        while bx < x_hi {
+            let mut reject = false;
+            let mut full = true;
+            for k in 0..3 {
+                // The box of sample positions: from (bx, by) + min offset, spanning the
+                // block's 7 pixel steps plus the pattern's extent.
+                let e = edge_at(k, bx, by) + (t.dx[k] * oxmin as i64 + t.dy[k] * oymin as i64) / 16;
+                let sx = t.dx[k] * last + t.dx[k] * (oxmax - oxmin) as i64 / 16;
+                let sy = t.dy[k] * last + t.dy[k] * (oymax - oymin) as i64 / 16;
+                let emax = e + sx.max(0) + sy.max(0);
+                let emin = e + sx.min(0) + sy.min(0);
+                reject |= emax <= 0;
+                full &= emin > 0;
+            }
+            if reject {
+                counters.blocks_rejected += 1;
+                bx += BLOCK;
+                continue;
+            }
+            let xmask = range_mask(bx, x_lo, x_hi);
+            let ys = by.max(y_lo);
+            let ye = (by + BLOCK).min(y_hi);
+            if let Some(h) = hiz.as_deref_mut() {
+                let zc = t.z0
+                    + t.zx * (bx as f32 - t.bbox[0] as f32 + oxmin as f32 / 16.0)
+                    + t.zy * (by as f32 - t.bbox[2] as f32 + oymin as f32 / 16.0);
+                let ex = t.zx * (last as f32 + (oxmax - oxmin) as f32 / 16.0);
+                let ey = t.zy * (last as f32 + (oymax - oymin) as f32 / 16.0);
+                let znear = zc + ex.max(0.0) + ey.max(0.0);
+                let zfar = zc + ex.min(0.0) + ey.min(0.0);
+                let b =
+                    (((by - tile.y0) / BLOCK) * (TILE / BLOCK) + (bx - tile.x0) / BLOCK) as usize;
+                if znear + znear.abs() * HIZ_MARGIN < h.zfar[b] {
+                    counters.blocks_hiz_rejected += 1;
+                    bx += BLOCK;
+                    continue;
+                }
+                if full && !t.masked && xmask == 0xFF && ys == by && ye == by + BLOCK {
+                    h.zfar[b] = h.zfar[b].max(zfar - zfar.abs() * HIZ_MARGIN);
+                }
+            }
+            if full {
+                counters.blocks_full += 1;
+            } else {
+                counters.blocks_partial += 1;
+            }
+            for y in ys..ye {
+                let mut any = 0;
+                if full {
+                    masks[..ns].fill(xmask);
+                    any = xmask;
+                } else {
+                    let e = [edge_at(0, bx, y), edge_at(1, bx, y), edge_at(2, bx, y)];
+                    for s in 0..ns {
+                        let o = eoff[s];
+                        let m = xmask & edge_mask8([e[0] + o[0], e[1] + o[1], e[2] + o[2]], &steps);
+                        masks[s] = m;
+                        any |= m;
+                    }
+                }
+                if any != 0 {
+                    let zrow = t.z0
+                        + t.zx * (bx as f32 - t.bbox[0] as f32)
+                        + t.zy * (y as f32 - t.bbox[2] as f32);
+                    span(y, bx, &masks, splat(zrow) + zlane);
+                }
+            }
+            bx += BLOCK;
+        }
+        by += BLOCK;
+    }
+}
+
+/// Depth step from a pixel centre to sample offset (ox, oy) (1/16 px) on `t`'s plane.
+#[inline(always)]
+pub fn sample_dz(t: &RasterTri, (ox, oy): (i32, i32)) -> f32 {
+    t.zx * (ox as f32 / 16.0) + t.zy * (oy as f32 / 16.0)
 }
 
 #[cfg(test)]

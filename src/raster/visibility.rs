@@ -85,3 +85,82 @@ pub fn raster_tile(
     }
     any
 }
+
+/// One tile's multisampled buffers: `samples` planes of [`TILE_PIXELS`] each (plane s holds
+/// sample s of every pixel, row stride [`TILE`]). Per sample: the nearest triangle's id, its
+/// depth at the sample (the depth test) and its depth at the pixel centre (where the pair is
+/// shaded). `ids` and `depth` must be cleared (`NO_TRIANGLE`, 0.0); `zc` needs no clearing
+/// (read only where an id was written); `overdraw` counts, per pixel, the triangles that
+/// covered some sample (empty unless counting).
+pub struct MsBuffers<'a> {
+    pub ids: &'a mut [u32],
+    pub depth: &'a mut [f32],
+    pub zc: &'a mut [f32],
+    pub overdraw: &'a mut [u32],
+}
+
+/// [`raster_tile`] with `samples` per pixel ([`super::msaa::positions`]): the depth test
+/// and the hierarchical depth run per sample; an alpha-masked triangle's alpha is evaluated
+/// once per pixel (at its centre, the pair's shading point) and applied to all the pixel's
+/// samples it covers.
+pub fn raster_tile_ms(
+    ti: usize,
+    binned: &Binned,
+    opts: VisibilityOptions,
+    samples: &[(i32, i32)],
+    alpha_pass8: impl Fn(usize, u32, u32) -> u32,
+    buf: &mut MsBuffers,
+    counters: &mut RasterCounters,
+) -> bool {
+    let rect = binned.grid.rect(ti);
+    let mut any = false;
+    let mut hiz = HiZ::default();
+    let ns = samples.len();
+    for chunk in &binned.chunks {
+        for &i in chunk.tile_items(ti) {
+            any = true;
+            let tri = &chunk.tris[i as usize];
+            let dz: [f32; super::msaa::MAX_SAMPLES] =
+                std::array::from_fn(|s| samples.get(s).map_or(0.0, |&o| tile::sample_dz(tri, o)));
+            let h = opts.hiz.then_some(&mut hiz);
+            tile::raster_tri_ms(tri, rect, samples, counters, h, |y, x, masks, zc| {
+                let off = ((y - rect.y0) * TILE + (x - rect.x0)) as usize;
+                let mut alpha: Option<u32> = None;
+                let mut touched = 0u32;
+                for s in 0..ns {
+                    let mut mask = masks[s];
+                    if mask == 0 {
+                        continue;
+                    }
+                    let o = s * TILE_PIXELS + off;
+                    let d: &mut [f32; 8] =
+                        (&mut buf.depth[o..o + 8]).try_into().expect("span of 8");
+                    let old = F8::from(*d);
+                    let z = zc + crate::simd::splat(dz[s]);
+                    let nearer = z.simd_gt(old);
+                    if tri.masked && (opts.count_overdraw || mask & nearer.to_bitmask() != 0) {
+                        let a = *alpha.get_or_insert_with(|| alpha_pass8(tri.id as usize, x, y));
+                        mask &= a;
+                    }
+                    touched |= mask;
+                    let pass = mask_from_bits(mask) & nearer;
+                    *d = select(pass, z, old).to_array();
+                    let mut bits = pass.to_bitmask();
+                    let zc_arr = zc.to_array();
+                    while bits != 0 {
+                        let lane = bits.trailing_zeros() as usize;
+                        buf.ids[o + lane] = tri.id;
+                        buf.zc[o + lane] = zc_arr[lane];
+                        bits &= bits - 1;
+                    }
+                }
+                if opts.count_overdraw {
+                    for lane in 0..8 {
+                        buf.overdraw[off + lane] += touched >> lane & 1;
+                    }
+                }
+            });
+        }
+    }
+    any
+}

@@ -105,6 +105,11 @@ struct FileImage {
     exposure: f32,
     #[serde(default = "default_tonemap")]
     tonemap: String,
+    #[serde(default = "default_msaa")]
+    msaa: u32,
+}
+fn default_msaa() -> u32 {
+    1
 }
 fn default_w() -> u32 {
     640
@@ -122,6 +127,7 @@ impl Default for FileImage {
             height: default_h(),
             exposure: 0.0,
             tonemap: default_tonemap(),
+            msaa: 1,
         }
     }
 }
@@ -407,6 +413,7 @@ fn file_image(fi: &FileImage, path: &Path) -> Result<ImageSettings> {
         height: fi.height,
         exposure: fi.exposure,
         tonemap,
+        msaa: fi.msaa,
     };
     image.validate().map_err(|m| Error::file(path, m))?;
     Ok(image)

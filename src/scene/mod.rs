@@ -184,6 +184,8 @@ pub struct ImageSettings {
     /// Exposure in EV: radiance is scaled by 2^exposure before tone mapping.
     pub exposure: f32,
     pub tonemap: Tonemap,
+    /// Multisampling (`[image] msaa`): 1 (off), 4 or 8 samples per pixel; `--msaa` wins.
+    pub msaa: u32,
 }
 
 impl ImageSettings {
@@ -192,6 +194,9 @@ impl ImageSettings {
         validate_size(self.width, self.height)?;
         if !self.exposure.is_finite() {
             return Err("image exposure must be finite".into());
+        }
+        if !matches!(self.msaa, 1 | 4 | 8) {
+            return Err(format!("image msaa = {} must be 1, 4 or 8", self.msaa));
         }
         Ok(())
     }
@@ -208,6 +213,7 @@ impl Default for ImageSettings {
             height: 360,
             exposure: 0.0,
             tonemap: Tonemap::Aces,
+            msaa: 1,
         }
     }
 }

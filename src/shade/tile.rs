@@ -11,12 +11,16 @@
 //! run the background shader or, when the background is black and the frame starts black,
 //! are skipped. The debug views that need the whole tile (overdraw counts, the tile grid)
 //! are drawn last.
+//!
+//! Multisampled frames go through [`shade_tile_ms`]: the same span shader, run once per
+//! layer of (pixel, triangle) pairs, resolved by coverage in linear radiance.
 
 use super::{DebugView, ShadeCtx, tile_lights};
 use crate::raster::bin::Binned;
+use crate::raster::msaa;
 use crate::raster::tile::{TILE, TILE_PIXELS, TileRect};
 use crate::scene::NO_TRIANGLE;
-use crate::simd::F8;
+use crate::simd::{F8, V3x8};
 use glam::Vec3;
 
 /// What the shade half of a tile did.
@@ -74,7 +78,10 @@ pub fn shade_tile(
     let (rect, ids, depth) = (vis.rect, vis.ids, vis.depth);
     let mut lights: Vec<u16> = Vec::new();
     if ctx.variant.lights && vis.any {
-        match (opts.light_culling, visible_bounds(ctx, rect, ids, depth)) {
+        match (
+            opts.light_culling,
+            visible_bounds(ctx, rect, ids, &depth[..]),
+        ) {
             (true, Some((lo, hi))) => tile_lights::cull(ctx.lights, lo, hi, &mut lights),
             (true, None) => {}
             (false, _) => tile_lights::all(ctx.lights, &mut lights),
@@ -115,6 +122,104 @@ pub fn shade_tile(
     sc
 }
 
+/// The multisampled visibility buffer of one tile (see `raster::visibility::MsBuffers`).
+pub struct TileVisibleMs<'a> {
+    pub rect: TileRect,
+    /// Samples per pixel (the number of planes).
+    pub samples: usize,
+    /// Per sample plane: the triangle id, and that triangle's depth at the pixel centre.
+    pub ids: &'a [u32],
+    pub zc: &'a [f32],
+    /// Triangles that covered some sample of the pixel (empty unless the overdraw view is on).
+    pub overdraw: &'a [u32],
+    pub any: bool,
+}
+
+/// Multisampled [`shade_tile`]: each span's samples are grouped into (pixel, triangle)
+/// pairs ([`msaa::group_span`]); each layer of pairs is shaded once with the span shader at
+/// the pixel centres (depth: the triangle's centre depth), and the layers are resolved by
+/// coverage ([`msaa::resolve8`]). A span whose pixels each hold one triangle is one layer:
+/// the single-sample path. Every pixel of the rectangle is written.
+pub fn shade_tile_ms(
+    ctx: &ShadeCtx,
+    binned: &Binned,
+    vis: &TileVisibleMs,
+    opts: TileShadeOptions,
+    color: &mut [Vec3],
+) -> ShadeCounters {
+    let mut sc = ShadeCounters::default();
+    let (rect, ns) = (vis.rect, vis.samples);
+    let mut lights: Vec<u16> = Vec::new();
+    if ctx.variant.lights && vis.any {
+        match (
+            opts.light_culling,
+            visible_bounds(ctx, rect, vis.ids, vis.zc),
+        ) {
+            (true, Some((lo, hi))) => tile_lights::cull(ctx.lights, lo, hi, &mut lights),
+            (true, None) => {}
+            (false, _) => tile_lights::all(ctx.lights, &mut lights),
+        }
+    }
+    let skip_bg = opts.skip_black_background && ctx.background_is_black();
+    for y in rect.y0..rect.y1 {
+        let row = ((y - rect.y0) * TILE) as usize;
+        let mut x = rect.x0;
+        while x < rect.x1 {
+            let off = row + (x - rect.x0) as usize;
+            let n = ((rect.x1 - x) as usize).min(8);
+            let pairs = msaa::group_span(vis.ids, ns, off);
+            let mut acc: Option<V3x8> = None;
+            for k in 0..pairs.layers {
+                let lane_ids = pairs.ids[k];
+                let counts = pairs.count[k];
+                let tri_lanes = (0..8)
+                    .filter(|&l| counts[l] > 0 && lane_ids[l] != NO_TRIANGLE)
+                    .count() as u64;
+                let c = if tri_lanes == 0 {
+                    if skip_bg {
+                        // Black background: this layer adds exactly zero.
+                        if k == 0 && pairs.layers == 1 {
+                            sc.bg_skipped += 1;
+                        }
+                        continue;
+                    }
+                    ctx.background8(ctx.ray8(x, y))
+                } else {
+                    sc.visible += tri_lanes;
+                    sc.lanes += 8;
+                    sc.light_evals += lights.len() as u64;
+                    let first = pairs.first[k];
+                    let d = F8::from(std::array::from_fn(|l| {
+                        if lane_ids[l] == NO_TRIANGLE {
+                            0.0
+                        } else {
+                            vis.zc[first[l] as usize * TILE_PIXELS + off + l]
+                        }
+                    }));
+                    ctx.shade8(&binned.shade, &binned.tex, lane_ids, d, x, y, &lights)
+                };
+                acc = Some(msaa::resolve8(acc, c, counts, ns));
+            }
+            match acc {
+                Some(c) => {
+                    crate::simd::store_rgb8(c, bytemuck::cast_slice_mut(&mut color[off..off + n]))
+                }
+                None => color[off..off + n].fill(Vec3::ZERO),
+            }
+            x += 8;
+        }
+    }
+    let v = TileVisible {
+        rect,
+        ids: &vis.ids[..TILE_PIXELS],
+        depth: &[0.0; TILE_PIXELS],
+        overdraw: vis.overdraw,
+        any: vis.any,
+    };
+    draw_debug_overlay(ctx.debug, &v, color);
+    sc
+}
+
 /// The debug views drawn over the whole tile: overdraw counts and the tile grid.
 fn draw_debug_overlay(debug: DebugView, vis: &TileVisible, color: &mut [Vec3]) {
     let rect = vis.rect;
@@ -147,6 +252,8 @@ fn draw_debug_overlay(debug: DebugView, vis: &TileVisible, color: &mut [Vec3]) {
 
 /// World-space box around every visible point of a tile: the tile's pixel rectangle
 /// swept over the depth range its visibility buffer holds (`None`: nothing visible).
+/// `ids` and `depth` hold one or more planes of [`TILE_PIXELS`] (multisampled: one per
+/// sample, depth at the pixel centre, the shading point).
 fn visible_bounds(
     ctx: &ShadeCtx,
     rect: TileRect,
@@ -154,12 +261,15 @@ fn visible_bounds(
     depth: &[f32],
 ) -> Option<(Vec3, Vec3)> {
     let (mut zmin, mut zmax) = (f32::INFINITY, 0.0f32);
-    for y in 0..(rect.y1 - rect.y0) {
-        for x in 0..(rect.x1 - rect.x0) {
-            let o = (y * TILE + x) as usize;
-            if ids[o] != NO_TRIANGLE {
-                zmin = zmin.min(depth[o]);
-                zmax = zmax.max(depth[o]);
+    for plane in 0..(ids.len() / TILE_PIXELS).max(1) {
+        let base = plane * TILE_PIXELS;
+        for y in 0..(rect.y1 - rect.y0) {
+            for x in 0..(rect.x1 - rect.x0) {
+                let o = base + (y * TILE + x) as usize;
+                if ids[o] != NO_TRIANGLE {
+                    zmin = zmin.min(depth[o]);
+                    zmax = zmax.max(depth[o]);
+                }
             }
         }
     }

@@ -60,6 +60,8 @@ pub struct ViewConfig {
     pub frames: Option<u32>,
     /// Where the last frame of a scripted run is saved, and where `P` saves.
     pub screenshot: Option<PathBuf>,
+    /// Multisampling, 1, 4 or 8 (default: the scene's `[image] msaa`).
+    pub msaa: Option<u32>,
 }
 
 /// Refuse to start without an X display, with a message that says what to do.
@@ -95,6 +97,9 @@ pub fn run(cfg: &ViewConfig) -> Result<()> {
     }
     if let Some(g) = cfg.geometry {
         scene.geometry = g;
+    }
+    if let Some(m) = cfg.msaa {
+        scene.image.msaa = crate::raster::msaa::check(m).map_err(Error::invalid)?;
     }
     let width = cfg.width.unwrap_or(scene.image.width);
     let height = cfg.height.unwrap_or(scene.image.height);
@@ -143,13 +148,17 @@ pub fn run(cfg: &ViewConfig) -> Result<()> {
     let keys = input::KeyQueue::default();
     window.set_input_callback(Box::new(keys.clone()));
 
+    let msaa = scene.image.msaa;
     let mut v = Viewer {
         home: Orbit::from_camera(&scene.camera),
         orbit: Orbit::from_camera(&scene.camera),
         scene,
         ibl,
         pool,
-        opts: RenderOptions::default(),
+        opts: RenderOptions {
+            msaa,
+            ..RenderOptions::default()
+        },
         exposure: 0.0,
         divisor: MIN_DIVISOR,
         last: None,

@@ -1,0 +1,130 @@
+//! Multisampling: the sample positions, the per-pixel grouping of a tile's samples into
+//! (pixel, triangle) shading pairs, and the resolve of shaded pairs into pixel radiance.
+//!
+//! Takes: the sample count (1, 4 or 8) and, after the visibility pass
+//! ([`super::visibility::raster_tile_ms`]), the triangle id of every sample of a tile (plane
+//! per sample, row stride [`TILE`]). Produces: per span of 8 pixels up to `S` *layers* — layer
+//! k holds, per pixel, the k-th distinct triangle among its samples (first-seen order, so
+//! layer 0 is sample 0's triangle), its coverage in samples, and the sample it was first
+//! seen at; and [`resolve8`], the coverage-weighted mean of the layers' radiance in linear
+//! radiance (before exposure and tone map, which `resolve.rs` applies afterwards).
+//!
+//! Shading runs once per (pixel, triangle) pair, never per sample: a span whose pixels each
+//! hold one triangle has one layer and is shaded exactly as without multisampling; an edge
+//! pixel adds one more layer entry per extra triangle (the background — no triangle — counts
+//! as one, shaded once per pixel). Layers are shaded as whole 8-pixel spans with the shader's
+//! span entry point, lanes without an entry in that layer are computed and dropped (weight
+//! 0): the alternative, packing the extra pairs of different pixels into full lanes, needs a
+//! shader entry point with per-lane pixel positions (not built; see docs/msaa.md for what the
+//! wasted lanes cost).
+//!
+//! Sample positions are the D3D11 / Vulkan standard patterns, in 1/16 pixel from the pixel
+//! centre, y down (Vulkan's `standardSampleLocations`, the same lavapipe uses).
+
+pub use super::tile::MAX_SAMPLES;
+use super::tile::{TILE, TILE_PIXELS};
+use crate::scene::NO_TRIANGLE;
+use crate::simd::{F8, V3x8};
+
+/// Standard 4× pattern (1/16 px from the centre, y down).
+pub const STANDARD_4: [(i32, i32); 4] = [(-2, -6), (6, -2), (-6, 2), (2, 6)];
+/// Standard 8× pattern (1/16 px from the centre, y down).
+pub const STANDARD_8: [(i32, i32); 8] = [
+    (1, -3),
+    (-1, 3),
+    (5, 1),
+    (-3, -5),
+    (-5, 5),
+    (-7, -1),
+    (3, 7),
+    (7, -7),
+];
+/// One sample, at the centre.
+pub const CENTRE: [(i32, i32); 1] = [(0, 0)];
+
+/// The sample positions for `samples` per pixel (1, 4 or 8; anything else is refused by
+/// [`check`] before a frame is rendered, and reads as 1 here).
+pub fn positions(samples: u32) -> &'static [(i32, i32)] {
+    match samples {
+        4 => &STANDARD_4,
+        8 => &STANDARD_8,
+        _ => &CENTRE,
+    }
+}
+
+/// The one-line error for a sample count other than 1, 4 or 8.
+pub fn check(samples: u32) -> Result<u32, String> {
+    match samples {
+        1 | 4 | 8 => Ok(samples),
+        n => Err(format!("msaa = {n} must be 1, 4 or 8")),
+    }
+}
+
+/// The shading pairs of one span of 8 pixels: `layers` layers, each with a triangle id per
+/// lane ([`NO_TRIANGLE`] for the background), the sample it was first seen at (its depth
+/// and centre depth are read there) and its coverage in samples (0: no entry in this layer).
+pub struct SpanPairs {
+    pub layers: usize,
+    pub ids: [[u32; 8]; MAX_SAMPLES],
+    pub first: [[u8; 8]; MAX_SAMPLES],
+    pub count: [[u8; 8]; MAX_SAMPLES],
+}
+
+/// Group the samples of the span at tile offset `off` (8 pixels, row stride [`TILE`]) into
+/// pairs. `ids` holds `samples` planes of [`TILE_PIXELS`] ids each.
+#[inline]
+pub fn group_span(ids: &[u32], samples: usize, off: usize) -> SpanPairs {
+    let mut p = SpanPairs {
+        layers: 1,
+        ids: [[NO_TRIANGLE; 8]; MAX_SAMPLES],
+        first: [[0; 8]; MAX_SAMPLES],
+        count: [[0; 8]; MAX_SAMPLES],
+    };
+    for lane in 0..8 {
+        let mut n = 0usize;
+        for s in 0..samples {
+            let id = ids[s * TILE_PIXELS + off + lane];
+            match (0..n).find(|&k| p.ids[k][lane] == id) {
+                Some(k) => p.count[k][lane] += 1,
+                None => {
+                    p.ids[n][lane] = id;
+                    p.first[n][lane] = s as u8;
+                    p.count[n][lane] = 1;
+                    n += 1;
+                }
+            }
+        }
+        p.layers = p.layers.max(n);
+    }
+    p
+}
+
+/// The resolve of one layer into a span's radiance: `acc + c · count / samples` per lane
+/// (layer 0 starts from zero). A pixel whose samples all hold one triangle gets
+/// `c · 1.0`, i.e. exactly the single-sample shader's value.
+#[inline(always)]
+pub fn resolve8(acc: Option<V3x8>, c: V3x8, count: [u8; 8], samples: usize) -> V3x8 {
+    let w = F8::from(count.map(|n| n as f32 / samples as f32));
+    let c = V3x8::new(c.x * w, c.y * w, c.z * w);
+    match acc {
+        None => c,
+        Some(a) => a + c,
+    }
+}
+
+/// Scalar twin of [`resolve8`] for one pixel: Σ_k c_k · count_k / samples, in layer order.
+pub fn resolve(layers: &[(glam::Vec3, u8)], samples: usize) -> glam::Vec3 {
+    let mut acc = glam::Vec3::ZERO;
+    for (k, &(c, n)) in layers.iter().enumerate() {
+        let w = n as f32 / samples as f32;
+        let c = glam::Vec3::new(c.x * w, c.y * w, c.z * w);
+        acc = if k == 0 { c } else { acc + c };
+    }
+    acc
+}
+
+/// Offset of pixel (x, y) of a tile in a sample plane (row stride [`TILE`]).
+#[inline(always)]
+pub fn plane_offset(x: u32, y: u32) -> usize {
+    (y * TILE + x) as usize
+}
