@@ -639,3 +639,49 @@ fn hierarchical_depth_rejects_a_hidden_wall_per_sample() {
         assert!(on == off, "msaa {m}: HiZ changed pixels");
     }
 }
+
+#[test]
+fn bad_sample_counts_are_one_line_errors() {
+    let run = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_specula"))
+            .args(args)
+            .output()
+            .expect("run specula")
+    };
+    let o = run(&[
+        "render", "spheres", "--width", "16", "--height", "16", "--msaa", "2",
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("msaa = 2 must be 1, 4 or 8"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    // The scene file's [image] msaa, named with the file.
+    let d = crate::common::temp_dir("msaa_bad_toml");
+    let f = d.join("scene.toml");
+    std::fs::write(&f, "[camera]\neye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 1.0, 0.0]\nfov_y = 40.0\n\n[image]\nwidth = 16\nheight = 16\nmsaa = 3\n").unwrap();
+    let o = run(&[
+        "render",
+        f.to_str().unwrap(),
+        "-o",
+        d.join("x.png").to_str().unwrap(),
+    ]);
+    crate::common::assert_error(&o, &["scene.toml", "msaa = 3 must be 1, 4 or 8"]);
+    // The library refuses it too.
+    let p = specula::Prepared::new(builtin("lights", 8, 8)).unwrap();
+    for msaa in [0, 2, 16] {
+        let o = RenderOptions {
+            msaa,
+            ..Default::default()
+        };
+        let e = p.render_size(8, 8, &o).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("msaa = {msaa} must be 1, 4 or 8")),
+            "{e}"
+        );
+    }
+    let o = RenderOptions {
+        msaa: 4,
+        ..Default::default()
+    };
+    assert!(p.render_size(8, 8, &o).is_ok());
+}
