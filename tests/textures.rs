@@ -812,6 +812,43 @@ fn alpha_mask_cuts_the_quad_and_shows_the_wall_behind() {
 }
 
 #[test]
+fn alpha_mask_applies_per_pair_with_msaa() {
+    // MSAA: the alpha is evaluated once per (pixel, triangle) pair and cuts all of that
+    // pair's samples; skips on/off still give the same bits, and the disc covers about as
+    // many pixels (by first sample) as with one sample.
+    let (w, h) = (160, 90);
+    let s = cutout_scene(w, h);
+    let (one, _) = render::render(&s, w, h, None, RenderOptions::default());
+    let quad1 = one.id_rows().iter().filter(|&&i| i < 2).count();
+    for msaa in [4, 8] {
+        let o = RenderOptions {
+            msaa,
+            ..RenderOptions::default()
+        };
+        let (on, _) = render::render(&s, w, h, None, o);
+        let (off, _) = render::render(
+            &s,
+            w,
+            h,
+            None,
+            RenderOptions {
+                msaa,
+                ..RenderOptions::NO_SKIPS
+            },
+        );
+        assert!(
+            on.linear() == off.linear(),
+            "msaa {msaa}: skips change pixels"
+        );
+        let quad = on.id_rows().iter().filter(|&&i| i < 2).count();
+        // Measured 2673 px at 1×; the first sample sits ≤ 0.44 px from the centre, so only
+        // the disc's rim (~190 px around) may change hands.
+        assert!(quad.abs_diff(quad1) < 200, "msaa {msaa}: {quad} vs {quad1}");
+        assert!(on.linear().iter().all(|c| c.is_finite()));
+    }
+}
+
+#[test]
 fn alpha_mask_agrees_with_the_reference() {
     // The path tracer tests the same alpha at every candidate hit (camera and shadow rays);
     // interior pixels (one triangle in the 3×3 neighbourhood) agree as tightly as the
