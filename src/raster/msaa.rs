@@ -80,6 +80,14 @@ pub fn group_span(ids: &[u32], samples: usize, off: usize) -> SpanPairs {
         first: [[0; 8]; MAX_SAMPLES],
         count: [[0; 8]; MAX_SAMPLES],
     };
+    // Fast path: every sample plane equals sample 0's over the span (the span's pixels each
+    // hold one triangle): one layer with full coverage, no per-sample search.
+    let plane0 = &ids[off..off + 8];
+    if (1..samples).all(|s| &ids[s * TILE_PIXELS + off..s * TILE_PIXELS + off + 8] == plane0) {
+        p.ids[0].copy_from_slice(plane0);
+        p.count[0] = [samples as u8; 8];
+        return p;
+    }
     for lane in 0..8 {
         let mut n = 0usize;
         for s in 0..samples {

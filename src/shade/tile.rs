@@ -188,15 +188,26 @@ pub fn shade_tile_ms(
                     sc.visible += tri_lanes;
                     sc.lanes += 8;
                     sc.light_evals += lights.len() as u64;
+                    // Lanes without an entry in this layer borrow one that has a triangle
+                    // (its id and centre depth), so they run the surface shader with the
+                    // others instead of adding a background call; weight 0 drops them.
+                    let fill = (0..8)
+                        .find(|&l| counts[l] > 0 && lane_ids[l] != NO_TRIANGLE)
+                        .unwrap_or(0);
                     let first = pairs.first[k];
+                    let zc = |l: usize| vis.zc[first[l] as usize * TILE_PIXELS + off + l];
+                    let mut ids8 = lane_ids;
                     let d = F8::from(std::array::from_fn(|l| {
-                        if lane_ids[l] == NO_TRIANGLE {
+                        if counts[l] == 0 {
+                            ids8[l] = lane_ids[fill];
+                            zc(fill)
+                        } else if lane_ids[l] == NO_TRIANGLE {
                             0.0
                         } else {
-                            vis.zc[first[l] as usize * TILE_PIXELS + off + l]
+                            zc(l)
                         }
                     }));
-                    ctx.shade8(&binned.shade, &binned.tex, lane_ids, d, x, y, &lights)
+                    ctx.shade8(&binned.shade, &binned.tex, ids8, d, x, y, &lights)
                 };
                 acc = Some(msaa::resolve8(acc, c, counts, ns));
             }
