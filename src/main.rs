@@ -106,6 +106,11 @@ struct SceneArgs {
     /// shadows`; default off, the built-in `shadows` scene turns them on).
     #[arg(long, value_enum)]
     shadows: Option<OnOff>,
+    /// Frame the whole model: keep the camera's view direction (the file's camera or the
+    /// default one), aim at the model's bounding box and move back until it fits the field
+    /// of view and the image's aspect. Prints which camera was used.
+    #[arg(long)]
+    fit: bool,
 }
 
 /// `on` or `off`.
@@ -394,12 +399,22 @@ impl SceneArgs {
 
     /// The scene at the size asked for; its warnings are printed.
     fn load(&self) -> Result<Scene> {
-        let mut scene = scene::load(&self.scene)?;
+        let (mut scene, camera) = scene::load_described(&self.scene)?;
         if let Some(w) = self.width {
             scene.image.width = w;
         }
         if let Some(h) = self.height {
             scene.image.height = h;
+        }
+        if self.fit {
+            let aspect = scene.image.width as f32 / scene.image.height.max(1) as f32;
+            scene.camera = scene::fit::fit_camera(&scene.camera, &scene.meshes, aspect);
+            eprintln!(
+                "specula: camera: fitted to the model, view direction of {}",
+                camera.describe()
+            );
+        } else if camera != scene::fit::CameraSource::Scene {
+            eprintln!("specula: camera: {}", camera.describe());
         }
         if let Some(g) = self.geometry {
             scene.geometry = g;

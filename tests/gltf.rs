@@ -1031,3 +1031,598 @@ fn quantized_mesh_renders_like_its_float_original() {
     // (signed as unsigned, normalisation dropped) moves or blackens the whole bunny.
     assert!(m.flip_mean < 0.005, "FLIP mean {}", m.flip_mean);
 }
+
+/// The JSON chunk of a GLB, edited by `f`, and the GLB rebuilt around it (BIN unchanged).
+fn glb_edit(bytes: &[u8], f: impl FnOnce(&mut serde_json::Value, &mut Vec<u8>)) -> Vec<u8> {
+    let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().unwrap()) as usize;
+    let json_len = u32_at(12);
+    let mut json: serde_json::Value = serde_json::from_slice(&bytes[20..20 + json_len]).unwrap();
+    let bin_at = 20 + json_len;
+    let bin_len = u32_at(bin_at);
+    let mut bin = bytes[bin_at + 8..bin_at + 8 + bin_len].to_vec();
+    f(&mut json, &mut bin);
+    let mut j = serde_json::to_vec(&json).unwrap();
+    while !j.len().is_multiple_of(4) {
+        j.push(b' ');
+    }
+    let total = 12 + 8 + j.len() + 8 + bin.len();
+    let mut out = Vec::with_capacity(total);
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(total as u32).to_le_bytes());
+    out.extend_from_slice(&(j.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&j);
+    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"BIN\0");
+    out.extend_from_slice(&bin);
+    out
+}
+
+/// Render a test model of tests/data/gltf at 128×96 (no warning allowed).
+fn render_test_model(f: &str) -> (usize, specula::Image) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/gltf");
+    let s = load(&dir.join(f));
+    assert!(s.warnings.is_empty(), "{f}: {:?}", s.warnings);
+    let tris = s.triangle_count();
+    let p = specula::Prepared::new(s).unwrap();
+    let opts = specula::RenderOptions::default();
+    (tris, p.render_size(128, 96, &opts).unwrap())
+}
+
+#[test]
+fn meshopt_compressed_mesh_renders_like_its_float_original() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/gltf");
+    let (ft, float) = render_test_model("bunny_float.glb");
+    // Measured (here and with `specula compare` on the CLI's 128x96 renders of the files):
+    // bunny_meshopt.glb (gltfpack -cc: 16-bit positions, 8-bit octahedral normals) FLIP mean
+    // 0.0027, RMSE 1.6e-3; bunny_meshopt_exp.glb (-c -vpf: exponential float positions)
+    // FLIP mean 0.0020, RMSE 1.1e-3; gltfpack -c without filters renders bit-identical to
+    // bunny_quant.glb. Bound 0.005: a wrong filter, stride or index decode scrambles the
+    // bunny (FLIP mean > 0.05) or fails the index checks.
+    for (f, filter) in [
+        ("bunny_meshopt.glb", "OCTAHEDRAL"),
+        ("bunny_meshopt_exp.glb", "EXPONENTIAL"),
+    ] {
+        let bytes = std::fs::read(dir.join(f)).unwrap();
+        let has = |s: &str| bytes.windows(s.len()).any(|w| w == s.as_bytes());
+        assert!(
+            has("EXT_meshopt_compression") && has(filter) && has("TRIANGLES"),
+            "{f}"
+        );
+        let (t, img) = render_test_model(f);
+        assert_eq!(t, ft, "{f}");
+        assert!(
+            img.stats().unwrap().visible_pixels > 2000,
+            "{f}: the bunny is in view"
+        );
+        let m = specula::compare(&float, &img).unwrap();
+        println!(
+            "{f} vs float bunny: FLIP mean {:.4}, RMSE {:.2e}",
+            m.flip_mean, m.rmse
+        );
+        assert!(m.flip_mean < 0.005, "{f}: FLIP mean {}", m.flip_mean);
+    }
+}
+
+#[test]
+fn broken_meshopt_data_is_a_one_line_error_naming_the_file() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/gltf");
+    let good = std::fs::read(dir.join("bunny_meshopt.glb")).unwrap();
+    let d = temp_dir("gltf_meshopt_broken");
+    let ext = |j: &mut serde_json::Value, view: usize| {
+        j["bufferViews"][view]["extensions"]["EXT_meshopt_compression"].clone()
+    };
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        (
+            "header",
+            // The vertex stream's header byte (0xA0 | version) zeroed.
+            glb_edit(&good, |j, bin| {
+                let at = ext(j, 0)["byteOffset"].as_u64().unwrap() as usize;
+                bin[at] = 0;
+            }),
+            "buffer view 0: EXT_meshopt_compression: compressed data cannot be decoded",
+        ),
+        (
+            "truncated",
+            glb_edit(&good, |j, _| {
+                j["bufferViews"][2]["extensions"]["EXT_meshopt_compression"]["byteLength"] =
+                    json!(100);
+            }),
+            "buffer view 2: EXT_meshopt_compression: compressed data cannot be decoded (TRIANGLES",
+        ),
+        (
+            "outside",
+            glb_edit(&good, |j, _| {
+                j["bufferViews"][1]["extensions"]["EXT_meshopt_compression"]["byteOffset"] =
+                    json!(1 << 30);
+            }),
+            "lie outside buffer 0",
+        ),
+        (
+            "filter",
+            glb_edit(&good, |j, _| {
+                j["bufferViews"][1]["extensions"]["EXT_meshopt_compression"]["filter"] =
+                    json!("SPIRAL");
+            }),
+            "unknown filter \"SPIRAL\"",
+        ),
+        (
+            "stride",
+            glb_edit(&good, |j, _| {
+                j["bufferViews"][0]["extensions"]["EXT_meshopt_compression"]["byteStride"] =
+                    json!(6);
+            }),
+            "byteStride 6 is not allowed for mode ATTRIBUTES",
+        ),
+        (
+            "fallback",
+            glb_edit(&good, |j, _| {
+                j["buffers"][1]["byteLength"] = json!(1u64 << 40);
+            }),
+            "fallback buffer of 1099511627776 bytes",
+        ),
+    ];
+    for (name, bytes, want) in cases {
+        let p = d.join(format!("{name}.glb"));
+        std::fs::write(&p, bytes).unwrap();
+        let e = load_err(&p);
+        assert!(e.contains(&*p.to_string_lossy()), "{name}: {e}");
+        assert!(e.contains(want), "{name}: {e}");
+        assert!(!e.contains('\n'), "{name}: {e}");
+    }
+}
+
+/// A meshopt buffer for `decode`: compressed blobs packed 4-aligned in buffer 0, their
+/// decoded views laid out in fallback buffer 1.
+struct MeshoptCase {
+    bin: Vec<u8>,
+    views: Vec<serde_json::Value>,
+    fallback: usize,
+}
+
+impl MeshoptCase {
+    fn add(&mut self, blob: &[u8], mode: &str, filter: &str, stride: usize, count: usize) {
+        while !self.bin.len().is_multiple_of(4) {
+            self.bin.push(0);
+        }
+        let size = stride * count;
+        self.views.push(json!({
+            "buffer": 1, "byteOffset": self.fallback, "byteLength": size,
+            "extensions": {"EXT_meshopt_compression": {
+                "buffer": 0, "byteOffset": self.bin.len(), "byteLength": blob.len(),
+                "byteStride": stride, "count": count, "mode": mode, "filter": filter}}
+        }));
+        self.bin.extend_from_slice(blob);
+        self.fallback += size;
+    }
+}
+
+#[test]
+fn meshopt_modes_and_filters_decode_to_what_was_encoded() {
+    use specula::internals::scene::gltf_meshopt;
+    let n = 64;
+    let unit = |i: usize, w: f32| {
+        let v = Vec4::new(
+            (i as f32 * 0.7).sin(),
+            (i as f32 * 1.3).cos(),
+            (i as f32 * 0.37).sin() - 0.3,
+            w,
+        );
+        let t = v.truncate().normalize();
+        [t.x, t.y, t.z, w]
+    };
+    let normals: Vec<[f32; 4]> = (0..n).map(|i| unit(i, 1.0)).collect();
+    let quats: Vec<[f32; 4]> = (0..n)
+        .map(|i| {
+            let q = Vec4::new(
+                (i as f32).sin(),
+                (i as f32 * 2.1).cos(),
+                0.3,
+                (i as f32 * 0.5).cos(),
+            )
+            .normalize();
+            q.to_array()
+        })
+        .collect();
+    let floats: Vec<[f32; 3]> = (0..n)
+        .map(|i| {
+            [
+                i as f32 * 0.013 - 0.4,
+                1e3 * (i as f32).sin(),
+                -7.5e-4 * i as f32,
+            ]
+        })
+        .collect();
+    let tris: Vec<u32> = (0..n as u32 * 3)
+        .map(|i| (i * 7 + i / 3) % n as u32)
+        .collect();
+    let seq: Vec<u32> = (0..n as u32 * 2).map(|i| (i * 5) % 97 + 1000).collect();
+
+    let mut c = MeshoptCase {
+        bin: Vec::new(),
+        views: Vec::new(),
+        fallback: 0,
+    };
+    let oct8 = meshopt::encode_filter_oct::<i8>(&normals, 8);
+    c.add(
+        &meshopt::encode_vertex_buffer(&oct8).unwrap(),
+        "ATTRIBUTES",
+        "OCTAHEDRAL",
+        4,
+        n,
+    );
+    let oct16 = meshopt::encode_filter_oct::<i16>(&normals, 16);
+    c.add(
+        &meshopt::encode_vertex_buffer(&oct16).unwrap(),
+        "ATTRIBUTES",
+        "OCTAHEDRAL",
+        8,
+        n,
+    );
+    let quat = meshopt::encode_filter_quat(&quats, 12);
+    c.add(
+        &meshopt::encode_vertex_buffer(&quat).unwrap(),
+        "ATTRIBUTES",
+        "QUATERNION",
+        8,
+        n,
+    );
+    let exp = meshopt::encode_filter_exp(&floats, 24, meshopt::EncodeExpMode::SharedVector);
+    c.add(
+        &meshopt::encode_vertex_buffer(&exp).unwrap(),
+        "ATTRIBUTES",
+        "EXPONENTIAL",
+        12,
+        n,
+    );
+    let plain: Vec<[u8; 8]> = (0..n)
+        .map(|i| [i as u8, 3, 0, 255, 9, i as u8 / 2, 1, 2])
+        .collect();
+    c.add(
+        &meshopt::encode_vertex_buffer(&plain).unwrap(),
+        "ATTRIBUTES",
+        "NONE",
+        8,
+        n,
+    );
+    let t = meshopt::encode_index_buffer(&tris, n).unwrap();
+    c.add(&t, "TRIANGLES", "NONE", 2, tris.len());
+    c.add(&t, "TRIANGLES", "NONE", 4, tris.len());
+    let s = meshopt::encode_index_sequence(&seq, 1100).unwrap();
+    c.add(&s, "INDICES", "NONE", 2, seq.len());
+    c.add(&s, "INDICES", "NONE", 4, seq.len());
+
+    let root_json = json!({
+        "asset": {"version": "2.0"},
+        "buffers": [
+            {"byteLength": c.bin.len()},
+            {"byteLength": c.fallback, "extensions": {"EXT_meshopt_compression": {"fallback": true}}}
+        ],
+        "bufferViews": c.views,
+    });
+    let root: ::gltf::json::Root = serde_json::from_value(root_json.clone()).unwrap();
+    let len = gltf_meshopt::fallback_len(&root, 1).unwrap();
+    assert_eq!(len, Some(c.fallback));
+    assert_eq!(gltf_meshopt::fallback_len(&root, 0).unwrap(), None);
+    let mut buffers = vec![
+        ::gltf::buffer::Data(c.bin.clone()),
+        ::gltf::buffer::Data(vec![0; c.fallback]),
+    ];
+    gltf_meshopt::decode(&root, &mut buffers).unwrap();
+    let out = &buffers[1].0;
+    let view = |k: usize| {
+        let v = &root_json["bufferViews"][k];
+        let o = v["byteOffset"].as_u64().unwrap() as usize;
+        &out[o..o + v["byteLength"].as_u64().unwrap() as usize]
+    };
+    let i16s = |b: &[u8]| -> Vec<f32> {
+        b.chunks(2)
+            .map(|c| i16::from_le_bytes([c[0], c[1]]) as f32 / 32767.0)
+            .collect()
+    };
+    for i in 0..n {
+        let want = Vec3::from_slice(&normals[i]);
+        let b = &view(0)[i * 4..i * 4 + 3];
+        let got8 = Vec3::new(b[0] as i8 as f32, b[1] as i8 as f32, b[2] as i8 as f32) / 127.0;
+        // 8-bit octahedral: about 1/127 per axis.
+        assert!(
+            (got8 - want).abs().max_element() < 0.03,
+            "oct8 {i}: {got8} vs {want}"
+        );
+        let g = i16s(&view(1)[i * 8..i * 8 + 6]);
+        let got16 = Vec3::new(g[0], g[1], g[2]);
+        assert!(
+            (got16 - want).abs().max_element() < 1e-3,
+            "oct16 {i}: {got16} vs {want}"
+        );
+        let q = i16s(&view(2)[i * 8..i * 8 + 8]);
+        let (got, want) = (Vec4::from_slice(&q), Vec4::from_array(quats[i]));
+        // 12-bit components; q and -q are the same rotation.
+        let err = (got - want)
+            .abs()
+            .max_element()
+            .min((got + want).abs().max_element());
+        assert!(err < 2e-3, "quat {i}: {got} vs {want}");
+        for k in 0..3 {
+            let b = &view(3)[i * 12 + k * 4..i * 12 + k * 4 + 4];
+            let got = f32::from_le_bytes(b.try_into().unwrap());
+            let want = floats[i][k];
+            // 24-bit mantissa with the exponent shared per vector: relative to the largest.
+            let scale = floats[i].iter().fold(0f32, |m, v| m.max(v.abs()));
+            assert!(
+                (got - want).abs() <= scale * 1e-6,
+                "exp {i}.{k}: {got} vs {want}"
+            );
+        }
+        assert_eq!(&view(4)[i * 8..i * 8 + 8], &plain[i], "plain vertex {i}");
+    }
+    let u16s: Vec<u32> = view(5)
+        .chunks(2)
+        .map(|c| u16::from_le_bytes([c[0], c[1]]) as u32)
+        .collect();
+    let u32s: Vec<u32> = view(6)
+        .chunks(4)
+        .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    // The triangle codec may rotate a triangle's corners (winding kept): compare as rotations.
+    let canon = |t: &[u32]| {
+        let r = (0..3).min_by_key(|&k| t[k]).unwrap();
+        [t[r], t[(r + 1) % 3], t[(r + 2) % 3]]
+    };
+    for (k, (a, b)) in u16s.chunks(3).zip(tris.chunks(3)).enumerate() {
+        assert_eq!(canon(a), canon(b), "triangle {k} (16-bit)");
+    }
+    assert_eq!(u16s, u32s, "16- and 32-bit triangle outputs agree");
+    let s16: Vec<u32> = view(7)
+        .chunks(2)
+        .map(|c| u16::from_le_bytes([c[0], c[1]]) as u32)
+        .collect();
+    let s32: Vec<u32> = view(8)
+        .chunks(4)
+        .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    assert_eq!(s16, seq);
+    assert_eq!(s32, seq);
+}
+
+#[test]
+fn draco_compressed_mesh_renders_like_its_float_original() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/gltf");
+    let bytes = std::fs::read(dir.join("bunny_draco.glb")).unwrap();
+    assert!(
+        bytes
+            .windows(26)
+            .any(|w| w == b"KHR_draco_mesh_compression")
+    );
+    let (ft, float) = render_test_model("bunny_float.glb");
+    let (dt, draco) = render_test_model("bunny_draco.glb");
+    assert_eq!(dt, ft, "same triangle count");
+    assert!(
+        draco.stats().unwrap().visible_pixels > 2000,
+        "the bunny is in view"
+    );
+    let m = specula::compare(&float, &draco).unwrap();
+    println!(
+        "draco vs float bunny: FLIP mean {:.4}, RMSE {:.2e}",
+        m.flip_mean, m.rmse
+    );
+    // Measured: see DRACO_FLIP below (gltf-pipeline -d quantises positions to 11 bits,
+    // normals to 8). A misread attribute id, a lost point map or swapped indices scramble
+    // the bunny (FLIP mean > 0.05).
+    assert!(m.flip_mean < DRACO_FLIP, "FLIP mean {}", m.flip_mean);
+}
+
+/// Bound on the Draco bunny's FLIP mean against the float one (measured value in the note
+/// of the test that uses it).
+const DRACO_FLIP: f64 = 0.01;
+
+#[test]
+fn broken_draco_data_is_a_one_line_error_naming_the_file() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/gltf");
+    let good = std::fs::read(dir.join("bunny_draco.glb")).unwrap();
+    let d = temp_dir("gltf_draco_broken");
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        (
+            "truncated",
+            glb_edit(&good, |j, _| {
+                let l = j["bufferViews"][0]["byteLength"].as_u64().unwrap();
+                j["bufferViews"][0]["byteLength"] = json!(l / 2);
+            }),
+            "mesh 0 primitive 0: KHR_draco_mesh_compression: the Draco stream cannot be decoded",
+        ),
+        (
+            "garbled",
+            glb_edit(&good, |_, bin| {
+                for i in (40..bin.len()).step_by(7) {
+                    bin[i] ^= 0x5a;
+                }
+            }),
+            "KHR_draco_mesh_compression",
+        ),
+        (
+            "id",
+            glb_edit(&good, |j, _| {
+                j["meshes"][0]["primitives"][0]["extensions"]["KHR_draco_mesh_compression"]["attributes"]
+                    ["NORMAL"] = json!(7);
+            }),
+            "attribute NORMAL: id 7 is not in the Draco stream",
+        ),
+    ];
+    for (name, bytes, want) in cases {
+        let p = d.join(format!("{name}.glb"));
+        std::fs::write(&p, bytes).unwrap();
+        let e = load_err(&p);
+        assert!(e.contains(&*p.to_string_lossy()), "{name}: {e}");
+        assert!(e.contains(want), "{name}: {e}");
+        assert!(!e.contains('\n'), "{name}: {e}");
+    }
+}
+
+/// The bunny with a camera node named 'closeup' 0.6 in front of it, 20° field of view: it
+/// sees only the middle of the bunny.
+fn bunny_with_closeup_camera(d: &Path) -> std::path::PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/gltf");
+    let good = std::fs::read(dir.join("bunny_float.glb")).unwrap();
+    let bytes = glb_edit(&good, |j, _| {
+        j["cameras"] = json!([{"name": "closeup", "type": "perspective",
+            "perspective": {"yfov": 0.35, "znear": 0.01}}]);
+        let nodes = j["nodes"].as_array_mut().unwrap();
+        nodes.push(json!({"camera": 0, "translation": [0.1, 0.2, 0.6]}));
+        let n = nodes.len() - 1;
+        push(&mut j["scenes"][0]["nodes"], json!(n));
+    });
+    let p = d.join("closeup.glb");
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+/// Normalised device coordinates of `p` through `cam` (None when behind the eye).
+fn ndc(cam: &scene::Camera, aspect: f32, p: Vec3) -> Option<glam::Vec2> {
+    let c = cam.projection(aspect) * cam.view() * p.extend(1.0);
+    (c.w > 0.0).then(|| glam::Vec2::new(c.x / c.w, c.y / c.w))
+}
+
+#[test]
+fn fit_keeps_every_corner_of_the_model_in_view() {
+    use specula::internals::scene::fit::{self, CameraSource};
+    let d = temp_dir("gltf_fit");
+    let p = bunny_with_closeup_camera(&d);
+    let (s, source) = scene::load_described(p.to_str().unwrap()).unwrap();
+    assert_eq!(source, CameraSource::File("closeup".into()));
+    let (lo, hi) = fit::world_bounds(&s.meshes).unwrap();
+    let corners: Vec<Vec3> = (0..8)
+        .map(|i| Vec3::select(glam::BVec3::new(i & 1 != 0, i & 2 != 0, i & 4 != 0), hi, lo))
+        .collect();
+    let inside = |cam: &scene::Camera, aspect: f32| {
+        corners
+            .iter()
+            .all(|&c| ndc(cam, aspect, c).is_some_and(|n| n.abs().max_element() <= 1.0))
+    };
+    for aspect in [16.0 / 9.0, 1.0, 0.5] {
+        // The file's own camera cuts the bunny off, whatever the aspect.
+        assert!(
+            !inside(&s.camera, aspect),
+            "aspect {aspect}: the close-up sees it all"
+        );
+        let f = fit::fit_camera(&s.camera, &s.meshes, aspect);
+        assert!(
+            inside(&f, aspect),
+            "aspect {aspect}: a corner is outside the fitted view"
+        );
+        // Same view direction, up and field of view.
+        let dir = |c: &scene::Camera| (c.target - c.eye).normalize();
+        assert!((dir(&f) - dir(&s.camera)).length() < 1e-5);
+        assert_eq!((f.up, f.fov_y), (s.camera.up, s.camera.fov_y));
+        // Not absurdly far: some corner uses at least half of the narrower half-extent.
+        let most = corners
+            .iter()
+            .map(|&c| ndc(&f, aspect, c).unwrap().abs().max_element())
+            .fold(0.0f32, f32::max);
+        assert!(
+            most > 0.5,
+            "aspect {aspect}: fitted view is too far ({most})"
+        );
+    }
+}
+
+#[test]
+fn cli_fit_says_which_camera_it_used() {
+    use std::process::Command;
+    let d = temp_dir("gltf_fit_cli");
+    let closeup = bunny_with_closeup_camera(&d);
+    let plain = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/gltf/bunny_float.glb");
+    let out = d.join("out.png");
+    let run = |model: &Path, fit: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_specula"));
+        c.args([
+            "render",
+            model.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "-q",
+        ])
+        .args(["--width", "32", "--height", "24"]);
+        if fit {
+            c.arg("--fit");
+        }
+        let o = c.output().unwrap();
+        let e = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success(), "{e}");
+        e
+    };
+    let e = run(&closeup, false);
+    assert!(e.contains("camera: the file's camera 'closeup'"), "{e}");
+    let e = run(&closeup, true);
+    assert!(
+        e.contains("camera: fitted to the model, view direction of the file's camera 'closeup'"),
+        "{e}"
+    );
+    let e = run(&plain, true);
+    assert!(
+        e.contains("fitted to the model, view direction of the default camera"),
+        "{e}"
+    );
+    let e = run(&plain, false);
+    assert!(
+        e.contains("camera: the default camera (the file has none)"),
+        "{e}"
+    );
+}
+
+/// Real third-party models that `scripts/install-test-deps` fetches into .deps/models/
+/// (SPECULA_TEST_MODELS overrides the folder): file, the warnings each must print (their
+/// text after the file name), and a minimum of covered pixels at 128×96 under the default
+/// camera.
+const REAL_MODELS: &[(&str, &[&str], u64)] = &[
+    // @pmndrs/assets 1.7.0 (npm, CC0): glTF-Transform output, KHR_draco_mesh_compression.
+    ("pmndrs/bunny.glb", &[], 1500),
+    ("pmndrs/pmndrs.glb", &[], 1500),
+    ("pmndrs/suzi.glb", &[], 1500),
+];
+
+#[test]
+fn real_third_party_models_render() {
+    let dir = std::env::var_os("SPECULA_TEST_MODELS")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(".deps/models"));
+    let ci = std::env::var("CI").is_ok_and(|v| v == "true");
+    for &(file, warnings, min_pixels) in REAL_MODELS {
+        let p = dir.join(file);
+        if !p.exists() {
+            // Under CI a missing model fails the run; elsewhere the skip is said out loud.
+            assert!(
+                !ci,
+                "{}: missing; scripts/install-test-deps fetches it",
+                p.display()
+            );
+            eprintln!(
+                "SKIPPED {}: missing (run scripts/install-test-deps)",
+                p.display()
+            );
+            continue;
+        }
+        let s = load(&p);
+        let prefix = format!("{}: ", p.display());
+        let got: Vec<String> = s
+            .warnings
+            .iter()
+            .map(|w| w.strip_prefix(&prefix).unwrap_or(w).to_string())
+            .collect();
+        assert_eq!(got, warnings, "{file}: warnings");
+        let prepared = specula::Prepared::new(s).unwrap();
+        let img = prepared
+            .render_size(128, 96, &specula::RenderOptions::default())
+            .unwrap();
+        assert!(
+            img.linear().iter().all(|c| c.is_finite()),
+            "{file}: NaN or inf pixel"
+        );
+        let covered = img.stats().unwrap().visible_pixels;
+        println!("{file}: {covered} covered pixels of 128x96");
+        assert!(
+            covered >= min_pixels,
+            "{file}: only {covered} pixels covered"
+        );
+    }
+}

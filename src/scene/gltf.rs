@@ -18,7 +18,10 @@
 //!
 //! Compressed meshes: `KHR_mesh_quantization`'s integer attributes (bytes or shorts,
 //! normalised or not) are read by [`read_quantized`] since the crate's reader takes floats
-//! only; meshopt and Draco are refused as unsupported required extensions.
+//! only; `EXT_meshopt_compression` views are decoded into their buffers right after the
+//! buffers load (`gltf_meshopt`), before anything reads an accessor;
+//! `KHR_draco_mesh_compression` primitives are decoded and rewritten as ordinary ones
+//! right after that (`gltf_draco`).
 //!
 //! Conventions kept from glTF: the default material is white, metallic 1, roughness 1;
 //! F0 of dielectrics is 0.04 (our `reflectance` 0.5); base colour and emissive textures are
@@ -28,7 +31,9 @@
 //! negated, so front faces stay counter-clockwise in world space and the renderer's
 //! B = w · N × T (world vectors) still points where the file meant.
 
+use super::fit::CameraSource;
 use super::{Camera, Light, LightKind, Material, MaterialTextures, Mesh, Scene, obj};
+use super::{gltf_draco, gltf_meshopt};
 use crate::error::{Error, Result};
 use crate::texture::{ColorSpace, MAX_TEXTURE_DIM, TextureSet, Wrap};
 use glam::{Affine2, Mat4, Vec2, Vec3, Vec4};
@@ -43,6 +48,8 @@ const MAX_NODE_VISITS: usize = 1 << 20;
 
 /// Extensions whose content we read.
 const HANDLED: &[&str] = &[
+    "EXT_meshopt_compression",
+    "KHR_draco_mesh_compression",
     "KHR_lights_punctual",
     "KHR_mesh_quantization",
     "KHR_materials_emissive_strength",
@@ -58,15 +65,26 @@ pub struct Imported {
     pub lights: Vec<Light>,
     /// The first perspective camera of the scene, if any.
     pub camera: Option<Camera>,
+    /// That camera's name for messages: the glTF camera's name, else `camera N`.
+    pub camera_name: Option<String>,
     pub warnings: Vec<String>,
 }
 
 /// Load a glTF file as a whole scene: its camera (or one framing the model), the built-in
 /// studio environment, default image settings.
 pub fn load(path: &Path) -> Result<Scene> {
+    load_described(path).map(|(s, _)| s)
+}
+
+/// [`load`], and which camera the scene got (the file's own, by name, or the default).
+pub fn load_described(path: &Path) -> Result<(Scene, CameraSource)> {
     let mut textures = TextureSet::new();
     let imp = import(path, &mut textures, 0)?;
-    Ok(super::standalone_scene(
+    let source = match &imp.camera_name {
+        Some(n) if imp.camera.is_some() => CameraSource::File(n.clone()),
+        _ => CameraSource::Default,
+    };
+    let scene = super::standalone_scene(
         path,
         imp.camera,
         imp.materials,
@@ -74,7 +92,8 @@ pub fn load(path: &Path) -> Result<Scene> {
         imp.lights,
         textures,
         imp.warnings,
-    ))
+    );
+    Ok((scene, source))
 }
 
 /// Read a glTF file: meshes, materials (their indices start at `material_offset`), textures
@@ -132,13 +151,29 @@ pub fn import_bytes(
     // The crate's validation refuses required extensions it does not know, even those
     // this module reads itself (checked above).
     let mut json = document.into_json();
-    json.extensions_required
-        .retain(|e| e != "KHR_mesh_quantization");
+    json.extensions_required.retain(|e| {
+        e != "KHR_mesh_quantization" && e != gltf_meshopt::NAME && e != gltf_draco::NAME
+    });
     let document = gltf::Document::from_json(json)
         .map_err(|e| err(format!("invalid glTF: {}", validation_message(&e))))?;
     precheck(document.as_json()).map_err(err)?;
     let base = path.parent().unwrap_or(Path::new("."));
-    let buffers = load_buffers(&document, base, blob).map_err(err)?;
+    let mut buffers = load_buffers(&document, base, blob).map_err(err)?;
+    gltf_meshopt::decode(document.as_json(), &mut buffers).map_err(err)?;
+    // Draco primitives become ordinary ones (new buffers, views and accessors); the result
+    // is validated again.
+    let document = if gltf_draco::used(document.as_json()) {
+        let mut json = document.into_json();
+        gltf_draco::expand(&mut json, &mut buffers).map_err(err)?;
+        gltf::Document::from_json(json).map_err(|e| {
+            err(format!(
+                "invalid glTF after Draco decoding: {}",
+                validation_message(&e)
+            ))
+        })?
+    } else {
+        document
+    };
     let mut ctx = Ctx {
         document: &document,
         buffers: &buffers,
@@ -379,6 +414,11 @@ fn load_buffers(
 ) -> std::result::Result<Vec<gltf::buffer::Data>, String> {
     let mut out = Vec::new();
     for b in doc.buffers() {
+        // A meshopt fallback buffer has a length and no data: its views are decoded into it.
+        if let Some(len) = gltf_meshopt::fallback_len(doc.as_json(), b.index())? {
+            out.push(gltf::buffer::Data(vec![0; len]));
+            continue;
+        }
         let what = match b.source() {
             gltf::buffer::Source::Bin => format!("buffer {} (GLB binary chunk)", b.index()),
             gltf::buffer::Source::Uri(u) if u.starts_with("data:") => {
@@ -506,6 +546,10 @@ impl Ctx<'_> {
                         if out.camera.is_none() {
                             out.camera =
                                 Some(camera_from(&world, p.yfov(), p.znear(), &node_name)?);
+                            out.camera_name = Some(match cam.name() {
+                                Some(n) if !n.is_empty() => n.to_string(),
+                                _ => format!("camera {}", cam.index()),
+                            });
                         }
                     }
                     gltf::camera::Projection::Orthographic(_) => {

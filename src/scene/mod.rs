@@ -11,7 +11,10 @@
 
 pub mod builtin;
 pub mod file;
+pub mod fit;
 pub mod gltf;
+pub mod gltf_draco;
+pub mod gltf_meshopt;
 pub mod obj;
 pub mod primitives;
 pub mod procedural;
@@ -668,8 +671,15 @@ pub fn standalone_scene(
 /// Load a scene: a built-in name (see [`builtin::NAMES`]), a glTF file (`.gltf`, `.glb`),
 /// an OBJ file (`.obj`, with its MTL materials) or a TOML scene file (anything else).
 pub fn load(name_or_path: &str) -> Result<Scene> {
+    load_described(name_or_path).map(|(s, _)| s)
+}
+
+/// [`load`], and which camera the scene got: a scene file's own, a model file's own (by
+/// name) or the default one of a model file without a camera (`--fit` says which).
+pub fn load_described(name_or_path: &str) -> Result<(Scene, fit::CameraSource)> {
+    use fit::CameraSource;
     if let Some(b) = builtin::find(name_or_path) {
-        return file::parse_file(&b.path());
+        return file::parse_file(&b.path()).map(|s| (s, CameraSource::Scene));
     }
     let path = Path::new(name_or_path);
     if !path.exists() && path.extension().is_none() {
@@ -682,8 +692,8 @@ pub fn load(name_or_path: &str) -> Result<Scene> {
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase());
     match ext.as_deref() {
-        Some("gltf" | "glb") => self::gltf::load(path),
-        Some("obj") => load_obj_scene(path),
-        _ => file::parse_file(path),
+        Some("gltf" | "glb") => self::gltf::load_described(path),
+        Some("obj") => load_obj_scene(path).map(|s| (s, CameraSource::Default)),
+        _ => file::parse_file(path).map(|s| (s, CameraSource::Scene)),
     }
 }
