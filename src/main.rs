@@ -413,7 +413,7 @@ impl SceneArgs {
                 "specula: camera: fitted to the model, view direction of {}",
                 camera.describe()
             );
-        } else if camera != scene::fit::CameraSource::Scene {
+        } else if camera != scene::CameraSource::Scene {
             eprintln!("specula: camera: {}", camera.describe());
         }
         if let Some(g) = self.geometry {

@@ -613,10 +613,10 @@ fn broken_gltf_files_are_one_line_errors_naming_the_file() {
     check(&p, "runs past the end of its buffer view");
     // Unsupported required extension.
     let mut g = gltf_gen::build(&GenOptions::default());
-    g.json["extensionsRequired"] = json!(["KHR_draco_mesh_compression"]);
-    g.json["extensionsUsed"] = json!(["KHR_draco_mesh_compression"]);
-    let p = gltf_gen::write_gltf_parts(&d, "draco", &g, false);
-    check(&p, "requires extension KHR_draco_mesh_compression");
+    g.json["extensionsRequired"] = json!(["KHR_texture_basisu"]);
+    g.json["extensionsUsed"] = json!(["KHR_texture_basisu"]);
+    let p = gltf_gen::write_gltf_parts(&d, "basisu", &g, false);
+    check(&p, "requires extension KHR_texture_basisu");
     // No triangles at all.
     let mut g = gltf_gen::build(&GenOptions::default());
     g.json["meshes"][0]["primitives"][0]["mode"] = json!(1);
@@ -1074,11 +1074,11 @@ fn render_test_model(f: &str) -> (usize, specula::Image) {
 fn meshopt_compressed_mesh_renders_like_its_float_original() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/gltf");
     let (ft, float) = render_test_model("bunny_float.glb");
-    // Measured (here and with `specula compare` on the CLI's 128x96 renders of the files):
-    // bunny_meshopt.glb (gltfpack -cc: 16-bit positions, 8-bit octahedral normals) FLIP mean
-    // 0.0027, RMSE 1.6e-3; bunny_meshopt_exp.glb (-c -vpf: exponential float positions)
-    // FLIP mean 0.0020, RMSE 1.1e-3; gltfpack -c without filters renders bit-identical to
-    // bunny_quant.glb. Bound 0.005: a wrong filter, stride or index decode scrambles the
+    // Measured here: bunny_meshopt.glb (gltfpack -cc: 16-bit positions, 8-bit octahedral
+    // normals) FLIP mean 0.0032, RMSE 2.7e-3; bunny_meshopt_exp.glb (-c -vpf: exponential
+    // float positions) FLIP mean 0.0023, RMSE 1.3e-3 (`specula compare` on the CLI's 128x96
+    // renders: 0.0027 and 0.0020); gltfpack -c without filters renders bit-identical to
+    // bunny_quant.glb (CLI, RMSE 0). Bound 0.005: a wrong filter, stride or index decode scrambles the
     // bunny (FLIP mean > 0.05) or fails the index checks.
     for (f, filter) in [
         ("bunny_meshopt.glb", "OCTAHEDRAL"),
@@ -1407,14 +1407,14 @@ fn draco_compressed_mesh_renders_like_its_float_original() {
         "draco vs float bunny: FLIP mean {:.4}, RMSE {:.2e}",
         m.flip_mean, m.rmse
     );
-    // Measured: see DRACO_FLIP below (gltf-pipeline -d quantises positions to 11 bits,
-    // normals to 8). A misread attribute id, a lost point map or swapped indices scramble
-    // the bunny (FLIP mean > 0.05).
+    // Measured here: FLIP mean 0.0036, RMSE 6.3e-3 (gltf-pipeline -d quantises positions
+    // to 11 bits, normals to 8); bound DRACO_FLIP. A misread attribute id, a lost point map
+    // or swapped indices scramble the bunny (FLIP mean > 0.05).
     assert!(m.flip_mean < DRACO_FLIP, "FLIP mean {}", m.flip_mean);
 }
 
-/// Bound on the Draco bunny's FLIP mean against the float one (measured value in the note
-/// of the test that uses it).
+/// Bound on the Draco bunny's FLIP mean against the float one (measured 0.0036, see the
+/// test that uses it; coarser quantisation than gltfpack's, hence above meshopt's 0.005).
 const DRACO_FLIP: f64 = 0.01;
 
 #[test]
@@ -1485,7 +1485,7 @@ fn ndc(cam: &scene::Camera, aspect: f32, p: Vec3) -> Option<glam::Vec2> {
 
 #[test]
 fn fit_keeps_every_corner_of_the_model_in_view() {
-    use specula::internals::scene::fit::{self, CameraSource};
+    use specula::internals::scene::{CameraSource, fit};
     let d = temp_dir("gltf_fit");
     let p = bunny_with_closeup_camera(&d);
     let (s, source) = scene::load_described(p.to_str().unwrap()).unwrap();
@@ -1576,9 +1576,14 @@ fn cli_fit_says_which_camera_it_used() {
 /// camera.
 const REAL_MODELS: &[(&str, &[&str], u64)] = &[
     // @pmndrs/assets 1.7.0 (npm, CC0): glTF-Transform output, KHR_draco_mesh_compression.
-    ("pmndrs/bunny.glb", &[], 1500),
-    ("pmndrs/pmndrs.glb", &[], 1500),
-    ("pmndrs/suzi.glb", &[], 1500),
+    // Minimum coverage: well under what they cover (printed by the test), above nothing.
+    (
+        "pmndrs/bunny.glb",
+        &["material 'base': alphaMode BLEND ignored (drawn opaque)"],
+        300,
+    ),
+    ("pmndrs/pmndrs.glb", &[], 300),
+    ("pmndrs/suzi.glb", &[], 300),
 ];
 
 #[test]

@@ -5,8 +5,8 @@
 //! field of view, aimed at the centre of the meshes' bounding box and moved back until the
 //! box's circumscribed sphere fits both the vertical and the horizontal field of view with
 //! a 5 % margin — so every corner of the box, and hence every vertex, projects inside the
-//! image. Also [`CameraSource`]: which camera a model file's render uses, for the stderr
-//! line `camera: …`.
+//! image. (Which camera a render uses, for the stderr line `camera: …`, is
+//! [`super::CameraSource`].)
 //!
 //! Why the box's sphere and not the vertices' smallest sphere: its corners are then inside
 //! the sphere by construction (the guarantee the test checks), and it costs one pass over
@@ -18,28 +18,6 @@ use glam::Vec3;
 /// Margin on the sphere's radius: the fitted sphere fills at most 1 / 1.05 of the half
 /// field of view's sine.
 const MARGIN: f32 = 1.05;
-
-/// Which camera a scene's render uses.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum CameraSource {
-    /// The camera a scene file (TOML, built-in) states.
-    Scene,
-    /// A model file's own camera, by its glTF name (or `camera N` / node name).
-    File(String),
-    /// The default camera of a model file that has none.
-    Default,
-}
-
-impl CameraSource {
-    /// The camera, in words: `the file's camera 'Camera.001'`, `the default camera`.
-    pub fn describe(&self) -> String {
-        match self {
-            CameraSource::Scene => "the scene's camera".into(),
-            CameraSource::File(n) => format!("the file's camera '{n}'"),
-            CameraSource::Default => "the default camera (the file has none)".into(),
-        }
-    }
-}
 
 /// The world-space bounding box of the meshes' finite vertices; `None` when there are none.
 pub fn world_bounds(meshes: &[Mesh]) -> Option<(Vec3, Vec3)> {

@@ -31,7 +31,7 @@
 //! negated, so front faces stay counter-clockwise in world space and the renderer's
 //! B = w · N × T (world vectors) still points where the file meant.
 
-use super::fit::CameraSource;
+use super::CameraSource;
 use super::{Camera, Light, LightKind, Material, MaterialTextures, Mesh, Scene, obj};
 use super::{gltf_draco, gltf_meshopt};
 use crate::error::{Error, Result};
@@ -154,23 +154,26 @@ pub fn import_bytes(
     json.extensions_required.retain(|e| {
         e != "KHR_mesh_quantization" && e != gltf_meshopt::NAME && e != gltf_draco::NAME
     });
-    let document = gltf::Document::from_json(json)
-        .map_err(|e| err(format!("invalid glTF: {}", validation_message(&e))))?;
+    // A Draco primitive's accessors have no buffer view until `gltf_draco` gives them one,
+    // which the crate's validation refuses: such a file is validated after decoding.
+    let draco = gltf_draco::used(&json);
+    let document = if draco {
+        gltf::Document::from_json_without_validation(json)
+    } else {
+        gltf::Document::from_json(json)
+            .map_err(|e| err(format!("invalid glTF: {}", validation_message(&e))))?
+    };
     precheck(document.as_json()).map_err(err)?;
     let base = path.parent().unwrap_or(Path::new("."));
     let mut buffers = load_buffers(&document, base, blob).map_err(err)?;
     gltf_meshopt::decode(document.as_json(), &mut buffers).map_err(err)?;
     // Draco primitives become ordinary ones (new buffers, views and accessors); the result
-    // is validated again.
-    let document = if gltf_draco::used(document.as_json()) {
+    // is validated now.
+    let document = if draco {
         let mut json = document.into_json();
         gltf_draco::expand(&mut json, &mut buffers).map_err(err)?;
-        gltf::Document::from_json(json).map_err(|e| {
-            err(format!(
-                "invalid glTF after Draco decoding: {}",
-                validation_message(&e)
-            ))
-        })?
+        gltf::Document::from_json(json)
+            .map_err(|e| err(format!("invalid glTF: {}", validation_message(&e))))?
     } else {
         document
     };

@@ -223,6 +223,26 @@ fn expand_primitive(
         serde_json::from_value(json!({"byteLength": data.len()})).map_err(|e| e.to_string())?;
     root.buffers.push(buffer);
     buffers.push(gltf::buffer::Data(data));
+    // The file's own accessors of this primitive have no data (the crate's validation
+    // refuses that): each takes the decoded one's place too.
+    let mut pairs: Vec<(usize, usize)> = prim
+        .attributes
+        .iter()
+        .filter_map(|(sem, old)| attributes.get(sem).map(|new| (old.value(), new.value())))
+        .collect();
+    if let Some(old) = prim.indices {
+        pairs.push((old.value(), indices.value()));
+    }
+    for (old, new) in pairs {
+        if old != new
+            && root
+                .accessors
+                .get(old)
+                .is_some_and(|a| a.buffer_view.is_none())
+        {
+            root.accessors[old] = root.accessors[new].clone();
+        }
+    }
     let p = &mut root.meshes[mi].primitives[pi];
     p.attributes = attributes;
     p.indices = Some(indices);

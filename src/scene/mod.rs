@@ -674,10 +674,31 @@ pub fn load(name_or_path: &str) -> Result<Scene> {
     load_described(name_or_path).map(|(s, _)| s)
 }
 
+/// Which camera a scene's render uses.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum CameraSource {
+    /// The camera a scene file (TOML, built-in) states.
+    Scene,
+    /// A model file's own camera, by its glTF name (or `camera N` / node name).
+    File(String),
+    /// The default camera of a model file that has none.
+    Default,
+}
+
+impl CameraSource {
+    /// The camera, in words: `the file's camera 'Camera.001'`, `the default camera`.
+    pub fn describe(&self) -> String {
+        match self {
+            CameraSource::Scene => "the scene's camera".into(),
+            CameraSource::File(n) => format!("the file's camera '{n}'"),
+            CameraSource::Default => "the default camera (the file has none)".into(),
+        }
+    }
+}
+
 /// [`load`], and which camera the scene got: a scene file's own, a model file's own (by
 /// name) or the default one of a model file without a camera (`--fit` says which).
-pub fn load_described(name_or_path: &str) -> Result<(Scene, fit::CameraSource)> {
-    use fit::CameraSource;
+pub fn load_described(name_or_path: &str) -> Result<(Scene, CameraSource)> {
     if let Some(b) = builtin::find(name_or_path) {
         return file::parse_file(&b.path()).map(|s| (s, CameraSource::Scene));
     }
