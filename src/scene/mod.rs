@@ -11,7 +11,10 @@
 
 pub mod builtin;
 pub mod file;
+pub mod fit;
 pub mod gltf;
+pub mod gltf_draco;
+pub mod gltf_meshopt;
 pub mod obj;
 pub mod primitives;
 pub mod procedural;
@@ -679,8 +682,36 @@ pub fn standalone_scene(
 /// Load a scene: a built-in name (see [`builtin::NAMES`]), a glTF file (`.gltf`, `.glb`),
 /// an OBJ file (`.obj`, with its MTL materials) or a TOML scene file (anything else).
 pub fn load(name_or_path: &str) -> Result<Scene> {
+    load_described(name_or_path).map(|(s, _)| s)
+}
+
+/// Which camera a scene's render uses.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum CameraSource {
+    /// The camera a scene file (TOML, built-in) states.
+    Scene,
+    /// A model file's own camera, by its glTF name (or `camera N` / node name).
+    File(String),
+    /// The default camera of a model file that has none.
+    Default,
+}
+
+impl CameraSource {
+    /// The camera, in words: `the file's camera 'Camera.001'`, `the default camera`.
+    pub fn describe(&self) -> String {
+        match self {
+            CameraSource::Scene => "the scene's camera".into(),
+            CameraSource::File(n) => format!("the file's camera '{n}'"),
+            CameraSource::Default => "the default camera (the file has none)".into(),
+        }
+    }
+}
+
+/// [`load`], and which camera the scene got: a scene file's own, a model file's own (by
+/// name) or the default one of a model file without a camera (`--fit` says which).
+pub fn load_described(name_or_path: &str) -> Result<(Scene, CameraSource)> {
     if let Some(b) = builtin::find(name_or_path) {
-        return file::parse_file(&b.path());
+        return file::parse_file(&b.path()).map(|s| (s, CameraSource::Scene));
     }
     let path = Path::new(name_or_path);
     if !path.exists() && path.extension().is_none() {
@@ -693,8 +724,8 @@ pub fn load(name_or_path: &str) -> Result<Scene> {
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase());
     match ext.as_deref() {
-        Some("gltf" | "glb") => self::gltf::load(path),
-        Some("obj") => load_obj_scene(path),
-        _ => file::parse_file(path),
+        Some("gltf" | "glb") => self::gltf::load_described(path),
+        Some("obj") => load_obj_scene(path).map(|s| (s, CameraSource::Default)),
+        _ => file::parse_file(path).map(|s| (s, CameraSource::Scene)),
     }
 }
