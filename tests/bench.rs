@@ -20,6 +20,7 @@ fn tiny() -> Config {
             diffuse: vec![],
             multiscatter: vec![],
             ssaa: vec![1, 2],
+            msaa: vec![4],
             ibl_mc_samples: vec![],
             ibl_fis_samples: vec![],
         },
@@ -37,8 +38,8 @@ fn tiny_bench_writes_csv_md_and_json() {
     let dir = std::env::temp_dir().join(format!("specula-bench-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let res = run_config(&tiny(), &dir, "specula bench (test)").unwrap();
-    // default + ssaa 1 + ssaa 2.
-    assert_eq!(res.rows.len(), 3, "{:?}", res.rows);
+    // default + ssaa 1 + ssaa 2 + msaa 4.
+    assert_eq!(res.rows.len(), 4, "{:?}", res.rows);
     assert!(
         res.rows
             .iter()
@@ -55,7 +56,7 @@ fn tiny_bench_writes_csv_md_and_json() {
             .collect::<Vec<_>>()
     );
     let body: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    assert_eq!(body.len(), 3);
+    assert_eq!(body.len(), 4);
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     for row in &body {
         assert_eq!(row.len(), header.len());
@@ -82,6 +83,7 @@ fn tiny_bench_writes_csv_md_and_json() {
     );
     let md = std::fs::read_to_string(dir.join("results.md")).unwrap();
     assert!(md.contains("| lights-none | ssaa | 2 |"), "{md}");
+    assert!(md.contains("| lights-none | msaa | 4 |"), "{md}");
 
     // The reference is cached: a second run reads it instead of rendering.
     let again = run_config(&tiny(), &dir, "specula bench (test)").unwrap();

@@ -92,6 +92,8 @@ pub struct Knobs {
     pub diffuse: Vec<DiffuseMode>,
     pub multiscatter: Vec<bool>,
     pub ssaa: Vec<u32>,
+    /// Multisampling (`--msaa N`).
+    pub msaa: Vec<u32>,
     pub ibl_mc_samples: Vec<u32>,
     /// Filtered importance sampling (`--ibl fis:N`).
     pub ibl_fis_samples: Vec<u32>,
@@ -176,6 +178,7 @@ impl Config {
                 diffuse: vec![DiffuseMode::Sh9, DiffuseMode::Cubemap],
                 multiscatter: vec![false, true],
                 ssaa: vec![1, 2],
+                msaa: vec![4],
                 ibl_mc_samples: vec![16, 64],
                 ibl_fis_samples: vec![4],
             },
@@ -215,6 +218,7 @@ impl Config {
                 diffuse: vec![DiffuseMode::Sh9, DiffuseMode::Cubemap],
                 multiscatter: vec![false, true],
                 ssaa: vec![1, 2, 3],
+                msaa: vec![4, 8],
                 ibl_mc_samples: vec![16, 64, 256],
                 ibl_fis_samples: vec![2, 8, 32],
             },

@@ -124,6 +124,7 @@ const KNOB_COLOURS: &[(&str, RGBColor)] = &[
     ("diffuse", RGBColor(44, 160, 44)),
     ("multiscatter", RGBColor(148, 103, 189)),
     ("ssaa", RGBColor(140, 86, 75)),
+    ("msaa", RGBColor(188, 189, 34)),
     ("ibl_mc_samples", RGBColor(227, 119, 194)),
     ("ibl_fis_samples", RGBColor(23, 190, 207)),
 ];

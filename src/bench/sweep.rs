@@ -269,6 +269,14 @@ fn settings_for(config: &Config, has_ibl: bool) -> Vec<Setting> {
             RenderOptions { ssaa: s, ..o },
         );
     }
+    for &m in &k.msaa {
+        add(
+            "msaa",
+            m.to_string(),
+            d.clone(),
+            RenderOptions { msaa: m, ..o },
+        );
+    }
     if has_ibl {
         for &n in &k.ibl_mc_samples {
             let opts = RenderOptions {
@@ -338,6 +346,7 @@ pub fn run_sweeps(config: &Config, out: &Path, res: &mut Results) -> Result<()> 
             pb.set_message(format!("{label}: {} {}", s.knob, s.value));
             let row = if s.ibl == default_ibl
                 && s.opts.ssaa == 1
+                && s.opts.msaa <= 1
                 && s.opts.ibl_mc_samples == 0
                 && s.opts.ibl_fis_samples == 0
             {
