@@ -872,56 +872,44 @@ fn mip_dims(width: u32, height: u32) -> Vec<(u32, u32)> {
     dims
 }
 
-/// [`downsample`] of packed RGBA8 texels of `format`: decoded to linear, averaged (the same
-/// footprints and f64 sums), re-encoded to the nearest code.
+/// [`downsample_with`] of packed RGBA8 texels of `format`: decoded to linear, averaged,
+/// re-encoded to the nearest code.
 fn downsample8(src: &[u32], w: u32, h: u32, nw: u32, nh: u32, format: TexelFormat) -> Vec<u32> {
-    let span = |i: u32, n: u32, nn: u32| {
-        let lo = i * n / nn;
-        let hi = if i + 1 == nn { n } else { (i + 1) * n / nn };
-        lo..hi
-    };
     let base = lut_base(format);
     let enc = |x: f32| match format {
         TexelFormat::Srgb8 => encode_srgb8(x),
         _ => encode_unorm8(x),
     };
-    use rayon::prelude::*;
-    let mut out = vec![0u32; (nw * nh) as usize];
-    out.par_chunks_mut(nw as usize)
-        .enumerate()
-        .for_each(|(y, row)| {
-            let ys = span(y as u32, h, nh);
-            for (x, o) in row.iter_mut().enumerate() {
-                let xs = span(x as u32, w, nw);
-                let mut acc = [0.0f64; 4];
-                let mut count = 0.0;
-                for sy in ys.clone() {
-                    for sx in xs.clone() {
-                        let t = unpack8(src[(sy * w + sx) as usize], base);
-                        for c in 0..4 {
-                            acc[c] += t[c] as f64;
-                        }
-                        count += 1.0;
-                    }
-                }
-                let m = acc.map(|a| (a / count) as f32);
-                *o = u32::from_le_bytes([enc(m[0]), enc(m[1]), enc(m[2]), encode_unorm8(m[3])]);
-            }
-        });
-    out
+    downsample_with(
+        src,
+        (w, h, nw, nh),
+        |t| unpack8(t, base),
+        |m| u32::from_le_bytes([enc(m[0]), enc(m[1]), enc(m[2]), encode_unorm8(m[3])]),
+    )
 }
 
-/// 2×2 box filter from `w`×`h` to `nw`×`nh` (each side halved, or 1 kept at 1). An odd
-/// side's last source texel goes into the last destination texel, so every source texel
-/// is counted and the average of the image is kept.
+/// 2×2 box filter of linear f32 texels from `w`×`h` to `nw`×`nh`.
 fn downsample(src: &[[f32; 4]], w: u32, h: u32, nw: u32, nh: u32) -> Vec<[f32; 4]> {
+    downsample_with(src, (w, h, nw, nh), |t| t, |m| m)
+}
+
+/// 2×2 box filter from `w`×`h` to `nw`×`nh` (each side halved, or 1 kept at 1) of texels
+/// stored as `T`: `decode` gives a texel's linear RGBA, `encode` stores a mean. An odd
+/// side's last source texel goes into the last destination texel, so every source texel
+/// is counted and the average of the image is kept. Sums in f64.
+fn downsample_with<T: Copy + Default + Send + Sync>(
+    src: &[T],
+    (w, h, nw, nh): (u32, u32, u32, u32),
+    decode: impl Fn(T) -> [f32; 4] + Sync,
+    encode: impl Fn([f32; 4]) -> T + Sync,
+) -> Vec<T> {
     let span = |i: u32, n: u32, nn: u32| {
         let lo = i * n / nn;
         let hi = if i + 1 == nn { n } else { (i + 1) * n / nn };
         lo..hi
     };
     use rayon::prelude::*;
-    let mut out = vec![[0.0f32; 4]; (nw * nh) as usize];
+    let mut out = vec![T::default(); (nw * nh) as usize];
     out.par_chunks_mut(nw as usize)
         .enumerate()
         .for_each(|(y, row)| {
@@ -932,14 +920,14 @@ fn downsample(src: &[[f32; 4]], w: u32, h: u32, nw: u32, nh: u32) -> Vec<[f32; 4
                 let mut count = 0.0;
                 for sy in ys.clone() {
                     for sx in xs.clone() {
-                        let t = src[(sy * w + sx) as usize];
+                        let t = decode(src[(sy * w + sx) as usize]);
                         for c in 0..4 {
                             acc[c] += t[c] as f64;
                         }
                         count += 1.0;
                     }
                 }
-                *o = acc.map(|a| (a / count) as f32);
+                *o = encode(acc.map(|a| (a / count) as f32));
             }
         });
     out

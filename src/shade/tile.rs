@@ -76,17 +76,7 @@ pub fn shade_tile(
 ) -> ShadeCounters {
     let mut sc = ShadeCounters::default();
     let (rect, ids, depth) = (vis.rect, vis.ids, vis.depth);
-    let mut lights: Vec<u16> = Vec::new();
-    if ctx.variant.lights && vis.any {
-        match (
-            opts.light_culling,
-            visible_bounds(ctx, rect, ids, &depth[..]),
-        ) {
-            (true, Some((lo, hi))) => tile_lights::cull(ctx.lights, lo, hi, &mut lights),
-            (true, None) => {}
-            (false, _) => tile_lights::all(ctx.lights, &mut lights),
-        }
-    }
+    let lights = tile_light_list(ctx, opts, vis.any, rect, ids, &depth[..]);
     let skip_bg = opts.skip_black_background && ctx.background_is_black();
     for y in rect.y0..rect.y1 {
         let row = ((y - rect.y0) * TILE) as usize;
@@ -149,17 +139,7 @@ pub fn shade_tile_ms(
 ) -> ShadeCounters {
     let mut sc = ShadeCounters::default();
     let (rect, ns) = (vis.rect, vis.samples);
-    let mut lights: Vec<u16> = Vec::new();
-    if ctx.variant.lights && vis.any {
-        match (
-            opts.light_culling,
-            visible_bounds(ctx, rect, vis.ids, vis.zc),
-        ) {
-            (true, Some((lo, hi))) => tile_lights::cull(ctx.lights, lo, hi, &mut lights),
-            (true, None) => {}
-            (false, _) => tile_lights::all(ctx.lights, &mut lights),
-        }
-    }
+    let lights = tile_light_list(ctx, opts, vis.any, rect, vis.ids, vis.zc);
     let skip_bg = opts.skip_black_background && ctx.background_is_black();
     for y in rect.y0..rect.y1 {
         let row = ((y - rect.y0) * TILE) as usize;
@@ -265,6 +245,28 @@ fn draw_debug_overlay(debug: DebugView, vis: &TileVisible, color: &mut [Vec3]) {
 /// swept over the depth range its visibility buffer holds (`None`: nothing visible).
 /// `ids` and `depth` hold one or more planes of [`TILE_PIXELS`] (multisampled: one per
 /// sample, depth at the pixel centre, the shading point).
+/// The lights a tile's shading evaluates (none when the variant has no lights or nothing
+/// was binned): culled against the tile's visible bounds, or all of them with culling off.
+/// `ids` and `depth` are one plane per sample (one plane without MSAA).
+fn tile_light_list(
+    ctx: &ShadeCtx,
+    opts: TileShadeOptions,
+    any: bool,
+    rect: TileRect,
+    ids: &[u32],
+    depth: &[f32],
+) -> Vec<u16> {
+    let mut lights: Vec<u16> = Vec::new();
+    if ctx.variant.lights && any {
+        match (opts.light_culling, visible_bounds(ctx, rect, ids, depth)) {
+            (true, Some((lo, hi))) => tile_lights::cull(ctx.lights, lo, hi, &mut lights),
+            (true, None) => {}
+            (false, _) => tile_lights::all(ctx.lights, &mut lights),
+        }
+    }
+    lights
+}
+
 fn visible_bounds(
     ctx: &ShadeCtx,
     rect: TileRect,
