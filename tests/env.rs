@@ -5,7 +5,7 @@
 use glam::{DVec3, Vec3};
 use specula::internals::brdf::{BrdfParams, BrdfParams8, Geometry, oracle, shading_nv8};
 use specula::internals::env::cache::{self, CacheStatus};
-use specula::internals::env::cubemap::{Faces, dir_to_face, face_to_dir_f64};
+use specula::internals::env::cubemap::{self, Faces, dir_to_face, face_to_dir_f64};
 use specula::internals::env::dfg::integrate_dfg;
 use specula::internals::env::ibl::{DiffuseMode, Ibl, IblSettings, environment};
 use specula::internals::env::{EnvMap, load, prefilter, sh, uv_to_dir};
@@ -797,6 +797,45 @@ fn convolve8_lanes_equal_the_f64_sum() {
         }
     }
     eprintln!("convolve8 / cosine8 vs f64: worst relative error {worst:.2e}");
+}
+
+#[test]
+fn from_env_lanes_match_the_scalar_conversion() {
+    // The 8-lane conversion (radiance8, weight table) against the scalar one it replaced
+    // (EnvMap::radiance, f64 powf per sample). Size 5 gives k = 16 and rows of 1 280
+    // samples; 24 gives k = 12, 2 304 a row (9 216 samples a face, not a multiple of 8
+    // per texel pair). The measured worst, printed, is 1.9e-4 at 128² (radiance8's
+    // polynomial atan2/acos against libm's); a wrong lane, weight or sample order is
+    // off by far more.
+    let env = studio();
+    for size in [5, 24] {
+        let got = Faces::from_env(env, size);
+        let want = Faces::from_env_scalar(env, size);
+        let mut worst = 0.0f32;
+        for (g, w) in got.data.iter().zip(&want.data) {
+            let e = (*g - *w).abs().max_element() / w.max_element().max(1e-3);
+            worst = worst.max(e);
+        }
+        eprintln!("from_env {size}²: worst relative difference {worst:.2e}");
+        assert!(worst < 1e-3, "size {size}: worst {worst}");
+    }
+}
+
+#[test]
+fn face_solid_angle_table_equals_the_per_texel_formula() {
+    for n in [1, 2, 5, 32, 128] {
+        let t = cubemap::face_solid_angles(n);
+        for j in 0..n {
+            for i in 0..n {
+                let want = cubemap::texel_solid_angle(n, i, j);
+                assert_eq!(
+                    t[j * n + i].to_bits(),
+                    want.to_bits(),
+                    "n {n} texel {i},{j}"
+                );
+            }
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------------------

@@ -33,8 +33,9 @@ const MAGIC: &[u8; 8] = b"SPECIBL\0";
 /// Bump when the content of the prepared data changes meaning. 2: the specular levels
 /// are the exact sum over a radiance mip, not filtered importance sampling, and the
 /// irradiance cube is summed in f32 lanes (`prefilter.rs`). 3: the map's bytes in the key
-/// and the file's checksum go through [`Fnv::write_bulk`].
-pub const VERSION: u32 = 3;
+/// and the file's checksum go through [`Fnv::write_bulk`]. 4: the radiance cube's texels
+/// are converted 8 lanes at a time (`EnvMap::radiance8`; within 2e-4 of version 3's).
+pub const VERSION: u32 = 4;
 
 /// Whether a prepare used the cache.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

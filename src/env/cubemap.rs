@@ -125,7 +125,11 @@ pub fn dir_to_face_f64(d: DVec3) -> (usize, f64, f64) {
 /// (face, s, t) → direction (not normalised; on the unit cube). s, t may lie outside [0, 1]
 /// (points on the face's plane beyond its edges, used for the borders).
 pub fn face_to_dir_f64(face: usize, s: f64, t: f64) -> DVec3 {
-    let (sc, tc) = (2.0 * s - 1.0, 2.0 * t - 1.0);
+    face_dir(face, 2.0 * s - 1.0, 2.0 * t - 1.0)
+}
+
+/// [`face_to_dir_f64`] from the centred face coordinates sc = 2s − 1, tc = 2t − 1.
+fn face_dir(face: usize, sc: f64, tc: f64) -> DVec3 {
     match face {
         0 => DVec3::new(1.0, -tc, -sc),
         1 => DVec3::new(-1.0, -tc, sc),
@@ -149,13 +153,39 @@ pub fn texel_dir(face: usize, n: usize, i: usize, j: usize) -> Vec3 {
         .as_vec3()
 }
 
+/// Solid angle of the rectangle [0, x]×[0, y] on the plane at distance 1 (signed).
+fn corner_solid_angle(x: f64, y: f64) -> f64 {
+    (x * y).atan2((x * x + y * y + 1.0).sqrt())
+}
+
+/// Face coordinate in [−1, 1] of texel edge `k` of a face of size n.
+fn edge_coord(n: usize, k: usize) -> f64 {
+    2.0 * k as f64 / n as f64 - 1.0
+}
+
 /// Exact solid angle of texel (i, j) of a face of size n (sums to 4π over the cube).
 pub fn texel_solid_angle(n: usize, i: usize, j: usize) -> f64 {
-    // Solid angle of the rectangle [0, x]×[0, y] on the plane at distance 1 (signed).
-    let a = |x: f64, y: f64| (x * y).atan2((x * x + y * y + 1.0).sqrt());
-    let c = |k: usize| 2.0 * k as f64 / n as f64 - 1.0;
+    let a = corner_solid_angle;
+    let c = |k: usize| edge_coord(n, k);
     let (x0, x1, y0, y1) = (c(i), c(i + 1), c(j), c(j + 1));
     a(x1, y1) - a(x0, y1) - a(x1, y0) + a(x0, y0)
+}
+
+/// [`texel_solid_angle`] of every texel of one face (the same on all six), index j·n + i:
+/// equal bit for bit, from one `atan2` per texel corner ((n + 1)² of them) instead of four
+/// per texel — those `atan2`s were ~10% of a cold prepare's instructions (callgrind).
+pub fn face_solid_angles(n: usize) -> Vec<f64> {
+    let m = n + 1;
+    let corners: Vec<f64> = (0..m * m)
+        .map(|q| corner_solid_angle(edge_coord(n, q % m), edge_coord(n, q / m)))
+        .collect();
+    let a = |i: usize, j: usize| corners[j * m + i];
+    (0..n * n)
+        .map(|q| {
+            let (i, j) = (q % n, q / n);
+            a(i + 1, j + 1) - a(i, j + 1) - a(i + 1, j) + a(i, j)
+        })
+        .collect()
 }
 
 // ---------------------------------------------------------------------------------------
@@ -197,7 +227,73 @@ impl Faces {
     }
 
     /// Area-averaged conversion of an equirect map (see the module doc for k).
+    ///
+    /// The k×k sub-samples of a row of texels go through [`EnvMap::radiance8`] 8 at a
+    /// time, and their weights (solid angle per unit face area, 1/|d|³, the same on every
+    /// face) come from one table of k·n × k·n entries: measured on the studio map at the
+    /// default 128² (`examples/prepare_cost.rs`, one thread), the scalar loop it replaced
+    /// (one `EnvMap::radiance` and one f64 `powf` per sample) took ~58 ms and ~200 M
+    /// instructions.
     pub fn from_env(env: &EnvMap, size: usize) -> Self {
+        if env.is_uniform() {
+            return Self::constant(size, env.texels[0]);
+        }
+        let k = (2 * env.width.div_ceil(4 * size)).clamp(2, 16);
+        let (n, nk) = (size as f64, size * k);
+        // Sub-sample coordinate c ∈ (−1, 1) along one face axis, index i·k + a.
+        let coord: Vec<f64> = (0..nk)
+            .map(|q| 2.0 * ((q / k) as f64 + ((q % k) as f64 + 0.5) / k as f64) / n - 1.0)
+            .collect();
+        let weight: Vec<f64> = (0..nk * nk)
+            .map(|q| {
+                let (x, y) = (coord[q % nk], coord[q / nk]);
+                let l2 = 1.0 + x * x + y * y;
+                1.0 / (l2 * l2.sqrt())
+            })
+            .collect();
+        let mut data = vec![Vec3::ZERO; FACES * size * size];
+        data.par_chunks_mut(size.max(1))
+            .enumerate()
+            .for_each(|(row, out)| {
+                let (face, j) = (row / size, row % size);
+                // Every sub-sample of this row of texels, texel-major (i, then b, then a),
+                // so that each texel's k² samples are consecutive.
+                let dirs: Vec<Vec3> = (0..size)
+                    .flat_map(|i| (0..k).flat_map(move |b| (0..k).map(move |a| (i, a, b))))
+                    .map(|(i, a, b)| {
+                        let (sc, tc) = (coord[i * k + a], coord[j * k + b]);
+                        face_dir(face, sc, tc).normalize().as_vec3()
+                    })
+                    .collect();
+                let mut rad = vec![Vec3::ZERO; dirs.len().next_multiple_of(8)];
+                for (d8, r8) in dirs.chunks(8).zip(rad.chunks_exact_mut(8)) {
+                    // The last chunk is padded with a valid direction; its lanes are unused.
+                    let lanes = std::array::from_fn(|l| d8.get(l).copied().unwrap_or(Vec3::Y));
+                    let v = env.radiance8(V3x8::from_lanes(lanes));
+                    let (x, y, z) = (v.x.to_array(), v.y.to_array(), v.z.to_array());
+                    for (l, r) in r8.iter_mut().enumerate() {
+                        *r = Vec3::new(x[l], y[l], z[l]);
+                    }
+                }
+                for (i, o) in out.iter_mut().enumerate() {
+                    let (mut sum, mut wsum) = (DVec3::ZERO, 0.0);
+                    for b in 0..k {
+                        for a in 0..k {
+                            let w = weight[(j * k + b) * nk + i * k + a];
+                            sum += rad[(i * k + b) * k + a].as_dvec3() * w;
+                            wsum += w;
+                        }
+                    }
+                    *o = (sum / wsum).as_vec3();
+                }
+            });
+        Self { size, data }
+    }
+
+    /// [`Faces::from_env`] one sample at a time through the scalar [`EnvMap::radiance`]
+    /// (weights by f64 `powf`): the conversion before the 8-lane one, kept as its oracle
+    /// (`tests/env.rs`).
+    pub fn from_env_scalar(env: &EnvMap, size: usize) -> Self {
         if env.is_uniform() {
             return Self::constant(size, env.texels[0]);
         }
@@ -224,11 +320,12 @@ impl Faces {
     pub fn downsample(&self) -> Self {
         let n = self.size;
         let h = n / 2;
+        let omega = face_solid_angles(n);
         Self::from_fn(h, |face, i, j| {
             let (mut sum, mut wsum) = (DVec3::ZERO, 0.0);
             for (di, dj) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
                 let (x, y) = (2 * i + di, 2 * j + dj);
-                let w = texel_solid_angle(n, x, y);
+                let w = omega[y * n + x];
                 sum += self.at(face, x, y).as_dvec3() * w;
                 wsum += w;
             }

@@ -34,9 +34,9 @@
 //! direction are skipped by a bounding cone ([`Source`]). All levels' texels run on the
 //! rayon pool (rows).
 
-use super::cubemap::{CubeMips, FACES, Faces, Texel, texel_dir, texel_solid_angle};
+use super::cubemap::{CubeMips, FACES, Faces, Texel, face_solid_angles, texel_dir};
 use crate::brdf::sampling::{hammersley, sample_ggx_h};
-use crate::simd::{F8, V3x8, splat};
+use crate::simd::{F8, V3x8, mask_bits, splat};
 use glam::{DVec3, Vec3};
 
 /// Face size of prefiltered level `m` for a mip-0 size `n0`.
@@ -173,32 +173,47 @@ pub fn prefilter<T: Texel>(
 /// The texels of one radiance mip as 8-lane chunks: unit direction, radiance and solid
 /// angle (structure of arrays; the last chunk padded with zero solid angle), and per chunk
 /// a cone (unit axis, sine of its half angle) that holds its 8 directions.
+///
+/// Layout, chosen by measurement (`examples/prepare_cost.rs`, one thread, studio map,
+/// default settings): each chunk's seven vectors lie together ([`Chunk`]), and the cones
+/// are kept 8 to a group in lanes ([`ConeGroup`]), so that the loops test 8 chunks per
+/// compare and visit only the chunks in front. With one scalar cone test and three
+/// separate arrays per chunk the prefilter took ~130 ms and the irradiance cube ~12 ms.
 pub struct Source {
-    dir: Vec<[F8; 3]>,
-    rgb: Vec<[F8; 3]>,
-    omega: Vec<F8>,
-    cone: Vec<(Vec3, f32)>,
+    chunks: Vec<Chunk>,
+    cones: Vec<ConeGroup>,
+}
+
+/// 8 source texels: direction, radiance, solid angle.
+struct Chunk {
+    dir: [F8; 3],
+    rgb: [F8; 3],
+    omega: F8,
+}
+
+/// The cones of 8 consecutive chunks: axes and −sin of the half angles, lane k for chunk
+/// 8g + k. Padding lanes have a zero axis and −sin = 1, so they never pass the test.
+struct ConeGroup {
+    axis: [F8; 3],
+    neg_sin: F8,
 }
 
 impl Source {
     pub fn new(faces: &Faces) -> Self {
         let m = faces.size;
+        let omega = face_solid_angles(m);
         let all: Vec<(Vec3, Vec3, f32)> = (0..FACES)
             .flat_map(|f| (0..m * m).map(move |k| (f, k % m, k / m)))
             .map(|(f, i, j)| {
                 (
                     texel_dir(f, m, i, j),
                     faces.at(f, i, j),
-                    texel_solid_angle(m, i, j) as f32,
+                    omega[j * m + i] as f32,
                 )
             })
             .collect();
-        let mut out = Source {
-            dir: Vec::new(),
-            rgb: Vec::new(),
-            omega: Vec::new(),
-            cone: Vec::new(),
-        };
+        let mut chunks = Vec::new();
+        let mut cones: Vec<(Vec3, f32)> = Vec::new();
         for chunk in all.chunks(8) {
             let mut d = [[0.0f32; 8]; 3];
             let mut c = [[0.0f32; 8]; 3];
@@ -223,12 +238,47 @@ impl Source {
             } else {
                 (1.0 - cos * cos).max(0.0).sqrt() + 1e-4
             };
-            out.dir.push(d.map(F8::from));
-            out.rgb.push(c.map(F8::from));
-            out.omega.push(F8::from(w));
-            out.cone.push((axis, sin));
+            chunks.push(Chunk {
+                dir: d.map(F8::from),
+                rgb: c.map(F8::from),
+                omega: F8::from(w),
+            });
+            cones.push((axis, sin));
         }
-        out
+        let cones = cones
+            .chunks(8)
+            .map(|g| {
+                let lane = |k: usize| g.get(k).copied().unwrap_or((Vec3::ZERO, -1.0));
+                let v: [(Vec3, f32); 8] = std::array::from_fn(lane);
+                ConeGroup {
+                    axis: [
+                        F8::from(v.map(|(a, _)| a.x)),
+                        F8::from(v.map(|(a, _)| a.y)),
+                        F8::from(v.map(|(a, _)| a.z)),
+                    ],
+                    neg_sin: F8::from(v.map(|(_, s)| -s)),
+                }
+            })
+            .collect();
+        Source { chunks, cones }
+    }
+
+    /// Call `f` on every chunk not wholly more than 90° from unit `n`, in order. A skipped
+    /// chunk would add exactly zero (every weight has a factor max(0, n·l)), so skipping
+    /// changes no bit of a sum.
+    #[inline(always)]
+    fn for_each_in_front(&self, n: Vec3, mut f: impl FnMut(&Chunk)) {
+        let (nx, ny, nz) = (splat(n.x), splat(n.y), splat(n.z));
+        for (g, cone) in self.cones.iter().enumerate() {
+            let [ax, ay, az] = cone.axis;
+            let cos = az.mul_add(nz, ay.mul_add(ny, ax * nx));
+            let mut front = mask_bits(cos.simd_ge(cone.neg_sin));
+            let base = &self.chunks[g * 8..(g * 8 + 8).min(self.chunks.len())];
+            while front != 0 {
+                f(&base[front.trailing_zeros() as usize]);
+                front &= front - 1;
+            }
+        }
     }
 }
 
@@ -241,21 +291,17 @@ pub fn convolve8(src: &Source, n: Vec3, alpha: f32) -> Vec3 {
     let k = 0.5 * (alpha * alpha - 1.0);
     let (vk, vk1) = (splat(k), splat(k + 1.0));
     let (mut sr, mut sg, mut sb, mut sw) = (F8::ZERO, F8::ZERO, F8::ZERO, F8::ZERO);
-    for (c, &(axis, sin)) in src.cone.iter().enumerate() {
-        // Every direction of the chunk is more than 90° from n: no weight.
-        if n.dot(axis) < -sin {
-            continue;
-        }
-        let [dx, dy, dz] = src.dir[c];
+    src.for_each_in_front(n, |c| {
+        let [dx, dy, dz] = c.dir;
         let nl = dz.mul_add(nz, dy.mul_add(ny, dx * nx)).max(F8::ZERO);
         let t = nl.mul_add(vk, vk1);
-        let w = nl * src.omega[c] / (t * t);
-        let [r, g, b] = src.rgb[c];
+        let w = nl * c.omega / (t * t);
+        let [r, g, b] = c.rgb;
         sr = w.mul_add(r, sr);
         sg = w.mul_add(g, sg);
         sb = w.mul_add(b, sb);
         sw += w;
-    }
+    });
     let total = sw.reduce_add();
     if total > 0.0 {
         Vec3::new(sr.reduce_add(), sg.reduce_add(), sb.reduce_add()) / total
@@ -269,17 +315,14 @@ pub fn convolve8(src: &Source, n: Vec3, alpha: f32) -> Vec3 {
 pub fn cosine8(src: &Source, n: Vec3) -> Vec3 {
     let (nx, ny, nz) = (splat(n.x), splat(n.y), splat(n.z));
     let (mut sr, mut sg, mut sb) = (F8::ZERO, F8::ZERO, F8::ZERO);
-    for (c, &(axis, sin)) in src.cone.iter().enumerate() {
-        if n.dot(axis) < -sin {
-            continue;
-        }
-        let [dx, dy, dz] = src.dir[c];
-        let w = dz.mul_add(nz, dy.mul_add(ny, dx * nx)).max(F8::ZERO) * src.omega[c];
-        let [r, g, b] = src.rgb[c];
+    src.for_each_in_front(n, |c| {
+        let [dx, dy, dz] = c.dir;
+        let w = dz.mul_add(nz, dy.mul_add(ny, dx * nx)).max(F8::ZERO) * c.omega;
+        let [r, g, b] = c.rgb;
         sr = w.mul_add(r, sr);
         sg = w.mul_add(g, sg);
         sb = w.mul_add(b, sb);
-    }
+    });
     Vec3::new(sr.reduce_add(), sg.reduce_add(), sb.reduce_add())
 }
 
