@@ -32,6 +32,7 @@
 //! refused or fall back as below. See docs/textures-compressed.md.
 //! When such an image has a core fallback, the fallback is used with a warning instead.
 
+use super::basis;
 use gltf::json::Root;
 use std::path::Path;
 
@@ -310,7 +311,7 @@ const KTX2_FORMATS: &[(ktx2::Format, usize, &str)] = &[
     (ktx2::Format::R8G8B8A8_SRGB, 4, "R8G8B8A8_SRGB"),
 ];
 
-fn decode_ktx2(bytes: &[u8]) -> Result<gltf::image::Data, Failure> {
+pub fn decode_ktx2(bytes: &[u8]) -> Result<gltf::image::Data, Failure> {
     use gltf::image::Format as F;
     use ktx2::SupercompressionScheme as S;
     let unsupported = |m: String| Failure::Unsupported(format!("KTX2 {m}"));
@@ -319,9 +320,7 @@ fn decode_ktx2(bytes: &[u8]) -> Result<gltf::image::Data, Failure> {
     let h = r.header();
     let basis = "Basis Universal transcoding is not supported (docs/textures-compressed.md)";
     if h.supercompression_scheme == Some(S::BasisLZ) {
-        return Err(unsupported(format!(
-            "with a Basis Universal ETC1S (BasisLZ) payload: {basis}"
-        )));
+        return decode_etc1s(&r);
     }
     let Some(format) = h.format else {
         return Err(if r.color_model() == Some(ktx2::ColorModel::UASTC) {
@@ -353,19 +352,7 @@ fn decode_ktx2(bytes: &[u8]) -> Result<gltf::image::Data, Failure> {
             )));
         }
     }
-    if h.face_count != 1 || h.layer_count > 1 || h.pixel_depth > 1 {
-        return Err(unsupported(format!(
-            "{} faces, {} layers, depth {}: only 2D textures are read",
-            h.face_count, h.layer_count, h.pixel_depth
-        )));
-    }
-    let (w, ht) = (h.pixel_width, h.pixel_height.max(1));
-    if w > crate::texture::MAX_TEXTURE_DIM || ht > crate::texture::MAX_TEXTURE_DIM {
-        return Err(Failure::Broken(format!(
-            "KTX2 is {w}x{ht}: texture sides must be 1..={}",
-            crate::texture::MAX_TEXTURE_DIM
-        )));
-    }
+    let (w, ht) = check_2d(&h)?;
     let need = w as usize * ht as usize * channels;
     let level = r
         .levels()
@@ -380,6 +367,70 @@ fn decode_ktx2(bytes: &[u8]) -> Result<gltf::image::Data, Failure> {
     Ok(gltf::image::Data {
         pixels: level.data.to_vec(),
         format: [F::R8, F::R8G8, F::R8G8B8, F::R8G8B8A8][channels - 1],
+        width: w,
+        height: ht,
+    })
+}
+
+/// Image 0 of level 0 of a 2D KTX2 side within the texture limits.
+fn check_2d(h: &ktx2::Header) -> Result<(u32, u32), Failure> {
+    if h.face_count != 1 || h.layer_count > 1 || h.pixel_depth > 1 {
+        return Err(Failure::Unsupported(format!(
+            "KTX2 {} faces, {} layers, depth {}: only 2D textures are read",
+            h.face_count, h.layer_count, h.pixel_depth
+        )));
+    }
+    let (w, ht) = (h.pixel_width, h.pixel_height.max(1));
+    if w == 0 || w > crate::texture::MAX_TEXTURE_DIM || ht > crate::texture::MAX_TEXTURE_DIM {
+        return Err(Failure::Broken(format!(
+            "KTX2 is {w}x{ht}: texture sides must be 1..={}",
+            crate::texture::MAX_TEXTURE_DIM
+        )));
+    }
+    Ok((w, ht))
+}
+
+/// Basis Universal ETC1S in BasisLZ: level 0 through [`basis`]. The DFD's samples say
+/// which slices there are: RGB (channel 0) or grey (RRR, 3), then optionally alpha (AAA,
+/// 15).
+fn decode_etc1s<D: AsRef<[u8]>>(r: &ktx2::Reader<D>) -> Result<gltf::image::Data, Failure> {
+    use gltf::image::Format as F;
+    let broken = |m: String| Failure::Broken(format!("KTX2 ETC1S (BasisLZ): {m}"));
+    let h = r.header();
+    let (w, ht) = check_2d(&h)?;
+    if r.color_model() != Some(ktx2::ColorModel::ETC1S) {
+        return Err(broken(format!(
+            "the data format descriptor's colour model is {:?}, not ETC1S",
+            r.color_model()
+        )));
+    }
+    let channels: Vec<u8> = r
+        .basic_dfd()
+        .map(|d| d.sample_information.iter().map(|s| s.channel_type).collect())
+        .unwrap_or_default();
+    let alpha = match channels.as_slice() {
+        [0] | [3] => false,
+        [0, 15] | [3, 15] => true,
+        other => {
+            return Err(Failure::Unsupported(format!(
+                "KTX2 ETC1S with DFD channels {other:?}: only RGB or grey (0 or 3), optionally with alpha (15), are read"
+            )));
+        }
+    };
+    let level = r
+        .levels()
+        .next()
+        .ok_or_else(|| broken("the file has no mip level".into()))?;
+    let g = basis::read_global(
+        r.supercompression_global_data(),
+        h.level_count.max(1) as usize,
+    )
+    .map_err(broken)?;
+    let pixels =
+        basis::decode_etc1s(&g, level.data, (w, ht), 1 + alpha as usize).map_err(broken)?;
+    Ok(gltf::image::Data {
+        pixels,
+        format: if alpha { F::R8G8B8A8 } else { F::R8G8B8 },
         width: w,
         height: ht,
     })

@@ -9,6 +9,7 @@
 //! Conventions: right-handed world, +Y up; the camera looks along −Z in view space; the
 //! vertical field of view is in degrees; radiance is linear RGB, unbounded f32.
 
+pub mod basis;
 pub mod builtin;
 pub mod file;
 pub mod fit;
