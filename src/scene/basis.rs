@@ -414,12 +414,7 @@ fn vlc(b: &mut Bits, bits: u32) -> u32 {
 }
 
 /// One slice's endpoint and selector indices, block by block in memory order.
-fn slice_indices(
-    g: &Global,
-    data: &[u8],
-    bw: usize,
-    bh: usize,
-) -> Result<Vec<(u16, u16)>, String> {
+fn slice_indices(g: &Global, data: &[u8], bw: usize, bh: usize) -> Result<Vec<(u16, u16)>, String> {
     let t = &g.tables;
     let (ne, ns) = (g.endpoints.len() as u32, g.selectors.len() as u32);
     let b = &mut Bits::new(data);
@@ -615,4 +610,91 @@ pub fn decode_etc1s(
         decode_slice(g, &level[o..o + l], (w, h), &mut out, stride, k == 1)?;
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Pack (value, bit count) pairs least significant bit first; Huffman codes are given
+    /// already bit-reversed by the caller.
+    fn pack(fields: &[(u32, u32)]) -> Vec<u8> {
+        let mut out = vec![0u8; 64];
+        let mut at = 0;
+        for &(v, n) in fields {
+            for k in 0..n {
+                if v >> k & 1 == 1 {
+                    out[at / 8] |= 1 << (at % 8);
+                }
+                at += 1;
+            }
+        }
+        out
+    }
+
+    /// A code sent most significant bit first, as (bits as they are read, length).
+    fn code(c: u32, l: u32) -> (u32, u32) {
+        (c.reverse_bits() >> (32 - l), l)
+    }
+
+    #[test]
+    fn huffman_codes_are_deflates_canonical_codes() {
+        // RFC 1951 3.2.2's example: lengths (3, 3, 3, 3, 3, 2, 4, 4) for A..H give the
+        // codes 010 011 100 101 110 00 1110 1111.
+        let h = Huffman::new(&[3, 3, 3, 3, 3, 2, 4, 4]).unwrap();
+        let codes = [(0b010, 3), (0b011, 3), (0b100, 3), (0b101, 3), (0b110, 3)];
+        let mut f: Vec<(u32, u32)> = codes.iter().map(|&(c, l)| code(c, l)).collect();
+        f.extend([code(0b00, 2), code(0b1110, 4), code(0b1111, 4)]);
+        let data = pack(&f);
+        let b = &mut Bits::new(&data);
+        let got: Vec<u32> = (0..8).map(|_| h.decode(b).unwrap()).collect();
+        assert_eq!(got, [0, 1, 2, 3, 4, 5, 6, 7]);
+        assert!(Huffman::new(&[1, 1, 1]).is_err(), "over-subscribed");
+        // An incomplete code: the unused pattern is an error, not a symbol.
+        let h = Huffman::new(&[1, 0, 2]).unwrap();
+        let data = pack(&[code(0b11, 2)]);
+        assert!(h.decode(&mut Bits::new(&data)).is_err());
+    }
+
+    #[test]
+    fn huffman_tables_read_their_rle_code_lengths() {
+        // 6 symbols, lengths [2, 2, 0, 0, 0, 1] sent as: 2, 2, "3 zeros" (17 + 0), 1.
+        // Code-length code: symbols 1, 2 and 17 used, lengths 2, 2 and 1 -> canonical
+        // 17 = 0, 1 = 10, 2 = 11. Order: 17 is the first entry, 2 the 17th, 1 the 19th.
+        let mut f = vec![(6, 14), (19, 5), (1, 3)];
+        f.extend([(0, 3); 15]);
+        f.extend([(2, 3), (0, 3), (2, 3)]);
+        f.extend([code(0b11, 2), code(0b11, 2), code(0, 1), (0, 3), code(0b10, 2)]);
+        let data = pack(&f);
+        let b = &mut Bits::new(&data);
+        let h = read_huffman(b).unwrap();
+        // Lengths [2, 2, 0, 0, 0, 1]: 5 = 0, 0 = 10, 1 = 11.
+        let data = pack(&[code(0, 1), code(0b10, 2), code(0b11, 2)]);
+        let b = &mut Bits::new(&data);
+        let got: Vec<u32> = (0..3).map(|_| h.decode(b).unwrap()).collect();
+        assert_eq!(got, [5, 0, 1]);
+    }
+
+    #[test]
+    fn etc1s_palette_follows_the_kdfs_examples() {
+        // KDFS ETC1: R = 28, G = 4, B = 3 expand to (231, 33, 24); table codeword 2 is
+        // [-29, -9, 9, 29], and 231 + 29 clamps to 255.
+        let p = palette(Endpoint {
+            rgb: [28, 4, 3],
+            inten: 2,
+        });
+        assert_eq!(p[0], [202, 4, 0]);
+        assert_eq!(p[1], [222, 24, 15]);
+        assert_eq!(p[2], [240, 42, 33]);
+        assert_eq!(p[3], [255, 62, 53]);
+    }
+
+    #[test]
+    fn bit_reader_reports_overrun() {
+        let b = &mut Bits::new(&[0xff]);
+        assert_eq!(b.get(8), 0xff);
+        assert!(b.check("x").is_ok());
+        assert_eq!(b.get(3), 0);
+        assert_eq!(b.check("x").unwrap_err(), "x is truncated");
+    }
 }
