@@ -27,7 +27,10 @@ fn main() {
         out = Some(d);
     }
     let d = out.expect("at least one run");
-    println!("{}: {}x{} decoded in {best:.2} ms (fastest of {runs})", a[1], d.width, d.height);
+    println!(
+        "{}: {}x{} decoded in {best:.2} ms (fastest of {runs})",
+        a[1], d.width, d.height
+    );
     let ct = match d.pixels.len() / (d.width as usize * d.height as usize) {
         4 => image::ColorType::Rgba8,
         3 => image::ColorType::Rgb8,

@@ -458,7 +458,9 @@ fn etc1s_decodes_as_basisu_decodes_it() {
 }
 
 /// Bound on the mean texel difference of the ETC1S maps from the PNG (linear units):
-/// above the measured loss of basisu's default ETC1S on these maps (docs/textures-compressed.md).
+/// measured 0.0438 (base colour), 0.0340 (metallic-roughness), 0.0660 (normal), max
+/// 0.417 / 0.129 / 0.251 (2026-12-18, basisu 1.16.3 default ETC1S quality): the codec's
+/// loss, held loosely; the decoder itself is held exactly by basisu's decoding.
 const ETC1S_CODEC: f32 = 0.08;
 
 #[test]
@@ -477,8 +479,9 @@ fn etc1s_model_renders_like_the_png_original() {
     assert!(m.flip_mean < ETC1S_FLIP, "FLIP mean {}", m.flip_mean);
 }
 
-/// FLIP bound of the ETC1S cube against the PNG cube (128x96): measured, see the test.
-const ETC1S_FLIP: f64 = 0.1;
+/// FLIP bound of the ETC1S cube against the PNG cube (128x96, deterministic: noise 0):
+/// measured FLIP mean 0.0519, RMSE 1.06e-1 (2026-12-18), the codec's loss.
+const ETC1S_FLIP: f64 = 0.065;
 
 #[test]
 fn broken_etc1s_payloads_are_one_line_errors_naming_the_file() {

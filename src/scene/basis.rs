@@ -664,7 +664,13 @@ mod tests {
         let mut f = vec![(6, 14), (19, 5), (1, 3)];
         f.extend([(0, 3); 15]);
         f.extend([(2, 3), (0, 3), (2, 3)]);
-        f.extend([code(0b11, 2), code(0b11, 2), code(0, 1), (0, 3), code(0b10, 2)]);
+        f.extend([
+            code(0b11, 2),
+            code(0b11, 2),
+            code(0, 1),
+            (0, 3),
+            code(0b10, 2),
+        ]);
         let data = pack(&f);
         let b = &mut Bits::new(&data);
         let h = read_huffman(b).unwrap();
