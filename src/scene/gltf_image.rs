@@ -309,6 +309,8 @@ const KTX2_FORMATS: &[(ktx2::Format, usize, &str)] = &[
     (ktx2::Format::R8G8B8A8_SRGB, 4, "R8G8B8A8_SRGB"),
 ];
 
+/// Level 0 of a KTX2 file's bytes as texels (public for `examples/ktx2_decode.rs` and the
+/// tests, which decode bare `.ktx2` files).
 pub fn decode_ktx2(bytes: &[u8]) -> Result<gltf::image::Data, Failure> {
     use gltf::image::Format as F;
     use ktx2::SupercompressionScheme as S;
