@@ -28,6 +28,7 @@ fn tiny() -> Config {
         skips: false,
         gpu: false,
         headline: None,
+        large: None,
         scaling: None,
         plots: false,
         progress: false,
@@ -112,6 +113,41 @@ fn pareto_front_on_hand_made_points() {
     assert!(pareto_front(&[]).is_empty());
     // Equal points dominate neither each other: both stay.
     assert_eq!(pareto_front(&[(1.0, 1.0), (1.0, 1.0)]), vec![0, 1]);
+}
+
+#[test]
+fn every_scene_at_the_large_size_gets_a_row_and_a_table() {
+    // Without lavapipe (gpu off here) the CPU rows are still measured at the large size;
+    // the report's table lists every scene with its CPU time and no speed-up.
+    let dir = std::env::temp_dir().join(format!("specula-bench-large-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let config = Config {
+        scenes: vec![
+            SceneSpec::new("lights", None),
+            SceneSpec::new("spheres", None),
+        ],
+        large: Some((48, 27)),
+        ..tiny()
+    };
+    let res = run_config(&config, &dir, "specula bench (test)").unwrap();
+    let large: Vec<_> = res.rows.iter().filter(|r| r.section == "large").collect();
+    assert_eq!(large.len(), 2, "{large:?}");
+    for r in &large {
+        assert_eq!((r.width, r.height, r.backend.as_str()), (48, 27, "cpu"));
+        assert!(r.median_ms > 0.0 && r.flip_mean.is_none(), "{r:?}");
+    }
+    let md = std::fs::read_to_string(dir.join("results.md")).unwrap();
+    let table = md
+        .split("## Every scene at 48x27")
+        .nth(1)
+        .expect("the large table is written");
+    assert!(
+        table.contains("| lights-none |") && table.contains("| spheres-none |"),
+        "{table}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(json["large"].as_array().map(Vec::len), Some(2));
 }
 
 #[test]

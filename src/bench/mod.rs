@@ -144,6 +144,10 @@ pub struct Config {
     /// Compare with lavapipe (only when built with the `gpu` feature).
     pub gpu: bool,
     pub headline: Option<Headline>,
+    /// Every bench scene also timed at this size on the CPU and on lavapipe (issue #15's
+    /// "every bench scene at 1080p ≥ 5× lavapipe"): frame times and the two renderers'
+    /// agreement; the error against references stays at the bench size.
+    pub large: Option<(u32, u32)>,
     pub scaling: Option<ScalingConfig>,
     pub plots: bool,
     pub progress: bool,
@@ -193,6 +197,7 @@ impl Config {
                 height: 1080,
                 ref_spp: 64,
             }),
+            large: None,
             scaling: Some(ScalingConfig {
                 triangles: vec![10_000, 100_000, 1_000_000],
                 triangles_size: (1920, 1080),
@@ -234,6 +239,7 @@ impl Config {
                 height: 1080,
                 ref_spp: 256,
             }),
+            large: Some((1920, 1080)),
             scaling: Some(ScalingConfig {
                 triangles: vec![10_000, 100_000, 1_000_000],
                 triangles_size: (1920, 1080),
@@ -250,7 +256,8 @@ impl Config {
 /// One measurement: a row of `results.csv`.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Row {
-    /// `sweep`, `skips`, `lavapipe`, `headline`, `triangles`, `resolution`, `threads`.
+    /// `sweep`, `skips`, `lavapipe`, `headline`, `large`, `triangles`, `resolution`,
+    /// `threads`.
     pub section: String,
     pub scene: String,
     pub knob: String,
@@ -366,6 +373,9 @@ pub fn run_config(config: &Config, out: &Path, command_line: &str) -> Result<Res
         sweep::run_skips(config, &mut res)?;
     }
     sweep::run_gpu(config, out, &mut res)?;
+    if let Some(size) = config.large {
+        sweep::run_large(config, size, &mut res)?;
+    }
     if let Some(s) = &config.scaling {
         scaling::run_scaling(config, s, &mut res)?;
     }

@@ -457,6 +457,31 @@ pub fn markdown(config: &Config, machine: &Machine, command_line: &str, res: &Re
     }
     s.push('\n');
 
+    let large = pairs(&res.rows, "large", "large");
+    if let Some(p) = large.first() {
+        let _ = writeln!(
+            s,
+            "## Every scene at {}x{} (default quality)\n\nFrame times only: the error against references is the bench size's table above (and the headline's at 1080p); the last column is lavapipe's FLIP mean against the CPU's frame, i.e. how well the two agree.\n\n| scene | CPU ms | lavapipe render ms | readback ms | lavapipe ms | speed-up (lavapipe ÷ CPU) | lavapipe vs CPU FLIP |\n|---|---|---|---|---|---|---|",
+            p.cpu.width, p.cpu.height
+        );
+        for p in &large {
+            let _ = writeln!(
+                s,
+                "| {} | {:.2} | {} | {} | {} | {} | {} |",
+                p.cpu.scene,
+                p.cpu.median_ms,
+                f2(p.gpu.and_then(|g| g.render_ms)),
+                f2(p.gpu.and_then(|g| g.readback_ms)),
+                f2(p.gpu.map(|g| g.median_ms)),
+                speedup(p)
+                    .map(|x| format!("{x:.2}×"))
+                    .unwrap_or_else(|| "–".into()),
+                f4(p.gpu.and_then(|g| g.flip_mean)),
+            );
+        }
+        s.push('\n');
+    }
+
     for (section, title) in [
         ("triangles", "Frame time against triangles (spheres grid)"),
         ("resolution", "Frame time against resolution (spheres)"),
@@ -528,6 +553,7 @@ pub fn summary(config: &Config, machine: &Machine, command_line: &str, res: &Res
         "lavapipe": res.gpu_note,
         "scenes": scenes,
         "headline": headline,
+        "large": pairs(&res.rows, "large", "large").iter().map(pair_json).collect::<Vec<Value>>(),
         "targets": targets,
         "references": refs,
     })

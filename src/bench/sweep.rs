@@ -642,3 +642,63 @@ pub fn run_gpu(config: &Config, out: &Path, res: &mut Results) -> Result<()> {
     pb.finish_and_clear();
     Ok(())
 }
+
+/// Every bench scene at `size` (1080p in the full run): the CPU's median frame, then
+/// lavapipe's, whose error columns hold its agreement with the CPU's last frame (FLIP of
+/// lavapipe against the CPU image, not against a reference: references at this size for
+/// every scene would cost minutes each, and the error against them is what the bench size
+/// and the headline measure). Without lavapipe only the CPU rows are written.
+pub fn run_large(config: &Config, (w, h): (u32, u32), res: &mut Results) -> Result<()> {
+    let pb = bar(
+        config.scenes.len() as u64,
+        "every scene large",
+        config.progress,
+    );
+    let mut gpu_ok = config.gpu && cfg!(feature = "gpu");
+    for spec in &config.scenes {
+        let label = spec.label();
+        pb.set_message(format!("{label} {w}x{h}"));
+        let scene = spec.load(w, h)?;
+        let (ibl, prep_ms, _) = prepare(&scene, &IblSettings::default())?;
+        let opts = RenderOptions::ALL_SKIPS;
+        let cpu = measure_cpu(&scene, ibl.as_ref(), opts, config.runs, None)?;
+        let base = Row {
+            section: "large".into(),
+            scene: label.clone(),
+            knob: "default".into(),
+            value: "default".into(),
+            ..Row::default()
+        };
+        res.rows.push(Row {
+            prepare_ms: prep_ms,
+            ..cpu.in_section(&base)
+        });
+        if gpu_ok {
+            let light = ibl.as_ref().map(|i| i as &dyn ImageLight);
+            let image = render::render(&scene, w, h, light, opts).0.linear();
+            match measure_gpu(&scene, ibl.as_ref(), config.runs, &image) {
+                Ok((row, _)) => res.rows.push(row.in_section(&base)),
+                Err(e) => {
+                    res.notes.push(format!("lavapipe at {w}x{h}: {e}"));
+                    gpu_ok = false;
+                }
+            }
+        }
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    Ok(())
+}
+
+impl Row {
+    /// This measurement under `base`'s section, scene, knob and value.
+    fn in_section(self, base: &Row) -> Row {
+        Row {
+            section: base.section.clone(),
+            scene: base.scene.clone(),
+            knob: base.knob.clone(),
+            value: base.value.clone(),
+            ..self
+        }
+    }
+}
