@@ -369,12 +369,11 @@ fn incident(li: Light, p: vec3<f32>) -> Incident {
 // shadows (shadow/filter.rs, `visibility`, the scalar twin, op for op; the maps are the
 // CPU's, drawn by its rasterizer and uploaded by gpu::shadow)
 
-// Words of ShadowLight and ShadowMapRow, of the kernel at the start of shadow_data, and the
-// side of the depth tiles (gpu::shadow::SHADOW_*_WORDS, shadow::map::TILE_SIDE).
+// Words of ShadowLight and ShadowMapRow and of the kernel at the start of shadow_data
+// (gpu::shadow::SHADOW_*_WORDS).
 const SHADOW_LIGHT_WORDS: u32 = 8u;
 const SHADOW_MAP_WORDS: u32 = 24u;
 const SHADOW_KERNEL_WORDS: u32 = 72u;
-const SHADOW_TILE: u32 = 64u;
 const_assert SHADOW_LIGHT_WORDS == 4u + 4u;
 const_assert SHADOW_MAP_WORDS == 6u * 4u;
 const_assert SHADOW_KERNEL_WORDS == 2u * 16u + 2u * 16u + 8u;
@@ -415,12 +414,9 @@ const K_SLOPE_BIAS: u32 = 66u;
 const K_PCF_RADIUS: u32 = 67u;
 const K_MAX_FILTER: u32 = 68u;
 
-// Depth of texel (tx, ty), tile-major (ShadowMap::offset).
+// Depth of texel (tx, ty), row-major (ShadowMap::offset).
 fn shadow_texel(m: ShadowMapRow, tx: u32, ty: u32) -> f32 {
-    let tiles_x = m.info.x / SHADOW_TILE;
-    let off = (ty / SHADOW_TILE * tiles_x + tx / SHADOW_TILE) * (SHADOW_TILE * SHADOW_TILE)
-        + (ty % SHADOW_TILE) * SHADOW_TILE + tx % SHADOW_TILE;
-    return shadow_data[m.info.z + off];
+    return shadow_data[m.info.z + ty * m.info.x + tx];
 }
 
 // Tap k of the rotated Poisson disk of radius r (texels) around (u, v).

@@ -6,7 +6,7 @@
 //! [`SHADOW_MAP_WORDS`]-word row per map (rows 0, 1 and 3 of its view-projection, origin,
 //! axis, texel size, near plane, size, projection, where its depth starts), and one f32
 //! array: the filter's kernel (the 16 Poisson taps, the 16 rotations, the biases and
-//! radii — [`SHADOW_KERNEL_WORDS`] words) followed by every map's depth, tile-major as
+//! radii — [`SHADOW_KERNEL_WORDS`] words) followed by every map's depth, row-major as
 //! [`ShadowMap::depth`] holds it.
 //!
 //! Why the CPU's maps: they are drawn by [`crate::shadow::prepare`] with the project's own
@@ -131,7 +131,6 @@ use super::pack::{SHADER, wgsl_const};
 const _: () = assert!(wgsl_const(SHADER, "SHADOW_LIGHT_WORDS") as usize == SHADOW_LIGHT_WORDS);
 const _: () = assert!(wgsl_const(SHADER, "SHADOW_MAP_WORDS") as usize == SHADOW_MAP_WORDS);
 const _: () = assert!(wgsl_const(SHADER, "SHADOW_KERNEL_WORDS") as usize == SHADOW_KERNEL_WORDS);
-const _: () = assert!(wgsl_const(SHADER, "SHADOW_TILE") == crate::shadow::map::TILE_SIDE);
 // Both rows are whole vec4s: the storage arrays' strides are the word counts.
 const _: () = assert!(SHADOW_LIGHT_WORDS.is_multiple_of(4) && SHADOW_MAP_WORDS.is_multiple_of(4));
 

@@ -104,6 +104,44 @@ pub fn raster_tile_except(
     any
 }
 
+/// [`raster_tile`] for a depth-only pass (the shadow maps): the same triangles, order,
+/// strict depth test and hierarchical depth, so `depth` ends bit-identical to
+/// [`raster_tile`]'s, but no triangle ids, alpha tests or overdraw counts (the caller's
+/// triangles are opaque). `depth` must be cleared (0.0). Returns whether any triangle was
+/// binned to the tile. Measured on `spheres` 1080p (8 maps): see docs/shadows.md, "Cost".
+pub fn raster_tile_depth(
+    ti: usize,
+    binned: &Binned,
+    hiz: bool,
+    depth: &mut [f32; TILE_PIXELS],
+    counters: &mut RasterCounters,
+) -> bool {
+    let rect = binned.grid.rect(ti);
+    let mut any = false;
+    let mut h = HiZ::default();
+    for chunk in &binned.chunks {
+        for &i in chunk.tile_items(ti) {
+            any = true;
+            let tri = &chunk.tris[i as usize];
+            tile::raster_tri(
+                tri,
+                rect,
+                counters,
+                hiz.then_some(&mut h),
+                |y, x, mask, z| {
+                    let off = ((y - rect.y0) * TILE + (x - rect.x0)) as usize;
+                    let d: &mut [f32; 8] =
+                        (&mut depth[off..off + 8]).try_into().expect("span of 8");
+                    let old = F8::from(*d);
+                    let pass = mask_from_bits(mask) & z.simd_gt(old);
+                    *d = select(pass, z, old).to_array();
+                },
+            );
+        }
+    }
+    any
+}
+
 /// One tile's multisampled buffers: `samples` planes of [`TILE_PIXELS`] each (plane s holds
 /// sample s of every pixel, row stride [`TILE`]). Per sample: the nearest triangle's id, its
 /// depth at the sample (the depth test) and its depth at the pixel centre (where the pair is

@@ -26,7 +26,6 @@
 //! test oracle: the same operations per lane).
 
 use super::map::{COARSE, Projection, ShadowMap};
-use crate::raster::tile::{TILE, TILE_PIXELS};
 use crate::simd::{F8, V3x8, gather_with, gather8, select, splat, to_u32_lanes};
 use glam::{Vec2, Vec3, Vec4Swizzles};
 
@@ -208,16 +207,11 @@ pub fn visibility(map: &ShadowMap, soft: Soft, p: Vec3, n: Vec3, l: Vec3, x: u32
     lit * (1.0 / 16.0)
 }
 
-/// Texel offsets (tile-major) of 8 texel coordinates (floats holding integers in range).
+/// Texel offsets (row-major) of 8 texel coordinates (floats holding integers in range:
+/// below 2048² < 2²⁴, so the multiply-add is exact).
 #[inline(always)]
 fn offsets8(map: &ShadowMap, tx: F8, ty: F8) -> [u32; 8] {
-    let t = splat(TILE as f32);
-    let inv_t = splat(1.0 / TILE as f32);
-    let (bx, by) = ((tx * inv_t).floor(), (ty * inv_t).floor());
-    let tiles_x = splat((map.size / TILE) as f32);
-    let off =
-        (by.mul_add(tiles_x, bx)) * splat(TILE_PIXELS as f32) + (ty - by * t) * t + (tx - bx * t);
-    to_u32_lanes(off)
+    to_u32_lanes(ty.mul_add(splat(map.size as f32), tx))
 }
 
 /// The light's visibility at 8 points (see the module doc); `x, y` is the span's first pixel.

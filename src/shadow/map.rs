@@ -10,11 +10,14 @@
 //! The depth-only pass is the colour pass's front end unchanged: [`transform::transform_mesh`]
 //! (meshes outside the light frustum or not casting are skipped), [`bin::front_end`] (clip,
 //! setup in 8-bit fixed point with the top-left rule, tile binning, in parallel) and
-//! [`visibility::raster_tile`] per 64×64 tile in parallel (hierarchical depth on, the same
-//! strict depth test). Faces are not culled: a floor plane or an open mesh casts from both
-//! sides, and the normal-offset bias of the lookup ([`super::filter`]) handles the acne a
-//! front face would otherwise give. Texels stay tile-major (the raster's own layout), so
-//! the pass writes disjoint memory per tile with no copy; lookups compute the tile offset.
+//! [`visibility::raster_tile_depth`] per 64×64 tile (the colour pass's visibility raster
+//! without triangle ids: the same depth bit for bit; hierarchical depth on, the same
+//! strict depth test), one row of tiles per parallel job. Faces are not culled: a floor
+//! plane or an open mesh casts from both sides, and the normal-offset bias of the lookup
+//! ([`super::filter`]) handles the acne a front face would otherwise give. Texels are
+//! stored row-major: each job owns its 64 rows, and a lookup's tap address is one
+//! multiply-add (the tile-major layout the raster works in cost ~10 operations per tap;
+//! measured in docs/shadows.md, "Cost").
 //!
 //! Back faces *are* culled for the meshes the caller marks `front_only`: closed, outward
 //! surfaces ([`closed_outward`]) with the light outside their box. There the map is the
@@ -28,8 +31,8 @@
 use crate::raster::bin::{self, FrontOptions, Grid};
 use crate::raster::tile::{RasterCounters, TILE, TILE_PIXELS};
 use crate::raster::transform;
-use crate::raster::visibility::{self, TileBuffers, VisibilityOptions};
-use crate::scene::{Mesh, NO_TRIANGLE};
+use crate::raster::visibility;
+use crate::scene::Mesh;
 use glam::{Mat4, Vec3};
 use rayon::prelude::*;
 
@@ -64,7 +67,7 @@ pub struct ShadowMap {
     pub axis: Vec3,
     /// World size of one texel: at unit depth (perspective) or everywhere (ortho).
     pub texel: f32,
-    /// Tile-major linear depths (see the module doc).
+    /// Row-major linear depths (see the module doc).
     pub depth: Vec<f32>,
     /// The nearest depth of each [`COARSE`]×[`COARSE`] block of texels, row-major: a
     /// receiver behind none of a kernel's blocks is lit without reading its taps.
@@ -95,8 +98,7 @@ impl ShadowMap {
     /// Index of texel (x, y) in [`ShadowMap::depth`].
     #[inline(always)]
     pub fn offset(&self, x: u32, y: u32) -> u32 {
-        let tiles_x = self.size / TILE;
-        (y / TILE * tiles_x + x / TILE) * TILE_PIXELS as u32 + (y % TILE) * TILE + x % TILE
+        y * self.size + x
     }
     /// Linear depth at texel (x, y).
     pub fn texel_depth(&self, x: u32, y: u32) -> f32 {
@@ -246,60 +248,60 @@ pub fn render(
     counters.triangles = binned.stats.triangles;
     counters.raster_tris = binned.stats.raster_tris;
     counters.culled_backface = binned.stats.culled_backface;
-    let to_linear = |z: f32| -> f32 {
-        if z <= 0.0 {
-            return EMPTY;
-        }
-        match projection {
-            Projection::Ortho { near, far } => far - z * (far - near),
-            Projection::Perspective { near } => near / z,
-        }
-    };
-    let mut depth = vec![0.0f32; grid.tiles() * TILE_PIXELS];
-    let per_tile: Vec<(RasterCounters, bool)> = depth
-        .par_chunks_mut(TILE_PIXELS)
+    // Row-major depth, drawn a band of 64 texel rows (one row of tiles) per parallel job:
+    // each tile is rasterized depth-only into a local buffer, turned into linear depth and
+    // copied into its rows, and the nearest depth of its 2×2 coarse blocks taken there (no
+    // second pass over the map).
+    let n = size as usize;
+    let tiles_x = (size / TILE) as usize;
+    let nc = (size / COARSE) as usize;
+    let per_tile = (TILE / COARSE) as usize;
+    let mut depth = vec![EMPTY; n * n];
+    let mut coarse = vec![EMPTY; nc * nc];
+    let per_band: Vec<(RasterCounters, u64)> = depth
+        .par_chunks_mut(TILE as usize * n)
+        .zip(coarse.par_chunks_mut(per_tile * nc))
         .enumerate()
-        .map(|(ti, out)| {
-            let mut ids = vec![NO_TRIANGLE; TILE_PIXELS];
-            let mut z = [0.0f32; TILE_PIXELS];
+        .map(|(ty, (rows, blocks))| {
             let mut rc = RasterCounters::default();
-            let mut buf = TileBuffers {
-                ids: &mut ids,
-                depth: &mut z,
-                overdraw: &mut [],
-            };
-            let opts = VisibilityOptions {
-                hiz: true,
-                count_overdraw: false,
-            };
-            let any = visibility::raster_tile(ti, &binned, opts, |_, _, _| 0xFF, &mut buf, &mut rc);
-            for (o, &zi) in out.iter_mut().zip(z.iter()) {
-                *o = to_linear(zi);
-            }
-            (rc, any)
-        })
-        .collect();
-    for (rc, any) in per_tile {
-        counters.raster.add(&rc);
-        counters.tiles_empty += !any as u64;
-    }
-    let nc = size / COARSE;
-    let tiles_x = size / TILE;
-    let coarse: Vec<f32> = (0..nc * nc)
-        .into_par_iter()
-        .map(|b| {
-            let (bx, by) = (b % nc * COARSE, b / nc * COARSE);
-            let mut m = EMPTY;
-            for y in by..by + COARSE {
-                let row = (y / TILE * tiles_x + bx / TILE) as usize * TILE_PIXELS
-                    + ((y % TILE) * TILE + bx % TILE) as usize;
-                for &z in &depth[row..row + COARSE as usize] {
-                    m = m.min(z);
+            let mut empty = 0u64;
+            let mut z = [0.0f32; TILE_PIXELS];
+            for tx in 0..tiles_x {
+                z.fill(0.0);
+                let ti = ty * tiles_x + tx;
+                if !visibility::raster_tile_depth(ti, &binned, true, &mut z, &mut rc) {
+                    // Nothing binned: the rows and blocks stay EMPTY.
+                    empty += 1;
+                    continue;
+                }
+                let t = TILE as usize;
+                for (r, src) in z.chunks_exact(t).enumerate() {
+                    let dst = &mut rows[r * n + tx * t..r * n + tx * t + t];
+                    to_linear_row(src, dst, projection);
+                }
+                for by in 0..per_tile {
+                    for bx in 0..per_tile {
+                        let c = COARSE as usize;
+                        let mut m = [EMPTY; 8];
+                        for r in by * c..(by + 1) * c {
+                            let o = r * n + tx * t + bx * c;
+                            for lane in rows[o..o + c].chunks_exact(8) {
+                                for (m, &d) in m.iter_mut().zip(lane) {
+                                    *m = min(*m, d);
+                                }
+                            }
+                        }
+                        blocks[by * nc + tx * per_tile + bx] = m.into_iter().fold(EMPTY, min);
+                    }
                 }
             }
-            m
+            (rc, empty)
         })
         .collect();
+    for (rc, empty) in per_band {
+        counters.raster.add(&rc);
+        counters.tiles_empty += empty;
+    }
     let window = if windows {
         windows_of(&depth, size)
     } else {
@@ -319,41 +321,26 @@ pub fn render(
     }
 }
 
-/// The (min, max) of every [`WINDOW`]² window of a tile-major `size × size` depth map
+/// The (min, max) of every [`WINDOW`]² window of a row-major `size × size` depth map
 /// ([`ShadowMap::window`]): per output row, the minimum and maximum of its [`WINDOW`]
 /// source rows (the last row repeated past the edge, which leaves a clipped window's
-/// extremes unchanged), then the same along the row.
+/// extremes unchanged), then the same along the row. Branch-free [`min`] / [`max`] (the
+/// depths hold no NaN), which the compiler vectorises.
 fn windows_of(depth: &[f32], size: u32) -> Vec<[f32; 2]> {
     const W: usize = WINDOW;
     let n = size as usize;
-    let tiles_x = n / TILE as usize;
-    let row_of = |y: usize, out: &mut [f32]| {
-        let base =
-            (y / TILE as usize) * tiles_x * TILE_PIXELS + (y % TILE as usize) * TILE as usize;
-        for tx in 0..tiles_x {
-            let o = base + tx * TILE_PIXELS;
-            out[tx * TILE as usize..(tx + 1) * TILE as usize]
-                .copy_from_slice(&depth[o..o + TILE as usize]);
-        }
-    };
     let mut out = vec![[0.0f32; 2]; n * n];
     out.par_chunks_mut(n).enumerate().for_each_init(
-        || {
-            (
-                vec![0.0f32; n],
-                vec![0.0f32; n + W - 1],
-                vec![0.0f32; n + W - 1],
-            )
-        },
-        |(row, lo, hi), (y, dst)| {
-            row_of(y, row);
-            lo[..n].copy_from_slice(row);
-            hi[..n].copy_from_slice(row);
+        || (vec![0.0f32; n + W - 1], vec![0.0f32; n + W - 1]),
+        |(lo, hi), (y, dst)| {
+            lo[..n].copy_from_slice(&depth[y * n..y * n + n]);
+            hi[..n].copy_from_slice(&depth[y * n..y * n + n]);
             for k in 1..W {
-                row_of((y + k).min(n - 1), row);
-                for x in 0..n {
-                    lo[x] = lo[x].min(row[x]);
-                    hi[x] = hi[x].max(row[x]);
+                let r = (y + k).min(n - 1) * n;
+                let row = &depth[r..r + n];
+                for ((l, h), &d) in lo.iter_mut().zip(hi.iter_mut()).zip(row) {
+                    *l = min(*l, d);
+                    *h = max(*h, d);
                 }
             }
             for k in 0..W - 1 {
@@ -362,8 +349,8 @@ fn windows_of(depth: &[f32], size: u32) -> Vec<[f32; 2]> {
             }
             for (x, d) in dst.iter_mut().enumerate() {
                 let (l, h) = (&lo[x..x + W], &hi[x..x + W]);
-                let a = l[0].min(l[1]).min(l[2].min(l[3])).min(l[4]);
-                let b = h[0].max(h[1]).max(h[2].max(h[3])).max(h[4]);
+                let a = min(min(min(l[0], l[1]), min(l[2], l[3])), l[4]);
+                let b = max(max(max(h[0], h[1]), max(h[2], h[3])), h[4]);
                 *d = [a, b];
             }
         },
@@ -371,6 +358,35 @@ fn windows_of(depth: &[f32], size: u32) -> Vec<[f32; 2]> {
     out
 }
 
-/// Side of the tiles the depth is stored in (the raster's tile), for readers outside the
-/// rasterizer (the WGSL renderer addresses [`ShadowMap::depth`] the same way).
-pub const TILE_SIDE: u32 = TILE;
+/// Linear depth of one row of reversed-Z values (0 = nothing drawn → [`EMPTY`]).
+fn to_linear_row(z: &[f32], out: &mut [f32], projection: Projection) {
+    match projection {
+        Projection::Ortho { near, far } => {
+            for (o, &z) in out.iter_mut().zip(z) {
+                *o = if z <= 0.0 {
+                    EMPTY
+                } else {
+                    far - z * (far - near)
+                };
+            }
+        }
+        Projection::Perspective { near } => {
+            for (o, &z) in out.iter_mut().zip(z) {
+                *o = if z <= 0.0 { EMPTY } else { near / z };
+            }
+        }
+    }
+}
+
+/// `a.min(b)` for values that are never NaN, as a plain compare (vectorises; `f32::min`'s
+/// NaN handling does not). Equal on every non-NaN input, ±0 aside (depths are > 0).
+#[inline(always)]
+fn min(a: f32, b: f32) -> f32 {
+    if b < a { b } else { a }
+}
+
+/// `a.max(b)` for values that are never NaN (see [`min`]).
+#[inline(always)]
+fn max(a: f32, b: f32) -> f32 {
+    if b > a { b } else { a }
+}
