@@ -289,6 +289,7 @@ fn render_once(
             double_sided: &double_sided,
             masked: &masked,
             msaa: opts.msaa > 1,
+            depth_only: false,
         },
     );
     stats.front_end = t1.elapsed();

@@ -169,6 +169,10 @@ pub struct FrontOptions<'a> {
     /// The frame is multisampled: bounding boxes and tile lists cover every pixel with a
     /// sample in the triangle ([`setup::setup_ms`]), not only pixel centres.
     pub msaa: bool,
+    /// A depth-only pass (the shadow maps): the [`ShadeTri`] table is not filled (the
+    /// vertices may have no normals, [`super::transform::transform_clip`]); which
+    /// triangles are set up and binned is unchanged.
+    pub depth_only: bool,
 }
 
 impl Default for FrontOptions<'_> {
@@ -179,6 +183,7 @@ impl Default for FrontOptions<'_> {
             double_sided: &[],
             masked: &[],
             msaa: false,
+            depth_only: false,
         }
     }
 }
@@ -473,6 +478,9 @@ fn process_chunk(
                 st.culled_zero_area += 1;
                 continue;
             };
+            if opts.depth_only {
+                continue;
+            }
             // A double-sided material's back face is shaded as the front of a reversed
             // surface: normal and tangent frame negated (glTF's rule).
             let flip = double_sided && !setup::is_front_facing(c);

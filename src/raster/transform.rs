@@ -93,6 +93,32 @@ pub fn transform_mesh(mesh: &Mesh, view_proj: Mat4) -> Vertices {
     out
 }
 
+/// [`transform_mesh`] for a depth-only pass (the shadow maps): clip positions only, the
+/// same values bit for bit; `normal`, `world` and `tangent` are left empty.
+pub fn transform_clip(mesh: &Mesh, view_proj: Mat4) -> Vertices {
+    let mvp = view_proj * mesh.transform;
+    let n = mesh.positions.len();
+    let (mut clip, mut normal) = POOL
+        .lock()
+        .ok()
+        .and_then(|mut p| p.pop())
+        .unwrap_or_default();
+    clip.resize(n, Vec4::ZERO);
+    normal.clear();
+    clip.par_chunks_mut(CHUNK).enumerate().for_each(|(c, clip)| {
+        let base = c * CHUNK;
+        for (o, p) in clip.iter_mut().zip(&mesh.positions[base..]) {
+            *o = mvp * p.extend(1.0);
+        }
+    });
+    Vertices {
+        clip,
+        world: Vec::new(),
+        normal,
+        tangent: Vec::new(),
+    }
+}
+
 /// True when the mesh's world bounding box lies entirely outside one of the frustum's
 /// side or near planes (all 8 corners fail the same clip-space test).
 pub fn frustum_culls(mesh: &Mesh, view_proj: Mat4) -> bool {

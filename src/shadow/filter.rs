@@ -108,10 +108,33 @@ fn rotation(x: u32, y: u32) -> (f32, f32) {
     (c, s)
 }
 
-/// The 16 rotations as lane tables, so lane i of span (x, y) reads index (x+i)&3 | (y&3)<<2.
-fn rotation_lanes(x: u32, y: u32) -> (F8, F8) {
-    let r: [(f32, f32); 8] = std::array::from_fn(|i| rotation(x + i as u32, y));
-    (F8::from(r.map(|r| r.0)), F8::from(r.map(|r| r.1)))
+/// The rotated unit kernel of every span phase: `KERNEL[(x & 3) | (y & 3) << 2][k]` holds,
+/// per lane i of a span starting at pixel (x, y), tap k's offset (u, v) rotated by
+/// [`rotation`]`(x + i, y)` — `px·c − py·s` and `px·s + py·c`, the same operations in the
+/// same order as the scalar twin, evaluated at compile time (IEEE arithmetic, so the
+/// same bits). A tap then costs one multiply per axis instead of three operations.
+static KERNEL: [[[[f32; 8]; 2]; 16]; 16] = kernel_table();
+
+const fn kernel_table() -> [[[[f32; 8]; 2]; 16]; 16] {
+    let mut t = [[[[0.0f32; 8]; 2]; 16]; 16];
+    let mut phase = 0;
+    while phase < 16 {
+        let (x, y) = (phase & 3, phase >> 2);
+        let mut k = 0;
+        while k < 16 {
+            let [px, py] = POISSON[k];
+            let mut i = 0;
+            while i < 8 {
+                let [c, s] = ROTATIONS[(y & 3) * 4 + ((x + i) & 3)];
+                t[phase][k][0][i] = px * c - py * s;
+                t[phase][k][1][i] = px * s + py * c;
+                i += 1;
+            }
+            k += 1;
+        }
+        phase += 1;
+    }
+    t
 }
 
 /// Scalar twin of [`visibility8`] for one point seen at pixel (x, y).
@@ -306,11 +329,11 @@ pub fn visibility8(map: &ShadowMap, soft: Soft, p: V3x8, n: V3x8, l: V3x8, x: u3
             return F8::ONE;
         }
     }
-    let (rc, rs) = rotation_lanes(x, y);
+    let kernel = &KERNEL[((x & 3) | (y & 3) << 2) as usize];
     let tap = |k: usize, r: F8| -> F8 {
-        let [px, py] = POISSON[k];
-        let ox = (rc * splat(px) - rs * splat(py)) * r;
-        let oy = (rs * splat(px) + rc * splat(py)) * r;
+        let [kx, ky] = kernel[k];
+        let ox = F8::from(kx) * r;
+        let oy = F8::from(ky) * r;
         let tx = (u + ox).floor().max(F8::ZERO).min(hi);
         let ty = (v + oy).floor().max(F8::ZERO).min(hi);
         gather8(&map.depth, offsets8(map, tx, ty))

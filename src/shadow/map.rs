@@ -200,7 +200,7 @@ pub fn render(
             if !m.cast_shadows.0 || transform::frustum_culls(m, view_proj) {
                 None
             } else {
-                Some(transform::transform_mesh(m, view_proj))
+                Some(transform::transform_clip(m, view_proj))
             }
         })
         .collect();
@@ -215,6 +215,7 @@ pub fn render(
             grid,
             FrontOptions {
                 cull_backfaces,
+                depth_only: true,
                 ..FrontOptions::default()
             },
         )
