@@ -473,14 +473,20 @@ fn process_chunk(
         }
         if tris.len() > before {
             let c = idx.map(|i| v.clip[i as usize]);
+            if opts.depth_only {
+                // The same verdict as the matrix's (the vertices are finite: NONFINITE
+                // culled them above), without computing it.
+                if setup::plane_through_eye(c) {
+                    tris.truncate(before);
+                    st.culled_zero_area += 1;
+                }
+                continue;
+            }
             let Some(m) = setup::barycentric_matrix(c, grid.width, grid.height) else {
                 tris.truncate(before);
                 st.culled_zero_area += 1;
                 continue;
             };
-            if opts.depth_only {
-                continue;
-            }
             // A double-sided material's back face is shaded as the front of a reversed
             // surface: normal and tangent frame negated (glTF's rule).
             let flip = double_sided && !setup::is_front_facing(c);

@@ -215,15 +215,33 @@ pub fn signed_area(v: &[(i64, i64, f32); 3]) -> i64 {
     (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0)
 }
 
+/// The (x, y, w) columns of a triangle's clip-space vertices in f64 and their determinant.
+fn clip_columns(c: [Vec4; 3]) -> (DMat3, f64) {
+    let col = |v: Vec4| DVec3::new(v.x as f64, v.y as f64, v.w as f64);
+    let cm = DMat3::from_cols(col(c[0]), col(c[1]), col(c[2]));
+    let det = cm.determinant();
+    (cm, det)
+}
+
+/// Exactly when [`barycentric_matrix`] returns `None` for *finite* clip-space vertices, at
+/// a fraction of its cost (the depth-only front end of the shadow maps needs the verdict,
+/// not the matrix): the determinant is 0. Why nothing else can fail: products of three
+/// finite f32 stay below 10¹¹⁶ in f64, so the determinant is finite; every term of it is
+/// a multiple of 2⁻⁴⁴⁷ (f32 values are multiples of 2⁻¹⁴⁹), so when it is not 0 it is at
+/// least ~10⁻¹³⁵ in magnitude, the inverse's entries (cofactors below 10⁷⁸ over it) and
+/// the scaled rows stay finite, and an invertible matrix's inverse is not all zeros.
+pub fn plane_through_eye(c: [Vec4; 3]) -> bool {
+    let (_, det) = clip_columns(c);
+    !det.is_finite() || det == 0.0
+}
+
 /// The barycentric reconstruction matrix for a source triangle with clip-space vertices
 /// `c` (works for triangles that cross the near plane: it never divides by w). Returns
 /// `None` when the triangle's plane passes through the eye (it has no screen area).
 pub fn barycentric_matrix(c: [Vec4; 3], width: u32, height: u32) -> Option<[Vec3; 3]> {
     // Columns (x_i, y_i, w_i): a point with barycentrics b has 2D-homogeneous clip coords
     // C·b, so b ∝ C⁻¹·(x_ndc, y_ndc, 1); then fold in screen → NDC.
-    let col = |v: Vec4| DVec3::new(v.x as f64, v.y as f64, v.w as f64);
-    let cm = DMat3::from_cols(col(c[0]), col(c[1]), col(c[2]));
-    let det = cm.determinant();
+    let (cm, det) = clip_columns(c);
     if !det.is_finite() || det == 0.0 {
         return None;
     }

@@ -303,7 +303,10 @@ pub fn render(
         counters.raster.add(&rc);
         counters.tiles_empty += empty;
     }
-    let window = if windows {
+    let window = if windows && counters.tiles_empty == (tiles_x * tiles_x) as u64 {
+        // Nothing drawn (e.g. a cube face no receiver looks up): every window is empty.
+        vec![[EMPTY; 2]; n * n]
+    } else if windows {
         windows_of(&depth, size)
     } else {
         Vec::new()

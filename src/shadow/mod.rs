@@ -302,7 +302,15 @@ fn light_maps(
         }
         LightKind::Point { position, .. } => {
             let soft = radius_soft(l.size);
-            Some(cube(scene, cast, position, near_for(position), size, soft))
+            Some(cube(
+                scene,
+                cast,
+                position,
+                near_for(position),
+                size,
+                soft,
+                receivers,
+            ))
         }
         LightKind::Spot {
             position,
@@ -315,7 +323,7 @@ fn light_maps(
             let half = cos_outer.clamp(-1.0, 1.0).acos();
             let axis = direction.try_normalize()?;
             if half.to_degrees() > SPOT_MAX_HALF_ANGLE {
-                return Some(cube(scene, cast, position, near, size, soft));
+                return Some(cube(scene, cast, position, near, size, soft, receivers));
             }
             // Open a little wider than the cone, so the kernel at its edge stays inside.
             let fov = (2.0 * half * 1.1).max(1e-3);
@@ -350,6 +358,7 @@ fn radius_soft(r: f32) -> Soft {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn cube(
     scene: &Scene,
     cast: &Casters,
@@ -357,6 +366,7 @@ fn cube(
     near: f32,
     size: u32,
     soft: Soft,
+    receivers: &[(Vec3, Vec3)],
 ) -> LightShadow {
     let front_only = cast.front_only_from(position, near);
     let face = (size / 4).max(256);
@@ -365,10 +375,13 @@ fn cube(
     let texel = 2.0 * CUBE_MARGIN / face as f32;
     let maps = CUBE
         .iter()
-        .map(|&(axis, up)| {
+        .enumerate()
+        .map(|(f, &(axis, up))| {
             let vp = proj * look_to(position, axis, up);
+            let used = receivers.iter().any(|&(lo, hi)| face_used(f, position, lo, hi));
+            let meshes: &[Mesh] = if used { &scene.meshes } else { &[] };
             map::render(
-                &scene.meshes,
+                meshes,
                 &front_only,
                 soft == Soft::Hard,
                 vp,
@@ -385,6 +398,30 @@ fn cube(
         cube_at: Some(position),
         soft,
     }
+}
+
+/// Whether a lookup at some point of the box `lo..hi` can pick cube face `f` (the face of
+/// the largest |coordinate| of p − `c`, [`Shadows::visibility8`]): a face no visible
+/// receiver picks is drawn with no casters (every texel [`map::EMPTY`]), since no lookup
+/// reads it. A box is a product of intervals, so the test is exact for the box: face ±a
+/// is possible iff some a-coordinate of the right sign is at least the smallest |other
+/// coordinate| over the box on both other axes (ties counted, so it errs towards
+/// drawing). The box is grown by 1% of its diagonal and 10⁻⁴ of its distance, for
+/// shaded positions a rounding error outside their mesh's box.
+fn face_used(f: usize, c: Vec3, lo: Vec3, hi: Vec3) -> bool {
+    let grow = (hi - lo).length() * 0.01 + ((lo + hi) * 0.5 - c).length() * 1e-4;
+    let (lo, hi) = (lo - c - Vec3::splat(grow), hi - c + Vec3::splat(grow));
+    let a = f / 2;
+    // The largest |coordinate| of the right sign along the face's axis.
+    let reach = if f % 2 == 0 { hi[a] } else { -lo[a] };
+    let min_abs = |k: usize| {
+        if lo[k] <= 0.0 && hi[k] >= 0.0 {
+            0.0
+        } else {
+            lo[k].abs().min(hi[k].abs())
+        }
+    };
+    reach >= 0.0 && (0..3).all(|k| k == a || reach >= min_abs(k))
 }
 
 /// The orthographic map of a directional light travelling along `axis`, fitted to what the
