@@ -808,3 +808,233 @@ intensity = 3.0
     // sphere's shadow (if the path tracer drew it) would be ~5% of the floor.
     assert!(frac <= 0.01, "{disagree} of {floor} floor pixels disagree");
 }
+
+#[test]
+fn cube_faces_left_empty_are_never_picked() {
+    // prepare draws a cube face with no casters when no visible receiver's box can pick
+    // it (shadow::face_used). Every point of a box must pick a face the box "uses":
+    // random boxes around random lights, points inside them and on their faces.
+    let mut rng = Rng(0x5eed_cafe);
+    let mut r = |a: f32, b: f32| a + (b - a) * rng.f32();
+    let (mut tested, mut unused) = (0usize, 0usize);
+    for _ in 0..2000 {
+        let c = Vec3::new(r(-3.0, 3.0), r(-3.0, 3.0), r(-3.0, 3.0));
+        let a = Vec3::new(r(-5.0, 5.0), r(-5.0, 5.0), r(-5.0, 5.0));
+        let e = Vec3::new(r(0.0, 3.0), r(0.0, 0.5), r(0.0, 3.0));
+        let (lo, hi) = (a - e, a + e);
+        let used: Vec<bool> = (0..6).map(|f| shadow::face_used(f, c, lo, hi)).collect();
+        unused += used.iter().filter(|u| !**u).count();
+        for k in 0..64 {
+            let mut p = Vec3::new(r(lo.x, hi.x), r(lo.y, hi.y), r(lo.z, hi.z));
+            // Some points on the box's faces and corners (the extremes of the test).
+            if k % 4 == 0 {
+                p.x = if k % 8 == 0 { lo.x } else { hi.x };
+            }
+            if k % 3 == 0 {
+                p.z = if k % 6 == 0 { lo.z } else { hi.z };
+            }
+            let f = shadow::cube_face(p - c);
+            assert!(
+                used[f],
+                "box {lo}..{hi}, light {c}: point {p} picks face {f}"
+            );
+            tested += 1;
+        }
+    }
+    eprintln!("{tested} points, {unused} of 12000 faces unused");
+    // The test must exercise the skip: many boxes leave some face unused.
+    assert!(unused > 1000, "only {unused} faces unused");
+}
+
+#[test]
+fn a_caster_seen_by_one_cube_face_still_shadows() {
+    // A point light 3 units over a 2×2 floor with a small sphere between: every receiver
+    // point picks the −Y face (|dy| = 3 > |dx|, |dz| ≤ 1.6), so prepare draws that face
+    // alone; the sphere's shadow must be there and the other faces empty.
+    let dir = temp_dir("one_cube_face");
+    let p = dir.join("s.toml");
+    std::fs::write(
+        &p,
+        r#"
+[camera]
+eye = [0.0, 2.0, 4.0]
+target = [0.0, 0.0, 0.0]
+fov_y = 40.0
+[image]
+width = 160
+height = 100
+[render]
+shadows = "on"
+[[material]]
+name = "m"
+[[mesh]]
+plane = { size = [2.0, 2.0] }
+material = "m"
+[[mesh]]
+sphere = { radius = 0.3, segments = 32, rings = 16 }
+material = "m"
+translate = [0.0, 1.0, 0.0]
+[[light]]
+type = "point"
+position = [0.0, 3.0, 0.0]
+intensity = 10.0
+"#,
+    )
+    .unwrap();
+    let s = scene::load(p.to_str().unwrap()).expect("test scene loads");
+    let sh = shadow::prepare(&s, 160, 100).expect("casts");
+    let ls = sh.lights[0].as_ref().expect("the point light has a cube");
+    assert_eq!(ls.maps.len(), 6);
+    for (f, m) in ls.maps.iter().enumerate() {
+        let drawn = m.depth.iter().filter(|&&d| d < shadow::map::EMPTY).count();
+        if f == 3 {
+            assert!(drawn > 0, "−Y face drew nothing");
+        } else {
+            assert_eq!(
+                drawn, 0,
+                "face {f} has {drawn} texels but no receiver picks it"
+            );
+        }
+    }
+    let up = Vec3::Y;
+    let at = |x: f32, z: f32| {
+        let q = Vec3::new(x, 0.0, z);
+        let l = (Vec3::new(0.0, 3.0, 0.0) - q).normalize();
+        sh.visibility(0, q, up, l, 0, 0)
+    };
+    assert_eq!(at(0.0, 0.0), 0.0, "under the sphere");
+    assert_eq!(at(0.9, 0.9), 1.0, "the floor's corner");
+    // And the same with the faces drawn by hand from every caster: same texels.
+    for m in &ls.maps {
+        let full = shadow::map::render(
+            &s.meshes,
+            &[false, false],
+            false,
+            m.view_proj,
+            m.projection,
+            m.size,
+            m.origin,
+            m.axis,
+            m.texel,
+        );
+        if m.axis == Vec3::NEG_Y {
+            assert!(m.depth == full.depth, "the drawn face differs");
+        }
+    }
+}
+
+#[test]
+fn depth_only_pass_gives_the_colour_pass_depth() {
+    // The shadow maps' depth-only path (transform_clip, FrontOptions::depth_only with the
+    // plane_through_eye verdict, raster_tile_depth) against the colour pass's
+    // (transform_mesh, the full front end, raster_tile): the same triangles set up and
+    // the same depth bits in every tile, from the camera and from inside the scene (near-
+    // plane clipping), culling on and off.
+    use specula::internals::raster::bin::{FrontOptions, Grid, front_end};
+    use specula::internals::raster::tile::TILE_PIXELS;
+    use specula::internals::raster::transform::{transform_clip, transform_mesh};
+    use specula::internals::raster::visibility::{
+        TileBuffers, VisibilityOptions, raster_tile, raster_tile_depth,
+    };
+    let s = builtin("shadows", 200, 120);
+    let (w, h) = (200, 120);
+    let cam = s.camera.projection(w as f32 / h as f32) * s.camera.view();
+    // A camera inside the red sphere's box, near the floor, looking across the scene:
+    // triangles cross its near plane.
+    let mut c = s.camera.clone();
+    c.eye = Vec3::new(-1.2, 0.5, 0.3);
+    c.target = Vec3::new(1.0, 0.5, -0.6);
+    let inside = c.projection(1.0) * c.view();
+    let mut drawn = 0usize;
+    for (v, vp) in [cam, inside].into_iter().enumerate() {
+        for cull in [true, false] {
+            let full: Vec<_> = s
+                .meshes
+                .iter()
+                .map(|m| Some(transform_mesh(m, vp)))
+                .collect();
+            let clip: Vec<_> = s
+                .meshes
+                .iter()
+                .map(|m| Some(transform_clip(m, vp)))
+                .collect();
+            for (a, b) in full.iter().zip(&clip) {
+                let (a, b) = (a.as_ref().unwrap(), b.as_ref().unwrap());
+                assert!(a.clip == b.clip, "clip positions differ");
+            }
+            let grid = Grid::new(w, h);
+            let opts = |depth_only| FrontOptions {
+                cull_backfaces: cull,
+                depth_only,
+                ..FrontOptions::default()
+            };
+            let bf = front_end(&s.meshes, &full, grid, opts(false));
+            let bd = front_end(&s.meshes, &clip, grid, opts(true));
+            assert_eq!(bf.stats.raster_tris, bd.stats.raster_tris, "view {v}");
+            assert_eq!(bf.stats.culled_zero_area, bd.stats.culled_zero_area);
+            assert_eq!(bf.stats.bin_entries, bd.stats.bin_entries);
+            for ti in 0..grid.tiles() {
+                let mut ids = vec![u32::MAX; TILE_PIXELS];
+                let mut z = [0.0f32; TILE_PIXELS];
+                let mut rc = Default::default();
+                let mut buf = TileBuffers {
+                    ids: &mut ids,
+                    depth: &mut z,
+                    overdraw: &mut [],
+                };
+                let o = VisibilityOptions {
+                    hiz: true,
+                    count_overdraw: false,
+                };
+                let a = raster_tile(ti, &bf, o, |_, _, _| 0xFF, &mut buf, &mut rc);
+                let mut zd = [0.0f32; TILE_PIXELS];
+                let b = raster_tile_depth(ti, &bd, true, &mut zd, &mut rc);
+                assert_eq!(a, b, "view {v} tile {ti}: emptiness");
+                let bits = |z: &[f32]| z.iter().map(|d| d.to_bits()).collect::<Vec<_>>();
+                assert!(bits(&z) == bits(&zd), "view {v} tile {ti}: depth differs");
+                drawn += z.iter().filter(|&&d| d > 0.0).count();
+            }
+        }
+    }
+    assert!(drawn > 10_000, "only {drawn} pixels drawn");
+}
+
+#[test]
+fn plane_through_eye_is_when_the_barycentric_matrix_fails() {
+    use glam::Vec4;
+    use specula::internals::raster::setup::{barycentric_matrix, plane_through_eye};
+    let mut rng = Rng(0xdead_beef);
+    let mut degenerate = 0;
+    for k in 0..20_000 {
+        let mut r = |a: f32, b: f32| a + (b - a) * rng.f32();
+        let c: [Vec4; 3] = if k % 2 == 0 {
+            // (x, y, w) on a plane through the eye: small integer combinations of two
+            // integer vectors, exactly dependent in f32.
+            let u = Vec4::new(
+                r(-4.0, 4.0).round(),
+                r(-4.0, 4.0).round(),
+                0.0,
+                r(1.0, 4.0).round(),
+            );
+            let v = Vec4::new(
+                r(-4.0, 4.0).round(),
+                r(-4.0, 4.0).round(),
+                0.0,
+                r(1.0, 4.0).round(),
+            );
+            std::array::from_fn(|_| {
+                let (a, b) = (r(-3.0, 3.0).round(), r(-3.0, 3.0).round());
+                let mut p = u * a + v * b;
+                p.z = r(0.0, 1.0);
+                p
+            })
+        } else {
+            let s = if k % 4 == 1 { 1e-20 } else { 3.0 };
+            std::array::from_fn(|_| Vec4::new(r(-s, s), r(-s, s), r(0.0, 1.0), r(1e-3, 5.0)))
+        };
+        let none = barycentric_matrix(c, 640, 360).is_none();
+        degenerate += none as usize;
+        assert_eq!(plane_through_eye(c), none, "{c:?}");
+    }
+    assert!(degenerate > 1000, "only {degenerate} degenerate triangles");
+}

@@ -105,12 +105,14 @@ pub fn transform_clip(mesh: &Mesh, view_proj: Mat4) -> Vertices {
         .unwrap_or_default();
     clip.resize(n, Vec4::ZERO);
     normal.clear();
-    clip.par_chunks_mut(CHUNK).enumerate().for_each(|(c, clip)| {
-        let base = c * CHUNK;
-        for (o, p) in clip.iter_mut().zip(&mesh.positions[base..]) {
-            *o = mvp * p.extend(1.0);
-        }
-    });
+    clip.par_chunks_mut(CHUNK)
+        .enumerate()
+        .for_each(|(c, clip)| {
+            let base = c * CHUNK;
+            for (o, p) in clip.iter_mut().zip(&mesh.positions[base..]) {
+                *o = mvp * p.extend(1.0);
+            }
+        });
     Vertices {
         clip,
         world: Vec::new(),

@@ -378,7 +378,9 @@ fn cube(
         .enumerate()
         .map(|(f, &(axis, up))| {
             let vp = proj * look_to(position, axis, up);
-            let used = receivers.iter().any(|&(lo, hi)| face_used(f, position, lo, hi));
+            let used = receivers
+                .iter()
+                .any(|&(lo, hi)| face_used(f, position, lo, hi));
             let meshes: &[Mesh] = if used { &scene.meshes } else { &[] };
             map::render(
                 meshes,
@@ -400,6 +402,22 @@ fn cube(
     }
 }
 
+/// The cube face a lookup at offset `d` from the light reads (the scalar rule; the 8-lane
+/// [`Shadows::visibility8`] picks the same per lane): the axis of the largest |d|, ties
+/// to x then y, + for d ≥ 0.
+pub fn cube_face(d: Vec3) -> usize {
+    let a = d.abs();
+    if a.x >= a.y && a.x >= a.z {
+        if d.x >= 0.0 { 0 } else { 1 }
+    } else if a.y >= a.z {
+        if d.y >= 0.0 { 2 } else { 3 }
+    } else if d.z >= 0.0 {
+        4
+    } else {
+        5
+    }
+}
+
 /// Whether a lookup at some point of the box `lo..hi` can pick cube face `f` (the face of
 /// the largest |coordinate| of p − `c`, [`Shadows::visibility8`]): a face no visible
 /// receiver picks is drawn with no casters (every texel [`map::EMPTY`]), since no lookup
@@ -408,7 +426,7 @@ fn cube(
 /// coordinate| over the box on both other axes (ties counted, so it errs towards
 /// drawing). The box is grown by 1% of its diagonal and 10⁻⁴ of its distance, for
 /// shaded positions a rounding error outside their mesh's box.
-fn face_used(f: usize, c: Vec3, lo: Vec3, hi: Vec3) -> bool {
+pub fn face_used(f: usize, c: Vec3, lo: Vec3, hi: Vec3) -> bool {
     let grow = (hi - lo).length() * 0.01 + ((lo + hi) * 0.5 - c).length() * 1e-4;
     let (lo, hi) = (lo - c - Vec3::splat(grow), hi - c + Vec3::splat(grow));
     let a = f / 2;
@@ -560,22 +578,7 @@ impl Shadows {
         let Some(Some(s)) = self.lights.get(li) else {
             return 1.0;
         };
-        let f = match s.cube_at {
-            None => 0,
-            Some(c) => {
-                let d = p - c;
-                let a = d.abs();
-                if a.x >= a.y && a.x >= a.z {
-                    if d.x >= 0.0 { 0 } else { 1 }
-                } else if a.y >= a.z {
-                    if d.y >= 0.0 { 2 } else { 3 }
-                } else if d.z >= 0.0 {
-                    4
-                } else {
-                    5
-                }
-            }
-        };
+        let f = s.cube_at.map_or(0, |c| cube_face(p - c));
         filter::visibility(&s.maps[f], s.soft, p, n, l, x, y)
     }
 }
