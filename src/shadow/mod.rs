@@ -28,6 +28,8 @@
 //! once per frame) is drawn with its back faces culled into every map whose light is
 //! outside its box (for a perspective map, also farther than 4 near-plane distances, so
 //! the near plane cannot open it): the same depth for half the triangles (see [`map`]).
+//! A cube face that no visible receiver's box can pick in the lookup ([`face_used`]) is
+//! left empty without drawing: no lookup reads it (`spheres`: 3 of the point light's 6).
 //!
 //! Off (scene `shadows = off`), or when no light casts a shadow, [`prepare`] returns `None`
 //! and the frame is exactly the unshadowed one (the shader's light loop is unchanged).
@@ -431,7 +433,7 @@ pub fn face_used(f: usize, c: Vec3, lo: Vec3, hi: Vec3) -> bool {
     let (lo, hi) = (lo - c - Vec3::splat(grow), hi - c + Vec3::splat(grow));
     let a = f / 2;
     // The largest |coordinate| of the right sign along the face's axis.
-    let reach = if f % 2 == 0 { hi[a] } else { -lo[a] };
+    let reach = if f.is_multiple_of(2) { hi[a] } else { -lo[a] };
     let min_abs = |k: usize| {
         if lo[k] <= 0.0 && hi[k] >= 0.0 {
             0.0
