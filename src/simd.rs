@@ -96,6 +96,23 @@ pub fn gather8(table: &[f32], idx: [u32; 8]) -> F8 {
     F8::from(lanes)
 }
 
+/// [`gather8`] for indices the caller keeps in range by construction (clamped texel
+/// coordinates: the shadow filter's taps): each lane is clamped to the table's last index
+/// with one vector `min` instead of the horizontal maximum and assert, so an index past
+/// the end reads the last entry (never out of bounds). In-range lanes read exactly what
+/// [`gather8`] reads. Panics on an empty table.
+#[inline(always)]
+pub fn gather8_clamped(table: &[f32], idx: [u32; 8]) -> F8 {
+    assert!(!table.is_empty(), "gather8_clamped: empty table");
+    let last = (table.len() - 1).min(u32::MAX as usize) as u32;
+    let idx = wide::u32x8::from(idx)
+        .min(wide::u32x8::splat(last))
+        .to_array();
+    // SAFETY: every lane is <= last = table.len() - 1.
+    let lanes: [f32; 8] = std::array::from_fn(|i| unsafe { *table.get_unchecked(idx[i] as usize) });
+    F8::from(lanes)
+}
+
 /// Gather `table[idx[i]]` for each lane of a table of 32-bit words (packed RGBA8 texels),
 /// as the bits of an `I8`. Indices out of range panic (checked once for all lanes).
 #[inline(always)]
@@ -879,6 +896,18 @@ mod tests {
         let t: Vec<f32> = (0..20).map(|i| i as f32 * 1.5).collect();
         let g = gather8(&t, [0, 19, 3, 3, 7, 1, 2, 10]);
         assert_eq!(g.to_array(), [0.0, 28.5, 4.5, 4.5, 10.5, 1.5, 3.0, 15.0]);
+    }
+
+    #[test]
+    fn clamped_gather_reads_in_range_lanes_and_clamps_the_rest() {
+        let t: Vec<f32> = (0..20).map(|i| i as f32 * 1.5).collect();
+        let idx = [0, 19, 3, 3, 7, 1, 2, 10];
+        assert_eq!(
+            gather8_clamped(&t, idx).to_array(),
+            gather8(&t, idx).to_array()
+        );
+        let g = gather8_clamped(&t, [20, u32::MAX, 5, 19, 0, 100, 18, 7]);
+        assert_eq!(g.to_array(), [28.5, 28.5, 7.5, 28.5, 0.0, 28.5, 27.0, 10.5]);
     }
 
     #[test]

@@ -26,7 +26,7 @@
 //! test oracle: the same operations per lane).
 
 use super::map::{COARSE, Projection, ShadowMap};
-use crate::simd::{F8, V3x8, gather_with, gather8, select, splat, to_u32_lanes};
+use crate::simd::{F8, V3x8, gather_with, gather8, gather8_clamped, select, splat, to_u32_lanes};
 use glam::{Vec2, Vec3, Vec4Swizzles};
 
 /// Normal offset, in texels at the receiver, scaled by sin θ.
@@ -336,7 +336,8 @@ pub fn visibility8(map: &ShadowMap, soft: Soft, p: V3x8, n: V3x8, l: V3x8, x: u3
         let oy = F8::from(ky) * r;
         let tx = (u + ox).floor().max(F8::ZERO).min(hi);
         let ty = (v + oy).floor().max(F8::ZERO).min(hi);
-        gather8(&map.depth, offsets8(map, tx, ty))
+        // tx, ty are clamped to the map: the index is in range, no assert needed.
+        gather8_clamped(&map.depth, offsets8(map, tx, ty))
     };
     let mut lit_always = F8::ZERO;
     let radius = match soft {
