@@ -169,6 +169,10 @@ pub struct FrontOptions<'a> {
     /// The frame is multisampled: bounding boxes and tile lists cover every pixel with a
     /// sample in the triangle ([`setup::setup_ms`]), not only pixel centres.
     pub msaa: bool,
+    /// A depth-only pass (the shadow maps): the [`ShadeTri`] table is not filled (the
+    /// vertices may have no normals, [`super::transform::transform_clip`]); which
+    /// triangles are set up and binned is unchanged.
+    pub depth_only: bool,
 }
 
 impl Default for FrontOptions<'_> {
@@ -179,6 +183,7 @@ impl Default for FrontOptions<'_> {
             double_sided: &[],
             masked: &[],
             msaa: false,
+            depth_only: false,
         }
     }
 }
@@ -468,6 +473,15 @@ fn process_chunk(
         }
         if tris.len() > before {
             let c = idx.map(|i| v.clip[i as usize]);
+            if opts.depth_only {
+                // The same verdict as the matrix's (the vertices are finite: NONFINITE
+                // culled them above), without computing it.
+                if setup::plane_through_eye(c) {
+                    tris.truncate(before);
+                    st.culled_zero_area += 1;
+                }
+                continue;
+            }
             let Some(m) = setup::barycentric_matrix(c, grid.width, grid.height) else {
                 tris.truncate(before);
                 st.culled_zero_area += 1;

@@ -28,6 +28,8 @@
 //! once per frame) is drawn with its back faces culled into every map whose light is
 //! outside its box (for a perspective map, also farther than 4 near-plane distances, so
 //! the near plane cannot open it): the same depth for half the triangles (see [`map`]).
+//! A cube face that no visible receiver's box can pick in the lookup ([`face_used`]) is
+//! left empty without drawing: no lookup reads it (`spheres`: 3 of the point light's 6).
 //!
 //! Off (scene `shadows = off`), or when no light casts a shadow, [`prepare`] returns `None`
 //! and the frame is exactly the unshadowed one (the shader's light loop is unchanged).
@@ -302,7 +304,15 @@ fn light_maps(
         }
         LightKind::Point { position, .. } => {
             let soft = radius_soft(l.size);
-            Some(cube(scene, cast, position, near_for(position), size, soft))
+            Some(cube(
+                scene,
+                cast,
+                position,
+                near_for(position),
+                size,
+                soft,
+                receivers,
+            ))
         }
         LightKind::Spot {
             position,
@@ -315,7 +325,7 @@ fn light_maps(
             let half = cos_outer.clamp(-1.0, 1.0).acos();
             let axis = direction.try_normalize()?;
             if half.to_degrees() > SPOT_MAX_HALF_ANGLE {
-                return Some(cube(scene, cast, position, near, size, soft));
+                return Some(cube(scene, cast, position, near, size, soft, receivers));
             }
             // Open a little wider than the cone, so the kernel at its edge stays inside.
             let fov = (2.0 * half * 1.1).max(1e-3);
@@ -350,6 +360,7 @@ fn radius_soft(r: f32) -> Soft {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn cube(
     scene: &Scene,
     cast: &Casters,
@@ -357,6 +368,7 @@ fn cube(
     near: f32,
     size: u32,
     soft: Soft,
+    receivers: &[(Vec3, Vec3)],
 ) -> LightShadow {
     let front_only = cast.front_only_from(position, near);
     let face = (size / 4).max(256);
@@ -365,10 +377,15 @@ fn cube(
     let texel = 2.0 * CUBE_MARGIN / face as f32;
     let maps = CUBE
         .iter()
-        .map(|&(axis, up)| {
+        .enumerate()
+        .map(|(f, &(axis, up))| {
             let vp = proj * look_to(position, axis, up);
+            let used = receivers
+                .iter()
+                .any(|&(lo, hi)| face_used(f, position, lo, hi));
+            let meshes: &[Mesh] = if used { &scene.meshes } else { &[] };
             map::render(
-                &scene.meshes,
+                meshes,
                 &front_only,
                 soft == Soft::Hard,
                 vp,
@@ -385,6 +402,46 @@ fn cube(
         cube_at: Some(position),
         soft,
     }
+}
+
+/// The cube face a lookup at offset `d` from the light reads (the scalar rule; the 8-lane
+/// [`Shadows::visibility8`] picks the same per lane): the axis of the largest |d|, ties
+/// to x then y, + for d ≥ 0.
+pub fn cube_face(d: Vec3) -> usize {
+    let a = d.abs();
+    if a.x >= a.y && a.x >= a.z {
+        if d.x >= 0.0 { 0 } else { 1 }
+    } else if a.y >= a.z {
+        if d.y >= 0.0 { 2 } else { 3 }
+    } else if d.z >= 0.0 {
+        4
+    } else {
+        5
+    }
+}
+
+/// Whether a lookup at some point of the box `lo..hi` can pick cube face `f` (the face of
+/// the largest |coordinate| of p − `c`, [`Shadows::visibility8`]): a face no visible
+/// receiver picks is drawn with no casters (every texel [`map::EMPTY`]), since no lookup
+/// reads it. A box is a product of intervals, so the test is exact for the box: face ±a
+/// is possible iff some a-coordinate of the right sign is at least the smallest |other
+/// coordinate| over the box on both other axes (ties counted, so it errs towards
+/// drawing). The box is grown by 1% of its diagonal and 10⁻⁴ of its distance, for
+/// shaded positions a rounding error outside their mesh's box.
+pub fn face_used(f: usize, c: Vec3, lo: Vec3, hi: Vec3) -> bool {
+    let grow = (hi - lo).length() * 0.01 + ((lo + hi) * 0.5 - c).length() * 1e-4;
+    let (lo, hi) = (lo - c - Vec3::splat(grow), hi - c + Vec3::splat(grow));
+    let a = f / 2;
+    // The largest |coordinate| of the right sign along the face's axis.
+    let reach = if f.is_multiple_of(2) { hi[a] } else { -lo[a] };
+    let min_abs = |k: usize| {
+        if lo[k] <= 0.0 && hi[k] >= 0.0 {
+            0.0
+        } else {
+            lo[k].abs().min(hi[k].abs())
+        }
+    };
+    reach >= 0.0 && (0..3).all(|k| k == a || reach >= min_abs(k))
 }
 
 /// The orthographic map of a directional light travelling along `axis`, fitted to what the
@@ -523,22 +580,7 @@ impl Shadows {
         let Some(Some(s)) = self.lights.get(li) else {
             return 1.0;
         };
-        let f = match s.cube_at {
-            None => 0,
-            Some(c) => {
-                let d = p - c;
-                let a = d.abs();
-                if a.x >= a.y && a.x >= a.z {
-                    if d.x >= 0.0 { 0 } else { 1 }
-                } else if a.y >= a.z {
-                    if d.y >= 0.0 { 2 } else { 3 }
-                } else if d.z >= 0.0 {
-                    4
-                } else {
-                    5
-                }
-            }
-        };
+        let f = s.cube_at.map_or(0, |c| cube_face(p - c));
         filter::visibility(&s.maps[f], s.soft, p, n, l, x, y)
     }
 }
