@@ -26,6 +26,17 @@ fn image(kind: &str, w: usize, h: usize, channels: usize, seed: u64) -> Vec<u8> 
                     "smooth" => ((x * 255 / w.max(1)) as u8).wrapping_add((y / 3 + c * 40) as u8),
                     "noise" => rng.next_u64() as u8,
                     "zero" => 0,
+                    // Smooth with one noisy byte in ~400: residuals nearly all small, every
+                    // byte value present but rare, so the unlimited Huffman tree is deeper
+                    // than the coder's 12-bit limit and the length-limiting path is taken.
+                    "sparse" => {
+                        let r = rng.next_u64();
+                        if r % 400 == 0 {
+                            (r >> 32) as u8
+                        } else {
+                            ((x * 255 / w.max(1)) as u8).wrapping_add((y / 3 + c * 40) as u8)
+                        }
+                    }
                     _ => {
                         if (x / 7 + y / 5) % 3 == 0 {
                             rng.next_u64() as u8
@@ -117,7 +128,7 @@ fn png_roundtrips_through_two_independent_decoders() {
     ];
     for (i, &(w, h)) in sizes.iter().enumerate() {
         for channels in [3usize, 4] {
-            for kind in ["smooth", "noise", "zero", "mixed"] {
+            for kind in ["smooth", "noise", "zero", "mixed", "sparse"] {
                 let px = image(kind, w, h, channels, i as u64 * 31 + channels as u64);
                 let png = pngenc::encode(w as u32, h as u32, channels, &px);
                 let (dw, dh, dch, back) = decode(&png);
@@ -327,4 +338,41 @@ fn huffman_codes_are_prefix_free_and_length_limited() {
             assert_ne!(ci & mask, cj & mask, "one code prefixes another");
         }
     }
+}
+
+#[test]
+fn huffman_codes_at_the_12_bit_limit_stay_near_optimal() {
+    // A frame-like literal histogram: counts falling geometrically from 2^20 (residual 0)
+    // to 1 over all 256 byte values, plus a few length symbols — an unlimited tree ~20
+    // deep. At the encoder's 12-bit limit (two literals per pair-table entry) the code
+    // must be complete, limited, and cost little over the unlimited optimum: the clamp +
+    // Kraft repayment is one tree build; halving all counts (the earlier rule) cost more.
+    let mut freq = vec![0u32; 286];
+    for (b, f) in freq.iter_mut().enumerate().take(256) {
+        *f = ((1u64 << 20) >> (b / 12).min(20)).max(1) as u32;
+    }
+    freq[256] = 1;
+    freq[260] = 500;
+    freq[284] = 40;
+    let unlimited = code_lengths(&freq, 30);
+    assert!(
+        *unlimited.iter().max().unwrap() > 12,
+        "the case must need limiting"
+    );
+    let lens = code_lengths(&freq, 12);
+    assert!(lens.iter().all(|&l| l <= 12), "{lens:?}");
+    let kraft: f64 = lens
+        .iter()
+        .filter(|&&l| l > 0)
+        .map(|&l| 0.5f64.powi(l as i32))
+        .sum();
+    assert!((kraft - 1.0).abs() < 1e-12, "Kraft sum {kraft}");
+    for (s, &f) in freq.iter().enumerate() {
+        assert_eq!(f > 0, lens[s] > 0, "symbol {s}: used iff coded");
+    }
+    let cost = |l: &[u8]| -> f64 { freq.iter().zip(l).map(|(&f, &l)| f as f64 * l as f64).sum() };
+    let (c12, cu) = (cost(&lens), cost(&unlimited));
+    // 1% over the optimum allowed: the measured excess of this case is printed.
+    println!("12-bit code costs {:.4}x the unlimited one", c12 / cu);
+    assert!(c12 <= 1.01 * cu, "12-bit {c12} bits vs unlimited {cu}");
 }

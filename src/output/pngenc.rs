@@ -12,8 +12,10 @@
 //! pool, then the pieces are joined: a zlib header, the bands' byte-aligned deflate blocks
 //! in order, and the Adler-32 of the whole stream combined from the bands' sums. Matches
 //! never reach into an earlier band, so each band is independent; the cost is a block
-//! header and a 5-byte sync flush per band. Measured sizes and times: docs/performance.md,
-//! "PNG".
+//! header and a 5-byte sync flush per band. The bands run as about two rayon jobs per
+//! thread, each job making its scratch (filter rows, bit writer, the coder's 256 KiB pair
+//! table) once. Measured sizes and times: docs/performance.md, "PNG" and "Fourth pass:
+//! PNG".
 
 use super::deflate::{BitWriter, compress_band};
 use crate::simd::paeth_filter_row16;
@@ -70,17 +72,28 @@ pub fn encode(width: u32, height: u32, channels: usize, px: &[u8]) -> Vec<u8> {
     let stride = w * channels;
     let rows = (BAND_BYTES / (stride + 1)).clamp(1, h.max(1));
     let nbands = h.div_ceil(rows);
+    // About two jobs per thread: each job makes its scratch once (filter rows, writer, pair
+    // table: ~0.6 MB of fresh pages), so rayon's default splitting (8 jobs on one thread)
+    // paid that several times over.
+    let per_job = nbands.div_ceil(2 * rayon::current_num_threads()).max(1);
     let bands: Vec<Band> = (0..nbands)
         .into_par_iter()
+        .with_min_len(per_job)
         .map_init(
-            || (Vec::new(), BitWriter::with_capacity(BAND_BYTES / 4)),
-            |(data, bw), b| {
+            || {
+                (
+                    Vec::new(),
+                    BitWriter::with_capacity(BAND_BYTES / 4),
+                    Vec::new(),
+                )
+            },
+            |(data, bw, pairs), b| {
                 let (y0, y1) = (b * rows, ((b + 1) * rows).min(h));
                 filter_band(px, stride, channels, y0, y1, data);
                 let mut adler = simd_adler32::Adler32::new();
                 adler.write(data);
                 bw.clear();
-                compress_band(data, b + 1 == nbands, bw);
+                compress_band(data, b + 1 == nbands, bw, pairs);
                 Band {
                     deflate: bw.written().to_vec(),
                     adler: adler.finish(),
@@ -97,7 +110,7 @@ pub fn encode(width: u32, height: u32, channels: usize, px: &[u8]) -> Vec<u8> {
     if bands.is_empty() {
         // A zero-height image still needs one (final, empty) block.
         let mut bw = BitWriter::with_capacity(8);
-        compress_band(&[], true, &mut bw);
+        compress_band(&[], true, &mut bw, &mut Vec::new());
         idat.extend_from_slice(&bw.finish());
     }
     for b in &bands {
