@@ -31,7 +31,7 @@ fn image(kind: &str, w: usize, h: usize, channels: usize, seed: u64) -> Vec<u8> 
                     // than the coder's 12-bit limit and the length-limiting path is taken.
                     "sparse" => {
                         let r = rng.next_u64();
-                        if r % 400 == 0 {
+                        if r.is_multiple_of(400) {
                             (r >> 32) as u8
                         } else {
                             ((x * 255 / w.max(1)) as u8).wrapping_add((y / 3 + c * 40) as u8)
