@@ -259,6 +259,10 @@ struct IblArgs {
     /// Multiple-scattering energy compensation.
     #[arg(long, value_enum)]
     ibl_multiscatter: Option<OnOff>,
+    /// The map's N brightest regions shaded as area lights with the exact BRDF instead of
+    /// through the prefiltered cube (0 = off; docs/accuracy-grazing.md)
+    #[arg(long)]
+    ibl_lights: Option<u32>,
 }
 
 impl IblArgs {
@@ -278,6 +282,9 @@ impl IblArgs {
         }
         if let Some(v) = self.ibl_multiscatter {
             s.multiscatter = v.is_on();
+        }
+        if let Some(v) = self.ibl_lights {
+            s.bright_lights = v;
         }
         s
     }

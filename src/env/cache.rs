@@ -141,6 +141,12 @@ pub fn key(bytes: &[u8], env: &Environment, s: &IblSettings) -> u64 {
         h.write(b"geometry");
         h.write(s.geometry.name().as_bytes());
     }
+    // The specular cube is built from the map without its bright lights: hashed only when
+    // on, so the default keys stay what they were.
+    if s.bright_lights != 0 {
+        h.write(b"bright_lights");
+        h.u32(s.bright_lights);
+    }
     h.0
 }
 

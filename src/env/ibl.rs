@@ -87,6 +87,10 @@ pub struct IblSettings {
     /// ([`crate::scene::Scene::ibl_direction`]), set by the same callers as `geometry`. A
     /// shading choice: the prepared data and the cache key do not depend on it.
     pub direction: IblDirection,
+    /// The map's brightest compact regions taken out of the prefiltered specular and shaded
+    /// as this many area lights with the exact BRDF ([`super::lights`]); 0: off. Changes
+    /// the prepared specular cube (and the cache key).
+    pub bright_lights: u32,
 }
 
 impl Default for IblSettings {
@@ -117,6 +121,7 @@ impl Default for IblSettings {
             multiscatter: false,
             geometry: Geometry::SchlickGgx,
             direction: IblDirection::Dominant,
+            bright_lights: 0,
         }
     }
 }
@@ -157,6 +162,13 @@ impl IblSettings {
                 self.prefilter_samples
             )));
         }
+        if self.bright_lights > super::lights::MAX_LIGHTS {
+            return Err(Error::invalid(format!(
+                "ibl bright_lights = {} must be at most {}",
+                self.bright_lights,
+                super::lights::MAX_LIGHTS
+            )));
+        }
         if !(2..=1024).contains(&self.lut_size) {
             return Err(Error::invalid(format!(
                 "ibl lut_size = {} must be in 2..=1024",
@@ -194,17 +206,23 @@ pub struct Ibl {
     data: IblData,
     /// The constant radiance when the environment is uniform.
     uniform: Option<Vec3>,
+    /// The bright regions taken out of the specular cube (`settings.bright_lights`).
+    lights: Vec<super::lights::CapLight>,
 }
 
 impl Ibl {
     /// Assemble prepared parts (the preparation in [`super::prepare`] calls this).
     pub(super) fn from_parts(env: EnvMap, settings: IblSettings, data: IblData) -> Self {
         let uniform = env.is_uniform().then(|| env.texels[0]);
+        // Recomputed here rather than cached: one pass over the map per light, and the
+        // same function [`IblData::build`] split the map with.
+        let lights = super::lights::extract(&env, settings.bright_lights).1;
         Self {
             env,
             settings,
             data,
             uniform,
+            lights,
         }
     }
 
@@ -231,6 +249,10 @@ impl Ibl {
     }
     pub fn cubes(&self) -> Option<&IblCubes> {
         self.data.cubes.as_ref()
+    }
+    /// The bright regions shaded as area lights (empty unless `settings.bright_lights`).
+    pub fn lights(&self) -> &[super::lights::CapLight] {
+        &self.lights
     }
 
     /// Level of detail in the prefiltered chain for a roughness.

@@ -28,6 +28,7 @@ pub mod cubemap;
 pub mod dfg;
 pub mod distribution;
 pub mod ibl;
+pub mod lights;
 pub mod load;
 pub mod prefilter;
 pub mod prepare;

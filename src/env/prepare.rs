@@ -43,9 +43,17 @@ impl IblData {
         }
         let n = s.face_size as usize;
         let (chain, radiance) = radiance_cube::<CubeTexel>(env, n);
+        // With bright lights on, the prefiltered specular is built from the map without
+        // them (they are shaded as area lights); radiance (background, filtered importance
+        // sampling) and irradiance keep the whole map.
+        let rest = (s.bright_lights > 0).then(|| {
+            let (map, _) = super::lights::extract(env, s.bright_lights);
+            radiance_cube::<CubeTexel>(&map, n)
+        });
+        let (spec_chain, spec_src) = rest.as_ref().map_or((&chain, &radiance), |(c, r)| (c, r));
         let spec = prefilter::prefilter(
-            &radiance,
-            &chain,
+            spec_src,
+            spec_chain,
             s.specular_mips as usize,
             n,
             s.prefilter_samples,

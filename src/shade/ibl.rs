@@ -25,7 +25,8 @@
 //!
 
 use super::ImageLight;
-use crate::brdf::{BrdfParams, BrdfParams8, MIN_NV, shading_nv};
+use crate::brdf::{self, BrdfParams, BrdfParams8, Geometry, KMode, MIN_NV, Surface8, shading_nv};
+use crate::env::lights::CapLight;
 use crate::env::{EnvMap, Ibl};
 use crate::scene::IblDirection;
 use crate::simd::{F8, V3x8, select, splat};
@@ -39,7 +40,18 @@ impl Ibl {
         let (a, b) = self.dfg8(nv, p.roughness);
         let spec = self.specular8(r, p.roughness);
         let irr = self.irradiance8(n);
-        self.combine8(p, (a, b), spec, irr)
+        let out = self.combine8(p, (a, b), spec, irr);
+        if self.lights().is_empty() {
+            return out;
+        }
+        let add = cap_lights8(self.lights(), p, n, v, self.settings().geometry);
+        let sum = out + add;
+        // No NaN leaves the shader (as in combine8).
+        V3x8::new(
+            select(sum.x.simd_eq(sum.x), sum.x, F8::ZERO),
+            select(sum.y.simd_eq(sum.y), sum.y, F8::ZERO),
+            select(sum.z.simd_eq(sum.z), sum.z, F8::ZERO),
+        )
     }
 
     /// The split sum's last step, shared by every specular estimate of the prepared light
@@ -97,11 +109,16 @@ impl Ibl {
             let out = l * ec + c * e_irr * std::f32::consts::FRAC_1_PI * (1.0 - ec).max(0.0);
             if out.is_nan() { 0.0 } else { out }
         };
-        Vec3::new(
+        let out = Vec3::new(
             chan(p.f0.x, p.diffuse.x, spec.x, irr.x),
             chan(p.f0.y, p.diffuse.y, spec.y, irr.y),
             chan(p.f0.z, p.diffuse.z, spec.z, irr.z),
-        )
+        );
+        if self.lights().is_empty() {
+            return out;
+        }
+        let sum = out + cap_lights(self.lights(), p, n, v, self.settings().geometry);
+        Vec3::select(sum.cmpeq(sum), sum, Vec3::ZERO)
     }
 
     /// [`Self::shade`] in f64 (the oracle of both).
@@ -128,8 +145,100 @@ impl Ibl {
             chan(f0.x, c.x, spec.x, irr.x),
             chan(f0.y, c.y, spec.y, irr.y),
             chan(f0.z, c.z, spec.z, irr.z),
-        )
+        ) + cap_lights_f64(self.lights(), p, n, v, self.settings().geometry)
     }
+}
+
+/// The specular the bright-region lights of [`crate::env::lights`] add (their diffuse
+/// stays in the irradiance, which is built from the whole map): per light, the GGX
+/// specular × n·l at the *representative point* — the direction on the cap closest to the
+/// mirror direction r (Karis 2013, "Real Shading in Unreal Engine 4", sphere lights) — ×
+/// the cap's ∫L dω, × the energy normalisation (α/α′)² with α′ = min(α + ½ sin ρ / cos ρ, 1)
+/// for the cap's angular radius ρ. The BRDF is the image light's (k = α/2 for
+/// Schlick-GGX), zero where n·l ≤ 0: the horizon and the lobe's stretch at grazing view
+/// come from the real n and v, which is what the split sum's round lobe misses.
+pub fn cap_lights(lights: &[CapLight], p: &BrdfParams, n: Vec3, v: Vec3, g: Geometry) -> Vec3 {
+    let spec = BrdfParams {
+        diffuse: Vec3::ZERO,
+        ..*p
+    };
+    let r = n * (2.0 * n.dot(v)) - v;
+    let mut out = Vec3::ZERO;
+    for c in lights {
+        let cd = r.dot(c.dir);
+        let perp = (r - c.dir * cd).normalize_or_zero();
+        let l = if cd >= c.cos_r {
+            r
+        } else {
+            (c.dir * c.cos_r + perp * c.sin_r).normalize_or_zero()
+        };
+        let a2 = (p.alpha + 0.5 * c.sin_r / c.cos_r.max(0.05)).min(1.0);
+        let norm = (p.alpha / a2) * (p.alpha / a2);
+        out += brdf::eval_cos(&spec, n, v, l, g, KMode::Ibl) * c.power * norm;
+    }
+    out
+}
+
+/// [`cap_lights`], 8 lanes.
+pub fn cap_lights8(lights: &[CapLight], p: &BrdfParams8, n: V3x8, v: V3x8, g: Geometry) -> V3x8 {
+    let spec = BrdfParams8 {
+        diffuse: V3x8::zero(),
+        ..*p
+    };
+    let surf = Surface8::image_light(n, v, &spec, g);
+    let r = n * (splat(2.0) * n.dot(v)) - v;
+    let mut out = V3x8::zero();
+    for c in lights {
+        let d = V3x8::splat(c.dir);
+        let cd = r.dot(d);
+        let perp = (r - d * cd).normalize_or_zero();
+        let edge = (d * splat(c.cos_r) + perp * splat(c.sin_r)).normalize_or_zero();
+        let inside = cd.simd_ge(splat(c.cos_r));
+        let l = V3x8::new(
+            select(inside, r.x, edge.x),
+            select(inside, r.y, edge.y),
+            select(inside, r.z, edge.z),
+        );
+        let a2 = (p.alpha + splat(0.5 * c.sin_r / c.cos_r.max(0.05))).min(F8::ONE);
+        let q = p.alpha / a2;
+        let f = brdf::eval_cos8(&spec, &surf, l) * (q * q);
+        out += f.hadamard(V3x8::splat(c.power));
+    }
+    out
+}
+
+/// [`cap_lights`], f64 (the oracle).
+pub fn cap_lights_f64(
+    lights: &[CapLight],
+    p: &BrdfParams,
+    n: DVec3,
+    v: DVec3,
+    g: Geometry,
+) -> DVec3 {
+    let spec = brdf::oracle::Params {
+        f0: p.f0.as_dvec3(),
+        f90: p.f90 as f64,
+        diffuse: DVec3::ZERO,
+        roughness: p.roughness as f64,
+    };
+    let alpha = p.alpha as f64;
+    let r = n * (2.0 * n.dot(v)) - v;
+    let mut out = DVec3::ZERO;
+    for c in lights {
+        let dir = c.dir.as_dvec3();
+        let (cos_r, sin_r) = (c.cos_r as f64, c.sin_r as f64);
+        let cd = r.dot(dir);
+        let perp = (r - dir * cd).normalize_or_zero();
+        let l = if cd >= cos_r {
+            r
+        } else {
+            (dir * cos_r + perp * sin_r).normalize_or_zero()
+        };
+        let a2 = (alpha + 0.5 * sin_r / cos_r.max(0.05)).min(1.0);
+        let norm = (alpha / a2) * (alpha / a2);
+        out += brdf::oracle::eval_cos_g(&spec, n, v, l, g, true) * c.power.as_dvec3() * norm;
+    }
+    out
 }
 
 /// The direction the split sum reads the prefiltered radiance along, for the scene's
