@@ -1237,3 +1237,94 @@ fn cache_bulk_checksum_sees_every_bit_flip() {
     fnv.write(&data);
     assert_ne!(fnv.0, base);
 }
+
+/// `--ibl-lights`: the split sum with the map's bright regions shaded as cap lights — the
+/// 8-lane shader and its scalar twin against the f64 oracle (which runs `cap_lights_f64`),
+/// the extraction's bookkeeping, and the cap light's known answers.
+#[test]
+fn bright_lights_lanes_match_f64_oracle_and_known_answers() {
+    use specula::internals::brdf::{KMode, eval_cos};
+    use specula::internals::env::lights::CapLight;
+    use specula::internals::shade::ibl::{cap_lights, horizon_fraction, horizon_fraction8};
+    let ibl = Ibl::from_env_map(
+        studio().clone(),
+        &IblSettings {
+            bright_lights: 8,
+            ..small()
+        },
+    )
+    .unwrap();
+    // studio has a ring light and a soft box far above its mean: at least two lights.
+    assert!(ibl.lights().len() >= 2, "{:?}", ibl.lights());
+    assert!(ibl.lights().iter().all(|l| l.power.min_element() >= 0.0
+        && (l.dir.length() - 1.0).abs() < 1e-4
+        && (l.cos_r * l.cos_r + l.sin_r * l.sin_r - 1.0).abs() < 1e-4));
+    let mut rng = Pcg::new(33);
+    let mut worst = 0.0f64;
+    for _ in 0..60 {
+        let pairs = nv_pairs(&mut rng, 8);
+        let n8 = lanes8(&pairs.iter().map(|p| p.0).collect::<Vec<_>>());
+        let v8 = lanes8(&pairs.iter().map(|p| p.1).collect::<Vec<_>>());
+        let mats: [BrdfParams; 8] = std::array::from_fn(|_| {
+            let base = Vec3::new(rng.f64() as f32, rng.f64() as f32, rng.f64() as f32);
+            BrdfParams::new(base, rng.f64().round() as f32, rng.f64() as f32, 0.5)
+        });
+        let p8 = BrdfParams8::from_lanes(&mats);
+        let o8 = ibl.shade8(&p8, n8, v8, shading_nv8(n8.dot(v8)));
+        for i in 0..8 {
+            let (n, v) = (pairs[i].0.as_vec3(), pairs[i].1.as_vec3());
+            let want = ibl.shade_f64(&mats[i], n.as_dvec3(), v.as_dvec3());
+            let got = o8.lane(i).as_dvec3();
+            let scalar = ibl.shade(&mats[i], n, v).as_dvec3();
+            worst = worst.max(rel(got, want)).max(rel(scalar, want));
+            // 5e-3 relative: as the split sum's 1e-3 (f32 lookups of a ~50× contrast map),
+            // plus the GGX peak at a representative point in f32, where D ∝ 1/α⁴ at the
+            // peak amplifies the f32 rounding of n·h for smooth lobes (measured worst
+            // printed below; 2.0e-3 when written).
+            assert!(rel(got, want) < 5e-3, "lane {i}: {got} vs {want}");
+            assert!(rel(scalar, want) < 5e-3, "scalar: {scalar} vs {want}");
+            assert!(got.is_finite());
+        }
+    }
+    eprintln!("bright lights: worst relative error lanes/scalar vs f64 {worst:.2e}");
+    // Horizon fraction: whole above, none below, half on the horizon; lanes = scalar.
+    assert_eq!(horizon_fraction(0.5, 0.1), 1.0);
+    assert_eq!(horizon_fraction(-0.5, 0.1), 0.0);
+    assert!((horizon_fraction(0.0, 0.1) - 0.5).abs() < 1e-6);
+    let nd = [-0.2f32, -0.05, 0.0, 0.03, 0.07, 0.1, 0.2, 0.5];
+    let h8 = horizon_fraction8(F8::from(nd), 0.1).to_array();
+    for i in 0..8 {
+        assert!((h8[i] - horizon_fraction(nd[i], 0.1)).abs() < 1e-6);
+    }
+    // A tiny cap well above the horizon is a directional light: the BRDF at its direction
+    // times its power (to the widening (α/(α + κ tan ρ))², under 0.1% at ρ = 0.01°).
+    let p = BrdfParams::new(Vec3::new(0.9, 0.6, 0.3), 1.0, 0.5, 0.5);
+    let (n, v) = (Vec3::Y, Vec3::new(0.6, 0.8, 0.0));
+    let dir = Vec3::new(-0.3, 0.9, 0.3).normalize();
+    let r = 0.01f32.to_radians();
+    let cap = CapLight {
+        dir,
+        power: Vec3::new(2.0, 3.0, 4.0),
+        cos_r: r.cos(),
+        sin_r: r.sin(),
+    };
+    let spec = BrdfParams {
+        diffuse: Vec3::ZERO,
+        ..p
+    };
+    let want = eval_cos(&spec, n, v, dir, Geometry::SchlickGgx, KMode::Ibl) * cap.power;
+    let got = cap_lights(&[cap], &p, n, v, Geometry::SchlickGgx);
+    assert!(
+        rel(got.as_dvec3(), want.as_dvec3()) < 1e-3,
+        "{got} vs {want}"
+    );
+    // Below the horizon it gives nothing.
+    let below = CapLight {
+        dir: Vec3::new(0.0, -0.5, 0.8).normalize(),
+        ..cap
+    };
+    assert_eq!(
+        cap_lights(&[below], &p, n, v, Geometry::SchlickGgx),
+        Vec3::ZERO
+    );
+}

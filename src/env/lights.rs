@@ -28,13 +28,20 @@
 //! direction is the power-weighted mean direction, its radius from the mean resultant
 //! length m of its texels (a uniform cap of half-angle θ has m = (1 + cos θ)/2). Excess
 //! left after K lights stays in the map. A uniform map, or one without texels over the
-//! threshold, gives no light.
+//! threshold, gives no light. The shading of a light: [`crate::shade::ibl::cap_lights`].
+//!
+//! Measured (960×540, rasterizer vs the bench's cached references, visibility off; FLIP
+//! mean; docs/accuracy-grazing.md has the table, the commands and the reference noise):
+//! `textured-studio` 0.1356 → 0.0655 with 8 lights, `spheres-studio` 0.0585 → 0.0505, but
+//! `spheres-esplanade` 0.0471 → 0.0540 and `suzanne-esplanade` 0.0324 → 0.0357, so it is a
+//! knob (`--ibl-lights N`), off by default. Threshold 1× (vs 2× and 5×: 0.0725 and 0.0814
+//! on `textured`) and the 20° cone (10° and 40° within 0.0004) were chosen on `textured`.
 
 use super::{EnvMap, uv_to_dir};
 use glam::{DVec3, Vec3};
 
 /// A texel is bright where its luminance exceeds this multiple of the map's mean.
-pub const THRESHOLD: f64 = 5.0;
+pub const THRESHOLD: f64 = 1.0;
 /// Half-angle of the cone a light gathers excess radiance from, degrees.
 pub const CONE_DEG: f64 = 20.0;
 /// The most lights accepted by the settings.
@@ -174,8 +181,8 @@ mod tests {
             let mut s = DVec3::ZERO;
             for j in 0..h {
                 let th = std::f64::consts::PI * (j as f64 + 0.5) / h as f64;
-                let dw = std::f64::consts::TAU / w as f64 * std::f64::consts::PI / h as f64
-                    * th.sin();
+                let dw =
+                    std::f64::consts::TAU / w as f64 * std::f64::consts::PI / h as f64 * th.sin();
                 for i in 0..w {
                     s += m.texel(i, j).as_dvec3() * dw;
                 }

@@ -172,11 +172,38 @@ pub fn cap_lights(lights: &[CapLight], p: &BrdfParams, n: Vec3, v: Vec3, g: Geom
         } else {
             (c.dir * c.cos_r + perp * c.sin_r).normalize_or_zero()
         };
-        let a2 = (p.alpha + 0.5 * c.sin_r / c.cos_r.max(0.05)).min(1.0);
-        let norm = (p.alpha / a2) * (p.alpha / a2);
+        let a2 = (p.alpha + KAPPA * c.sin_r / c.cos_r.max(0.05)).min(1.0);
+        let norm = (p.alpha / a2) * (p.alpha / a2) * horizon_fraction(n.dot(c.dir), c.sin_r);
         out += brdf::eval_cos(&spec, n, v, l, g, KMode::Ibl) * c.power * norm;
     }
     out
+}
+
+/// The widening of the lobe by a cap light of angular radius ρ: α′ = α + κ tan ρ. Karis'
+/// sphere-light form has κ = ½; fitted against Monte Carlo on `studio` (floor pixels of
+/// `textured`, roughness 0.4, n·v 0.27–0.41, the two extracted lights of radius 3.6° and
+/// 12.4°) the cap part was 25%, 21% and 24% low with κ = ½, 8%, 6% and 9% low with κ = ¼
+/// and 18–25% high with κ = 0.
+pub const KAPPA: f32 = 0.25;
+
+/// The fraction of a cap light above the surface's horizon: the cap as a disc of radius
+/// sin ρ whose centre lies n·d above the horizon's great circle, its cut-off share
+/// ½ + (asin x + x√(1 − x²))/π (x = n·d / sin ρ) approximated by the smoothstep
+/// ½ + x(3 − x²)/4 (within 0.04). A cap wholly above keeps all its power, one wholly below
+/// none; the soft box of `studio` sits on the horizon and is cut in half on a floor.
+#[inline]
+pub fn horizon_fraction(nd: f32, sin_r: f32) -> f32 {
+    let x = (nd / sin_r.max(1e-4)).clamp(-1.0, 1.0);
+    0.5 + 0.25 * x * (3.0 - x * x)
+}
+
+/// [`horizon_fraction`], 8 lanes.
+#[inline(always)]
+pub fn horizon_fraction8(nd: F8, sin_r: f32) -> F8 {
+    let x = (nd * splat(1.0 / sin_r.max(1e-4)))
+        .max(-F8::ONE)
+        .min(F8::ONE);
+    splat(0.5) + splat(0.25) * x * (splat(3.0) - x * x)
 }
 
 /// [`cap_lights`], 8 lanes.
@@ -199,9 +226,10 @@ pub fn cap_lights8(lights: &[CapLight], p: &BrdfParams8, n: V3x8, v: V3x8, g: Ge
             select(inside, r.y, edge.y),
             select(inside, r.z, edge.z),
         );
-        let a2 = (p.alpha + splat(0.5 * c.sin_r / c.cos_r.max(0.05))).min(F8::ONE);
+        let a2 = (p.alpha + splat(KAPPA * c.sin_r / c.cos_r.max(0.05))).min(F8::ONE);
         let q = p.alpha / a2;
-        let f = brdf::eval_cos8(&spec, &surf, l) * (q * q);
+        let w = q * q * horizon_fraction8(n.dot(d), c.sin_r);
+        let f = brdf::eval_cos8(&spec, &surf, l) * w;
         out += f.hadamard(V3x8::splat(c.power));
     }
     out
@@ -234,8 +262,10 @@ pub fn cap_lights_f64(
         } else {
             (dir * cos_r + perp * sin_r).normalize_or_zero()
         };
-        let a2 = (alpha + 0.5 * sin_r / cos_r.max(0.05)).min(1.0);
-        let norm = (alpha / a2) * (alpha / a2);
+        let a2 = (alpha + KAPPA as f64 * sin_r / cos_r.max(0.05)).min(1.0);
+        let x = (n.dot(dir) / sin_r.max(1e-4)).clamp(-1.0, 1.0);
+        let frac = 0.5 + 0.25 * x * (3.0 - x * x);
+        let norm = (alpha / a2) * (alpha / a2) * frac;
         out += brdf::oracle::eval_cos_g(&spec, n, v, l, g, true) * c.power.as_dvec3() * norm;
     }
     out
