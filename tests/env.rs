@@ -78,6 +78,21 @@ fn studio_ibl() -> &'static Ibl {
     I.get_or_init(|| Ibl::from_env_map(studio().clone(), &small()).unwrap())
 }
 
+/// With 8 bright lights taken out of the specular cube (`--ibl-lights 8`).
+fn studio_ibl_lights() -> &'static Ibl {
+    static I: OnceLock<Ibl> = OnceLock::new();
+    I.get_or_init(|| {
+        Ibl::from_env_map(
+            studio().clone(),
+            &IblSettings {
+                bright_lights: 8,
+                ..small()
+            },
+        )
+        .unwrap()
+    })
+}
+
 fn studio_ibl_cube() -> &'static Ibl {
     static I: OnceLock<Ibl> = OnceLock::new();
     I.get_or_init(|| {
@@ -411,7 +426,7 @@ fn cube_sampler_lanes_match_f64_oracle() {
 #[test]
 fn shade_irradiance_dfg_lanes_match_f64_oracle() {
     let mut rng = Pcg::new(12);
-    for ibl in [studio_ibl(), studio_ibl_cube()] {
+    for ibl in [studio_ibl(), studio_ibl_cube(), studio_ibl_lights()] {
         let dirs = test_dirs(&mut rng, 400);
         for c in dirs.chunks_exact(8) {
             let n8 = lanes8(c);
@@ -457,9 +472,15 @@ fn shade_irradiance_dfg_lanes_match_f64_oracle() {
                     .shade(&mats[i], pairs[i].0.as_vec3(), pairs[i].1.as_vec3())
                     .as_dvec3();
                 // 1e-3 relative: f32 reflection vector and n·v feed trilinear lookups whose
-                // texel contrasts reach ~50×; measured worst 2e-4.
-                assert!(rel(got, want) < 1e-3, "lane {i}: {got} vs {want}");
-                assert!(rel(scalar, want) < 1e-3, "scalar: {scalar} vs {want}");
+                // texel contrasts reach ~50×; measured worst 2e-4. With bright lights
+                // (`cap_lights8`/`cap_lights` vs `cap_lights_f64`) 3e-2: a near-mirror lobe
+                // (α = 0.002 at the clamped roughness 0.045) evaluated at a representative
+                // point on a cap's edge depends on the angle from r to the edge at the
+                // scale of α, which f32 gets to ~1e-6 rad (the edge direction comes from
+                // r − d·(r·d)); measured worst 1.3e-2 (roughness 0.045, dielectric).
+                let tol = if ibl.lights().is_empty() { 1e-3 } else { 3e-2 };
+                assert!(rel(got, want) < tol, "lane {i}: {got} vs {want}");
+                assert!(rel(scalar, want) < tol, "scalar: {scalar} vs {want}");
                 assert!(got.is_finite());
             }
         }
@@ -1239,54 +1260,19 @@ fn cache_bulk_checksum_sees_every_bit_flip() {
 }
 
 /// `--ibl-lights`: the split sum with the map's bright regions shaded as cap lights — the
-/// 8-lane shader and its scalar twin against the f64 oracle (which runs `cap_lights_f64`),
-/// the extraction's bookkeeping, and the cap light's known answers.
+/// extraction's bookkeeping and the cap light's known answers.
 #[test]
-fn bright_lights_lanes_match_f64_oracle_and_known_answers() {
+fn bright_lights_extraction_and_known_answers() {
     use specula::internals::brdf::{KMode, eval_cos};
     use specula::internals::env::lights::CapLight;
     use specula::internals::shade::ibl::{cap_lights, horizon_fraction, horizon_fraction8};
-    let ibl = Ibl::from_env_map(
-        studio().clone(),
-        &IblSettings {
-            bright_lights: 8,
-            ..small()
-        },
-    )
-    .unwrap();
+    let ibl = studio_ibl_lights();
+    // (Its lanes against the oracle: `shade_irradiance_dfg_lanes_match_f64_oracle`.)
     // studio has a ring light and a soft box far above its mean: at least two lights.
     assert!(ibl.lights().len() >= 2, "{:?}", ibl.lights());
     assert!(ibl.lights().iter().all(|l| l.power.min_element() >= 0.0
         && (l.dir.length() - 1.0).abs() < 1e-4
         && (l.cos_r * l.cos_r + l.sin_r * l.sin_r - 1.0).abs() < 1e-4));
-    let mut rng = Pcg::new(33);
-    let mut worst = 0.0f64;
-    for _ in 0..60 {
-        let pairs = nv_pairs(&mut rng, 8);
-        let n8 = lanes8(&pairs.iter().map(|p| p.0).collect::<Vec<_>>());
-        let v8 = lanes8(&pairs.iter().map(|p| p.1).collect::<Vec<_>>());
-        let mats: [BrdfParams; 8] = std::array::from_fn(|_| {
-            let base = Vec3::new(rng.f64() as f32, rng.f64() as f32, rng.f64() as f32);
-            BrdfParams::new(base, rng.f64().round() as f32, rng.f64() as f32, 0.5)
-        });
-        let p8 = BrdfParams8::from_lanes(&mats);
-        let o8 = ibl.shade8(&p8, n8, v8, shading_nv8(n8.dot(v8)));
-        for i in 0..8 {
-            let (n, v) = (pairs[i].0.as_vec3(), pairs[i].1.as_vec3());
-            let want = ibl.shade_f64(&mats[i], n.as_dvec3(), v.as_dvec3());
-            let got = o8.lane(i).as_dvec3();
-            let scalar = ibl.shade(&mats[i], n, v).as_dvec3();
-            worst = worst.max(rel(got, want)).max(rel(scalar, want));
-            // 5e-3 relative: as the split sum's 1e-3 (f32 lookups of a ~50× contrast map),
-            // plus the GGX peak at a representative point in f32, where D ∝ 1/α⁴ at the
-            // peak amplifies the f32 rounding of n·h for smooth lobes (measured worst
-            // printed below; 2.0e-3 when written).
-            assert!(rel(got, want) < 5e-3, "lane {i}: {got} vs {want}");
-            assert!(rel(scalar, want) < 5e-3, "scalar: {scalar} vs {want}");
-            assert!(got.is_finite());
-        }
-    }
-    eprintln!("bright lights: worst relative error lanes/scalar vs f64 {worst:.2e}");
     // Horizon fraction: whole above, none below, half on the horizon; lanes = scalar.
     assert_eq!(horizon_fraction(0.5, 0.1), 1.0);
     assert_eq!(horizon_fraction(-0.5, 0.1), 0.0);
