@@ -651,6 +651,13 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         return Err(Error::invalid("--exposure must be finite"));
     }
     if a.backend == Backend::Wgpu {
+        if prepared.settings.bright_lights > 0 {
+            // src/gpu/pbr.wgsl has no cap lights: it reads the specular cube they were
+            // taken out of (docs/accuracy-grazing.md).
+            warn(
+                "--ibl-lights: the wgpu backend does not shade the extracted lights, so their                  specular is missing (--backend cpu shades them)",
+            );
+        }
         if scene.has_transmission() {
             warn(
                 "transmissive materials (KHR_materials_transmission, or a TOML `transmission`) \
