@@ -655,7 +655,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
             // src/gpu/pbr.wgsl has no cap lights: it reads the specular cube they were
             // taken out of (docs/accuracy-grazing.md).
             warn(
-                "--ibl-lights: the wgpu backend does not shade the extracted lights, so their                  specular is missing (--backend cpu shades them)",
+                "--ibl-lights: the wgpu backend does not shade the extracted lights, so their specular is missing (--backend cpu shades them)",
             );
         }
         if scene.has_transmission() {
