@@ -12,6 +12,9 @@
 //! specular = prefiltered(d, lod = roughness·(N−1)) · E · comp,  d = dominant(r) or r
 //!            ([`IblDirection`], `--ibl-direction`)
 //! diffuse  = c_diff · irradiance(n)/π · (1 − E·comp)
+//! + Σ_k cap_light_k                        only with `--ibl-lights N` ([`cap_lights8`]):
+//!            the map's brightest regions, taken out of the prefiltered cube
+//!            (`crate::env::lights`), as specular from cap lights with the exact BRDF
 //! ```
 //! The diffuse weight: the BRDF weights Lambert by (1 − F(l·h)) per light direction; under
 //! image light we weight it by 1 − (the specular lobe's total directional albedo), i.e.
