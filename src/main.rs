@@ -259,6 +259,10 @@ struct IblArgs {
     /// Multiple-scattering energy compensation.
     #[arg(long, value_enum)]
     ibl_multiscatter: Option<OnOff>,
+    /// The map's N brightest regions shaded as area lights with the exact BRDF instead of
+    /// through the prefiltered cube (0 = off; docs/accuracy-grazing.md)
+    #[arg(long)]
+    ibl_lights: Option<u32>,
 }
 
 impl IblArgs {
@@ -278,6 +282,9 @@ impl IblArgs {
         }
         if let Some(v) = self.ibl_multiscatter {
             s.multiscatter = v.is_on();
+        }
+        if let Some(v) = self.ibl_lights {
+            s.bright_lights = v;
         }
         s
     }
@@ -644,6 +651,13 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         return Err(Error::invalid("--exposure must be finite"));
     }
     if a.backend == Backend::Wgpu {
+        if prepared.settings.bright_lights > 0 {
+            // src/gpu/pbr.wgsl has no cap lights: it reads the specular cube they were
+            // taken out of (docs/accuracy-grazing.md).
+            warn(
+                "--ibl-lights: the wgpu backend does not shade the extracted lights, so their specular is missing (--backend cpu shades them)",
+            );
+        }
         if scene.has_transmission() {
             warn(
                 "transmissive materials (KHR_materials_transmission, or a TOML `transmission`) \

@@ -78,6 +78,21 @@ fn studio_ibl() -> &'static Ibl {
     I.get_or_init(|| Ibl::from_env_map(studio().clone(), &small()).unwrap())
 }
 
+/// With 8 bright lights taken out of the specular cube (`--ibl-lights 8`).
+fn studio_ibl_lights() -> &'static Ibl {
+    static I: OnceLock<Ibl> = OnceLock::new();
+    I.get_or_init(|| {
+        Ibl::from_env_map(
+            studio().clone(),
+            &IblSettings {
+                bright_lights: 8,
+                ..small()
+            },
+        )
+        .unwrap()
+    })
+}
+
 fn studio_ibl_cube() -> &'static Ibl {
     static I: OnceLock<Ibl> = OnceLock::new();
     I.get_or_init(|| {
@@ -411,7 +426,7 @@ fn cube_sampler_lanes_match_f64_oracle() {
 #[test]
 fn shade_irradiance_dfg_lanes_match_f64_oracle() {
     let mut rng = Pcg::new(12);
-    for ibl in [studio_ibl(), studio_ibl_cube()] {
+    for ibl in [studio_ibl(), studio_ibl_cube(), studio_ibl_lights()] {
         let dirs = test_dirs(&mut rng, 400);
         for c in dirs.chunks_exact(8) {
             let n8 = lanes8(c);
@@ -457,9 +472,15 @@ fn shade_irradiance_dfg_lanes_match_f64_oracle() {
                     .shade(&mats[i], pairs[i].0.as_vec3(), pairs[i].1.as_vec3())
                     .as_dvec3();
                 // 1e-3 relative: f32 reflection vector and n·v feed trilinear lookups whose
-                // texel contrasts reach ~50×; measured worst 2e-4.
-                assert!(rel(got, want) < 1e-3, "lane {i}: {got} vs {want}");
-                assert!(rel(scalar, want) < 1e-3, "scalar: {scalar} vs {want}");
+                // texel contrasts reach ~50×; measured worst 2e-4. With bright lights
+                // (`cap_lights8`/`cap_lights` vs `cap_lights_f64`) 3e-2: a near-mirror lobe
+                // (α = 0.002 at the clamped roughness 0.045) evaluated at a representative
+                // point on a cap's edge depends on the angle from r to the edge at the
+                // scale of α, which f32 gets to ~1e-6 rad (the edge direction comes from
+                // r − d·(r·d)); measured worst 1.3e-2 (roughness 0.045, dielectric).
+                let tol = if ibl.lights().is_empty() { 1e-3 } else { 3e-2 };
+                assert!(rel(got, want) < tol, "lane {i}: {got} vs {want}");
+                assert!(rel(scalar, want) < tol, "scalar: {scalar} vs {want}");
                 assert!(got.is_finite());
             }
         }
@@ -1275,4 +1296,60 @@ fn cache_bulk_checksum_sees_every_bit_flip() {
     let mut fnv = cache::Fnv::default();
     fnv.write(&data);
     assert_ne!(fnv.0, base);
+}
+
+/// `--ibl-lights`: the split sum with the map's bright regions shaded as cap lights — the
+/// extraction's bookkeeping and the cap light's known answers.
+#[test]
+fn bright_lights_extraction_and_known_answers() {
+    use specula::internals::brdf::{KMode, eval_cos};
+    use specula::internals::env::lights::CapLight;
+    use specula::internals::shade::ibl::{cap_lights, horizon_fraction, horizon_fraction8};
+    let ibl = studio_ibl_lights();
+    // (Its lanes against the oracle: `shade_irradiance_dfg_lanes_match_f64_oracle`.)
+    // studio has a ring light and a soft box far above its mean: at least two lights.
+    assert!(ibl.lights().len() >= 2, "{:?}", ibl.lights());
+    assert!(ibl.lights().iter().all(|l| l.power.min_element() >= 0.0
+        && (l.dir.length() - 1.0).abs() < 1e-4
+        && (l.cos_r * l.cos_r + l.sin_r * l.sin_r - 1.0).abs() < 1e-4));
+    // Horizon fraction: whole above, none below, half on the horizon; lanes = scalar.
+    assert_eq!(horizon_fraction(0.5, 0.1), 1.0);
+    assert_eq!(horizon_fraction(-0.5, 0.1), 0.0);
+    assert!((horizon_fraction(0.0, 0.1) - 0.5).abs() < 1e-6);
+    let nd = [-0.2f32, -0.05, 0.0, 0.03, 0.07, 0.1, 0.2, 0.5];
+    let h8 = horizon_fraction8(F8::from(nd), 0.1).to_array();
+    for i in 0..8 {
+        assert!((h8[i] - horizon_fraction(nd[i], 0.1)).abs() < 1e-6);
+    }
+    // A tiny cap well above the horizon is a directional light: the BRDF at its direction
+    // times its power (to the widening (α/(α + κ tan ρ))², under 0.1% at ρ = 0.01°).
+    let p = BrdfParams::new(Vec3::new(0.9, 0.6, 0.3), 1.0, 0.5, 0.5);
+    let (n, v) = (Vec3::Y, Vec3::new(0.6, 0.8, 0.0));
+    let dir = Vec3::new(-0.3, 0.9, 0.3).normalize();
+    let r = 0.01f32.to_radians();
+    let cap = CapLight {
+        dir,
+        power: Vec3::new(2.0, 3.0, 4.0),
+        cos_r: r.cos(),
+        sin_r: r.sin(),
+    };
+    let spec = BrdfParams {
+        diffuse: Vec3::ZERO,
+        ..p
+    };
+    let want = eval_cos(&spec, n, v, dir, Geometry::SchlickGgx, KMode::Ibl) * cap.power;
+    let got = cap_lights(&[cap], &p, n, v, Geometry::SchlickGgx);
+    assert!(
+        rel(got.as_dvec3(), want.as_dvec3()) < 1e-3,
+        "{got} vs {want}"
+    );
+    // Below the horizon it gives nothing.
+    let below = CapLight {
+        dir: Vec3::new(0.0, -0.5, 0.8).normalize(),
+        ..cap
+    };
+    assert_eq!(
+        cap_lights(&[below], &p, n, v, Geometry::SchlickGgx),
+        Vec3::ZERO
+    );
 }
