@@ -20,6 +20,7 @@ fn tiny() -> Config {
             diffuse: vec![],
             multiscatter: vec![],
             ibl_direction: vec![],
+            ibl_lights: vec![],
             ssaa: vec![1, 2],
             msaa: vec![4],
             ibl_mc_samples: vec![],

@@ -93,6 +93,8 @@ pub struct Knobs {
     pub multiscatter: Vec<bool>,
     /// The split sum's lookup direction (`--ibl-direction`).
     pub ibl_direction: Vec<crate::scene::IblDirection>,
+    /// The map's brightest regions shaded as cap lights (`--ibl-lights N`).
+    pub ibl_lights: Vec<u32>,
     pub ssaa: Vec<u32>,
     /// Multisampling (`--msaa N`).
     pub msaa: Vec<u32>,
@@ -184,6 +186,7 @@ impl Config {
                 diffuse: vec![DiffuseMode::Sh9, DiffuseMode::Cubemap],
                 multiscatter: vec![false, true],
                 ibl_direction: crate::scene::IblDirection::ALL.to_vec(),
+                ibl_lights: vec![2],
                 ssaa: vec![1, 2],
                 msaa: vec![4],
                 ibl_mc_samples: vec![16, 64],
@@ -226,6 +229,7 @@ impl Config {
                 diffuse: vec![DiffuseMode::Sh9, DiffuseMode::Cubemap],
                 multiscatter: vec![false, true],
                 ibl_direction: crate::scene::IblDirection::ALL.to_vec(),
+                ibl_lights: vec![2, 8],
                 ssaa: vec![1, 2, 3],
                 msaa: vec![4, 8],
                 ibl_mc_samples: vec![16, 64, 256],

@@ -267,6 +267,13 @@ fn settings_for(config: &Config, has_ibl: bool) -> Vec<Setting> {
             };
             add("ibl_direction", dir.name().into(), ibl, o);
         }
+        for &n in &k.ibl_lights {
+            let ibl = IblSettings {
+                bright_lights: n,
+                ..d.clone()
+            };
+            add("ibl_lights", n.to_string(), ibl, o);
+        }
     }
     for &s in &k.ssaa {
         add(
