@@ -37,7 +37,7 @@
 //! knob (`--ibl-lights N`), off by default. Threshold 1× (vs 2× and 5×: 0.0725 and 0.0814
 //! on `textured`) and the 20° cone (10° and 40° within 0.0004) were chosen on `textured`.
 
-use super::{EnvMap, uv_to_dir};
+use super::{EnvMap, luminance_f64 as luminance, uv_to_dir};
 use glam::{DVec3, Vec3};
 
 /// A texel is bright where its luminance exceeds this multiple of the map's mean.
@@ -58,10 +58,6 @@ pub struct CapLight {
     /// cos and sin of the cap's angular radius.
     pub cos_r: f32,
     pub sin_r: f32,
-}
-
-fn luminance(c: DVec3) -> f64 {
-    c.dot(DVec3::new(0.2126, 0.7152, 0.0722))
 }
 
 /// Split `env` into (the map without its `count` brightest regions, those regions as

@@ -55,6 +55,12 @@ pub struct EnvMap {
     pub rotation_y: f32,
 }
 
+/// Rec. 709 luminance of linear RGB in f64: the measure by which the map's bright regions
+/// are found ([`lights::extract`], `shade::occlusion`).
+pub fn luminance_f64(c: glam::DVec3) -> f64 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}
+
 /// Map direction (unit) → (u, v) in [0, 1]², in the map's own frame.
 #[inline]
 pub fn dir_to_uv(d: Vec3) -> (f32, f32) {

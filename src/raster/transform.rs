@@ -51,17 +51,21 @@ impl Drop for Vertices {
     }
 }
 
+/// A clip and a normal buffer from [`POOL`] (stale contents), or two empty ones.
+fn pooled() -> (Vec<Vec4>, Vec<Vec3>) {
+    POOL.lock()
+        .ok()
+        .and_then(|mut p| p.pop())
+        .unwrap_or_default()
+}
+
 /// Transform one mesh's vertices.
 pub fn transform_mesh(mesh: &Mesh, view_proj: Mat4) -> Vertices {
     let model = mesh.transform;
     let mvp = view_proj * model;
     let nm = mesh.normal_matrix();
     let n = mesh.positions.len();
-    let (mut clip, mut normal) = POOL
-        .lock()
-        .ok()
-        .and_then(|mut p| p.pop())
-        .unwrap_or_default();
+    let (mut clip, mut normal) = pooled();
     // Every slot is overwritten below: the resize only fills a grown tail.
     clip.resize(n, Vec4::ZERO);
     normal.resize(n, Vec3::ZERO);
@@ -98,11 +102,7 @@ pub fn transform_mesh(mesh: &Mesh, view_proj: Mat4) -> Vertices {
 pub fn transform_clip(mesh: &Mesh, view_proj: Mat4) -> Vertices {
     let mvp = view_proj * mesh.transform;
     let n = mesh.positions.len();
-    let (mut clip, mut normal) = POOL
-        .lock()
-        .ok()
-        .and_then(|mut p| p.pop())
-        .unwrap_or_default();
+    let (mut clip, mut normal) = pooled();
     clip.resize(n, Vec4::ZERO);
     normal.clear();
     clip.par_chunks_mut(CHUNK)

@@ -53,7 +53,7 @@
 //! horizon); a remainder lobe under [`REST_MIN_FRACTION`] of the power is not drawn.
 
 use crate::brdf::{BrdfParams, BrdfParams8, Geometry, KMode, Surface8, eval_cos, eval_cos8};
-use crate::env::EnvMap;
+use crate::env::{EnvMap, luminance_f64 as luminance};
 use crate::scene::{Light, LightKind, Scene};
 use crate::shadow::Shadows;
 use crate::simd::{F8, V3x8, splat};
@@ -98,10 +98,6 @@ pub enum Region {
     /// The rest of the lower hemisphere: its map is drawn with every mesh casting, so the
     /// floor a model stands on hides it from below.
     Ground,
-}
-
-fn luminance(c: DVec3) -> f64 {
-    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
 }
 
 /// A map cell: RGB power Σ L·dω, solid angle, luminance-weighted direction, centre
