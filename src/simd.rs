@@ -755,6 +755,19 @@ pub fn to_u32_lanes(v: F8) -> [u32; 8] {
     v.trunc_int().max(I8::ZERO).to_array().map(|i| i as u32)
 }
 
+/// Lane-wise minimum with `f32::min`'s NaN rule: a NaN operand is ignored (the other one
+/// is returned; NaN only when both are).
+#[inline(always)]
+pub fn min_num8(a: F8, b: F8) -> F8 {
+    select(a.simd_ne(a), b, select(b.simd_ne(b), a, a.min(b)))
+}
+
+/// Lane-wise maximum with `f32::max`'s NaN rule (see [`min_num8`]).
+#[inline(always)]
+pub fn max_num8(a: F8, b: F8) -> F8 {
+    select(a.simd_ne(a), b, select(b.simd_ne(b), a, a.max(b)))
+}
+
 /// Replace NaN lanes by `fallback`.
 #[inline(always)]
 pub fn nan_to8(v: F8, fallback: F8) -> F8 {
@@ -883,6 +896,33 @@ impl Mul<F8> for V3x8 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn min_max_num_lanes_match_f32_min_max() {
+        let vals = [
+            0.0,
+            -0.0,
+            1.5,
+            -2.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            3.0,
+        ];
+        for &a in &vals {
+            let a8 = splat(a);
+            let b8 = F8::from(vals);
+            let (mn, mx) = (lanes(min_num8(a8, b8)), lanes(max_num8(a8, b8)));
+            for (i, &b) in vals.iter().enumerate() {
+                for (got, want) in [(mn[i], a.min(b)), (mx[i], a.max(b))] {
+                    assert!(
+                        got == want || (got.is_nan() && want.is_nan()),
+                        "{a} {b}: {got} vs {want}"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn masks_round_trip() {

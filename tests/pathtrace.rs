@@ -448,6 +448,108 @@ fn bvh_pathtrace_matches_brute_force_on_a_triangle_soup() {
     assert!(near_edge <= 3, "{near_edge} disagreements on edges");
 }
 
+/// The 8-ray traversal (`Bvh::intersect8_from`, the path tracer's camera rays) gives each
+/// lane exactly the hit the one-ray traversal gives: same distance and barycentrics bit for
+/// bit, the same triangle unless two hits lie at exactly the same distance. Rays include
+/// the ones where the box test meets 0·∞ (a direction component exactly 0 with the origin
+/// on a box plane), lanes past `n`, zero and NaN directions and per-lane `t_min`.
+#[test]
+fn bvh_pathtrace_eight_ray_traversal_equals_one_ray() {
+    let mut r = Rng::new(7, 3);
+    // Axis-aligned quads on an integer grid (box planes at exact values) and a random soup.
+    let mut tris: Vec<[Vec3; 3]> = Vec::new();
+    for i in -3..=3 {
+        for j in -3..=3 {
+            let (x, y) = (i as f32, j as f32);
+            let z = ((i + j) % 3) as f32;
+            tris.push([
+                Vec3::new(x, y, z),
+                Vec3::new(x + 1.0, y, z),
+                Vec3::new(x, y + 1.0, z),
+            ]);
+            tris.push([
+                Vec3::new(x + 1.0, y, z),
+                Vec3::new(x + 1.0, y + 1.0, z),
+                Vec3::new(x, y + 1.0, z),
+            ]);
+        }
+    }
+    let v3 = |r: &mut Rng| Vec3::new(r.next_f32(), r.next_f32(), r.next_f32());
+    for _ in 0..2000 {
+        let c = v3(&mut r) * 8.0 - 4.0;
+        tris.push([
+            c,
+            c + (v3(&mut r) - 0.5) * 0.5,
+            c + (v3(&mut r) - 0.5) * 0.5,
+        ]);
+    }
+    let bvh = Bvh::build(&tris);
+    let origins = [
+        Vec3::new(0.0, 0.0, 9.0),
+        Vec3::new(1.0, -2.0, 0.0),
+        Vec3::new(0.3, 0.2, -7.5),
+    ];
+    let (mut lanes, mut hits, mut exact_axis) = (0, 0, 0);
+    for (oi, &o) in origins.iter().enumerate() {
+        for round in 0..150 {
+            // Aimed into the scene: most lanes hit something.
+            let base = ((v3(&mut r) * 6.0 - 3.0) - o).normalize();
+            let dirs: [Vec3; 8] = std::array::from_fn(|i| {
+                let mut d = (base + (v3(&mut r) - 0.5) * 0.2 * (round % 3) as f32).normalize();
+                // Exactly axis-parallel components (∞ inverse) in some lanes.
+                if (round + i) % 5 == 0 {
+                    d.x = 0.0;
+                }
+                if (round + i) % 7 == 0 {
+                    d.y = 0.0;
+                }
+                match (round + i) % 41 {
+                    0 => Vec3::ZERO,
+                    1 => Vec3::new(f32::NAN, 0.0, 1.0),
+                    _ => d,
+                }
+            });
+            let t_min: [f32; 8] = std::array::from_fn(|i| (i % 3) as f32 * 0.5);
+            let n = if round % 4 == 0 { 5 } else { 8 };
+            let got = bvh.intersect8_from(o, &dirs, &t_min, n, |p, _, _| p % 11 != 3 || oi == 0);
+            for i in 0..8 {
+                let want = if i < n {
+                    bvh.intersect_with(o, dirs[i], t_min[i], f32::INFINITY, |p, _, _| {
+                        p % 11 != 3 || oi == 0
+                    })
+                } else {
+                    None
+                };
+                lanes += 1;
+                exact_axis += usize::from(dirs[i].x == 0.0 || dirs[i].y == 0.0);
+                match (got[i], want) {
+                    (Some(g), Some(w)) => {
+                        hits += 1;
+                        assert_eq!(g.t.to_bits(), w.t.to_bits(), "lane {i}: {g:?} vs {w:?}");
+                        if g.prim != w.prim {
+                            assert_eq!(g.t, w.t);
+                        } else {
+                            assert_eq!(
+                                (g.b1.to_bits(), g.b2.to_bits()),
+                                (w.b1.to_bits(), w.b2.to_bits())
+                            );
+                        }
+                    }
+                    (g, w) => assert_eq!(g, w, "lane {i} of round {round}, origin {o}"),
+                }
+            }
+        }
+    }
+    assert!(
+        hits > lanes / 3,
+        "the rays should mostly hit ({hits} of {lanes})"
+    );
+    assert!(
+        exact_axis > 300,
+        "axis-parallel rays must be exercised ({exact_axis})"
+    );
+}
+
 #[test]
 fn bvh_pathtrace_is_watertight_from_inside_a_closed_mesh() {
     let m = uv_sphere(1.0, 64, 32);

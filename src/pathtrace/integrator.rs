@@ -31,7 +31,7 @@
 //! The shading normal is the barycentric interpolation of the vertex normals, normalised,
 //! as in the rasterizer; v = −ray direction. Back faces are not culled.
 
-use super::bvh::Bvh;
+use super::bvh::{Bvh, Hit};
 use super::rng::Rng;
 use crate::brdf::lights;
 use crate::brdf::sampling::{BrdfLobes, Onb, pdf_brdf, sample_brdf};
@@ -191,7 +191,7 @@ impl<'a> Prepared<'a> {
     /// One sample of the radiance arriving at the eye along unit direction `dir`.
     pub fn radiance(&self, dir: Vec3, rng: &mut Rng) -> Vec3 {
         // The rasterizer clips at the near plane (view depth = near): start there.
-        let t_min = self.near / dir.dot(self.forward).max(1e-6);
+        let t_min = self.t_near(dir);
         self.radiance_past(dir, t_min, rng, 0)
     }
 
@@ -205,12 +205,41 @@ impl<'a> Prepared<'a> {
     /// and environment rays see blended surfaces as opaque, as the rasterizer's shadow maps
     /// do.
     fn radiance_past(&self, dir: Vec3, t_min: f32, rng: &mut Rng, layer: u32) -> Vec3 {
-        let Some(hit) =
-            self.bvh
-                .intersect_with(self.eye, dir, t_min, f32::INFINITY, |p, b1, b2| {
-                    self.covers(p, b1, b2)
-                })
-        else {
+        let hit = self
+            .bvh
+            .intersect_with(self.eye, dir, t_min, f32::INFINITY, |p, b1, b2| {
+                self.covers(p, b1, b2)
+            });
+        self.radiance_hit(dir, hit, rng, layer)
+    }
+
+    /// The camera's near distance along unit direction `dir` (where [`Self::radiance`]
+    /// starts its ray).
+    pub fn t_near(&self, dir: Vec3) -> f32 {
+        self.near / dir.dot(self.forward).max(1e-6)
+    }
+
+    /// The first hits of up to 8 camera rays (lanes `0..n` of `dirs`, unit directions) in
+    /// one 8-ray traversal ([`Bvh::intersect8_from`]): lane i is what [`Self::radiance`]
+    /// finds first along `dirs[i]`, except where two triangles are hit at exactly the same
+    /// distance (see `intersect8_from`). [`Self::radiance_from`] shades each.
+    pub fn first_hits8(&self, dirs: &[Vec3; 8], n: usize) -> [Option<Hit>; 8] {
+        let t_min: [f32; 8] = std::array::from_fn(|i| self.t_near(dirs[i]));
+        self.bvh
+            .intersect8_from(self.eye, dirs, &t_min, n, |p, b1, b2| {
+                self.covers(p, b1, b2)
+            })
+    }
+
+    /// [`Self::radiance`] along `dir` given its first hit (from [`Self::first_hits8`]):
+    /// the same shading, drawing the same random numbers from `rng`.
+    pub fn radiance_from(&self, dir: Vec3, hit: Option<Hit>, rng: &mut Rng) -> Vec3 {
+        self.radiance_hit(dir, hit, rng, 0)
+    }
+
+    /// The rest of [`Self::radiance_past`] once the ray's first accepted hit is known.
+    fn radiance_hit(&self, dir: Vec3, hit: Option<Hit>, rng: &mut Rng, layer: u32) -> Vec3 {
+        let Some(hit) = hit else {
             return if self.background {
                 self.env.radiance(dir)
             } else {

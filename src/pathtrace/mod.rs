@@ -250,45 +250,62 @@ impl Pass<'_, '_> {
         let (w, h) = (self.s.width as usize, self.s.height as usize);
         let aspect = w as f32 / h as f32;
         let strata = (n as f64).sqrt().floor() as u32;
+        let rays = self.scene.camera.rays(aspect);
         pixels.par_chunks_mut(w).enumerate().for_each(|(py, row)| {
             let mut bad = 0u64;
-            for (px, pix) in row.iter_mut().enumerate() {
-                let rng = &mut pix.rng;
+            // Eight neighbouring pixels at a time: sample k of each is traced in one 8-ray
+            // traversal, and each pixel still draws from its own generator in its own order
+            // (jitter, then the shading's numbers, sample after sample), so the image is the
+            // one pixel-by-pixel tracing gives (`Prepared::first_hits8`).
+            for (c, group) in row.chunks_mut(8).enumerate() {
+                let m = group.len();
                 for _ in 0..passes {
-                    let mut st = Stats::default();
+                    let mut st = [Stats::default(); 8];
                     for k in 0..n {
-                        let j = if self.s.pixel_centres {
-                            Vec2::splat(0.5)
-                        } else if k < strata * strata {
-                            let (sx, sy) = ((k % strata) as f32, (k / strata) as f32);
-                            (Vec2::new(sx, sy) + rng.next_2d()) / strata as f32
-                        } else {
-                            rng.next_2d()
-                        };
-                        let ndc_x = 2.0 * (px as f32 + j.x) / w as f32 - 1.0;
-                        let ndc_y = 1.0 - 2.0 * (py as f32 + j.y) / h as f32;
-                        let dir = self.scene.camera.ray_dir(aspect, ndc_x, ndc_y);
-                        let mut l = self.prepared.radiance(dir, rng);
-                        if !(l.is_finite() && l.min_element() >= 0.0) {
-                            bad += 1;
-                            l = Vec3::ZERO;
+                        let mut dirs = [Vec3::Z; 8];
+                        for (i, pix) in group.iter_mut().enumerate() {
+                            let rng = &mut pix.rng;
+                            let j = if self.s.pixel_centres {
+                                Vec2::splat(0.5)
+                            } else if k < strata * strata {
+                                let (sx, sy) = ((k % strata) as f32, (k / strata) as f32);
+                                (Vec2::new(sx, sy) + rng.next_2d()) / strata as f32
+                            } else {
+                                rng.next_2d()
+                            };
+                            let px = c * 8 + i;
+                            let ndc_x = 2.0 * (px as f32 + j.x) / w as f32 - 1.0;
+                            let ndc_y = 1.0 - 2.0 * (py as f32 + j.y) / h as f32;
+                            dirs[i] = rays.dir(ndc_x, ndc_y);
                         }
-                        let ld = l.as_dvec3();
-                        let y = luminance(l) as f64;
-                        st.sum += ld;
-                        st.sum2 += ld * ld;
-                        st.lum += y;
-                        st.lum2 += y * y;
+                        let hits = self.prepared.first_hits8(&dirs, m);
+                        for (i, (s, pix)) in st.iter_mut().zip(group.iter_mut()).enumerate() {
+                            let l = self.prepared.radiance_from(dirs[i], hits[i], &mut pix.rng);
+                            let l = if l.is_finite() && l.min_element() >= 0.0 {
+                                l
+                            } else {
+                                bad += 1;
+                                Vec3::ZERO
+                            };
+                            let ld = l.as_dvec3();
+                            let y = luminance(l) as f64;
+                            s.sum += ld;
+                            s.sum2 += ld * ld;
+                            s.lum += y;
+                            s.lum2 += y * y;
+                        }
                     }
-                    if batch {
-                        let m = st.sum / n as f64;
-                        let ml = st.lum / n as f64;
-                        pix.acc.sum += m;
-                        pix.acc.sum2 += m * m;
-                        pix.acc.lum += ml;
-                        pix.acc.lum2 += ml * ml;
-                    } else {
-                        pix.acc = st;
+                    for (pix, st) in group.iter_mut().zip(&st) {
+                        if batch {
+                            let m = st.sum / n as f64;
+                            let ml = st.lum / n as f64;
+                            pix.acc.sum += m;
+                            pix.acc.sum2 += m * m;
+                            pix.acc.lum += ml;
+                            pix.acc.lum2 += ml * ml;
+                        } else {
+                            pix.acc = *st;
+                        }
                     }
                 }
             }

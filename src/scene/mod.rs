@@ -107,9 +107,35 @@ impl Camera {
     /// World-space direction (normalised) through NDC point (x, y), each in [−1, 1]
     /// (y up).
     pub fn ray_dir(&self, aspect: f32, ndc_x: f32, ndc_y: f32) -> Vec3 {
+        self.rays(aspect).dir(ndc_x, ndc_y)
+    }
+
+    /// [`Self::ray_dir`] with the basis and the field of view's tangent computed once (for
+    /// the path tracer, which asks for millions of directions): the same arithmetic, so
+    /// the same directions bit for bit.
+    pub fn rays(&self, aspect: f32) -> CameraRays {
         let (r, u, b) = self.basis();
         let t = (self.fov_y.to_radians() * 0.5).tan();
-        (r * (ndc_x * t * aspect) + u * (ndc_y * t) - b).normalize()
+        CameraRays { r, u, b, t, aspect }
+    }
+}
+
+/// A camera's ray directions through NDC points ([`Camera::rays`]).
+#[derive(Clone, Copy, Debug)]
+pub struct CameraRays {
+    r: Vec3,
+    u: Vec3,
+    b: Vec3,
+    t: f32,
+    aspect: f32,
+}
+
+impl CameraRays {
+    /// World-space direction (normalised) through NDC point (x, y), as [`Camera::ray_dir`].
+    #[inline]
+    pub fn dir(&self, ndc_x: f32, ndc_y: f32) -> Vec3 {
+        let t = self.t;
+        (self.r * (ndc_x * t * self.aspect) + self.u * (ndc_y * t) - self.b).normalize()
     }
 }
 
