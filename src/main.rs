@@ -658,24 +658,28 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
                 "--ibl-lights: the wgpu backend does not shade the extracted lights, so their specular is missing (--backend cpu shades them)",
             );
         }
-        if scene.has_transmission() {
-            warn(
-                "transmissive materials (KHR_materials_transmission, or a TOML `transmission`) \
-                 are drawn opaque by the wgpu backend (--backend cpu shows what is behind them)",
-            );
+        // What the WGSL renderer does not draw, named per material (docs/materials.md).
+        if let Some(names) = scene.drawn_materials_where(|m| m.transmission > 0.0) {
+            warn(format!(
+                "material {names}: transmission (KHR_materials_transmission, or a TOML \
+                 `transmission`) is drawn opaque by the wgpu backend (--backend cpu shows what is behind)"
+            ));
         }
-        let alpha_blend = scene.meshes.iter().any(|m| {
-            scene
-                .materials
-                .get(m.material as usize)
-                .is_some_and(|x| x.blend && x.alpha_cutoff.is_none())
-        });
-        if alpha_blend {
+        if let Some(names) = scene
+            .drawn_materials_where(|m| m.blend && m.alpha_cutoff.is_none() && m.transmission <= 0.0)
+        {
             // As before blending existed: the WGSL renderer draws them opaque.
-            warn(
-                "alpha-blended materials (alphaMode BLEND, or a TOML `alpha` without \
-                 `alpha_cutoff`) are drawn opaque by the wgpu backend (--backend cpu blends them)",
-            );
+            warn(format!(
+                "material {names}: alpha blending (alphaMode BLEND, or a TOML `alpha` without \
+                 `alpha_cutoff`) is drawn opaque by the wgpu backend (--backend cpu blends it)"
+            ));
+        }
+        if let Some(names) = scene.drawn_materials_where(|m| m.textures.any_extension()) {
+            warn(format!(
+                "material {names}: the material extensions' textures (clearcoat, sheen, specular, \
+                 transmission, thickness) are not read by the wgpu backend, their factors alone are used \
+                 (--backend cpu reads them)"
+            ));
         }
         if scene.background != output::Background::Env {
             return Err(Error::invalid(format!(

@@ -467,7 +467,7 @@ fn gltf_texture_transforms_are_read_per_slot() {
     // Set 1 is read (TEXCOORD_1, here the same accessor as TEXCOORD_0); set 2 is dropped
     // with a warning.
     assert!(m.textures.occlusion.is_some());
-    assert_eq!(m.tex_coords, [0, 0, 0, 1, 0]);
+    assert_eq!(m.tex_coords[..5], [0, 0, 0, 1, 0]);
     assert_eq!(s.meshes[0].uvs1, s.meshes[0].uvs);
     assert!(m.textures.emissive.is_none(), "texCoord 2 drops the map");
     let all = s.warnings.join("\n");

@@ -112,6 +112,33 @@ fn png(w: u32, h: u32, f: impl Fn(u32, u32) -> [u8; 3]) -> Vec<u8> {
     out.into_inner()
 }
 
+/// An RGBA PNG of `w`×`h` texels `f(x, y)`.
+pub fn png_rgba(w: u32, h: u32, f: impl Fn(u32, u32) -> [u8; 4]) -> Vec<u8> {
+    let img = image::RgbaImage::from_fn(w, h, |x, y| image::Rgba(f(x, y)));
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png)
+        .expect("encode png");
+    out.into_inner()
+}
+
+/// Append `png` to `g` as a new image (in a buffer view) and a texture of it with sampler
+/// 0; returns the texture's index.
+pub fn add_texture(g: &mut Generated, png: &[u8]) -> usize {
+    pad4(&mut g.bin, 0);
+    let views = g.json["bufferViews"].as_array_mut().unwrap();
+    views.push(json!({"buffer": 0, "byteOffset": g.bin.len(), "byteLength": png.len()}));
+    let view = views.len() - 1;
+    g.bin.extend_from_slice(png);
+    pad4(&mut g.bin, 0);
+    g.json["buffers"][0]["byteLength"] = json!(g.bin.len());
+    let images = g.json["images"].as_array_mut().unwrap();
+    images.push(json!({"bufferView": view, "mimeType": "image/png"}));
+    let image = images.len() - 1;
+    let textures = g.json["textures"].as_array_mut().unwrap();
+    textures.push(json!({"source": image, "sampler": 0}));
+    textures.len() - 1
+}
+
 /// The shape's vertices: positions, normals, uvs, tangents, and its triangle indices.
 #[allow(clippy::type_complexity)]
 fn geometry(

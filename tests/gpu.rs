@@ -814,7 +814,7 @@ fn gpu_reads_the_second_uv_set() {
     // The same varyings and samples: equal to the bit (lavapipe is deterministic).
     assert_eq!(a.radiance, b.radiance);
     let mut wrong = moved.clone();
-    wrong.materials[0].tex_coords = [0; 5];
+    wrong.materials[0].tex_coords = [0; specula::internals::scene::slot::COUNT];
     assert_ne!(gpu_frame(&wrong, None).radiance, a.radiance);
 }
 

@@ -11,6 +11,7 @@ mod cold;
 mod common;
 mod compare;
 mod env;
+mod ext_textures;
 mod front;
 mod gathers;
 mod gltf;

@@ -558,10 +558,11 @@ fn gltf_reads_ior_and_specular_without_the_ignored_warning() {
         !w.contains("KHR_materials_ior") && !w.contains("is not supported"),
         "{w}"
     );
-    assert!(
-        w.contains("KHR_materials_specular.specularTexture ignored"),
-        "{w}"
-    );
+    // The texture is read (tests/ext_textures.rs renders it): no "ignored" warning.
+    assert!(!w.contains("ignored"), "{w}");
+    // Texture 0 is an RGB PNG: specularTexture reads its alpha, which is 1 without an alpha
+    // channel (the glTF rule), so the slot stays empty.
+    assert!(m.textures.specular.is_none());
     // An extension without values takes the defaults: ior 1.5, specular 1, colour 1.
     let mut g = build(&GenOptions::default());
     with_material_extensions(

@@ -345,10 +345,9 @@ fn toml_and_gltf_read_sheen_and_refuse_bad_values() {
     );
     let w = imp.warnings.join("\n");
     assert!(!w.contains("is not supported"), "{w}");
-    assert!(
-        w.contains("KHR_materials_sheen.sheenColorTexture ignored"),
-        "{w}"
-    );
+    // The colour texture is read (tests/ext_textures.rs renders it): no "ignored" warning.
+    assert!(!w.contains("ignored"), "{w}");
+    assert!(m.textures.sheen_color.is_some());
     // Defaults: colour 0 (no sheen), roughness 0.
     let mut g = build(&GenOptions::default());
     with_material_extensions(&mut g, json!({"KHR_materials_sheen": {}}));

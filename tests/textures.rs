@@ -968,7 +968,7 @@ fn alpha_mask_agrees_with_the_reference() {
 pub fn with_second_uv_set(
     mut s: specula::internals::scene::Scene,
 ) -> specula::internals::scene::Scene {
-    s.materials[0].tex_coords = [1; 5];
+    s.materials[0].tex_coords = [1; specula::internals::scene::slot::COUNT];
     for m in s.meshes.iter_mut().filter(|m| m.material == 0) {
         m.uvs1 = m.uvs.clone();
         for (i, uv) in m.uvs.iter_mut().enumerate() {
@@ -994,7 +994,7 @@ fn second_uv_set_renders_like_the_first() {
     assert_eq!(a.linear(), b.linear(), "set 1 in the rasterizer");
     // The garbage set 0 really is read when the material says set 0 (the test can fail).
     let mut wrong = moved.clone();
-    wrong.materials[0].tex_coords = [0; 5];
+    wrong.materials[0].tex_coords = [0; specula::internals::scene::slot::COUNT];
     let (c, _) = render::render(&wrong, w, h, None, opts);
     assert_ne!(a.linear(), c.linear());
     // The path tracer reads set 1 too: the same agreement bounds as the plain scene

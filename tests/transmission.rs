@@ -412,10 +412,9 @@ fn gltf_reads_transmission_and_volume_without_the_ignored_warning() {
         !w.contains("is not supported") && !w.contains("KHR_materials_volume"),
         "{w}"
     );
-    assert!(
-        w.contains("KHR_materials_transmission.transmissionTexture ignored"),
-        "{w}"
-    );
+    // The texture is read (tests/ext_textures.rs renders it): no "ignored" warning.
+    assert!(!w.contains("ignored"), "{w}");
+    assert!(m.textures.transmission.is_some());
     // Defaults: transmission 0, thin-walled, no attenuation.
     let mut g = build(&GenOptions::default());
     with_material_extensions(

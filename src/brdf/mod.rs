@@ -230,11 +230,24 @@ pub fn ior_f0(ior: f32) -> f32 {
 /// without one, 0.16 · reflectance² (the project's parameter; 0.04 at 0.5 = ior 1.5).
 /// With specular_color = 1 (the default) it is F0_ior itself, bit for bit.
 pub fn dielectric_f0(m: &Material) -> Vec3 {
-    let f = match m.ior {
+    dielectric_f0_with(ior_or_reflectance_f0(m), m.specular_color)
+}
+
+/// The F0 of a material's `ior`, or without one 0.16 · reflectance² (before the specular
+/// colour).
+#[inline]
+pub fn ior_or_reflectance_f0(m: &Material) -> f32 {
+    match m.ior {
         Some(n) => ior_f0(n),
         None => 0.16 * m.reflectance * m.reflectance,
-    };
-    (Vec3::splat(f) * m.specular_color).min(Vec3::ONE)
+    }
+}
+
+/// [`dielectric_f0`] from its parts: min(f0 · colour, 1) (the textured paths pass the
+/// colour × specularColorTexture).
+#[inline]
+pub fn dielectric_f0_with(f0: f32, color: Vec3) -> Vec3 {
+    (Vec3::splat(f0) * color).min(Vec3::ONE)
 }
 
 /// Whether a material uses `ior` / `specular` / `specular_color` (the textured shaders then

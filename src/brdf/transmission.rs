@@ -58,12 +58,17 @@ pub fn weight(m: &Material) -> f32 {
 /// Beer-Lambert attenuation through the volume's thickness, per channel:
 /// colour^(thickness / distance); 1 for a thin wall (thickness 0) or an infinite distance.
 pub fn volume_attenuation(m: &Material) -> Vec3 {
-    let (d, c) = (m.attenuation_distance, m.attenuation_color);
-    let thin = m.thickness.is_nan() || m.thickness <= 0.0;
+    attenuation(m.attenuation_color, m.attenuation_distance, m.thickness)
+}
+
+/// [`volume_attenuation`] from its parts (the textured paths pass the thickness factor ×
+/// thicknessTexture's G).
+pub fn attenuation(c: Vec3, d: f32, thickness: f32) -> Vec3 {
+    let thin = thickness.is_nan() || thickness <= 0.0;
     if thin || !d.is_finite() || d <= 0.0 {
         return Vec3::ONE;
     }
-    let e = m.thickness / d;
+    let e = thickness / d;
     let f = |x: f32| x.clamp(0.0, 1.0).powf(e);
     Vec3::new(f(c.x), f(c.y), f(c.z))
 }

@@ -239,7 +239,12 @@ pub(super) fn material_rows(scene: &Scene) -> Vec<Row> {
         ]);
         // Per texture slot, the uv transform (KHR_texture_transform): the 2×2 matrix's
         // columns, then the translation and the texture coordinate set (0 or 1).
-        for (a, &set) in m.uv_transforms.iter().zip(&m.tex_coords) {
+        for (a, &set) in m
+            .uv_transforms
+            .iter()
+            .zip(&m.tex_coords)
+            .take(TEXTURE_SLOTS)
+        {
             let (c0, c1, t) = (a.matrix2.x_axis, a.matrix2.y_axis, a.translation);
             rows.push(f([c0.x, c0.y, c1.x, c1.y]));
             rows.push(f([t.x, t.y, set as f32, 0.0]));
@@ -746,8 +751,7 @@ mod tests {
             assert_eq!(r[4], bits(f));
             let cutoff = m.alpha_cutoff.map_or(-1.0f32, |c| c).to_bits();
             assert_eq!(r[5], [m.double_sided as u32, cutoff, m.alpha.to_bits(), 0]);
-            assert_eq!(m.uv_transforms.len(), TEXTURE_SLOTS);
-            for (k, a) in m.uv_transforms.iter().enumerate() {
+            for (k, a) in m.uv_transforms.iter().take(TEXTURE_SLOTS).enumerate() {
                 let (c0, c1, t) = (a.matrix2.x_axis, a.matrix2.y_axis, a.translation);
                 assert_eq!(r[6 + 2 * k], bits([c0.x, c0.y, c1.x, c1.y]));
                 assert_eq!(r[7 + 2 * k], bits([t.x, t.y, 0.0, 0.0]));

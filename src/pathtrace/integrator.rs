@@ -239,18 +239,21 @@ impl<'a> Prepared<'a> {
             n = if ng.dot(dir) > 0.0 { -ng } else { ng };
         }
         let v = -dir;
-        // The clear coat's normal: the interpolated one (no normal map on the layer).
-        let n_coat = n;
+        // The clear coat's normal: the interpolated one, or its own map's
+        // (clearcoatNormalTexture).
+        let mut n_coat = n;
         let textured;
         // Untextured scenes (no maps, no vertex colours) keep the per-material constants.
-        let (params, mut l_out, ao, base_metal) = if self.tex.is_empty() {
+        let (params, mut l_out, ao, base_metal, layers) = if self.tex.is_empty() {
             let bm = (material.base_color, material.metallic);
-            (&self.brdf[mat], self.emissive[mat], 1.0, bm)
+            let layers = Layers::of(material);
+            (&self.brdf[mat], self.emissive[mat], 1.0, bm, layers)
         } else {
             let t = self.textured(prim, material, [b0, b1, b2], n, flip);
             n = t.n;
+            n_coat = t.n_coat;
             textured = t.params;
-            (&textured, t.emissive, t.ao, (t.base, t.metallic))
+            (&textured, t.emissive, t.ao, (t.base, t.metallic), t.layers)
         };
         // Shadow-ray origin: off the surface along the geometric normal, on the side of l.
         let eps = 1e-4 * (1.0 + p.abs().max_element());
@@ -265,8 +268,8 @@ impl<'a> Prepared<'a> {
         // KHR_materials_clearcoat: f = f_base · (1 − w) + w · coat lobe (brdf::coat_fresnel);
         // the emission is below the coat too.
         let coat = (material.clearcoat > 0.0).then(|| {
-            let w = material.clearcoat.min(1.0) * crate::brdf::coat_fresnel(n_coat.dot(v));
-            (w, BrdfParams::coat(material.clearcoat_roughness))
+            let w = layers.clearcoat * crate::brdf::coat_fresnel(n_coat.dot(v));
+            (w, BrdfParams::coat(layers.clearcoat_roughness))
         });
         // KHR_materials_sheen (brdf::sheen): f = f_below · (1 − max(colour)·E(n·v)) +
         // colour · D V (n·l), on the base's normal, below the coat.
@@ -274,9 +277,9 @@ impl<'a> Prepared<'a> {
         let sh = self.sheen[mat].as_ref().map(|nodes| {
             let e = sheen::sheen_albedo_lookup(nodes, nv_s);
             (
-                material.sheen_color * sheen::sheen_norm(e),
+                layers.sheen_color * sheen::sheen_norm(e),
                 sheen::sheen_alpha(material.sheen_roughness),
-                sheen::sheen_below_scale(material.sheen_color, e),
+                sheen::sheen_below_scale(layers.sheen_color, e),
             )
         });
         if let Some((_, _, below)) = sh {
@@ -288,15 +291,9 @@ impl<'a> Prepared<'a> {
         // KHR_materials_transmission (brdf::transmission): what the ray finds straight past
         // the surface, × T; below the sheen and the coat like the rest.
         let trans = if transmission::has_transmission(material) {
-            let (f0, f90) = transmission::dielectric_fresnel(material);
-            let mut t = transmission::transmitted(
-                transmission::tint(material),
-                base_metal.0,
-                base_metal.1,
-                f0,
-                f90,
-                nv_s,
-            );
+            let (f0, f90) = layers.fresnel;
+            let mut t =
+                transmission::transmitted(layers.tint, base_metal.0, base_metal.1, f0, f90, nv_s);
             if let Some((_, _, below)) = sh {
                 t *= below;
             }
@@ -595,8 +592,35 @@ impl Prepared<'_> {
 /// layer; 16 is past any test scene's depth complexity).
 pub const MAX_BLEND_LAYERS: u32 = 16;
 
+/// The layers' values at a hit: the material's factors, × the extension textures at a
+/// textured hit (`Prepared::textured`). Clear-coat weight (clamped, not yet × the coat
+/// Fresnel) and roughness, sheen colour, transmission's t · A and the transmitted share's
+/// dielectric Fresnel (F0_d, f90_d).
+struct Layers {
+    clearcoat: f32,
+    clearcoat_roughness: f32,
+    sheen_color: Vec3,
+    tint: Vec3,
+    fresnel: (Vec3, f32),
+}
+
+impl Layers {
+    fn of(m: &Material) -> Self {
+        Self {
+            clearcoat: m.clearcoat.min(1.0),
+            clearcoat_roughness: m.clearcoat_roughness,
+            sheen_color: m.sheen_color,
+            tint: transmission::tint(m),
+            fresnel: transmission::dielectric_fresnel(m),
+        }
+    }
+}
+
 /// A textured hit's material (see DESIGN.md, "Textures").
 struct TexturedHit {
+    /// The coat's normal and the layers' values at the hit.
+    n_coat: Vec3,
+    layers: Layers,
     params: BrdfParams,
     /// Base colour and metallic at the hit (what transmission reads).
     base: Vec3,
@@ -630,29 +654,64 @@ impl Prepared<'_> {
         let emissive = m.emissive * s(tx.emissive, slot::EMISSIVE).unwrap_or(Vec3::ONE);
         let ao = s(tx.occlusion, slot::OCCLUSION)
             .map_or(1.0, |o| m.occlusion_strength.mul_add(o.x - 1.0, 1.0));
-        let n = match s(tx.normal, slot::NORMAL) {
-            None => n,
-            Some(t) => {
-                let tw = tt.t[0] * b[0] + tt.t[1] * b[1] + tt.t[2] * b[2];
-                let tw = if flip { -tw } else { tw };
-                let sign = if tw.w < 0.0 { -1.0 } else { 1.0 };
-                let tn = Vec3::new(
-                    t.x.mul_add(2.0, -1.0) * m.normal_scale,
-                    t.y.mul_add(2.0, -1.0) * m.normal_scale,
-                    t.z.mul_add(2.0, -1.0),
-                );
-                crate::brdf::surface::normal_map(n, tw.truncate(), sign, tn)
-            }
+        let tw = tt.t[0] * b[0] + tt.t[1] * b[1] + tt.t[2] * b[2];
+        let tw = if flip { -tw } else { tw };
+        let map_normal = |t: Vec3, scale: f32| {
+            let sign = if tw.w < 0.0 { -1.0 } else { 1.0 };
+            let tn = Vec3::new(
+                t.x.mul_add(2.0, -1.0) * scale,
+                t.y.mul_add(2.0, -1.0) * scale,
+                t.z.mul_add(2.0, -1.0),
+            );
+            crate::brdf::surface::normal_map(n, tw.truncate(), sign, tn)
         };
-        let mut params = BrdfParams::with_specular(
-            base,
-            m.metallic * mr.z,
-            m.roughness * mr.y,
-            crate::brdf::dielectric_f0(m),
-            m.specular,
-        );
-        params.diffuse *= 1.0 - transmission::weight(m);
+        let n_base = n;
+        let n = s(tx.normal, slot::NORMAL).map_or(n, |t| map_normal(t, m.normal_scale));
+        // The material extensions' textures, each × its factor (glTF KHR_materials_*).
+        let mut layers = Layers::of(m);
+        let n_coat = s(tx.clearcoat_normal, slot::CLEARCOAT_NORMAL)
+            .map_or(n_base, |t| map_normal(t, m.clearcoat_normal_scale));
+        if let Some(t) = s(tx.clearcoat, slot::CLEARCOAT) {
+            layers.clearcoat *= t.x;
+        }
+        if let Some(t) = s(tx.clearcoat_roughness, slot::CLEARCOAT_ROUGHNESS) {
+            layers.clearcoat_roughness *= t.y;
+        }
+        if let Some(t) = s(tx.sheen_color, slot::SHEEN_COLOR) {
+            layers.sheen_color *= t;
+        }
+        let spec_w = s(tx.specular, slot::SPECULAR).map(|t| t.x);
+        let spec_c = s(tx.specular_color, slot::SPECULAR_COLOR);
+        let d = match spec_c {
+            Some(t) => crate::brdf::dielectric_f0_with(
+                crate::brdf::ior_or_reflectance_f0(m),
+                m.specular_color * t,
+            ),
+            None => crate::brdf::dielectric_f0(m),
+        };
+        let w = spec_w.map_or(m.specular, |t| m.specular * t);
+        if spec_w.is_some() || spec_c.is_some() {
+            let wc = w.clamp(0.0, 1.0);
+            layers.fresnel = (d * wc, crate::brdf::f90_of(d.x + d.y + d.z) * wc);
+        }
+        let trans_t = s(tx.transmission, slot::TRANSMISSION).map(|t| t.x);
+        let tw_t = trans_t.map_or(transmission::weight(m), |x| transmission::weight(m) * x);
+        if let Some(th) = s(tx.thickness, slot::THICKNESS) {
+            let a = transmission::attenuation(
+                m.attenuation_color,
+                m.attenuation_distance,
+                m.thickness * th.y,
+            );
+            layers.tint = a * tw_t;
+        } else if let Some(x) = trans_t {
+            layers.tint *= x;
+        }
+        let mut params =
+            BrdfParams::with_specular(base, m.metallic * mr.z, m.roughness * mr.y, d, w);
+        params.diffuse *= 1.0 - tw_t;
         TexturedHit {
+            n_coat,
+            layers,
             params,
             base,
             metallic: m.metallic * mr.z,

@@ -615,6 +615,7 @@ fn file_materials(
             normal: map(&m.normal_map, ColorSpace::Linear)?,
             occlusion: map(&m.occlusion_map, ColorSpace::Linear)?,
             emissive: map(&m.emissive_map, ColorSpace::Srgb)?,
+            ..MaterialTextures::default()
         };
         materials.push(Material {
             name: m.name.clone(),
@@ -627,8 +628,8 @@ fn file_materials(
             normal_scale: m.normal_scale,
             occlusion_strength: m.occlusion_strength,
             double_sided: m.double_sided,
-            uv_transforms: [glam::Affine2::IDENTITY; 5],
-            tex_coords: [0; 5],
+            uv_transforms: [glam::Affine2::IDENTITY; super::slot::COUNT],
+            tex_coords: [0; super::slot::COUNT],
             alpha: m.alpha.unwrap_or(1.0).min(1.0),
             alpha_cutoff: m.alpha_cutoff,
             blend: m.alpha.is_some() && m.alpha_cutoff.is_none(),
@@ -637,6 +638,7 @@ fn file_materials(
             specular_color: v3(m.specular_color),
             clearcoat: m.clearcoat,
             clearcoat_roughness: m.clearcoat_roughness,
+            clearcoat_normal_scale: 1.0,
             sheen_color: v3(m.sheen_color),
             sheen_roughness: m.sheen_roughness,
             transmission: m.transmission,

@@ -29,11 +29,11 @@
 //!
 //! Conventions kept from glTF: the default material is white, metallic 1, roughness 1;
 //! F0 of dielectrics is 0.04 (our `reflectance` 0.5) unless `KHR_materials_ior` /
-//! `KHR_materials_specular` set it (their factors; `KHR_materials_clearcoat`'s factors
-//! too — the three extensions' textures are dropped with a warning;
-//! `KHR_materials_transmission` / `_volume` factors likewise, see `brdf::transmission`);
-//! base colour and emissive textures are
-//! sRGB, the others linear; point and spot intensities are candela (our radiant intensity),
+//! `KHR_materials_specular` set it; `KHR_materials_clearcoat`, `_sheen`,
+//! `_transmission` / `_volume` likewise (factors and textures — each texture multiplies its
+//! factor, `Ctx::ext_texture`; sheenRoughnessTexture alone is dropped with a warning; see
+//! `brdf::transmission`); base colour, emissive, sheenColorTexture and specularColorTexture
+//! are sRGB, the others linear (specularTexture is its alpha); point and spot intensities are candela (our radiant intensity),
 //! directional intensity is lux (our illuminance). A node whose transform mirrors (negative
 //! determinant) gets its triangles' winding swapped and its tangents' bitangent sign
 //! negated, so front faces stay counter-clockwise in world space and the renderer's
@@ -521,8 +521,23 @@ struct Ctx<'a> {
 
 type Res<T> = std::result::Result<T, String>;
 
-/// A decoded texture's identity: image index, colour space, wrap modes.
-type TexKey = (usize, ColorSpace, [Wrap; 2]);
+/// The extension texture slots a material's extensions fill (`Ctx::ext_texture`): texture
+/// ids and, in the material's arrays, uv transforms and coordinate sets.
+struct ExtSlots<'a> {
+    tex: [Option<u32>; super::slot::COUNT],
+    xf: &'a mut [Affine2; super::slot::COUNT],
+    tc: &'a mut [u8; super::slot::COUNT],
+}
+
+/// How an extension slot decodes its image: a colour space, or (`None`, [`ALPHA`]) the
+/// image's alpha as linear grey.
+type Space = Option<ColorSpace>;
+const ALPHA: Space = None;
+
+/// A decoded texture's identity: image index, colour space, wrap modes, and whether its
+/// alpha was copied into R, G and B (a slot that reads A: `KHR_materials_specular`'s
+/// specularTexture).
+type TexKey = (usize, ColorSpace, [Wrap; 2], bool);
 
 fn named(kind: &str, index: usize, name: Option<&str>) -> String {
     match name {
@@ -1007,9 +1022,9 @@ impl Ctx<'_> {
         let metallic = unit(pbr.metallic_factor(), "metallicFactor")?;
         let roughness = unit(pbr.roughness_factor(), "roughnessFactor")?;
         let mut textures = MaterialTextures::default();
-        let mut uv_transforms = [Affine2::IDENTITY; 5];
-        let mut tex_coords = [0u8; 5];
         use super::slot;
+        let mut uv_transforms = [Affine2::IDENTITY; slot::COUNT];
+        let mut tex_coords = [0u8; slot::COUNT];
         if let Some(t) = pbr.base_color_texture() {
             let what = format!("{name} baseColorTexture");
             let (tc, xf) = info_transform(&t, &what)?;
@@ -1061,11 +1076,26 @@ impl Ctx<'_> {
             tex_coords[slot::OCCLUSION] = u8::from(tc == 1);
             textures.occlusion = self.texture(&t.texture(), tc, ColorSpace::Linear, &what)?;
         }
-        let (ior, specular, specular_color) = self.specular_ext(m, &name)?;
-        let (clearcoat, clearcoat_roughness) = self.clearcoat_ext(m, &name)?;
-        let (sheen_color, sheen_roughness) = self.sheen_ext(m, &name)?;
+        let mut ext = ExtSlots {
+            tex: [None; slot::COUNT],
+            xf: &mut uv_transforms,
+            tc: &mut tex_coords,
+        };
+        let (ior, specular, specular_color) = self.specular_ext(m, &name, &mut ext)?;
+        let (clearcoat, clearcoat_roughness, clearcoat_normal_scale) =
+            self.clearcoat_ext(m, &name, &mut ext)?;
+        let (sheen_color, sheen_roughness) = self.sheen_ext(m, &name, &mut ext)?;
         let (transmission, thickness, attenuation_color, attenuation_distance) =
-            self.transmission_ext(m, &name)?;
+            self.transmission_ext(m, &name, &mut ext)?;
+        let t = ext.tex;
+        textures.clearcoat = t[slot::CLEARCOAT];
+        textures.clearcoat_roughness = t[slot::CLEARCOAT_ROUGHNESS];
+        textures.clearcoat_normal = t[slot::CLEARCOAT_NORMAL];
+        textures.sheen_color = t[slot::SHEEN_COLOR];
+        textures.specular = t[slot::SPECULAR];
+        textures.specular_color = t[slot::SPECULAR_COLOR];
+        textures.transmission = t[slot::TRANSMISSION];
+        textures.thickness = t[slot::THICKNESS];
         Ok(Material {
             name: m.name().map(str::to_string).unwrap_or(name),
             base_color,
@@ -1087,6 +1117,7 @@ impl Ctx<'_> {
             specular_color,
             clearcoat,
             clearcoat_roughness,
+            clearcoat_normal_scale,
             sheen_color,
             sheen_roughness,
             transmission,
@@ -1098,9 +1129,14 @@ impl Ctx<'_> {
 
     /// `KHR_materials_transmission` (transmissionFactor) and `KHR_materials_volume`
     /// (thicknessFactor, attenuationColor, attenuationDistance): (transmission, thickness,
-    /// attenuation colour, attenuation distance; infinite: none). Their textures are not
-    /// read (warned).
-    fn transmission_ext(&mut self, m: &gltf::Material, name: &str) -> Res<(f32, f32, Vec3, f32)> {
+    /// attenuation colour, attenuation distance; infinite: none), and their textures
+    /// (transmissionTexture R, thicknessTexture G; linear) into `ext`.
+    fn transmission_ext(
+        &mut self,
+        m: &gltf::Material,
+        name: &str,
+        ext: &mut ExtSlots,
+    ) -> Res<(f32, f32, Vec3, f32)> {
         let num =
             |v: &serde_json::Value, ext: &str, key: &str, ok: &dyn Fn(f32) -> bool, rule: &str| {
                 match v.get(key) {
@@ -1118,11 +1154,16 @@ impl Ctx<'_> {
         if let Some(v) = m.extension_value(TR) {
             let unit = |x: f32| (0.0..=1.0).contains(&x);
             out.0 = num(v, TR, "transmissionFactor", &unit, "a number in [0, 1]")?.unwrap_or(0.0);
-            if v.get("transmissionTexture").is_some() {
-                self.warnings.push(format!(
-                    "{name}: {TR}.transmissionTexture ignored (the factor alone is used)"
-                ));
-            }
+            let k = super::slot::TRANSMISSION;
+            self.ext_texture(
+                v,
+                TR,
+                "transmissionTexture",
+                name,
+                k,
+                Some(ColorSpace::Linear),
+                ext,
+            )?;
         }
         const VO: &str = "KHR_materials_volume";
         if let Some(v) = m.extension_value(VO) {
@@ -1147,18 +1188,29 @@ impl Ctx<'_> {
                         format!("{name}: {VO}.attenuationColor must be three numbers in [0, 1]")
                     })?;
             }
-            if v.get("thicknessTexture").is_some() {
-                self.warnings.push(format!(
-                    "{name}: {VO}.thicknessTexture ignored (the factor alone is used)"
-                ));
-            }
+            let k = super::slot::THICKNESS;
+            self.ext_texture(
+                v,
+                VO,
+                "thicknessTexture",
+                name,
+                k,
+                Some(ColorSpace::Linear),
+                ext,
+            )?;
         }
         Ok(out)
     }
 
-    /// `KHR_materials_sheen` (sheenColorFactor, sheenRoughnessFactor); its textures are not
-    /// read (warned).
-    fn sheen_ext(&mut self, m: &gltf::Material, name: &str) -> Res<(Vec3, f32)> {
+    /// `KHR_materials_sheen` (sheenColorFactor, sheenRoughnessFactor) and sheenColorTexture
+    /// (sRGB) into `ext`; sheenRoughnessTexture is not read (warned: the lobe's albedo
+    /// table is per material, see `brdf::sheen`).
+    fn sheen_ext(
+        &mut self,
+        m: &gltf::Material,
+        name: &str,
+        ext: &mut ExtSlots,
+    ) -> Res<(Vec3, f32)> {
         const EXT: &str = "KHR_materials_sheen";
         let Some(v) = m.extension_value(EXT) else {
             return Ok((Vec3::ZERO, 0.0));
@@ -1184,22 +1236,36 @@ impl Ctx<'_> {
                 format!("{name}: {EXT}.sheenRoughnessFactor must be a number in [0, 1]")
             })?,
         };
-        for t in ["sheenColorTexture", "sheenRoughnessTexture"] {
-            if v.get(t).is_some() {
-                self.warnings.push(format!(
-                    "{name}: {EXT}.{t} ignored (the factor alone is used)"
-                ));
-            }
+        let k = super::slot::SHEEN_COLOR;
+        self.ext_texture(
+            v,
+            EXT,
+            "sheenColorTexture",
+            name,
+            k,
+            Some(ColorSpace::Srgb),
+            ext,
+        )?;
+        if v.get("sheenRoughnessTexture").is_some() {
+            self.warnings.push(format!(
+                "{name}: {EXT}.sheenRoughnessTexture ignored (the factor alone is used)"
+            ));
         }
         Ok((color, rough))
     }
 
-    /// `KHR_materials_clearcoat` (clearcoatFactor, clearcoatRoughnessFactor); its textures
-    /// are not read (warned once per file with a count).
-    fn clearcoat_ext(&mut self, m: &gltf::Material, name: &str) -> Res<(f32, f32)> {
+    /// `KHR_materials_clearcoat` (clearcoatFactor, clearcoatRoughnessFactor, the coat
+    /// normal map's scale) and its textures (clearcoatTexture R, clearcoatRoughnessTexture
+    /// G, clearcoatNormalTexture; linear) into `ext`.
+    fn clearcoat_ext(
+        &mut self,
+        m: &gltf::Material,
+        name: &str,
+        ext: &mut ExtSlots,
+    ) -> Res<(f32, f32, f32)> {
         const EXT: &str = "KHR_materials_clearcoat";
         let Some(v) = m.extension_value(EXT) else {
-            return Ok((0.0, 0.0));
+            return Ok((0.0, 0.0, 1.0));
         };
         let unit = |key: &str| -> Res<f32> {
             match v.get(key) {
@@ -1212,24 +1278,37 @@ impl Ctx<'_> {
             }
         };
         let (cc, r) = (unit("clearcoatFactor")?, unit("clearcoatRoughnessFactor")?);
-        for t in [
-            "clearcoatTexture",
-            "clearcoatRoughnessTexture",
-            "clearcoatNormalTexture",
-        ] {
-            if v.get(t).is_some() {
-                self.warnings.push(format!(
-                    "{name}: {EXT}.{t} ignored (the factor alone is used)"
-                ));
-            }
-        }
-        Ok((cc, r))
+        use super::slot;
+        let lin = Some(ColorSpace::Linear);
+        self.ext_texture(v, EXT, "clearcoatTexture", name, slot::CLEARCOAT, lin, ext)?;
+        let k = slot::CLEARCOAT_ROUGHNESS;
+        self.ext_texture(v, EXT, "clearcoatRoughnessTexture", name, k, lin, ext)?;
+        let k = slot::CLEARCOAT_NORMAL;
+        let scale = match self.ext_texture(v, EXT, "clearcoatNormalTexture", name, k, lin, ext)? {
+            None => 1.0,
+            Some(info) => match info.get("scale") {
+                None => 1.0,
+                Some(x) => x
+                    .as_f64()
+                    .map(|x| x as f32)
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| {
+                        format!("{name}: {EXT}.clearcoatNormalTexture.scale must be finite")
+                    })?,
+            },
+        };
+        Ok((cc, r, scale))
     }
 
     /// `KHR_materials_ior` (ior) and `KHR_materials_specular` (specularFactor,
-    /// specularColorFactor) from the material's extension JSON. Their textures are not read
-    /// (warned once per file with a count).
-    fn specular_ext(&mut self, m: &gltf::Material, name: &str) -> Res<(Option<f32>, f32, Vec3)> {
+    /// specularColorFactor) from the material's extension JSON, and its textures
+    /// (specularTexture's A, linear; specularColorTexture RGB, sRGB) into `ext`.
+    fn specular_ext(
+        &mut self,
+        m: &gltf::Material,
+        name: &str,
+        ext: &mut ExtSlots,
+    ) -> Res<(Option<f32>, f32, Vec3)> {
         let num = |v: &serde_json::Value, key: &str, ext: &str| -> Res<Option<f32>> {
             match v.get(key) {
                 None => Ok(None),
@@ -1276,15 +1355,60 @@ impl Ctx<'_> {
                     })?;
                 color = c;
             }
-            for t in ["specularTexture", "specularColorTexture"] {
-                if v.get(t).is_some() {
-                    self.warnings.push(format!(
-                        "{name}: {EXT}.{t} ignored (the factor alone is used)"
-                    ));
-                }
-            }
+            use super::slot;
+            self.ext_texture(v, EXT, "specularTexture", name, slot::SPECULAR, ALPHA, ext)?;
+            let (k, srgb) = (slot::SPECULAR_COLOR, Some(ColorSpace::Srgb));
+            self.ext_texture(v, EXT, "specularColorTexture", name, k, srgb, ext)?;
         }
         Ok((ior, specular, color))
+    }
+
+    /// An extension's textureInfo `key` of `v` (JSON: index, texCoord, its
+    /// KHR_texture_transform) into slot `k` of `ext`, decoded in `space` (or, for the
+    /// [`ALPHA`] pseudo-space, its alpha as linear grey). Returns the info (for a normal
+    /// map's scale), `None` when absent.
+    #[allow(clippy::too_many_arguments)]
+    fn ext_texture<'v>(
+        &mut self,
+        v: &'v serde_json::Value,
+        ext_name: &str,
+        key: &str,
+        name: &str,
+        k: usize,
+        space: Space,
+        ext: &mut ExtSlots,
+    ) -> Res<Option<&'v serde_json::Value>> {
+        let Some(info) = v.get(key) else {
+            return Ok(None);
+        };
+        let what = format!("{name} {ext_name}.{key}");
+        let n = self.document.textures().len();
+        let index = info.get("index").and_then(serde_json::Value::as_u64);
+        let Some(tex) = index.and_then(|i| self.document.textures().nth(i as usize)) else {
+            return Err(match index {
+                Some(i) => format!("{what}: texture index {i} out of range (the file has {n})"),
+                None => format!("{what}: 'index' must be a texture index"),
+            });
+        };
+        let tc = match info.get("texCoord") {
+            None => 0,
+            Some(t) => t
+                .as_u64()
+                .and_then(|t| u32::try_from(t).ok())
+                .ok_or_else(|| format!("{what}: texCoord must be a non-negative integer"))?,
+        };
+        let xf = info
+            .get("extensions")
+            .and_then(|e| e.get("KHR_texture_transform"));
+        let (tc, xf) = uv_transform(xf, tc, &what)?;
+        let (space, alpha) = match space {
+            Some(s) => (s, false),
+            None => (ColorSpace::Linear, true),
+        };
+        ext.xf[k] = xf;
+        ext.tc[k] = u8::from(tc == 1);
+        ext.tex[k] = self.texture_channel(&tex, tc, space, alpha, &what)?;
+        Ok(Some(info))
     }
 
     /// A texture slot's id (decoded once per image, colour space and wrap modes), or
@@ -1294,6 +1418,19 @@ impl Ctx<'_> {
         tex: &gltf::Texture,
         tex_coord: u32,
         space: ColorSpace,
+        what: &str,
+    ) -> Res<Option<u32>> {
+        self.texture_channel(tex, tex_coord, space, false, what)
+    }
+
+    /// [`Self::texture`]; with `alpha` the image's alpha as grey (R = G = B = A), or
+    /// `None` when the image has no alpha channel (it reads as 1, the same).
+    fn texture_channel(
+        &mut self,
+        tex: &gltf::Texture,
+        tex_coord: u32,
+        space: ColorSpace,
+        alpha: bool,
         what: &str,
     ) -> Res<Option<u32>> {
         if tex_coord > 1 {
@@ -1330,7 +1467,7 @@ impl Ctx<'_> {
             ));
         }
         let (image, fallback) = gltf_image::texture_images(tex, self.document);
-        let key = (image.index(), space, wrap);
+        let key = (image.index(), space, wrap, alpha);
         if let Some((_, id)) = self.cache.iter().find(|(k, _)| *k == key) {
             return Ok(Some(*id));
         }
@@ -1361,7 +1498,14 @@ impl Ctx<'_> {
             }
             (Err(e), _) => return Err(format!("{img_name}: {}", e.message())),
         };
-        let id = add_image(self.textures, &img_name, &data, space, wrap)?;
+        let id = if alpha {
+            match alpha_as_grey(&data) {
+                Some(grey) => add_image(self.textures, &img_name, &grey, space, wrap)?,
+                None => return Ok(None),
+            }
+        } else {
+            add_image(self.textures, &img_name, &data, space, wrap)?
+        };
         self.cache.push((key, id));
         Ok(Some(id))
     }
@@ -1540,6 +1684,33 @@ fn uv_transform(
         tc,
         crate::texture::khr_uv_transform(offset, rotation, scale),
     ))
+}
+
+/// A decoded image with its alpha copied into R, G and B (same format and size), or `None`
+/// when it has no alpha channel.
+fn alpha_as_grey(d: &gltf::image::Data) -> Option<gltf::image::Data> {
+    use gltf::image::Format as F;
+    let (channels, bytes) = match d.format {
+        F::R8G8 => (2, 1),
+        F::R8G8B8A8 => (4, 1),
+        F::R16G16 => (2, 2),
+        F::R16G16B16A16 => (4, 2),
+        F::R32G32B32A32FLOAT => (4, 4),
+        _ => return None,
+    };
+    let mut pixels = d.pixels.clone();
+    let a = (channels - 1) * bytes;
+    for p in pixels.chunks_exact_mut(channels * bytes) {
+        for c in 0..channels - 1 {
+            p.copy_within(a..a + bytes, c * bytes);
+        }
+    }
+    Some(gltf::image::Data {
+        pixels,
+        format: d.format,
+        width: d.width,
+        height: d.height,
+    })
 }
 
 fn wrap_of(w: gltf::texture::WrappingMode) -> Wrap {

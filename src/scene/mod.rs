@@ -331,10 +331,11 @@ pub struct Material {
     /// Per texture slot (base colour, metallic-roughness, normal, occlusion, emissive — the
     /// order of [`MaterialTextures`]' fields): the affine map applied to the mesh's uvs
     /// before that slot is sampled (glTF `KHR_texture_transform`; identity by default).
-    pub uv_transforms: [glam::Affine2; 5],
+    /// The extension slots follow ([`slot`]).
+    pub uv_transforms: [glam::Affine2; slot::COUNT],
     /// Per texture slot (same order): the texture coordinate set it reads, 0 ([`Mesh::uvs`])
     /// or 1 ([`Mesh::uvs1`]) — glTF's `texCoord`.
-    pub tex_coords: [u8; 5],
+    pub tex_coords: [u8; slot::COUNT],
     /// Alpha factor (glTF `baseColorFactor.a`); times the base colour map's alpha.
     pub alpha: f32,
     /// Alpha masking (glTF `alphaMode: MASK`): a pixel is covered only where the alpha is
@@ -356,6 +357,9 @@ pub struct Material {
     /// (clearcoatRoughnessFactor, TOML `clearcoat_roughness`). See `brdf::coat_fresnel`.
     pub clearcoat: f32,
     pub clearcoat_roughness: f32,
+    /// Strength of the coat's own normal map (`clearcoatNormalTexture.scale`, as
+    /// `normal_scale`).
+    pub clearcoat_normal_scale: f32,
     /// Sheen layer (glTF `KHR_materials_sheen` sheenColorFactor, TOML `sheen_color`, RGB in
     /// [0, 1]; zero: none) and its perceptual roughness (sheenRoughnessFactor, TOML
     /// `sheen_roughness`). See `brdf::sheen`.
@@ -395,11 +399,27 @@ pub mod slot {
     pub const NORMAL: usize = 2;
     pub const OCCLUSION: usize = 3;
     pub const EMISSIVE: usize = 4;
+    /// The material extensions' textures (glTF `KHR_materials_*`): clearcoatTexture (R),
+    /// clearcoatRoughnessTexture (G), clearcoatNormalTexture, sheenColorTexture (RGB,
+    /// sRGB), specularTexture (its A, stored as grey), specularColorTexture (RGB, sRGB),
+    /// transmissionTexture (R), thicknessTexture (G).
+    pub const CLEARCOAT: usize = 5;
+    pub const CLEARCOAT_ROUGHNESS: usize = 6;
+    pub const CLEARCOAT_NORMAL: usize = 7;
+    pub const SHEEN_COLOR: usize = 8;
+    pub const SPECULAR: usize = 9;
+    pub const SPECULAR_COLOR: usize = 10;
+    pub const TRANSMISSION: usize = 11;
+    pub const THICKNESS: usize = 12;
+    /// Number of slots.
+    pub const COUNT: usize = 13;
 }
 
 /// A material's texture slots, each an index into [`Scene::textures`] (texture coordinate
 /// set 0). glTF's channel use: base colour RGB (sRGB), metallic in B and roughness in G
-/// (linear), tangent-space normal RGB (linear), occlusion R (linear), emissive RGB (sRGB).
+/// (linear), tangent-space normal RGB (linear), occlusion R (linear), emissive RGB (sRGB);
+/// the extension slots as [`slot`] says (each multiplies its factor; the coat's normal map
+/// replaces the coat's interpolated normal).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct MaterialTextures {
     pub base_color: Option<u32>,
@@ -407,11 +427,43 @@ pub struct MaterialTextures {
     pub normal: Option<u32>,
     pub occlusion: Option<u32>,
     pub emissive: Option<u32>,
+    pub clearcoat: Option<u32>,
+    pub clearcoat_roughness: Option<u32>,
+    pub clearcoat_normal: Option<u32>,
+    pub sheen_color: Option<u32>,
+    pub specular: Option<u32>,
+    pub specular_color: Option<u32>,
+    pub transmission: Option<u32>,
+    pub thickness: Option<u32>,
 }
 
 impl MaterialTextures {
     pub fn any(&self) -> bool {
         *self != Self::default()
+    }
+
+    /// Every slot in [`slot`] order.
+    pub fn slots(&self) -> [Option<u32>; slot::COUNT] {
+        [
+            self.base_color,
+            self.metallic_roughness,
+            self.normal,
+            self.occlusion,
+            self.emissive,
+            self.clearcoat,
+            self.clearcoat_roughness,
+            self.clearcoat_normal,
+            self.sheen_color,
+            self.specular,
+            self.specular_color,
+            self.transmission,
+            self.thickness,
+        ]
+    }
+
+    /// Some extension slot (past [`slot::EMISSIVE`]) is textured.
+    pub fn any_extension(&self) -> bool {
+        self.slots()[slot::CLEARCOAT..].iter().any(Option::is_some)
     }
 }
 
@@ -428,8 +480,8 @@ impl Default for Material {
             normal_scale: 1.0,
             occlusion_strength: 1.0,
             double_sided: false,
-            uv_transforms: [glam::Affine2::IDENTITY; 5],
-            tex_coords: [0; 5],
+            uv_transforms: [glam::Affine2::IDENTITY; slot::COUNT],
+            tex_coords: [0; slot::COUNT],
             alpha: 1.0,
             alpha_cutoff: None,
             blend: false,
@@ -438,6 +490,7 @@ impl Default for Material {
             specular_color: Vec3::ONE,
             clearcoat: 0.0,
             clearcoat_roughness: 0.0,
+            clearcoat_normal_scale: 1.0,
             sheen_color: Vec3::ZERO,
             sheen_roughness: 0.0,
             transmission: 0.0,
@@ -638,6 +691,34 @@ impl Scene {
         })
     }
 
+    /// The names of the materials some mesh draws that satisfy `pred`, quoted and joined
+    /// for a one-line message ("'a', 'b' and 3 more"; at most three named); `None` when
+    /// there are none.
+    pub fn drawn_materials_where(&self, pred: impl Fn(&Material) -> bool) -> Option<String> {
+        let mut ids: Vec<u32> = self
+            .meshes
+            .iter()
+            .map(|m| m.material)
+            .filter(|&i| self.materials.get(i as usize).is_some_and(&pred))
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        if ids.is_empty() {
+            return None;
+        }
+        let named: Vec<String> = ids
+            .iter()
+            .take(3)
+            .map(|&i| format!("'{}'", self.materials[i as usize].name))
+            .collect();
+        let more = ids.len().saturating_sub(3);
+        Some(if more > 0 {
+            format!("{} and {more} more", named.join(", "))
+        } else {
+            named.join(", ")
+        })
+    }
+
     /// True when some mesh has vertex colours.
     pub fn has_vertex_colors(&self) -> bool {
         self.meshes.iter().any(|m| !m.colors.is_empty())
@@ -665,7 +746,8 @@ pub fn complete_textured_meshes(scene: &mut Scene) {
             ));
             mesh.uvs = vec![Vec2::ZERO; nv];
         }
-        if mat.textures.normal.is_some() && mesh.tangents.len() != mesh.positions.len() {
+        let mapped = mat.textures.normal.is_some() || mat.textures.clearcoat_normal.is_some();
+        if mapped && mesh.tangents.len() != mesh.positions.len() {
             if mesh.normals.len() != nv {
                 mesh.normals = obj::generate_normals(&mesh.positions, &mesh.indices);
             }

@@ -340,8 +340,8 @@ fn mtl_material(
         normal_scale,
         occlusion_strength: 1.0,
         double_sided: false,
-        uv_transforms: [glam::Affine2::IDENTITY; 5],
-        tex_coords: [0; 5],
+        uv_transforms: [glam::Affine2::IDENTITY; super::slot::COUNT],
+        tex_coords: [0; super::slot::COUNT],
         alpha: 1.0,
         alpha_cutoff: None,
         ..Material::default()

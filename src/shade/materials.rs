@@ -60,19 +60,31 @@ pub struct MaterialTable {
     pub transmit_opaque: Vec<bool>,
     pub normal_scale: Vec<f32>,
     pub occlusion_strength: Vec<f32>,
-    /// Texture ids per slot (untextured slots read [`TextureSet::WHITE`], the normal slot
+    /// Texture ids per slot (untextured slots read [`TextureSet::WHITE`], the normal slots
     /// [`TextureSet::FLAT_NORMAL`]): base colour, metallic-roughness, normal, occlusion,
-    /// emissive.
-    pub tex: [Vec<u32>; 5],
+    /// emissive, then the extensions' ([`crate::scene::slot`]).
+    pub tex: [Vec<u32>; SLOTS],
     /// Per slot and material: the uv transform (`Material::uv_transforms`) as
     /// [m00, m10, m01, m11, tx, ty] (u' = m00·u + m01·v + tx, v' = m10·u + m11·v + ty).
-    pub uv_xform: [Vec<[f32; 6]>; 5],
+    pub uv_xform: [Vec<[f32; 6]>; SLOTS],
     /// Per slot: some material's transform is not the identity.
-    pub uv_xform_any: [bool; 5],
+    pub uv_xform_any: [bool; SLOTS],
     /// Per slot and material: the slot reads texture coordinate set 1 (glTF `texCoord`).
-    pub uv_set1: [Vec<bool>; 5],
+    pub uv_set1: [Vec<bool>; SLOTS],
     /// Per slot: some material's slot reads set 1.
-    pub uv_set1_any: [bool; 5],
+    pub uv_set1_any: [bool; SLOTS],
+    /// Some material has an extension texture (clear coat, sheen colour, specular,
+    /// transmission, thickness): the textured path then samples those slots.
+    pub ext_tex_any: bool,
+    /// What the extension textures multiply per pixel: F0 of the ior (or reflectance)
+    /// before the specular colour, the specular colour factor, the coat's roughness factor
+    /// and normal-map scale, and the volume (thickness factor, attenuation colour and
+    /// distance: `brdf::transmission::attenuation`).
+    pub f0_ior: Vec<f32>,
+    pub specular_color: [Vec<f32>; 3],
+    pub coat_roughness_factor: Vec<f32>,
+    pub coat_normal_scale: Vec<f32>,
+    pub volume: Vec<(glam::Vec3, f32, f32)>,
     /// Alpha factor and mask cutoff per material (cutoff < 0: not masked).
     pub opacity: Vec<f32>,
     pub alpha_cutoff: Vec<f32>,
@@ -81,11 +93,11 @@ pub struct MaterialTable {
 /// [`MaterialTable::uv_xform`] of the identity map.
 pub(super) const IDENTITY_XFORM: [f32; 6] = [1.0, 0.0, 0.0, 1.0, 0.0, 0.0];
 
+/// Number of texture slots.
+pub(super) const SLOTS: usize = crate::scene::slot::COUNT;
+
 /// Slots of [`MaterialTable::tex`].
-use crate::scene::slot::{
-    BASE_COLOR as TEX_BASE, EMISSIVE as TEX_EMISSIVE, METALLIC_ROUGHNESS as TEX_MR,
-    NORMAL as TEX_NORMAL, OCCLUSION as TEX_OCCLUSION,
-};
+use crate::scene::slot::NORMAL as TEX_NORMAL;
 
 impl MaterialTable {
     pub fn new(materials: &[Material]) -> Self {
@@ -120,7 +132,18 @@ impl MaterialTable {
                 t.dielectric_f0[c].push(d[c]);
             }
             t.specular.push(m.specular);
-            t.specular_any |= brdf::has_specular_ext(m);
+            let tx = &m.textures;
+            t.specular_any |=
+                brdf::has_specular_ext(m) || tx.specular.is_some() || tx.specular_color.is_some();
+            t.f0_ior.push(brdf::ior_or_reflectance_f0(m));
+            for c in 0..3 {
+                t.specular_color[c].push(m.specular_color[c]);
+            }
+            t.coat_roughness_factor.push(m.clearcoat_roughness);
+            t.coat_normal_scale.push(m.clearcoat_normal_scale);
+            t.volume
+                .push((m.attenuation_color, m.attenuation_distance, m.thickness));
+            t.ext_tex_any |= tx.any_extension();
             let c = BrdfParams::coat(m.clearcoat_roughness);
             let cc = if m.clearcoat > 0.0 {
                 m.clearcoat.min(1.0)
@@ -151,13 +174,15 @@ impl MaterialTable {
             t.sheen_any |= has_sheen;
             t.normal_scale.push(m.normal_scale);
             t.occlusion_strength.push(m.occlusion_strength);
-            let tx = &m.textures;
-            let white = |o: Option<u32>| o.unwrap_or(TextureSet::WHITE);
-            t.tex[TEX_BASE].push(white(tx.base_color));
-            t.tex[TEX_MR].push(white(tx.metallic_roughness));
-            t.tex[TEX_NORMAL].push(tx.normal.unwrap_or(TextureSet::FLAT_NORMAL));
-            t.tex[TEX_OCCLUSION].push(white(tx.occlusion));
-            t.tex[TEX_EMISSIVE].push(white(tx.emissive));
+            for (k, id) in tx.slots().into_iter().enumerate() {
+                let normal = k == TEX_NORMAL || k == crate::scene::slot::CLEARCOAT_NORMAL;
+                let none = if normal {
+                    TextureSet::FLAT_NORMAL
+                } else {
+                    TextureSet::WHITE
+                };
+                t.tex[k].push(id.unwrap_or(none));
+            }
             t.opacity.push(m.alpha);
             t.alpha_cutoff.push(m.alpha_cutoff.unwrap_or(-1.0));
             for (k, a) in m.uv_transforms.iter().enumerate() {

@@ -321,10 +321,12 @@ impl<'a> ShadeCtx<'a> {
         let p = V3x8::splat(self.eye) + ray * dist;
         let v = (-ray).normalize_or_zero();
 
-        // The clear coat's normal: the interpolated one (no normal map on the layer).
-        let n_coat = n;
+        // The clear coat's normal: the interpolated one, or its own map's
+        // (clearcoatNormalTexture).
+        let mut n_coat = n;
         // The textured base colour and metallic (what transmission reads), when textured.
         let mut base_metal = None;
+        let mut ext = Ext8::default();
         let (params, emissive, n, ao) = if TEX {
             let bary = Bary8 {
                 b: [b0, b1, b2],
@@ -339,6 +341,10 @@ impl<'a> ShadeCtx<'a> {
                 return (c, V3x8::zero());
             }
             base_metal = Some((t.base, t.metallic));
+            ext = t.ext;
+            if let Some(nc) = ext.n_coat {
+                n_coat = nc;
+            }
             (t.params, t.emissive, t.n, t.ao)
         } else {
             if self.debug.is_false_colour() && self.debug != DebugView::Overdraw {
@@ -351,21 +357,38 @@ impl<'a> ShadeCtx<'a> {
         };
         let surf = Surface8::new(n, v, &params, self.geometry);
         // KHR_materials_clearcoat (brdf::coat_fresnel): only spans with a coated lane pay.
-        let coat = if self.materials.coat_any {
+        let mut coat = if self.materials.coat_any {
             self.materials.gather_coat(mat_idx)
         } else {
             None
         };
+        if let Some((w, cp)) = coat.as_mut() {
+            if let Some(c) = ext.coat {
+                *w = c;
+            }
+            if let Some(r) = ext.coat_roughness {
+                // As `brdf::clamp_roughness`.
+                cp.roughness = select(r.is_nan(), F8::ONE, r)
+                    .max(splat(brdf::MIN_ROUGHNESS))
+                    .min(F8::ONE);
+                cp.alpha = cp.roughness * cp.roughness;
+            }
+        }
         let coat_surf = coat
             .as_ref()
             .map(|(_, cp)| Surface8::new(n_coat, v, cp, self.geometry));
         let mut c_coat = V3x8::zero();
         // KHR_materials_sheen (brdf::sheen): on the (mapped) base normal, below the coat.
-        let sheen = if self.materials.sheen_any {
+        let mut sheen = if self.materials.sheen_any {
             self.materials.gather_sheen(mat_idx, surf.nv)
         } else {
             None
         };
+        if let (Some(sh), Some(t)) = (sheen.as_mut(), ext.sheen) {
+            // sheenColorTexture × the factor; what is below keeps 1 − max(colour)·E.
+            sh.color = sh.color.hadamard(t);
+            sh.below = brdf::sheen::sheen_below_scale8(sh.color, sh.e);
+        }
         let mut c_sheen = V3x8::zero();
         let mut c = emissive;
         if LIGHTS {
@@ -489,7 +512,24 @@ impl<'a> ShadeCtx<'a> {
         // KHR_materials_transmission: what passes straight through, below the layers.
         let tr = match self.materials.gather_transmission_if_any(mat_idx) {
             None => V3x8::zero(),
-            Some(tr) => {
+            Some(mut tr) => {
+                if let Some(th) = ext.thickness {
+                    // t (× its texel) · A(thickness · texel), A per lane as the path
+                    // tracer's (`brdf::transmission::attenuation`).
+                    let w = gather8(&self.materials.transmission, mat_idx);
+                    let w = crate::simd::lanes(ext.transmission.map_or(w, |x| w * x));
+                    let th = crate::simd::lanes(th);
+                    tr.tint = V3x8::from_lanes(std::array::from_fn(|i| {
+                        let (c, d, t) = self.materials.volume[mat_idx[i] as usize];
+                        brdf::transmission::attenuation(c, d, t * th[i]) * w[i]
+                    }));
+                } else if let Some(tx) = ext.transmission {
+                    tr.tint = tr.tint * tx;
+                }
+                if let Some((f0, f90)) = ext.fresnel {
+                    tr.f0 = f0;
+                    tr.f90 = f90;
+                }
                 let (base, metal) = base_metal.unwrap_or_else(|| {
                     let m = &self.materials;
                     let b = V3x8::new(
@@ -662,6 +702,22 @@ struct Textured8 {
     base: V3x8,
     metallic: F8,
     roughness: F8,
+    ext: Ext8,
+}
+
+/// The material extensions' per-pixel values where a texture gives them (`None`: the
+/// material table's constants): the coat's weight, roughness factor and mapped normal, the
+/// sheen colour's texel, the transmission weight's and thickness's texels, and the
+/// transmitted share's Fresnel (F0_d, f90_d) when a specular texture changes it.
+#[derive(Clone, Copy, Default)]
+struct Ext8 {
+    coat: Option<F8>,
+    coat_roughness: Option<F8>,
+    n_coat: Option<V3x8>,
+    sheen: Option<V3x8>,
+    transmission: Option<F8>,
+    thickness: Option<F8>,
+    fresnel: Option<(V3x8, F8)>,
 }
 
 /// Σ_k a_k · b_k over the three vertices.
@@ -815,8 +871,8 @@ impl ShadeCtx<'_> {
             let s = gather8(&m.occlusion_strength, mat);
             ao = s.mul_add(t.x - F8::ONE, F8::ONE);
         }
-        let mut nm = n;
-        if let Some(t) = sample(TEX_NORMAL, TextureSet::FLAT_NORMAL) {
+        // The tangent frame (tangent, bitangent sign) at the pixels, for the normal maps.
+        let frame = || {
             let tw = gather_with(tex, idx, |t| {
                 [
                     t.t[0].x, t.t[0].y, t.t[0].z, t.t[0].w, t.t[1].x, t.t[1].y, t.t[1].z, t.t[1].w,
@@ -826,30 +882,73 @@ impl ShadeCtx<'_> {
             let c = |k: usize| interp8([tw[k], tw[k + 4], tw[k + 8]], &bary.b);
             let tan = V3x8::new(c(0), c(1), c(2));
             let sign = select(c(3).simd_lt(F8::ZERO), -F8::ONE, F8::ONE);
-            let scale = gather8(&m.normal_scale, mat);
+            (tan, sign)
+        };
+        let map_normal = |t: V3x8, (tan, sign): (V3x8, F8), scale: F8| {
             let tn = V3x8::new(
                 t.x.mul_add(splat(2.0), -F8::ONE) * scale,
                 t.y.mul_add(splat(2.0), -F8::ONE) * scale,
                 t.z.mul_add(splat(2.0), -F8::ONE),
             );
-            nm = normal_map8(n, tan, sign, tn);
+            normal_map8(n, tan, sign, tn)
+        };
+        let mut nm = n;
+        if let Some(t) = sample(TEX_NORMAL, TextureSet::FLAT_NORMAL) {
+            nm = map_normal(t, frame(), gather8(&m.normal_scale, mat));
+        }
+        // The material extensions' textures, each × its factor (glTF KHR_materials_*).
+        let mut ext = Ext8::default();
+        let (mut spec_w, mut spec_c) = (None, None);
+        if m.ext_tex_any {
+            use crate::scene::slot as s;
+            let w = TextureSet::WHITE;
+            if let Some(t) = sample(s::CLEARCOAT, w) {
+                ext.coat = Some(gather8(&m.coat, mat) * t.x);
+            }
+            if let Some(t) = sample(s::CLEARCOAT_ROUGHNESS, w) {
+                ext.coat_roughness = Some(gather8(&m.coat_roughness_factor, mat) * t.y);
+            }
+            if let Some(t) = sample(s::CLEARCOAT_NORMAL, TextureSet::FLAT_NORMAL) {
+                ext.n_coat = Some(map_normal(t, frame(), gather8(&m.coat_normal_scale, mat)));
+            }
+            ext.sheen = sample(s::SHEEN_COLOR, w);
+            spec_w = sample(s::SPECULAR, w).map(|t| t.x);
+            spec_c = sample(s::SPECULAR_COLOR, w);
+            ext.transmission = sample(s::TRANSMISSION, w).map(|t| t.x);
+            ext.thickness = sample(s::THICKNESS, w).map(|t| t.y);
         }
         // KHR_materials_ior / _specular: the general form only when some material uses it.
         let mut params = if m.specular_any {
-            let d = &m.dielectric_f0;
-            let d = V3x8::new(
-                gather8(&d[0], mat),
-                gather8(&d[1], mat),
-                gather8(&d[2], mat),
-            );
+            let d = match spec_c {
+                // min(F0_ior · colour · texel, 1), as `brdf::dielectric_f0_with`.
+                Some(t) => {
+                    let f = gather8(&m.f0_ior, mat);
+                    let c = factor3(&m.specular_color).hadamard(t);
+                    V3x8::new(
+                        (f * c.x).min(F8::ONE),
+                        (f * c.y).min(F8::ONE),
+                        (f * c.z).min(F8::ONE),
+                    )
+                }
+                None => factor3(&m.dielectric_f0),
+            };
             let w = gather8(&m.specular, mat);
+            let w = spec_w.map_or(w, |t| w * t);
+            if spec_w.is_some() || spec_c.is_some() {
+                // The transmitted share's Fresnel (`brdf::transmission::dielectric_fresnel`).
+                let wc = w.max(F8::ZERO).min(F8::ONE);
+                let f90 = (splat(16.5) * (d.x + d.y + d.z)).max(F8::ZERO).min(F8::ONE);
+                ext.fresnel = Some((d * wc, f90 * wc));
+            }
             BrdfParams8::new_specular8(base, metallic, roughness, d, w)
         } else {
             BrdfParams8::new8(base, metallic, roughness, gather8(&m.reflectance, mat))
         };
         // KHR_materials_transmission: the Lambert lobe keeps 1 − t.
         if m.transmission_any {
-            params.diffuse = params.diffuse * (F8::ONE - gather8(&m.transmission, mat));
+            let t = gather8(&m.transmission, mat);
+            let t = ext.transmission.map_or(t, |x| t * x);
+            params.diffuse = params.diffuse * (F8::ONE - t);
         }
         Textured8 {
             params,
@@ -859,6 +958,7 @@ impl ShadeCtx<'_> {
             base,
             metallic,
             roughness,
+            ext,
         }
     }
 
