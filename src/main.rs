@@ -311,9 +311,14 @@ struct RenderArgs {
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=4))]
     ssaa: u32,
     /// Multisampling: coverage and depth at 1, 4 or 8 standard sample positions per pixel,
-    /// each (pixel, triangle) pair shaded once (overrides the scene's `[image] msaa`).
+    /// each (pixel, surface) pair shaded once (overrides the scene's `[image] msaa`).
     #[arg(long, value_parser = parse_msaa)]
     msaa: Option<u32>,
+    /// Multisampling: shade every (pixel, triangle) pair, also where a pixel's triangles
+    /// are one smooth surface (the GPU's rule; slower, edges of the mesh's own triangles
+    /// then anti-aliased too).
+    #[arg(long)]
+    msaa_exact: bool,
     /// Image light by per-pixel importance sampling with N samples (GGX + cosine, MIS)
     /// instead of the split sum: slow, converges to the path-traced reference.
     #[arg(long, default_value_t = 0)]
@@ -713,6 +718,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         debug: a.debug,
         ssaa: a.ssaa,
         msaa: a.msaa.unwrap_or(scene.image.msaa),
+        msaa_exact: a.msaa_exact,
         ibl_mc_samples: a.ibl_mc,
         ..base
     };
@@ -882,6 +888,13 @@ impl fmt::Display for StageReport<'_> {
             st.visible_pixels,
             st.shaded_lanes as f64 / st.visible_pixels.max(1) as f64
         )?;
+        if st.msaa_merged_pairs > 0 {
+            writeln!(
+                f,
+                "  msaa       {} (pixel, triangle) pairs merged into one surface's shade (--msaa-exact shades them)",
+                st.msaa_merged_pairs
+            )?;
+        }
         writeln!(
             f,
             "  skips      shader variant '{}'; {:.2} lights evaluated per visible pixel (of {}); 8x8 blocks: {} full, {} partial, {} rejected by edges, {} by hierarchical depth; {} black background spans not written",

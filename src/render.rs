@@ -52,6 +52,9 @@ pub struct Stats {
     pub light_evals: u64,
     /// Spans of black background not written.
     pub background_spans_skipped: u64,
+    /// Multisampled: (pixel, triangle) pairs merged into a pair of the same surface
+    /// (shades saved against `RenderOptions::msaa_exact`).
+    pub msaa_merged_pairs: u64,
     /// The shader variant the frame ran.
     pub variant: Option<Variant>,
     /// Box filter of a supersampled frame.
@@ -138,6 +141,9 @@ pub struct RenderOptions {
     /// Multisampling: coverage and depth at 1, 4 or 8 standard sample positions per pixel,
     /// each (pixel, triangle) pair shaded once and resolved by coverage (1: off).
     pub msaa: u32,
+    /// Multisampled: one shade per (pixel, triangle) pair even where a pixel's triangles are
+    /// one smooth surface (the GPU's rule; off: such pixels shade once, docs/msaa.md).
+    pub msaa_exact: bool,
 }
 
 impl Default for RenderOptions {
@@ -160,6 +166,7 @@ impl RenderOptions {
         ibl_mc_samples: 0,
         ibl_fis_samples: 0,
         msaa: 1,
+        msaa_exact: false,
     };
     /// Every skip off except back-face culling, which decides what is visible: the
     /// reference point for "skips change no pixel".
@@ -175,6 +182,7 @@ impl RenderOptions {
         ibl_mc_samples: 0,
         ibl_fis_samples: 0,
         msaa: 1,
+        msaa_exact: false,
     };
 }
 
@@ -399,6 +407,7 @@ fn render_once(
     stats.tiles_empty = tt.empty;
     stats.light_evals = tt.shaded.light_evals;
     stats.background_spans_skipped = tt.shaded.bg_skipped;
+    stats.msaa_merged_pairs = tt.shaded.merged;
     stats.blend_fragments = tt.blend_fragments;
     if tt.blend_fragments > 0 {
         // Row-major coverage where no opaque surface is.
@@ -520,6 +529,7 @@ fn render_tile(
     let shade_opts = TileShadeOptions {
         light_culling: opts.light_culling,
         skip_black_background: opts.skip_black_background,
+        msaa_merge: false,
     };
     tt.shaded = shade_tile(ctx, binned, &vis, shade_opts, color);
     tt.shade = t1.elapsed();
@@ -654,6 +664,7 @@ fn render_tile_ms(
         let shade_opts = TileShadeOptions {
             light_culling: opts.light_culling,
             skip_black_background: opts.skip_black_background,
+            msaa_merge: !opts.msaa_exact,
         };
         tt.shaded = shade_tile_ms(ctx, binned, &vis, shade_opts, color);
         tt.shade = t1.elapsed();

@@ -63,22 +63,46 @@ pub fn check(samples: u32) -> Result<u32, String> {
 /// The shading pairs of one span of 8 pixels: `layers` layers, each with a triangle id per
 /// lane ([`NO_TRIANGLE`] for the background), the sample it was first seen at (its depth
 /// and centre depth are read there) and its coverage in samples (0: no entry in this layer).
+/// `merged`: pairs folded into another pair of their pixel ([`group_span_merged`]).
 pub struct SpanPairs {
     pub layers: usize,
     pub ids: [[u32; 8]; MAX_SAMPLES],
     pub first: [[u8; 8]; MAX_SAMPLES],
     pub count: [[u8; 8]; MAX_SAMPLES],
+    pub merged: u32,
 }
 
 /// Group the samples of the span at tile offset `off` (8 pixels, row stride [`TILE`]) into
-/// pairs. `ids` holds `samples` planes of [`TILE_PIXELS`] ids each.
+/// pairs, one per distinct triangle of each pixel (the exact per-triangle mode). `ids`
+/// holds `samples` planes of [`TILE_PIXELS`] ids each.
 #[inline]
 pub fn group_span(ids: &[u32], samples: usize, off: usize) -> SpanPairs {
+    group_span_merged(ids, &[], samples, off, |_, _, _, _| false)
+}
+
+/// [`group_span`], then, per pixel, each pair that `same(a, b, za, zb)` calls the same
+/// surface as an earlier kept pair of the pixel (triangles a and b, their depths at the
+/// pixel centre, read from the centre-depth planes `zc` at each pair's first sample) is
+/// folded into it: one pair, coverage summed, shaded with the earlier pair's triangle (so
+/// layer 0 is still sample 0's) at the pixel centre, its attributes extrapolated where the
+/// centre lies outside it. Pixels where every sample holds
+/// one surface thus shade once, as without multisampling; true silhouettes and material
+/// boundaries keep one pair per triangle. The background never merges. An empty `zc`:
+/// no merging (`same` is not called).
+#[inline]
+pub fn group_span_merged(
+    ids: &[u32],
+    zc: &[f32],
+    samples: usize,
+    off: usize,
+    mut same: impl FnMut(u32, u32, f32, f32) -> bool,
+) -> SpanPairs {
     let mut p = SpanPairs {
         layers: 1,
         ids: [[NO_TRIANGLE; 8]; MAX_SAMPLES],
         first: [[0; 8]; MAX_SAMPLES],
         count: [[0; 8]; MAX_SAMPLES],
+        merged: 0,
     };
     // Fast path: every sample plane equals sample 0's over the span (the span's pixels each
     // hold one triangle): one layer with full coverage, no per-sample search.
@@ -88,23 +112,106 @@ pub fn group_span(ids: &[u32], samples: usize, off: usize) -> SpanPairs {
         p.count[0] = [samples as u8; 8];
         return p;
     }
+    // Fast path of the merge: every sample whose triangle differs from its pixel's sample 0
+    // is on sample 0's surface. One layer again, as if each pixel held one triangle.
+    let merge = !zc.is_empty();
+    if let Some(merged) = merge
+        .then(|| all_on_sample0(ids, zc, samples, off, &mut same))
+        .flatten()
+    {
+        p.ids[0].copy_from_slice(plane0);
+        p.count[0] = [samples as u8; 8];
+        p.merged = merged;
+        return p;
+    }
     for lane in 0..8 {
+        let mut id = [NO_TRIANGLE; MAX_SAMPLES];
+        let mut first = [0u8; MAX_SAMPLES];
+        let mut count = [0u8; MAX_SAMPLES];
         let mut n = 0usize;
         for s in 0..samples {
-            let id = ids[s * TILE_PIXELS + off + lane];
-            match (0..n).find(|&k| p.ids[k][lane] == id) {
-                Some(k) => p.count[k][lane] += 1,
+            let t = ids[s * TILE_PIXELS + off + lane];
+            match id[..n].iter().position(|&k| k == t) {
+                Some(k) => count[k] += 1,
                 None => {
-                    p.ids[n][lane] = id;
-                    p.first[n][lane] = s as u8;
-                    p.count[n][lane] = 1;
+                    id[n] = t;
+                    first[n] = s as u8;
+                    count[n] = 1;
                     n += 1;
                 }
             }
         }
-        p.layers = p.layers.max(n);
+        // Fold each pair into the earliest kept pair of the same surface (its triangle, seen
+        // first, shades the group: layer 0's is still sample 0's).
+        let mut kept = n;
+        if merge && n > 1 {
+            let z = |k: usize| zc[first[k] as usize * TILE_PIXELS + off + lane];
+            let mut live = [true; MAX_SAMPLES];
+            for k in 1..n {
+                if id[k] == NO_TRIANGLE {
+                    continue;
+                }
+                let zk = z(k);
+                if let Some(j) = (0..k)
+                    .find(|&j| live[j] && id[j] != NO_TRIANGLE && same(id[j], id[k], z(j), zk))
+                {
+                    count[j] += count[k];
+                    live[k] = false;
+                    kept -= 1;
+                }
+            }
+            if kept < n {
+                let mut m = 0;
+                for j in 0..n {
+                    if live[j] {
+                        (id[m], first[m], count[m]) = (id[j], first[j], count[j]);
+                        m += 1;
+                    }
+                }
+                p.merged += (n - kept) as u32;
+            }
+        }
+        for k in 0..kept {
+            p.ids[k][lane] = id[k];
+            p.first[k][lane] = first[k];
+            p.count[k][lane] = count[k];
+        }
+        p.layers = p.layers.max(kept);
     }
     p
+}
+
+/// Whether, in every pixel of the span at `off`, each sample's triangle is sample 0's or
+/// `same` as it (neither the background); then the number of pairs that merging folds away
+/// (distinct other triangles per pixel), else `None`.
+#[inline]
+fn all_on_sample0(
+    ids: &[u32],
+    zc: &[f32],
+    samples: usize,
+    off: usize,
+    same: &mut impl FnMut(u32, u32, f32, f32) -> bool,
+) -> Option<u32> {
+    let mut merged = 0;
+    for lane in 0..8 {
+        let a = ids[off + lane];
+        let mut others = [NO_TRIANGLE; MAX_SAMPLES];
+        let mut n = 0;
+        for s in 1..samples {
+            let o = s * TILE_PIXELS + off + lane;
+            let b = ids[o];
+            if b == a || others[..n].contains(&b) {
+                continue;
+            }
+            if a == NO_TRIANGLE || b == NO_TRIANGLE || !same(a, b, zc[off + lane], zc[o]) {
+                return None;
+            }
+            others[n] = b;
+            n += 1;
+        }
+        merged += n as u32;
+    }
+    Some(merged)
 }
 
 /// The resolve of one layer into a span's radiance: `acc + c · count / samples` per lane

@@ -213,10 +213,13 @@ pub fn raster_tri_ms(
     let steps = EdgeSteps8::new(t.dx);
     let zlane = splat(t.zx) * iota8();
     let edge_at = |k: usize, x: u32, y: u32| t.e0[k] + t.dx[k] * x as i64 + t.dy[k] * y as i64;
-    // Edge offset of each sample: dx, dy are multiples of ONE = 256, so /16 is exact.
+    // Edge steps per 1/16 px: dx, dy are multiples of ONE = 256, so the shift is exact
+    // (an arithmetic shift of a multiple of 16 is its exact quotient, negative or not).
+    let (dx16, dy16): ([i64; 3], [i64; 3]) = (t.dx.map(|d| d >> 4), t.dy.map(|d| d >> 4));
+    // Edge offset of each sample.
     let mut eoff = [[0i64; 3]; MAX_SAMPLES];
     for (e, &(ox, oy)) in eoff.iter_mut().zip(samples.iter().take(ns)) {
-        *e = std::array::from_fn(|k| (t.dx[k] * ox as i64 + t.dy[k] * oy as i64) / 16);
+        *e = std::array::from_fn(|k| dx16[k] * ox as i64 + dy16[k] * oy as i64);
     }
     // Per edge, the range of a row's edge values over its 8 pixels and every sample: a
     // row outside one edge over that range has no covered sample, one inside all three
@@ -236,6 +239,14 @@ pub fn raster_tri_ms(
     let bx0 = x_lo & !(BLOCK - 1);
     let by0 = y_lo & !(BLOCK - 1);
     let last = (BLOCK - 1) as i64;
+    // Per edge, the box of a block's sample positions: the offset of its corner (the
+    // pattern's min offset) and its extent (7 pixel steps plus the pattern's extent).
+    let box_off: [i64; 3] =
+        std::array::from_fn(|k| dx16[k] * oxmin as i64 + dy16[k] * oymin as i64);
+    let box_sx: [i64; 3] =
+        std::array::from_fn(|k| t.dx[k] * last + dx16[k] * (oxmax - oxmin) as i64);
+    let box_sy: [i64; 3] =
+        std::array::from_fn(|k| t.dy[k] * last + dy16[k] * (oymax - oymin) as i64);
     let mut masks = [0u32; MAX_SAMPLES];
     let mut by = by0;
     while by < y_hi {
@@ -246,9 +257,8 @@ pub fn raster_tri_ms(
             for k in 0..3 {
                 // The box of sample positions: from (bx, by) + min offset, spanning the
                 // block's 7 pixel steps plus the pattern's extent.
-                let e = edge_at(k, bx, by) + (t.dx[k] * oxmin as i64 + t.dy[k] * oymin as i64) / 16;
-                let sx = t.dx[k] * last + t.dx[k] * (oxmax - oxmin) as i64 / 16;
-                let sy = t.dy[k] * last + t.dy[k] * (oymax - oymin) as i64 / 16;
+                let e = edge_at(k, bx, by) + box_off[k];
+                let (sx, sy) = (box_sx[k], box_sy[k]);
                 let emax = e + sx.max(0) + sy.max(0);
                 let emin = e + sx.min(0) + sy.min(0);
                 reject |= emax <= 0;

@@ -176,8 +176,10 @@ pub fn raster_tile_ms(
         for &i in chunk.tile_items(ti) {
             any = true;
             let tri = &chunk.tris[i as usize];
-            let dz: [f32; super::msaa::MAX_SAMPLES] =
-                std::array::from_fn(|s| samples.get(s).map_or(0.0, |&o| tile::sample_dz(tri, o)));
+            let mut dz = [0.0f32; super::msaa::MAX_SAMPLES];
+            for (d, &o) in dz.iter_mut().zip(samples) {
+                *d = tile::sample_dz(tri, o);
+            }
             let h = opts.hiz.then_some(&mut hiz);
             tile::raster_tri_ms(tri, rect, samples, counters, h, |y, x, masks, zc| {
                 let off = ((y - rect.y0) * TILE + (x - rect.x0)) as usize;

@@ -34,6 +34,9 @@ pub struct ShadeCounters {
     pub light_evals: u64,
     /// Spans of black background not written.
     pub bg_skipped: u64,
+    /// Multisampled: (pixel, triangle) pairs folded into another pair of the same surface
+    /// in their pixel, i.e. shades saved against the exact per-triangle mode.
+    pub merged: u64,
 }
 
 impl ShadeCounters {
@@ -42,6 +45,7 @@ impl ShadeCounters {
         self.lanes += o.lanes;
         self.light_evals += o.light_evals;
         self.bg_skipped += o.bg_skipped;
+        self.merged += o.merged;
     }
 }
 
@@ -52,6 +56,9 @@ pub struct TileShadeOptions {
     pub light_culling: bool,
     /// Leave black background spans unwritten (the frame was cleared to black).
     pub skip_black_background: bool,
+    /// Multisampled: shade a pixel once where its samples' triangles are one surface
+    /// ([`same_surface`]); off: one shade per (pixel, triangle) pair, exactly.
+    pub msaa_merge: bool,
 }
 
 /// The visibility buffer of one tile, as the shade half reads it.
@@ -150,13 +157,20 @@ pub fn shade_tile_ms(
     let skip_bg = opts.skip_black_background && ctx.background_is_black();
     let rotated = ctx.shadows.is_some();
     let mut queues: [PairQueue; 4] = Default::default();
+    let mut same = SurfaceCache::new(binned);
+    let mut same = |a, b, za, zb| same.same(a, b, za, zb);
     for y in rect.y0..rect.y1 {
         let row = ((y - rect.y0) * TILE) as usize;
         let mut x = rect.x0;
         while x < rect.x1 {
             let off = row + (x - rect.x0) as usize;
             let n = ((rect.x1 - x) as usize).min(8);
-            let pairs = msaa::group_span(vis.ids, ns, off);
+            let pairs = if opts.msaa_merge {
+                msaa::group_span_merged(vis.ids, vis.zc, ns, off, &mut same)
+            } else {
+                msaa::group_span(vis.ids, ns, off)
+            };
+            sc.merged += pairs.merged as u64;
             // Layer 0: the span shader (every pixel has an entry; some may be background).
             let lane_ids = pairs.ids[0];
             let tri_lanes = lane_ids.iter().filter(|&&i| i != NO_TRIANGLE).count() as u64;
@@ -241,6 +255,86 @@ pub fn shade_tile_ms(
     };
     draw_debug_overlay(ctx.debug, &v, color);
     sc
+}
+
+/// Largest relative gap between two triangles' depths at a pixel centre for them to count
+/// as one surface there. Adjacent triangles of a mesh meet at their shared edge, so their
+/// planes differ at the centre (< 0.71 px from the edge) by their slope difference × that
+/// distance: far below 1% of the depth except at grazing silhouettes, where keeping both
+/// pairs is right anyway. It guards against instances of one mesh, whose world normals are
+/// bit-identical, lining up along a view ray (≥ the object's size apart).
+pub const MERGE_DEPTH_TOL: f32 = 0.01;
+
+/// Whether triangles `a` and `b`, at centre depths `za`, `zb` (reversed z/w), are one
+/// smooth surface at a pixel: the same material, depths within [`MERGE_DEPTH_TOL`], and a
+/// common vertex — a vertex of each with bit-identical world normal (and, for textured
+/// frames, texture coordinates of both sets, tangent and colour), which adjacent triangles
+/// of a smooth mesh or coplanar ones of a flat mesh have, and which a crease (distinct
+/// normals), a UV seam (distinct coordinates) or a double-sided back face (negated normal)
+/// has not. Shading such a pixel once with one triangle, its attributes extrapolated at most
+/// ~0.7 px past its edge, changes the pixel by the attributes' curvature over that distance.
+pub fn same_surface(binned: &Binned, a: u32, b: u32, za: f32, zb: f32) -> bool {
+    depth_continuous(za, zb) && shares_vertex(binned, a, b)
+}
+
+/// The depth half of [`same_surface`].
+#[inline(always)]
+fn depth_continuous(za: f32, zb: f32) -> bool {
+    (za - zb).abs() <= MERGE_DEPTH_TOL * za.max(zb)
+}
+
+/// The depth-independent half of [`same_surface`].
+fn shares_vertex(binned: &Binned, a: u32, b: u32) -> bool {
+    let (ta, tb) = (&binned.shade[a as usize], &binned.shade[b as usize]);
+    if ta.material != tb.material {
+        return false;
+    }
+    let tex = binned.tex.get(a as usize).zip(binned.tex.get(b as usize));
+    (0..3).any(|i| {
+        (0..3).any(|j| {
+            ta.n[i] == tb.n[j]
+                && tex.is_none_or(|(xa, xb)| {
+                    xa.uv[i] == xb.uv[j]
+                        && xa.uv1[i] == xb.uv1[j]
+                        && xa.t[i] == xb.t[j]
+                        && xa.color[i] == xb.color[j]
+                })
+        })
+    })
+}
+
+/// Slots of [`SurfaceCache`] (direct mapped).
+const SURFACE_CACHE: usize = 64;
+
+/// [`same_surface`] with the vertex test of recent triangle pairs remembered: along an edge
+/// the same two triangles meet in pixel after pixel, row after row.
+struct SurfaceCache<'a> {
+    binned: &'a Binned,
+    slots: [(u32, u32, bool); SURFACE_CACHE],
+}
+
+impl<'a> SurfaceCache<'a> {
+    fn new(binned: &'a Binned) -> Self {
+        Self {
+            binned,
+            slots: [(NO_TRIANGLE, NO_TRIANGLE, false); SURFACE_CACHE],
+        }
+    }
+
+    #[inline]
+    fn same(&mut self, a: u32, b: u32, za: f32, zb: f32) -> bool {
+        if !depth_continuous(za, zb) {
+            return false;
+        }
+        // The test is symmetric: one slot per unordered pair.
+        let (a, b) = (a.min(b), a.max(b));
+        let h = (a.wrapping_mul(0x9E37_79B1) ^ b.wrapping_mul(0x85EB_CA77)) >> 26;
+        let slot = &mut self.slots[h as usize % SURFACE_CACHE];
+        if (slot.0, slot.1) != (a, b) {
+            *slot = (a, b, shares_vertex(self.binned, a, b));
+        }
+        slot.2
+    }
 }
 
 /// One queued (pixel, triangle) pair of a multisampled tile: triangle (or [`NO_TRIANGLE`]:
@@ -406,15 +500,21 @@ fn visible_bounds(
     let none = I8::splat(NO_TRIANGLE as i32);
     let (mut lo8, mut hi8) = (splat(f32::INFINITY), F8::ZERO);
     let w = rect.x1 - rect.x0;
+    // The lanes inside the rectangle, per span of a row (all but the last span: all 8).
+    let inside: Vec<F8> = (0..w)
+        .step_by(8)
+        .map(|x| {
+            F8::from(std::array::from_fn(|i| (x + (i as u32)) as f32)).simd_lt(splat(w as f32))
+        })
+        .collect();
     for plane in 0..(ids.len() / TILE_PIXELS).max(1) {
         let base = plane * TILE_PIXELS;
         for y in 0..(rect.y1 - rect.y0) {
-            for x in (0..w).step_by(8) {
+            for (xi, x) in (0..w).step_by(8).enumerate() {
                 let o = base + (y * TILE + x) as usize;
-                let id8 = I8::from(std::array::from_fn::<i32, 8, _>(|i| ids[o + i] as i32));
-                let inside = F8::from(std::array::from_fn(|i| (x + (i as u32)) as f32))
-                    .simd_lt(splat(w as f32));
-                let seen = !i8_bits_to_f8(id8.simd_eq(none)) & inside;
+                let id8: [u32; 8] = ids[o..o + 8].try_into().expect("span of 8");
+                let id8 = I8::from(bytemuck::cast::<[u32; 8], [i32; 8]>(id8));
+                let seen = !i8_bits_to_f8(id8.simd_eq(none)) & inside[xi];
                 let d = F8::from(<[f32; 8]>::try_from(&depth[o..o + 8]).expect("span of 8"));
                 lo8 = lo8.min(select(seen, d, splat(f32::INFINITY)));
                 hi8 = hi8.max(select(seen, d, F8::ZERO));
