@@ -710,3 +710,219 @@ fn the_wgpu_backend_refuses_eight_samples_with_one_line() {
         .expect("run specula");
     crate::common::assert_error(&o, &["--msaa 8", "wgpu backend", "1 or 4", "--backend cpu"]);
 }
+
+/// A lit, non-emissive scene (the built-in `spheres`' lights, black environment) holding
+/// `meshes`, viewed head-on from z = 3; materials: 0 grey, 1 reddish.
+fn lit_scene(w: u32, h: u32, meshes: Vec<Mesh>) -> Scene {
+    let mut s = builtin("spheres", w, h);
+    s.environment.source = EnvSource::Color(Vec3::ZERO);
+    s.environment.background = true;
+    s.shadows = false;
+    let mat = |name: &str, c: Vec3| Material {
+        name: name.into(),
+        base_color: c,
+        roughness: 0.4,
+        ..Default::default()
+    };
+    s.materials = vec![
+        mat("grey", Vec3::splat(0.6)),
+        mat("red", Vec3::new(0.8, 0.2, 0.1)),
+    ];
+    s.meshes = meshes;
+    s.camera.eye = Vec3::new(0.0, 0.0, 3.0);
+    s.camera.target = Vec3::ZERO;
+    s.camera.up = Vec3::Y;
+    s
+}
+
+/// A flat quad [-1, 1] × [-0.7, 0.7] at depth `z`, `nx × ny` cells of two triangles each,
+/// shared vertices (normal +z), rotated by `angle` degrees in the image plane.
+fn grid_quad(nx: u32, ny: u32, z: f32, angle: f32, material: u32) -> Mesh {
+    let mut positions = Vec::new();
+    for j in 0..=ny {
+        for i in 0..=nx {
+            positions.push(Vec3::new(
+                -1.0 + 2.0 * i as f32 / nx as f32,
+                -0.7 + 1.4 * j as f32 / ny as f32,
+                z,
+            ));
+        }
+    }
+    let v = |i: u32, j: u32| j * (nx + 1) + i;
+    let mut indices = Vec::new();
+    for j in 0..ny {
+        for i in 0..nx {
+            indices.push([v(i, j), v(i + 1, j), v(i + 1, j + 1)]);
+            indices.push([v(i, j), v(i + 1, j + 1), v(i, j + 1)]);
+        }
+    }
+    Mesh {
+        normals: vec![Vec3::Z; positions.len()],
+        positions,
+        indices,
+        material,
+        transform: Mat4::from_rotation_z(angle.to_radians()),
+        ..Default::default()
+    }
+}
+
+fn render_stats(s: &Scene, opts: RenderOptions) -> (Vec<Vec3>, Vec<u32>, render::Stats) {
+    let (w, h) = (s.image.width, s.image.height);
+    let (f, st) = render::render(s, w, h, None, opts);
+    (f.linear(), f.id_rows(), st)
+}
+
+fn ms(samples: u32, exact: bool) -> RenderOptions {
+    RenderOptions {
+        msaa: samples,
+        msaa_exact: exact,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn a_flat_quad_of_many_triangles_shades_once_per_pixel_and_equals_one_sample_inside() {
+    // 24 × 16 cells over ~66 × 46 px: triangles of ~4 px, most pixels on an inner edge.
+    let s = lit_scene(128, 96, vec![grid_quad(24, 16, 0.0, 9.0, 0)]);
+    let (one, ids, st1) = render_stats(&s, Default::default());
+    for samples in [4, 8] {
+        let (merged, _, st) = render_stats(&s, ms(samples, false));
+        let (_, _, stx) = render_stats(&s, ms(samples, true));
+        eprintln!(
+            "{samples}x: 1x visible {}, merged pairs {} ({} folded), exact pairs {}",
+            st1.visible_pixels, st.visible_pixels, st.msaa_merged_pairs, stx.visible_pixels
+        );
+        // Exact: one shade per (pixel, triangle), many more than pixels (measured 4×: 5984
+        // against 3298 at 1×, 1.81×). Merged: one per pixel the quad covers at some sample,
+        // i.e. 1× plus the outline pixels whose centre misses the quad (measured: 3388, +2.7%).
+        assert!(stx.visible_pixels as f64 > 1.3 * st1.visible_pixels as f64);
+        assert!((st.visible_pixels as f64) < 1.06 * st1.visible_pixels as f64);
+        assert_eq!(
+            st.visible_pixels + st.msaa_merged_pairs,
+            stx.visible_pixels,
+            "every folded pair is one the exact mode shades"
+        );
+        // Inside the quad (a 5×5 neighbourhood of covered pixels) the merged frame is the
+        // single-sample frame: one triangle of the plane shaded at the centre (bits may
+        // differ where the centre's triangle is not sample 0's: the same plane evaluated
+        // from another triangle's reference point; measured: 0, the same bits).
+        let (w, h) = (128usize, 96usize);
+        let (mut inside, mut worst) = (0, 0.0f32);
+        for y in 2..h - 2 {
+            for x in 2..w - 2 {
+                let covered = (0..25).all(|k| ids[(y + k / 5 - 2) * w + x + k % 5 - 2] != u32::MAX);
+                if covered {
+                    inside += 1;
+                    let (a, b) = (one[y * w + x], merged[y * w + x]);
+                    worst = worst.max(((a - b).abs() / a.max(Vec3::splat(1e-6))).max_element());
+                }
+            }
+        }
+        eprintln!(
+            "{samples}x: {inside} interior pixels, worst relative difference to 1x {worst:e}"
+        );
+        assert!(inside > 2000, "{inside}");
+        assert!(
+            worst < 1e-5,
+            "{samples}x: interior differs from 1x by {worst}"
+        );
+    }
+}
+
+#[test]
+fn silhouettes_creases_and_material_boundaries_keep_one_shade_per_triangle() {
+    // Each case: a scene where no pixel's triangles are one surface, so the merged frame
+    // must be the exact per-triangle frame bit for bit, with nothing folded.
+    // One triangle at depth z, scaled about the view axis (a single triangle: nothing of
+    // its own to fold).
+    let tri = |z: f32, scale: f32| {
+        let mut m = grid_quad(1, 1, z, 0.0, 0);
+        m.indices.truncate(1);
+        m.transform = Mat4::from_rotation_z(0.12) * Mat4::from_scale(Vec3::splat(scale));
+        m
+    };
+    // Two triangles sharing an edge, with separate vertices whose normals differ (a crease).
+    let mut crease = grid_quad(1, 1, 0.0, 11.0, 0);
+    crease.positions = vec![
+        Vec3::new(-1.0, -0.7, 0.0),
+        Vec3::new(1.0, -0.7, 0.0),
+        Vec3::new(1.0, 0.7, 0.0),
+        Vec3::new(-1.0, -0.7, 0.0),
+        Vec3::new(1.0, 0.7, 0.0),
+        Vec3::new(-1.0, 0.7, 0.0),
+    ];
+    crease.normals = vec![
+        Vec3::new(0.3, 0.0, 1.0).normalize(),
+        Vec3::new(0.3, 0.0, 1.0).normalize(),
+        Vec3::new(0.3, 0.0, 1.0).normalize(),
+        Vec3::new(-0.3, 0.0, 1.0).normalize(),
+        Vec3::new(-0.3, 0.0, 1.0).normalize(),
+        Vec3::new(-0.3, 0.0, 1.0).normalize(),
+    ];
+    crease.indices = vec![[0, 1, 2], [3, 4, 5]];
+    // The same two triangles with one shared vertex set but two materials.
+    let two_materials = {
+        let mut a = grid_quad(1, 1, 0.0, 11.0, 0);
+        let mut b = a.clone();
+        a.indices.truncate(1);
+        b.indices.remove(0);
+        b.material = 1;
+        vec![a, b]
+    };
+    let cases: Vec<(&str, Vec<Mesh>)> = vec![
+        // A small triangle in front of a large one: same material, bit-identical normals
+        // (as instances of one mesh have), depth gap 25% (the depth guard).
+        ("silhouette", vec![tri(0.0, 1.0), tri(0.75 / 0.4, 0.4)]),
+        ("crease", vec![crease]),
+        ("material boundary", two_materials),
+    ];
+    for (name, meshes) in cases {
+        let s = lit_scene(128, 96, meshes);
+        for samples in [4, 8] {
+            let (merged, _, st) = render_stats(&s, ms(samples, false));
+            let (exact, _, stx) = render_stats(&s, ms(samples, true));
+            eprintln!(
+                "{name} {samples}x: {} folded, {} vs {} pairs",
+                st.msaa_merged_pairs, st.visible_pixels, stx.visible_pixels
+            );
+            assert_eq!(st.msaa_merged_pairs, 0, "{name} {samples}x: pairs folded");
+            assert_eq!(st.visible_pixels, stx.visible_pixels);
+            assert!(
+                bits(&merged) == bits(&exact),
+                "{name} {samples}x: merged frame differs from the exact one"
+            );
+            assert!(st.visible_pixels > 1000, "{name}: {}", st.visible_pixels);
+        }
+    }
+}
+
+#[test]
+fn grouping_folds_same_surface_pairs_into_the_earlier_one() {
+    let tp = tile::TILE_PIXELS;
+    let mut ids = vec![u32::MAX; 4 * tp];
+    let zc = vec![0.5f32; 4 * tp];
+    // Pixel 0: 7, 8, 8, 9 with 8 ~ 7 (one surface) and 9 not; pixel 1: 7, 8, 7, 8.
+    for (s, t) in [7, 8, 8, 9].into_iter().enumerate() {
+        ids[s * tp] = t;
+    }
+    for (s, t) in [7, 8, 7, 8].into_iter().enumerate() {
+        ids[s * tp + 1] = t;
+    }
+    let same = |a: u32, b: u32, _: f32, _: f32| (a.min(b), a.max(b)) == (7, 8);
+    let p = msaa::group_span_merged(&ids, &zc, 4, 0, same);
+    assert_eq!(p.merged, 2);
+    assert_eq!(p.layers, 2);
+    assert_eq!((p.ids[0][0], p.count[0][0]), (7, 3));
+    assert_eq!((p.ids[1][0], p.count[1][0], p.first[1][0]), (9, 1, 3));
+    assert_eq!((p.ids[0][1], p.count[0][1], p.count[1][1]), (7, 4, 0));
+    // Without pixel 0's triangle 9 the fast path folds the span to one layer.
+    ids[3 * tp] = 8;
+    let p = msaa::group_span_merged(&ids, &zc, 4, 0, same);
+    assert_eq!(
+        (p.layers, p.merged, p.ids[0][0], p.count[0][0]),
+        (1, 2, 7, 4)
+    );
+    // The exact grouping folds nothing.
+    let p = msaa::group_span(&ids, 4, 0);
+    assert_eq!((p.layers, p.merged), (2, 0));
+}

@@ -75,7 +75,7 @@ pub struct SpanPairs {
 /// Group the samples of the span at tile offset `off` (8 pixels, row stride [`TILE`]) into
 /// pairs, one per distinct triangle of each pixel (the exact per-triangle mode). `ids`
 /// holds `samples` planes of [`TILE_PIXELS`] ids each.
-#[inline]
+#[inline(always)]
 pub fn group_span(ids: &[u32], samples: usize, off: usize) -> SpanPairs {
     group_span_merged(ids, &[], samples, off, |_, _, _, _| false)
 }
@@ -89,7 +89,7 @@ pub fn group_span(ids: &[u32], samples: usize, off: usize) -> SpanPairs {
 /// one surface thus shade once, as without multisampling; true silhouettes and material
 /// boundaries keep one pair per triangle. The background never merges. An empty `zc`:
 /// no merging (`same` is not called).
-#[inline]
+#[inline(always)]
 pub fn group_span_merged(
     ids: &[u32],
     zc: &[f32],
