@@ -18,6 +18,12 @@
 //! every layer as a span (lanes without an entry computed and dropped) was the first
 //! version: 1.65 shaded lanes per pair against 1.06 at 1× (docs/msaa.md).
 //!
+//! By default ([`group_span_merged`]) the pairs of one pixel whose triangles are one smooth
+//! surface (same material, a common vertex, continuous depth: `shade::tile::same_surface`)
+//! are folded into one, so a pixel on an interior edge of a mesh shades once; silhouettes,
+//! creases and material boundaries keep a pair per triangle. Measured on `spheres` 1080p:
+//! 1.61 → 1.03 shades per visible pixel, 4×/1× instructions 2.15× → 1.87× (docs/msaa.md).
+//!
 //! Sample positions are the D3D11 / Vulkan standard patterns, in 1/16 pixel from the pixel
 //! centre, y down (Vulkan's `standardSampleLocations`, the same lavapipe uses).
 

@@ -13,7 +13,8 @@
 //! are drawn last.
 //!
 //! Multisampled frames go through [`shade_tile_ms`]: the same span shader, run once per
-//! layer of (pixel, triangle) pairs, resolved by coverage in linear radiance.
+//! layer of (pixel, triangle) pairs, resolved by coverage in linear radiance; pairs of one
+//! surface in a pixel ([`same_surface`]) are shaded once unless the exact mode is asked for.
 
 use super::{DebugView, ShadeCtx, tile_lights};
 use crate::raster::bin::Binned;
