@@ -1038,3 +1038,96 @@ fn plane_through_eye_is_when_the_barycentric_matrix_fails() {
     }
     assert!(degenerate > 1000, "only {degenerate} degenerate triangles");
 }
+
+#[test]
+fn map_sizes_follow_the_image_size() {
+    // The maps' texels follow the screen pixel's footprint (shadow::Density): half the
+    // image height, twice the texel (so about half the side), until MIN_MAP / the caps.
+    let sizes = |w: u32, h: u32| -> Vec<(u32, f32)> {
+        let s = builtin("shadows", w, h);
+        let sh = shadow::prepare(&s, w, h).expect("the scene casts");
+        sh.lights
+            .iter()
+            .flatten()
+            .map(|l| (l.maps[0].size, l.maps[0].texel))
+            .collect()
+    };
+    let big = sizes(1920, 1080);
+    let half = sizes(960, 540);
+    let small = sizes(160, 90);
+    eprintln!("1080p {big:?}\n540p {half:?}\n90p {small:?}");
+    assert_eq!(big.len(), 3);
+    for ((a, ta), (b, tb)) in big.iter().zip(&half) {
+        // Whole tiles (64) and the directional map's 64-texel pad round the halving.
+        assert!(a.abs_diff(2 * b) <= 2 * 64 + 64, "1080p {a} vs 540p {b}");
+        let r = tb / ta;
+        let capped = *a == shadow::MAX_MAP || *a == shadow::MAX_FACE;
+        assert!(capped || (1.6..=2.4).contains(&r), "texel ratio {r}");
+        assert!(*a <= shadow::MAX_MAP && *b >= shadow::MIN_MAP);
+    }
+    for (a, _) in &small {
+        assert!(
+            *a <= shadow::MIN_MAP + 2 * shadow::FIT_PAD,
+            "160×90 map of {a}"
+        );
+    }
+}
+
+#[test]
+fn first_ring_equals_the_full_kernel_where_the_taps_agree() {
+    // The PCF filter reads filter::RING taps first and stops when they all agree. Against
+    // the full 16-tap kernel (filter::visibility_full_kernel): identical wherever the full
+    // kernel is 0 or 1, never off by more than 8/16 elsewhere, and the 8-lane lookup
+    // follows the scalar one (lookup_lanes_match_the_scalar_twin).
+    for (name, (lo, hi)) in [
+        (
+            "shadows",
+            (Vec3::new(-3.0, 0.0, -3.0), Vec3::new(3.0, 1.5, 3.0)),
+        ),
+        (
+            "spheres",
+            (Vec3::new(-7.0, -5.5, -0.8), Vec3::new(7.0, 5.5, 0.8)),
+        ),
+    ] {
+        let (w, h) = (320, 180);
+        let s = builtin(name, w, h);
+        let sh = shadow::prepare(&s, w, h).expect("the scene casts");
+        let mut rng = Rng(11);
+        let (mut total, mut partial, mut differ) = (0usize, 0usize, 0usize);
+        for _ in 0..20000 {
+            let p = Vec3::new(
+                rng.range(lo.x, hi.x),
+                rng.range(lo.y, hi.y),
+                rng.range(lo.z, hi.z),
+            );
+            let n = Vec3::new(rng.range(-0.3, 0.3), 1.0, rng.range(-0.3, 0.3)).normalize();
+            let (x, y) = ((rng.f32() * 320.0) as u32, (rng.f32() * 180.0) as u32);
+            for (li, light) in s.lights.iter().enumerate() {
+                let Some(ls) = &sh.lights[li] else { continue };
+                let l = match light.kind {
+                    LightKind::Directional { direction } => -direction.normalize(),
+                    LightKind::Point { position, .. } | LightKind::Spot { position, .. } => {
+                        (position - p).normalize()
+                    }
+                };
+                let f = ls.cube_at.map_or(0, |c| shadow::cube_face(p - c));
+                let m = &ls.maps[f];
+                let full = shadow::filter::visibility_full_kernel(m, ls.soft, p, n, l, x, y);
+                let ring = shadow::filter::visibility(m, ls.soft, p, n, l, x, y);
+                total += 1;
+                if full == 0.0 || full == 1.0 {
+                    assert_eq!(ring, full, "{name}: light {li} at {p}");
+                } else {
+                    partial += 1;
+                    differ += (ring != full) as usize;
+                    assert!((ring - full).abs() <= 0.5, "{name}: {ring} vs {full}");
+                }
+            }
+        }
+        eprintln!("{name}: {partial} of {total} lookups partial, {differ} changed by the ring");
+        assert!(
+            partial > 50,
+            "{name}: the test reaches penumbrae ({partial})"
+        );
+    }
+}

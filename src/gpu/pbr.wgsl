@@ -378,6 +378,9 @@ const_assert SHADOW_LIGHT_WORDS == 4u + 4u;
 const_assert SHADOW_MAP_WORDS == 6u * 4u;
 const_assert SHADOW_KERNEL_WORDS == 2u * 16u + 2u * 16u + 8u;
 
+// filter::RING: the PCF taps read first
+const SHADOW_RING: u32 = 8u;
+
 // filter::Soft
 const SOFT_HARD: u32 = 0u;
 const SOFT_RADIUS: u32 = 1u;
@@ -498,8 +501,17 @@ fn shadow_visibility(li: u32, p: vec3<f32>, n: vec3<f32>, l: vec3<f32>, pix: vec
         let w = select(s.soft * (dr - db), s.soft * (dr - db) / db, s.soft_kind == SOFT_RADIUS);
         radius = clamp(w / tw, pcf, max_r);
     }
+    // The first ring (filter::RING taps): all pass or all fail decides alone.
     var lit = 0.0;
-    for (var k = 0u; k < 16u; k++) {
+    for (var k = 0u; k < SHADOW_RING; k++) {
+        if shadow_tap(m, uv, rot, k, radius) >= dr {
+            lit += 1.0;
+        }
+    }
+    if lit == 0.0 || lit == f32(SHADOW_RING) {
+        return lit * (1.0 / f32(SHADOW_RING));
+    }
+    for (var k = SHADOW_RING; k < 16u; k++) {
         if shadow_tap(m, uv, rot, k, radius) >= dr {
             lit += 1.0;
         }

@@ -131,6 +131,7 @@ use super::pack::{SHADER, wgsl_const};
 const _: () = assert!(wgsl_const(SHADER, "SHADOW_LIGHT_WORDS") as usize == SHADOW_LIGHT_WORDS);
 const _: () = assert!(wgsl_const(SHADER, "SHADOW_MAP_WORDS") as usize == SHADOW_MAP_WORDS);
 const _: () = assert!(wgsl_const(SHADER, "SHADOW_KERNEL_WORDS") as usize == SHADOW_KERNEL_WORDS);
+const _: () = assert!(wgsl_const(SHADER, "SHADOW_RING") as usize == crate::shadow::filter::RING);
 // Both rows are whole vec4s: the storage arrays' strides are the word counts.
 const _: () = assert!(SHADOW_LIGHT_WORDS.is_multiple_of(4) && SHADOW_MAP_WORDS.is_multiple_of(4));
 

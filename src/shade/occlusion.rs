@@ -306,9 +306,10 @@ pub fn prepare_with(
     // like any directional light's (the clone copies the mesh list; meshes share their
     // vertex data).
     // Three sets: the dominant lobe at the frame's map size; the sky quadrants and the
-    // ground, wide and soft, at a quarter of it (`shadow::map_size` of a quarter frame:
-    // 512 texels at 1080p; at 320×180 every map is 512 already, so the FLIP figures of the
-    // module doc hold for both). The ground's casters are every mesh.
+    // ground, wide and soft, at a quarter of it (the shadow stage's density of a quarter
+    // frame: texels 4× coarser; the FLIP figures of the module doc were measured with
+    // the frame-size rule's 512-texel maps at 320×180, before the density rule). The
+    // ground's casters are every mesh.
     for group in 0..3u8 {
         let of = |r: Region| match r {
             Region::Dominant => 0,

@@ -9,7 +9,9 @@
 //! bias:    p' = p + n · texel(d) · NORMAL_OFFSET · sin θ          (normal offset)
 //!          depth test  d(p') − texel(d) · (CONST + SLOPE · min(tan θ, 10)) ≤ stored
 //! PCF:     16 taps of a Poisson disk, radius PCF_RADIUS texels, rotated per pixel by a
-//!          4×4 pattern of 16 angles (no per-pixel sin/cos), nearest texel per tap
+//!          4×4 pattern of 16 angles (no per-pixel sin/cos), nearest texel per tap;
+//!          the first RING (8, the disk's rim) first: all pass → 1, all fail → 0, else
+//!          the other 8 too and lit/16
 //! PCSS:    8 taps (every other one) of blocker search over the light's footprint; penumbra
 //!          point/spot w = radius · (d − d_blocker) / d_blocker,
 //!          directional w = tan(½ angular diameter) · (d − d_blocker),
@@ -48,25 +50,33 @@ pub const TAP_REACH: f32 = 1.2345;
 /// lookup lie in a [`WINDOW`](super::map::WINDOW)² block of texels.
 pub const HARD_REACH: f32 = 1.86;
 
-/// Poisson-disk taps in the unit disk (the 16 of Fernando 2005's PCSS sample).
+/// Poisson-disk taps in the unit disk (the 16 of Fernando 2005's PCSS sample), ordered
+/// so that the first [`RING`] are the first ring of the PCF filter — eight outer taps
+/// (|p| ≥ 0.81) no more than 61° apart around the disk, chosen by exhaustive search over
+/// the 8-subsets for the smallest largest angular gap — and the even ones are the blocker
+/// search's (the same eight taps as before the reordering: 4 of them in the ring).
 pub const POISSON: [[f32; 2]; 16] = [
     [-0.942_016_2, -0.399_062_2],
     [0.945_586_1, -0.768_907_3],
     [-0.094_184_1, -0.929_388_7],
-    [0.344_959_4, 0.293_877_6],
-    [-0.915_885_8, 0.457_714_3],
-    [-0.815_442_3, -0.879_124_6],
-    [-0.382_775_4, 0.276_768_5],
     [0.974_844, 0.756_483_8],
-    [0.443_233_2, -0.975_115_5],
-    [0.537_429_8, -0.473_734_2],
-    [-0.264_969_1, -0.418_930_2],
+    [-0.915_885_8, 0.457_714_3],
     [0.791_975_1, 0.190_901_9],
-    [-0.241_888_4, 0.997_065_1],
-    [-0.814_099_6, 0.914_375_9],
     [0.199_841_3, 0.786_413_7],
+    [-0.814_099_6, 0.914_375_9],
+    [-0.382_775_4, 0.276_768_5],
+    [0.344_959_4, 0.293_877_6],
+    [0.443_233_2, -0.975_115_5],
+    [-0.815_442_3, -0.879_124_6],
+    [-0.264_969_1, -0.418_930_2],
+    [0.537_429_8, -0.473_734_2],
+    [-0.241_888_4, 0.997_065_1],
     [0.143_831_6, -0.141_007_9],
 ];
+
+/// Taps of the PCF filter's first ring (the first of [`POISSON`]): where a lane's ring taps
+/// all pass or all fail, its visibility is 1 or 0 without the other taps.
+pub const RING: usize = 8;
 
 /// How soft a light's shadow is.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -139,6 +149,32 @@ const fn kernel_table() -> [[[[f32; 8]; 2]; 16]; 16] {
 
 /// Scalar twin of [`visibility8`] for one point seen at pixel (x, y).
 pub fn visibility(map: &ShadowMap, soft: Soft, p: Vec3, n: Vec3, l: Vec3, x: u32, y: u32) -> f32 {
+    scalar(map, soft, p, n, l, (x, y), true)
+}
+
+/// [`visibility`] without the first-ring shortcut: all 16 PCF taps always (the test
+/// oracle of the shortcut, and what the filter was before it).
+pub fn visibility_full_kernel(
+    map: &ShadowMap,
+    soft: Soft,
+    p: Vec3,
+    n: Vec3,
+    l: Vec3,
+    x: u32,
+    y: u32,
+) -> f32 {
+    scalar(map, soft, p, n, l, (x, y), false)
+}
+
+fn scalar(
+    map: &ShadowMap,
+    soft: Soft,
+    p: Vec3,
+    n: Vec3,
+    l: Vec3,
+    (x, y): (u32, u32),
+    ring: bool,
+) -> f32 {
     let nl = n.dot(l).clamp(0.0, 1.0);
     let sin = (1.0 - nl * nl).max(0.0).sqrt();
     let d0 = (p - map.origin).dot(map.axis);
@@ -222,7 +258,15 @@ pub fn visibility(map: &ShadowMap, soft: Soft, p: Vec3, n: Vec3, l: Vec3, x: u32
         }
     };
     let mut lit = 0.0f32;
-    for k in 0..16 {
+    for k in 0..RING {
+        if tap(k, radius) >= dr {
+            lit += 1.0;
+        }
+    }
+    if ring && (lit == 0.0 || lit == RING as f32) {
+        return lit * (1.0 / RING as f32);
+    }
+    for k in RING..16 {
         if tap(k, radius) >= dr {
             lit += 1.0;
         }
@@ -370,12 +414,23 @@ pub fn visibility8(map: &ShadowMap, soft: Soft, p: V3x8, n: V3x8, l: V3x8, x: u3
             (w / tw).max(splat(PCF_RADIUS)).min(splat(MAX_FILTER))
         }
     };
-    let mut lit = F8::ZERO;
-    for k in 0..16 {
+    // The first ring; a lane whose ring taps agree is 0 or 1 without the others.
+    let mut ring = F8::ZERO;
+    for k in 0..RING {
+        ring += select(tap(k, radius).simd_ge(dr), F8::ONE, F8::ZERO);
+    }
+    let agree = ring.simd_eq(F8::ZERO) | ring.simd_eq(splat(RING as f32));
+    let ring_vis = ring * splat(1.0 / RING as f32);
+    let counted = inside & !lit_always;
+    if (agree | !counted).to_bitmask() == 0xFF {
+        return select(counted, ring_vis, F8::ONE);
+    }
+    let mut lit = ring;
+    for k in RING..16 {
         lit += select(tap(k, radius).simd_ge(dr), F8::ONE, F8::ZERO);
     }
-    let vis = lit * splat(1.0 / 16.0);
-    select(inside & !lit_always, vis, F8::ONE)
+    let vis = select(agree, ring_vis, lit * splat(1.0 / 16.0));
+    select(counted, vis, F8::ONE)
 }
 
 /// The world → texel projection of a point (for tests): (u, v, depth).

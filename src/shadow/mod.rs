@@ -16,13 +16,19 @@
 //! skips on or off give the same map. Spot maps open to the cone's angle; cube faces to
 //! a little more than 90° so that a filter kernel near a face edge stays inside its face.
 //!
-//! Sizes follow the frame: the larger image side rounded up to a power of two, clamped to
-//! [512, 2048] texels for a directional map (it covers the whole view), half that (at
-//! least 512) for a spot map and a quarter (at least 256) per cube face: they cover a part
-//! of it. At 1080p: 2048, 1024 and 6 × 512 texels (6.8 M texels); with 2048, 2048 and
-//! 6 × 1024 the pass took 3.5× longer (247 ms → 71 ms, `specula render shadows --width
-//! 1920 --height 1080 --repeat 3`). Smaller floors made the acne test's spot penumbra
-//! (1.5 texels of a 128-texel map) wider than its judged band.
+//! Sizes follow the receivers' texel density ([`Density`]): a map texel measures
+//! [`PIXELS_PER_TEXEL`] (2) screen pixels' footprint at the centre of the visible caster
+//! nearest to the eye — for a directional map over its fitted extent, for a spot map or a
+//! cube face at that point's depth from the light — in whole 64-texel tiles, clamped to
+//! [[`MIN_MAP`], [`MAX_MAP`]] (cube faces to [`MAX_FACE`]). Small images therefore get
+//! small maps (`shadows` at 160×90: 192, 128 and 6 × 128 texels) and a frame's shadows
+//! look the same at every size. The directional fit is also cut to the casters'
+//! light-space rectangle (plus [`FIT_PAD`] texels for the widest kernel): a receiver
+//! outside it has no caster towards the light. `shadows` at 1080p: 704, 768 and 6 × 512
+//! texels (2.6 M) where the frame-size rule gave 2048, 1024 and 6 × 512 (6.8 M); FLIP
+//! against the visibility-on reference moved by +0.0003 at 640×360 (docs/shadows.md,
+//! "Measured"). With 2048, 2048 and 6 × 1024 (the old rule's caps raised) the pass took
+//! 3.5× longer (247 ms → 71 ms).
 //!
 //! Casters: a mesh that is a closed, outward surface ([`map::closed_outward`], decided
 //! once per frame) is drawn with its back faces culled into every map whose light is
@@ -125,9 +131,64 @@ pub fn wanted(scene: &Scene) -> bool {
         && scene.meshes.iter().any(|m| m.cast_shadows.0)
 }
 
-/// The shadow-map size for a frame of `width × height`.
-pub fn map_size(width: u32, height: u32) -> u32 {
-    width.max(height).next_power_of_two().clamp(512, 2048)
+/// Largest side of a directional or spot map, texels.
+pub const MAX_MAP: u32 = 2048;
+/// Largest side of a cube face, texels (six of them per light).
+pub const MAX_FACE: u32 = 512;
+/// Smallest side of any map, texels: two raster tiles, more than twice [`FIT_PAD`].
+pub const MIN_MAP: u32 = 128;
+/// Screen pixels per map texel at the density's reference point ([`Density`]).
+pub const PIXELS_PER_TEXEL: f32 = 2.0;
+/// Texels a directional map extends past the casters' light-space rectangle: more than
+/// the farthest tap ([`filter::MAX_FILTER`] × [`filter::TAP_REACH`] = 29.6) plus the
+/// floor, so a receiver outside the map (lit) has no tap that could reach a caster.
+pub const FIT_PAD: u32 = 32;
+
+/// How fine the maps must be: a map texel at `at` should measure `texel` world units —
+/// [`PIXELS_PER_TEXEL`] screen pixels there. `at` is the centre of the box of the visible
+/// caster nearest to the eye (all casters when none is visible): where the shadows the
+/// camera sees are finest, taken at a mesh's centre rather than its box's nearest point,
+/// which a casting floor under the camera puts at the eye. A pixel's footprint there is
+/// its distance × 2·tan(½ fov) / height.
+#[derive(Clone, Copy, Debug)]
+pub struct Density {
+    pub at: Vec3,
+    pub texel: f32,
+}
+
+impl Density {
+    /// The density of a `height`-pixel frame of `scene`'s camera whose casters' boxes
+    /// are `boxes` (None when `boxes` is empty).
+    pub fn of(scene: &Scene, height: u32, boxes: &[(Vec3, Vec3)]) -> Option<Density> {
+        let cam = &scene.camera;
+        let (at, dist) = boxes
+            .iter()
+            .map(|&(lo, hi)| {
+                let c = (lo + hi) * 0.5;
+                (c, (c - cam.eye).length())
+            })
+            .filter(|(_, d)| d.is_finite())
+            .min_by(|a, b| a.1.total_cmp(&b.1))?;
+        let t = (cam.fov_y.to_radians() * 0.5).tan();
+        Some(Density {
+            at,
+            texel: PIXELS_PER_TEXEL * dist.max(cam.near) * 2.0 * t / height.max(1) as f32,
+        })
+    }
+
+    /// The side, texels, of a map that spans `extent` world units at the density's
+    /// texel size: rounded up to whole raster tiles (the map's size as drawn), clamped to
+    /// `[MIN_MAP, max]` (`max` a multiple of the tile; an extent of 0 or NaN gets
+    /// [`MIN_MAP`]).
+    pub fn side(&self, extent: f32, max: u32) -> u32 {
+        let tile = crate::raster::tile::TILE;
+        let n = (extent / self.texel / tile as f32).ceil();
+        if n.is_finite() && n > 0.0 {
+            ((n.min(max as f32) as u32) * tile).clamp(MIN_MAP, max)
+        } else {
+            MIN_MAP
+        }
+    }
 }
 
 /// World-space bounding box of a mesh (its object box's corners transformed).
@@ -166,19 +227,24 @@ pub fn prepare(scene: &Scene, width: u32, height: u32) -> Option<Shadows> {
     if !wanted(scene) {
         return None;
     }
-    let size = map_size(width, height);
     let cam = &scene.camera;
     let aspect = width as f32 / height as f32;
     let view_proj = cam.projection(aspect) * cam.view();
     let boxes: Vec<Option<(Vec3, Vec3)>> = scene.meshes.iter().map(world_box).collect();
-    // Everything that casts (for depth ranges and near planes).
+    // Everything that casts (for depth ranges and near planes), and what of it is seen.
     let (mut cast_lo, mut cast_hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+    let (mut seen, mut all) = (Vec::new(), Vec::new());
     for (m, b) in scene.meshes.iter().zip(&boxes) {
         if let (true, Some((lo, hi))) = (m.cast_shadows.0, b) {
             cast_lo = cast_lo.min(*lo);
             cast_hi = cast_hi.max(*hi);
+            all.push((*lo, *hi));
+            if !crate::raster::transform::frustum_culls(m, view_proj) {
+                seen.push((*lo, *hi));
+            }
         }
     }
+    let density = Density::of(scene, height, if seen.is_empty() { &all } else { &seen });
     // Receivers: the meshes whose boxes the camera frustum can see.
     let receivers: Vec<(Vec3, Vec3)> = scene
         .meshes
@@ -209,7 +275,7 @@ pub fn prepare(scene: &Scene, width: u32, height: u32) -> Option<Shadows> {
             if !l.cast_shadows || !cast_lo.is_finite() || receivers.is_empty() {
                 return None;
             }
-            let s = light_maps(scene, l, size, &receivers, &casters, aspect)?;
+            let s = light_maps(scene, l, density?, &receivers, &casters, aspect)?;
             counters.lights += 1;
             for m in &s.maps {
                 counters.maps += 1;
@@ -262,7 +328,7 @@ fn perspective(fov: f32, near: f32) -> Mat4 {
 fn light_maps(
     scene: &Scene,
     l: &Light,
-    size: u32,
+    density: Density,
     receivers: &[(Vec3, Vec3)],
     cast: &Casters,
     aspect: f32,
@@ -292,7 +358,7 @@ fn light_maps(
                 maps: vec![directional_map(
                     scene,
                     axis,
-                    size,
+                    density,
                     receivers,
                     cast,
                     aspect,
@@ -309,7 +375,7 @@ fn light_maps(
                 cast,
                 position,
                 near_for(position),
-                size,
+                density,
                 soft,
                 receivers,
             ))
@@ -325,13 +391,16 @@ fn light_maps(
             let half = cos_outer.clamp(-1.0, 1.0).acos();
             let axis = direction.try_normalize()?;
             if half.to_degrees() > SPOT_MAX_HALF_ANGLE {
-                return Some(cube(scene, cast, position, near, size, soft, receivers));
+                return Some(cube(scene, cast, position, near, density, soft, receivers));
             }
             // Open a little wider than the cone, so the kernel at its edge stays inside.
             let fov = (2.0 * half * 1.1).max(1e-3);
             let proj = perspective(fov, near);
             let vp = proj * look(position, axis);
-            let size = (size / 2).max(512);
+            // The texel at the density's point measures its texel: per unit depth,
+            // texel / depth there.
+            let depth = (density.at - position).dot(axis).max(near);
+            let size = density.side(2.0 * (fov * 0.5).tan() * depth, MAX_MAP);
             let texel = 2.0 * (fov * 0.5).tan() / size as f32;
             Some(LightShadow {
                 maps: vec![map::render(
@@ -366,12 +435,14 @@ fn cube(
     cast: &Casters,
     position: Vec3,
     near: f32,
-    size: u32,
+    density: Density,
     soft: Soft,
     receivers: &[(Vec3, Vec3)],
 ) -> LightShadow {
     let front_only = cast.front_only_from(position, near);
-    let face = (size / 4).max(256);
+    // The depth of the density's point in the face that holds it.
+    let depth = (density.at - position).abs().max_element().max(near);
+    let face = density.side(2.0 * CUBE_MARGIN * depth, MAX_FACE);
     let fov = 2.0 * CUBE_MARGIN.atan();
     let proj = perspective(fov, near);
     let texel = 2.0 * CUBE_MARGIN / face as f32;
@@ -449,7 +520,7 @@ pub fn face_used(f: usize, c: Vec3, lo: Vec3, hi: Vec3) -> bool {
 fn directional_map(
     scene: &Scene,
     axis: Vec3,
-    size: u32,
+    density: Density,
     receivers: &[(Vec3, Vec3)],
     cast: &Casters,
     aspect: f32,
@@ -489,7 +560,10 @@ fn directional_map(
     };
     let (flo, fhi) = bounds2(&frustum);
     let (rlo, rhi) = bounds2(&rc);
-    let (xlo, xhi) = (flo.max(rlo), fhi.min(rhi));
+    // A receiver outside the casters' light-space rectangle has nothing between it and
+    // the light: the map covers only their overlap (plus FIT_PAD texels, below).
+    let (clo, chi) = bounds2(&corners(casters.0, casters.1));
+    let (xlo, xhi) = (flo.max(rlo).max(clo), fhi.min(rhi).min(chi));
     if !(xlo.x < xhi.x && xlo.y < xhi.y && xlo.is_finite() && xhi.is_finite()) {
         return None;
     }
@@ -504,9 +578,14 @@ fn directional_map(
         .fold(f32::NEG_INFINITY, f32::max);
     let pad = (dmax - dmin).abs().max(1e-3) * 0.01;
     let (near, far) = (dmin - pad, dmax + pad);
-    // Square texels: the larger side decides the texel size.
+    // Square texels: the larger side decides the texel size; FIT_PAD texels more on
+    // every side, so the kernel of a receiver just outside the casters' rectangle is in
+    // the map (the old one-texel rounding margin is inside the pad's slack).
     let c = (xlo + xhi) * 0.5;
-    let half = ((xhi - xlo) * 0.5).max_element() * (1.0 + 2.0 / size as f32);
+    let extent = (xhi - xlo).max_element();
+    let pad = 2 * FIT_PAD;
+    let size = density.side(extent, MAX_MAP - pad) + pad;
+    let half = extent * 0.5 * size as f32 / (size - pad) as f32;
     // Light space: x, y from `view`; depth d = p·axis. Clip: x' = (x − cx)/half,
     // z' = (far − d)/(far − near), w = 1.
     let ortho = Mat4::from_cols(
