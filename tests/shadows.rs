@@ -87,7 +87,11 @@ fn acne(test: &str, light: &str) -> (f64, f64, usize) {
 
 /// [`acne`] with a sphere of (segments, rings).
 fn acne_of(test: &str, light: &str, sr: (u32, u32)) -> (f64, f64, usize) {
-    let (w, h) = (160, 100);
+    // 640×400: the maps follow the image's texel density (2 pixels per texel), so the
+    // judged bands, fixed in world units, need an image whose maps are about as fine as
+    // the 512-texel ones these tests were set on (at 160×100 the density gives 128–192
+    // texels, whose biases of a few texels detach 8% of the 45° sun's shadow).
+    let (w, h) = (640, 400);
     let mut s = floor_and_sphere_of(test, light, w, h, sr);
     let kind = s.lights[0].kind;
     let (on, st) = render(&s, w, h, None, RenderOptions::default());
@@ -1059,9 +1063,12 @@ fn map_sizes_follow_the_image_size() {
     assert_eq!(big.len(), 3);
     for ((a, ta), (b, tb)) in big.iter().zip(&half) {
         // Whole tiles (64) and the directional map's 64-texel pad round the halving.
-        assert!(a.abs_diff(2 * b) <= 2 * 64 + 64, "1080p {a} vs 540p {b}");
-        let r = tb / ta;
         let capped = *a == shadow::MAX_MAP || *a == shadow::MAX_FACE;
+        assert!(
+            capped || a.abs_diff(2 * b) <= 2 * 64 + 64,
+            "1080p {a} vs 540p {b}"
+        );
+        let r = tb / ta;
         assert!(capped || (1.6..=2.4).contains(&r), "texel ratio {r}");
         assert!(*a <= shadow::MAX_MAP && *b >= shadow::MIN_MAP);
     }
