@@ -179,12 +179,13 @@ fn shadowed_image_is_the_same_with_skips_off_and_one_thread() {
 
 #[test]
 fn no_acne_and_no_detached_shadows() {
-    // Thresholds: measured (160×100: 512-texel sun and spot maps, 256-texel cube faces)
-    // wrongly shadowed lit floor: 0 for the sun overhead, at 45° and grazing at 7°, 0 for
-    // the point light, 0.0055 for the spot (its PCF penumbra, 1.5 texels of a 110° map,
-    // reaches past the judged band); wrongly lit shadow: 0 everywhere. With 256-texel
-    // maps the grazing sun gave 0.0069 and the spot 0.0115. 1% allows the penumbra; acne
-    // bands darken tens of percent of the floor.
+    // Thresholds: measured (640×400, density-sized maps, 2026-12-18) wrongly shadowed lit
+    // floor: 0 for the sun overhead and at 45°, 0.0004 grazing at 7°, 0 for the point
+    // light, 0.0044 for the spot (its PCF penumbra reaches past the judged band); wrongly
+    // lit shadow: 0 everywhere. Before (160×100, 512-texel sun and spot maps, 256-texel
+    // cube faces): 0, 0, 0, 0, 0.0055 and 0; with 256-texel maps the grazing sun gave
+    // 0.0069 and the spot 0.0115. 1% allows the penumbra; acne bands darken tens of
+    // percent of the floor.
     let cases = [
         (
             "sun_overhead",
@@ -678,9 +679,10 @@ fn front_faces_of_closed_casters_give_the_same_maps() {
 fn million_triangle_casters_and_awkward_lights_have_no_acne() {
     // A 10⁶-triangle sphere, and lights at the camera, grazing and of zero radius: the
     // fraction of lit floor wrongly shadowed and of shadow wrongly lit, as in
-    // no_acne_and_no_detached_shadows. Measured (160×100): 0 wrongly lit in every case;
-    // wrongly shadowed 0 for the suns, 0 for the point light at the camera and the zero-
-    // radius point; the 1% bound is the same as there (acne bands darken tens of percent).
+    // no_acne_and_no_detached_shadows. Measured (640×400): 0 wrongly lit in every case;
+    // wrongly shadowed 0 for the 45° sun, 0.0005 grazing, 0.0001 for the point light at
+    // the camera, 0 for the zero-radius point (at 160×100 with the old 512-texel maps: 0
+    // for all); the 1% bound is the same as there (acne bands darken tens of percent).
     let cases = [
         (
             "mtri_sun",

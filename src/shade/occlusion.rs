@@ -307,8 +307,10 @@ pub fn prepare_with(
     // vertex data).
     // Three sets: the dominant lobe at the frame's map size; the sky quadrants and the
     // ground, wide and soft, at a quarter of it (the shadow stage's density of a quarter
-    // frame: texels 4× coarser; the FLIP figures of the module doc were measured with
-    // the frame-size rule's 512-texel maps at 320×180, before the density rule). The
+    // frame: texels 4× coarser), every map at least 512 texels: the frame-size rule's
+    // floor, which the FLIP figures of the module doc were measured with (at 320×180
+    // every map was 512), and which keeps a contact point's ground lobe (0.08 above the
+    // floor, tests/occlusion.rs) out of the depth bias of a small image's maps. The
     // ground's casters are every mesh.
     for group in 0..3u8 {
         let of = |r: Region| match r {
@@ -335,7 +337,7 @@ pub fn prepare_with(
         } else {
             (width.div_ceil(4), height.div_ceil(4))
         };
-        let Some(shadows) = crate::shadow::prepare(&only, w, h) else {
+        let Some(shadows) = crate::shadow::prepare_min(&only, w, h, 512) else {
             continue;
         };
         for (li, l) in mine.iter().enumerate() {

@@ -154,6 +154,8 @@ pub const FIT_PAD: u32 = 32;
 pub struct Density {
     pub at: Vec3,
     pub texel: f32,
+    /// The smallest side a map gets ([`MIN_MAP`], or the caller's floor: [`prepare_min`]).
+    pub min: u32,
 }
 
 impl Density {
@@ -173,20 +175,21 @@ impl Density {
         Some(Density {
             at,
             texel: PIXELS_PER_TEXEL * dist.max(cam.near) * 2.0 * t / height.max(1) as f32,
+            min: MIN_MAP,
         })
     }
 
     /// The side, texels, of a map that spans `extent` world units at the density's
     /// texel size: rounded up to whole raster tiles (the map's size as drawn), clamped to
-    /// `[MIN_MAP, max]` (`max` a multiple of the tile; an extent of 0 or NaN gets
-    /// [`MIN_MAP`]).
+    /// `[min, max]` (both multiples of the tile; an extent of 0 or NaN gets `min`).
     pub fn side(&self, extent: f32, max: u32) -> u32 {
         let tile = crate::raster::tile::TILE;
+        let min = self.min.min(max);
         let n = (extent / self.texel / tile as f32).ceil();
         if n.is_finite() && n > 0.0 {
-            ((n.min(max as f32) as u32) * tile).clamp(MIN_MAP, max)
+            ((n.min(max as f32) as u32) * tile).clamp(min, max)
         } else {
-            MIN_MAP
+            min
         }
     }
 }
@@ -224,6 +227,13 @@ fn corners(lo: Vec3, hi: Vec3) -> [Vec3; 8] {
 /// Draw the shadow maps of `scene` for a `width × height` frame; `None` when no light
 /// casts a shadow (or shadows are off).
 pub fn prepare(scene: &Scene, width: u32, height: u32) -> Option<Shadows> {
+    prepare_min(scene, width, height, MIN_MAP)
+}
+
+/// [`prepare`] with maps of at least `min` texels a side (rounded up to whole tiles;
+/// cube faces at most [`MAX_FACE`]): image-light occlusion keeps the 512 its figures were
+/// measured with.
+pub fn prepare_min(scene: &Scene, width: u32, height: u32, min: u32) -> Option<Shadows> {
     if !wanted(scene) {
         return None;
     }
@@ -244,7 +254,11 @@ pub fn prepare(scene: &Scene, width: u32, height: u32) -> Option<Shadows> {
             }
         }
     }
-    let density = Density::of(scene, height, if seen.is_empty() { &all } else { &seen });
+    let density =
+        Density::of(scene, height, if seen.is_empty() { &all } else { &seen }).map(|d| Density {
+            min: min.div_ceil(crate::raster::tile::TILE) * crate::raster::tile::TILE,
+            ..d
+        });
     // Receivers: the meshes whose boxes the camera frustum can see.
     let receivers: Vec<(Vec3, Vec3)> = scene
         .meshes
