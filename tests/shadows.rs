@@ -87,7 +87,11 @@ fn acne(test: &str, light: &str) -> (f64, f64, usize) {
 
 /// [`acne`] with a sphere of (segments, rings).
 fn acne_of(test: &str, light: &str, sr: (u32, u32)) -> (f64, f64, usize) {
-    let (w, h) = (160, 100);
+    // 640×400: the maps follow the image's texel density (2 pixels per texel), so the
+    // judged bands, fixed in world units, need an image whose maps are about as fine as
+    // the 512-texel ones these tests were set on (at 160×100 the density gives 128–192
+    // texels, whose biases of a few texels detach 8% of the 45° sun's shadow).
+    let (w, h) = (640, 400);
     let mut s = floor_and_sphere_of(test, light, w, h, sr);
     let kind = s.lights[0].kind;
     let (on, st) = render(&s, w, h, None, RenderOptions::default());
@@ -175,12 +179,13 @@ fn shadowed_image_is_the_same_with_skips_off_and_one_thread() {
 
 #[test]
 fn no_acne_and_no_detached_shadows() {
-    // Thresholds: measured (160×100: 512-texel sun and spot maps, 256-texel cube faces)
-    // wrongly shadowed lit floor: 0 for the sun overhead, at 45° and grazing at 7°, 0 for
-    // the point light, 0.0055 for the spot (its PCF penumbra, 1.5 texels of a 110° map,
-    // reaches past the judged band); wrongly lit shadow: 0 everywhere. With 256-texel
-    // maps the grazing sun gave 0.0069 and the spot 0.0115. 1% allows the penumbra; acne
-    // bands darken tens of percent of the floor.
+    // Thresholds: measured (640×400, density-sized maps, 2026-12-18) wrongly shadowed lit
+    // floor: 0 for the sun overhead and at 45°, 0.0004 grazing at 7°, 0 for the point
+    // light, 0.0044 for the spot (its PCF penumbra reaches past the judged band); wrongly
+    // lit shadow: 0 everywhere. Before (160×100, 512-texel sun and spot maps, 256-texel
+    // cube faces): 0, 0, 0, 0, 0.0055 and 0; with 256-texel maps the grazing sun gave
+    // 0.0069 and the spot 0.0115. 1% allows the penumbra; acne bands darken tens of
+    // percent of the floor.
     let cases = [
         (
             "sun_overhead",
@@ -674,9 +679,10 @@ fn front_faces_of_closed_casters_give_the_same_maps() {
 fn million_triangle_casters_and_awkward_lights_have_no_acne() {
     // A 10⁶-triangle sphere, and lights at the camera, grazing and of zero radius: the
     // fraction of lit floor wrongly shadowed and of shadow wrongly lit, as in
-    // no_acne_and_no_detached_shadows. Measured (160×100): 0 wrongly lit in every case;
-    // wrongly shadowed 0 for the suns, 0 for the point light at the camera and the zero-
-    // radius point; the 1% bound is the same as there (acne bands darken tens of percent).
+    // no_acne_and_no_detached_shadows. Measured (640×400): 0 wrongly lit in every case;
+    // wrongly shadowed 0 for the 45° sun, 0.0005 grazing, 0.0001 for the point light at
+    // the camera, 0 for the zero-radius point (at 160×100 with the old 512-texel maps: 0
+    // for all); the 1% bound is the same as there (acne bands darken tens of percent).
     let cases = [
         (
             "mtri_sun",
@@ -1037,4 +1043,100 @@ fn plane_through_eye_is_when_the_barycentric_matrix_fails() {
         assert_eq!(plane_through_eye(c), none, "{c:?}");
     }
     assert!(degenerate > 1000, "only {degenerate} degenerate triangles");
+}
+
+#[test]
+fn map_sizes_follow_the_image_size() {
+    // The maps' texels follow the screen pixel's footprint (shadow::Density): half the
+    // image height, twice the texel (so about half the side), until MIN_MAP / the caps.
+    let sizes = |w: u32, h: u32| -> Vec<(u32, f32)> {
+        let s = builtin("shadows", w, h);
+        let sh = shadow::prepare(&s, w, h).expect("the scene casts");
+        sh.lights
+            .iter()
+            .flatten()
+            .map(|l| (l.maps[0].size, l.maps[0].texel))
+            .collect()
+    };
+    let big = sizes(1920, 1080);
+    let half = sizes(960, 540);
+    let small = sizes(160, 90);
+    eprintln!("1080p {big:?}\n540p {half:?}\n90p {small:?}");
+    assert_eq!(big.len(), 3);
+    for ((a, ta), (b, tb)) in big.iter().zip(&half) {
+        // Whole tiles (64) and the directional map's 64-texel pad round the halving.
+        let capped = *a == shadow::MAX_MAP || *a == shadow::MAX_FACE;
+        assert!(
+            capped || a.abs_diff(2 * b) <= 2 * 64 + 64,
+            "1080p {a} vs 540p {b}"
+        );
+        let r = tb / ta;
+        assert!(capped || (1.6..=2.4).contains(&r), "texel ratio {r}");
+        assert!(*a <= shadow::MAX_MAP && *b >= shadow::MIN_MAP);
+    }
+    for (a, _) in &small {
+        assert!(
+            *a <= shadow::MIN_MAP + 2 * shadow::FIT_PAD,
+            "160×90 map of {a}"
+        );
+    }
+}
+
+#[test]
+fn first_ring_equals_the_full_kernel_where_the_taps_agree() {
+    // The PCF filter reads filter::RING taps first and stops when they all agree. Against
+    // the full 16-tap kernel (filter::visibility_full_kernel): identical wherever the full
+    // kernel is 0 or 1, never off by more than 8/16 elsewhere, and the 8-lane lookup
+    // follows the scalar one (lookup_lanes_match_the_scalar_twin).
+    for (name, (lo, hi)) in [
+        (
+            "shadows",
+            (Vec3::new(-3.0, 0.0, -3.0), Vec3::new(3.0, 1.5, 3.0)),
+        ),
+        (
+            "spheres",
+            (Vec3::new(-7.0, -5.5, -0.8), Vec3::new(7.0, 5.5, 0.8)),
+        ),
+    ] {
+        let (w, h) = (320, 180);
+        let s = builtin(name, w, h);
+        let sh = shadow::prepare(&s, w, h).expect("the scene casts");
+        let mut rng = Rng(11);
+        let (mut total, mut partial, mut differ) = (0usize, 0usize, 0usize);
+        for _ in 0..20000 {
+            let p = Vec3::new(
+                rng.range(lo.x, hi.x),
+                rng.range(lo.y, hi.y),
+                rng.range(lo.z, hi.z),
+            );
+            let n = Vec3::new(rng.range(-0.3, 0.3), 1.0, rng.range(-0.3, 0.3)).normalize();
+            let (x, y) = ((rng.f32() * 320.0) as u32, (rng.f32() * 180.0) as u32);
+            for (li, light) in s.lights.iter().enumerate() {
+                let Some(ls) = &sh.lights[li] else { continue };
+                let l = match light.kind {
+                    LightKind::Directional { direction } => -direction.normalize(),
+                    LightKind::Point { position, .. } | LightKind::Spot { position, .. } => {
+                        (position - p).normalize()
+                    }
+                };
+                let f = ls.cube_at.map_or(0, |c| shadow::cube_face(p - c));
+                let m = &ls.maps[f];
+                let full = shadow::filter::visibility_full_kernel(m, ls.soft, p, n, l, x, y);
+                let ring = shadow::filter::visibility(m, ls.soft, p, n, l, x, y);
+                total += 1;
+                if full == 0.0 || full == 1.0 {
+                    assert_eq!(ring, full, "{name}: light {li} at {p}");
+                } else {
+                    partial += 1;
+                    differ += (ring != full) as usize;
+                    assert!((ring - full).abs() <= 0.5, "{name}: {ring} vs {full}");
+                }
+            }
+        }
+        eprintln!("{name}: {partial} of {total} lookups partial, {differ} changed by the ring");
+        assert!(
+            partial > 50,
+            "{name}: the test reaches penumbrae ({partial})"
+        );
+    }
 }

@@ -306,9 +306,12 @@ pub fn prepare_with(
     // like any directional light's (the clone copies the mesh list; meshes share their
     // vertex data).
     // Three sets: the dominant lobe at the frame's map size; the sky quadrants and the
-    // ground, wide and soft, at a quarter of it (`shadow::map_size` of a quarter frame:
-    // 512 texels at 1080p; at 320×180 every map is 512 already, so the FLIP figures of the
-    // module doc hold for both). The ground's casters are every mesh.
+    // ground, wide and soft, at a quarter of it (the shadow stage's density of a quarter
+    // frame: texels 4× coarser), every map at least 512 texels: the frame-size rule's
+    // floor, which the FLIP figures of the module doc were measured with (at 320×180
+    // every map was 512), and which keeps a contact point's ground lobe (0.08 above the
+    // floor, tests/occlusion.rs) out of the depth bias of a small image's maps. The
+    // ground's casters are every mesh.
     for group in 0..3u8 {
         let of = |r: Region| match r {
             Region::Dominant => 0,
@@ -334,7 +337,7 @@ pub fn prepare_with(
         } else {
             (width.div_ceil(4), height.div_ceil(4))
         };
-        let Some(shadows) = crate::shadow::prepare(&only, w, h) else {
+        let Some(shadows) = crate::shadow::prepare_min(&only, w, h, 512) else {
             continue;
         };
         for (li, l) in mine.iter().enumerate() {
