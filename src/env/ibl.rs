@@ -199,6 +199,14 @@ pub struct IblData {
     pub lut: DfgLut,
 }
 
+/// The map as filtered importance sampling reads it: bright regions as lights, the rest as
+/// a radiance cube ([`Ibl::fis_split`]).
+pub struct FisSplit {
+    /// `None` when no light was split off: the map's own [`IblCubes::radiance`].
+    pub radiance: Option<CubeMips<CubeTexel>>,
+    pub lights: Vec<super::lights::CapLight>,
+}
+
 /// Prepared image lighting for one environment.
 pub struct Ibl {
     env: EnvMap,
@@ -208,6 +216,9 @@ pub struct Ibl {
     uniform: Option<Vec3>,
     /// The bright regions taken out of the specular cube (`settings.bright_lights`).
     lights: Vec<super::lights::CapLight>,
+    /// Filtered importance sampling's split of the map ([`Self::fis_split`]), built on
+    /// first use (not cached on disk, so the cache format is unchanged).
+    fis_split: std::sync::OnceLock<Option<FisSplit>>,
 }
 
 impl Ibl {
@@ -223,7 +234,31 @@ impl Ibl {
             data,
             uniform,
             lights,
+            fis_split: std::sync::OnceLock::new(),
         }
+    }
+
+    /// The map split for filtered importance sampling ([`crate::shade::ibl_fis`]): its
+    /// `count` brightest regions as cap lights and the radiance cube (face size and mip chain
+    /// as [`IblCubes::radiance`]) of the rest. `None` without cubes. Built once, on first
+    /// call, for the first `count` asked (one extraction pass over the map and one cube
+    /// resampling); with `bright_lights` set the count is that and the lights are
+    /// [`Self::lights`].
+    pub fn fis_split(&self, count: u32) -> Option<&FisSplit> {
+        let face = self.cubes()?.radiance.levels[0].size as usize;
+        self.fis_split
+            .get_or_init(|| {
+                let count = if self.settings.bright_lights > 0 {
+                    self.settings.bright_lights
+                } else {
+                    count
+                };
+                let (map, lights) = super::lights::extract(&self.env, count);
+                let radiance = (!lights.is_empty())
+                    .then(|| super::cubemap::radiance_cube::<CubeTexel>(&map, face).1);
+                Some(FisSplit { radiance, lights })
+            })
+            .as_ref()
     }
 
     /// The cleaned full-resolution equirect (intensity applied, rotation set).

@@ -34,9 +34,20 @@
 
 use crate::brdf::{self, BrdfParams, BrdfParams8, Geometry, KMode, shading_nv};
 use crate::env::Ibl;
+use crate::env::cubemap::CubeMips;
+use crate::env::ibl::CubeTexel;
+use crate::env::lights::CapLight;
 use crate::simd::{F8, V3x8, select, splat};
 use glam::Vec3;
 use std::f32::consts::{PI, TAU};
+
+/// Bright regions split off the map and shaded as cap lights when the scene's
+/// `bright_lights` is 0 (with it set, its count is used).
+pub const FIS_LIGHTS: u32 = 2;
+
+/// Fixed directions per split-off light (measured on `spheres-studio` 960×540, FIS 8: 8
+/// points FLIP 0.0431, 32 points 0.0429, one point per FIS sample 0.0431).
+pub const CAP_POINTS: u32 = 8;
 
 /// The most samples per pixel (the pattern is fixed per frame, the cost is linear in N).
 pub const MAX_SAMPLES: u32 = 256;
@@ -48,9 +59,31 @@ pub struct FisIbl<'a> {
     pub geometry: Geometry,
     /// Per sample: (cos φ, sin φ, u2).
     pattern: Vec<(f32, f32, f32)>,
+    /// The radiance the samples read: the map's cube, or with bright regions split off
+    /// ([`Ibl::fis_split`]) the cube of the rest.
+    radiance: Option<&'a CubeMips<CubeTexel>>,
+    /// Per light, its [`CAP_POINTS`] fixed directions (equal solid angle) and each one's
+    /// ∫L dω.
+    cap_points: Vec<(Vec<Vec3>, Vec3)>,
     /// log2 of the texel solid angle at mip 0.
     log2_texel: f32,
     max_lod: f32,
+}
+
+/// `m` directions spread evenly (equal solid angle, a golden-angle spiral) over the cap of
+/// `c`, and the ∫L dω each stands for (the cap taken as uniform).
+fn cap_points(c: &CapLight, m: u32) -> (Vec<Vec3>, Vec3) {
+    let (t, b) = c.dir.any_orthonormal_pair();
+    let golden = PI * (3.0 - 5.0f32.sqrt());
+    let dirs = (0..m)
+        .map(|j| {
+            let ct = 1.0 - (1.0 - c.cos_r) * (j as f32 + 0.5) / m as f32;
+            let st = (1.0 - ct * ct).max(0.0).sqrt();
+            let (sp, cp) = (golden * j as f32).sin_cos();
+            (c.dir * ct + (t * cp + b * sp) * st).normalize()
+        })
+        .collect();
+    (dirs, c.power / m as f32)
 }
 
 /// Van der Corput radical inverse in base 2.
@@ -73,13 +106,56 @@ impl<'a> FisIbl<'a> {
             (c.radiance.levels[0].size.max(1), c.radiance.levels.len())
         });
         let texel = 4.0 * PI / (6.0 * (face * face) as f32);
+        let split = ibl.fis_split(FIS_LIGHTS);
+        let radiance = split
+            .and_then(|s| s.radiance.as_ref())
+            .or(ibl.cubes().map(|c| &c.radiance));
+        let lights: &[CapLight] = split.map_or(&[], |s| &s.lights);
+        let cap_points = lights.iter().map(|c| cap_points(c, CAP_POINTS)).collect();
         Self {
+            cap_points,
             ibl,
             geometry: ibl.settings().geometry,
             pattern,
+            radiance,
             log2_texel: texel.log2(),
             max_lod: (levels - 1) as f32,
         }
+    }
+
+    /// The split-off lights' specular: the exact BRDF summed over each cap's fixed points.
+    fn lights_spec(&self, p: &BrdfParams, n: Vec3, v: Vec3) -> Vec3 {
+        let spec = BrdfParams {
+            diffuse: Vec3::ZERO,
+            ..*p
+        };
+        let mut out = Vec3::ZERO;
+        for (dirs, w) in &self.cap_points {
+            let mut f = Vec3::ZERO;
+            for &l in dirs {
+                f += brdf::eval_cos(&spec, n, v, l, self.geometry, KMode::Ibl);
+            }
+            out += f * *w;
+        }
+        out
+    }
+
+    /// [`Self::lights_spec`], 8 lanes.
+    fn lights_spec8(&self, p: &BrdfParams8, n: V3x8, v: V3x8) -> V3x8 {
+        let spec = BrdfParams8 {
+            diffuse: V3x8::zero(),
+            ..*p
+        };
+        let surf = brdf::Surface8::image_light(n, v, &spec, self.geometry);
+        let mut out = V3x8::zero();
+        for (dirs, w) in &self.cap_points {
+            let mut f = V3x8::zero();
+            for &l in dirs {
+                f += brdf::eval_cos8(&spec, &surf, V3x8::splat(l));
+            }
+            out += f.hadamard(V3x8::splat(*w));
+        }
+        out
     }
 
     pub fn samples(&self) -> u32 {
@@ -88,7 +164,7 @@ impl<'a> FisIbl<'a> {
 
     /// Outgoing radiance towards `v` for one pixel; scalar twin of [`Self::shade8`].
     pub fn shade(&self, p: &BrdfParams, n: Vec3, v: Vec3) -> Vec3 {
-        let Some(cubes) = self.ibl.cubes() else {
+        let Some(radiance) = self.radiance else {
             return self.ibl.shade(p, n, v);
         };
         let nv = shading_nv(n.dot(v));
@@ -122,13 +198,15 @@ impl<'a> FisIbl<'a> {
             let lod =
                 (0.5 * (-(pdf * n_s).max(1e-30).log2() - self.log2_texel)).clamp(0.0, self.max_lod);
             let lw = t * l.x + bt * l.y + n * l.z;
-            sum += cubes.radiance.sample(lw, lod) * w;
+            sum += radiance.sample(lw, lod) * w;
             wsum += w;
         }
+        // Every sample under the horizon: the mirror direction, at the lod of the roughness
+        // (from the same cube, so split-off lights are not counted twice).
         let spec = if wsum > 0.0 {
             sum / wsum
         } else {
-            self.ibl.specular(n * (2.0 * n.dot(v)) - v, p.roughness)
+            radiance.sample(n * (2.0 * n.dot(v)) - v, p.roughness * self.max_lod)
         };
         let (a, b) = self.ibl.dfg(nv, p.roughness);
         let irr = self.ibl.irradiance(n);
@@ -146,16 +224,21 @@ impl<'a> FisIbl<'a> {
             );
             if out.is_nan() { 0.0 } else { out }
         };
-        Vec3::new(
+        let out = Vec3::new(
             chan(p.f0.x, p.diffuse.x, spec.x, irr.x),
             chan(p.f0.y, p.diffuse.y, spec.y, irr.y),
             chan(p.f0.z, p.diffuse.z, spec.z, irr.z),
-        )
+        );
+        if self.cap_points.is_empty() {
+            return out;
+        }
+        let sum = out + self.lights_spec(p, n, v);
+        Vec3::select(sum.cmpeq(sum), sum, Vec3::ZERO)
     }
 
     /// [`Self::shade`], 8 lanes (`nv` is the clamped n·v).
     pub fn shade8(&self, p: &BrdfParams8, n: V3x8, v: V3x8, nv: F8) -> V3x8 {
-        let Some(cubes) = self.ibl.cubes() else {
+        let Some(radiance) = self.radiance else {
             return self.ibl.shade8(p, n, v, nv);
         };
         let alpha = p.alpha;
@@ -201,18 +284,26 @@ impl<'a> FisIbl<'a> {
             .max(F8::ZERO)
             .min(splat(self.max_lod));
             let lw = t * lx + bt * ly + n * lz;
-            sum = cubes.radiance.sample8(lw, lod).mul_add(w, sum);
+            sum = radiance.sample8(lw, lod).mul_add(w, sum);
             wsum += w;
         }
         let has = wsum.simd_gt(F8::ZERO);
-        let fallback = self
-            .ibl
-            .specular8(n * (splat(2.0) * n.dot(v)) - v, p.roughness);
+        let fallback =
+            radiance.sample8(n * (splat(2.0) * n.dot(v)) - v, p.roughness * splat(self.max_lod));
         let inv_w = F8::ONE / select(has, wsum, F8::ONE);
         let spec = V3x8::select(has, sum * inv_w, fallback);
         let (a, b) = self.ibl.dfg8(nv, p.roughness);
         let irr = self.ibl.irradiance8(n);
-        self.ibl.combine8(p, (a, b), spec, irr)
+        let out = self.ibl.combine8(p, (a, b), spec, irr);
+        if self.cap_points.is_empty() {
+            return out;
+        }
+        let sum = out + self.lights_spec8(p, n, v);
+        V3x8::new(
+            select(sum.x.simd_eq(sum.x), sum.x, F8::ZERO),
+            select(sum.y.simd_eq(sum.y), sum.y, F8::ZERO),
+            select(sum.z.simd_eq(sum.z), sum.z, F8::ZERO),
+        )
     }
 }
 
