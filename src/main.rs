@@ -7,8 +7,9 @@ use specula::internals::env::PrepareReport;
 use specula::internals::env::ibl::{DiffuseMode, Ibl, IblSettings};
 use specula::internals::error::{Error, Result};
 use specula::internals::render::{RenderOptions, Stats};
+use specula::internals::scene::Quality;
 use specula::internals::scene::{self, Geometry, IblDirection, Scene};
-use specula::internals::shade::ibl_fis::IblMode;
+use specula::internals::shade::ibl_fis::{IblMode, Preset};
 use specula::internals::shade::{DebugView, ImageLight};
 use specula::internals::{output, render, resolve};
 use std::fmt;
@@ -266,8 +267,15 @@ struct IblArgs {
 }
 
 impl IblArgs {
-    fn settings(&self) -> IblSettings {
+    /// The preset's knobs, then the flags given.
+    fn settings_with(&self, preset: &Preset) -> IblSettings {
         let mut s = IblSettings::default();
+        if let Some(v) = preset.face_size {
+            s.face_size = v;
+        }
+        if let Some(v) = preset.prefilter_samples {
+            s.prefilter_samples = v;
+        }
         if let Some(v) = self.ibl_face {
             s.face_size = v;
         }
@@ -323,6 +331,11 @@ struct RenderArgs {
     /// fis:8) or `mc:N` (Monte Carlo, N random samples; as --ibl-mc N).
     #[arg(long = "ibl", value_parser = IblMode::parse)]
     ibl_mode: Option<IblMode>,
+    /// Quality preset: draft (64² cube, cheaper preparation), default (today's settings),
+    /// high (--ibl fis:8), reference (--ibl fis:256 --msaa 8); explicit flags override it.
+    /// Overrides the scene's `[render] quality` (docs/accuracy-fis.md).
+    #[arg(long, value_parser = Quality::parse)]
+    quality: Option<Quality>,
     /// Switch off every work-skipping optimisation (mesh culling, hierarchical depth, light
     /// culling, shader specialisation, background skip) — same image, more work.
     #[arg(long)]
@@ -644,7 +657,11 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
             .map_err(|e| Error::invalid(format!("--background: {e}")))?;
     }
     let load = t_load.elapsed();
-    let (ibl, prepared) = prepare_light(&scene, a.ibl.settings())?;
+    let preset = Preset::of(a.quality.unwrap_or(scene.quality));
+    let msaa = a.msaa.or(preset.msaa).unwrap_or(scene.image.msaa);
+    // An explicit --ibl-mc keeps the preset's image-light mode out.
+    let ibl_mode = a.ibl_mode.or(preset.ibl.filter(|_| a.ibl_mc == 0));
+    let (ibl, prepared) = prepare_light(&scene, a.ibl.settings_with(&preset))?;
     let (w, h) = (scene.image.width, scene.image.height);
     let exposure = a.exposure.unwrap_or(scene.image.exposure);
     if !exposure.is_finite() {
@@ -683,7 +700,11 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
                 scene.background
             )));
         }
-        let msaa = a.msaa.unwrap_or(scene.image.msaa);
+        // A preset's 8× becomes the 4× the wgpu backend has; an explicit 8 is refused.
+        let msaa = a
+            .msaa
+            .or(preset.msaa.map(|m| m.min(4)))
+            .unwrap_or(scene.image.msaa);
         if msaa != 1 && msaa != 4 {
             // Refused before any device is opened (the same words as gpu::check_samples).
             return Err(Error::invalid(format!(
@@ -691,7 +712,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
             )));
         }
         #[cfg(feature = "gpu")]
-        return render_with_wgpu(&scene, ibl.as_ref(), &prepared, &a, format, exposure);
+        return render_with_wgpu(&scene, ibl.as_ref(), &prepared, &a, format, exposure, msaa);
         #[cfg(not(feature = "gpu"))]
         return Err(Error::invalid(
             "--backend wgpu: built without the `gpu` feature: cargo build --features gpu",
@@ -712,12 +733,12 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     let opts = RenderOptions {
         debug: a.debug,
         ssaa: a.ssaa,
-        msaa: a.msaa.unwrap_or(scene.image.msaa),
+        msaa,
         ibl_mc_samples: a.ibl_mc,
         ..base
     };
     render::check_blend(&scene, opts.msaa).map_err(Error::invalid)?;
-    let opts = match a.ibl_mode {
+    let opts = match ibl_mode {
         None => opts,
         Some(m) => {
             let (fis, mc) = m.samples();
@@ -922,10 +943,10 @@ fn render_with_wgpu(
     a: &RenderArgs,
     format: output::Format,
     exposure: f32,
+    msaa: u32,
 ) -> Result<()> {
     let (w, h) = (scene.image.width, scene.image.height);
     let t_up = Instant::now();
-    let msaa = a.msaa.unwrap_or(scene.image.msaa);
     let renderer = specula::internals::gpu::GpuRenderer::new_msaa(scene, ibl, w, h, msaa)?;
     let upload = t_up.elapsed();
     let mut frames = Vec::new();

@@ -25,6 +25,7 @@ fn tiny() -> Config {
             msaa: vec![4],
             ibl_mc_samples: vec![],
             ibl_fis_samples: vec![],
+            quality: vec![],
         },
         skips: false,
         gpu: false,

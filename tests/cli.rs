@@ -795,3 +795,41 @@ fn ibl_direction_from_the_flag_and_the_scene_file() {
         ],
     );
 }
+
+#[test]
+fn quality_default_is_bit_identical_and_bad_values_are_named() {
+    let d = temp_dir("cli_quality");
+    let render = |extra: &[&str], name: &str| {
+        let out = d.join(name);
+        let mut args = vec![
+            "render",
+            "spheres",
+            "-q",
+            "--width",
+            "48",
+            "--height",
+            "27",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = specula(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::read(out).unwrap()
+    };
+    let plain = render(&[], "plain.exr");
+    assert_eq!(plain, render(&["--quality", "default"], "default.exr"));
+    // `high` is `--ibl fis:8`, and an explicit flag overrides the preset.
+    let high = render(&["--quality", "high"], "high.exr");
+    assert_eq!(high, render(&["--ibl", "fis:8"], "fis8.exr"));
+    assert_ne!(high, plain);
+    assert_eq!(
+        plain,
+        render(&["--quality", "high", "--ibl", "fast"], "high_fast.exr")
+    );
+    let o = specula(&["render", "spheres", "--quality", "ultra"]);
+    assert_error(&o, &["ultra"]);
+    let bad = scene_with(&d, &format!("{CAMERA}[render]\nquality = \"ultra\"\n"));
+    let o = specula(&["render", &bad, "-o", d.join("x.png").to_str().unwrap()]);
+    assert_error(&o, &["ultra", "scene.toml"]);
+}

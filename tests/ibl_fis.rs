@@ -9,7 +9,8 @@ use specula::internals::env::ibl::{Ibl, IblSettings};
 use specula::internals::pathtrace::{ReferenceSettings, render_reference};
 use specula::internals::render::{self, RenderOptions};
 use specula::internals::scene::EnvSource;
-use specula::internals::shade::ibl_fis::{FisIbl, IblMode};
+use specula::internals::scene::Quality;
+use specula::internals::shade::ibl_fis::{self, FisIbl, IblMode, Preset};
 use specula::internals::simd::V3x8;
 
 fn ibl_for(scene: &str, geometry: Geometry) -> Ibl {
@@ -200,12 +201,63 @@ fn split_sum_and_fis_against_the_reference() {
         "spheres {w}x{h} pixel centres, reference noise {:.4}: split sum FLIP {fast:.4}, fis 2/8/32 {fis:?}",
         reference.mean_rel_std_error
     );
-    // Measured (reference noise 0.0195): split sum 0.067, fis 2/8/32 0.119/0.131/0.114.
-    // Until the prefiltered cube was summed exactly (env/prefilter.rs), the split sum was
-    // 0.131 here and 32 FIS samples beat it; now the split sum is the closer of the two
-    // (FIS per pixel keeps its blur of lobe tails read at coarse mips). The fixed pattern
-    // is not monotonic in N. Bounds: the measured values plus about 0.02.
+    // Measured 2026-12-18 (reference noise printed above, ~0.02): see the println; before
+    // the bright regions were split off (docs/accuracy-fis.md) FIS 2/8/32 were
+    // 0.119/0.131/0.114 against a split sum of 0.067. Now FIS must beat the split sum at
+    // 8 and 32 samples and improve from 2 to 32. Bounds: the measured values plus ~0.01.
     assert!(fast < 0.09, "split sum {fast}");
-    assert!(fis[2] < 0.14, "fis:32 {fis:?}");
-    assert!(fast < fis[2], "{fast} vs {fis:?}");
+    assert!(fis[2] < fis[0], "fis 2/8/32 {fis:?} must improve with N");
+    assert!(fis[1] < fast && fis[2] < fast, "{fast} vs {fis:?}");
+}
+
+#[test]
+fn fis_splits_the_bright_regions_off_once() {
+    // `studio` has bright compact lights: the split finds FIS_LIGHTS of them, and a second
+    // FisIbl reuses the same split (built once, on first use).
+    let ibl = ibl_for("spheres", Geometry::SchlickGgx);
+    let a = ibl.fis_split(ibl_fis::FIS_LIGHTS).unwrap();
+    assert_eq!(a.lights.len(), ibl_fis::FIS_LIGHTS as usize);
+    assert!(a.radiance.is_some());
+    let b = ibl.fis_split(ibl_fis::FIS_LIGHTS).unwrap();
+    assert!(std::ptr::eq(a, b));
+    // The split conserves the map's power: a rough white metal facing up sees, through FIS,
+    // within a few per cent of what Monte Carlo on the whole map sees.
+    let p = BrdfParams::new(Vec3::ONE, 1.0, 0.9, 0.5);
+    let n = Vec3::Y;
+    let v = Vec3::new(0.3, 0.9, 0.1).normalize();
+    let fis = FisIbl::new(&ibl, 64).shade(&p, n, v);
+    let mc = specula::internals::shade::ibl_mc::McIbl {
+        env: ibl.env_map(),
+        dist: specula::internals::env::EnvDistribution::new(ibl.env_map()),
+        samples: 20000,
+        seed: 1,
+        geometry: Geometry::SchlickGgx,
+    }
+    .shade(&p, n, v, 0);
+    let e = ((fis - mc).abs() / mc).max_element();
+    // Measured 2026-12-18 with the 32² test cube: printed; 0.15 allows the cube's coarseness.
+    println!("rough white metal: fis {fis:?} mc {mc:?} rel {e:.4}");
+    assert!(e < 0.15, "fis {fis:?} vs mc {mc:?}");
+}
+
+#[test]
+fn quality_presets_parse_and_map() {
+    assert_eq!(Quality::parse("high"), Ok(Quality::High));
+    for q in Quality::ALL {
+        assert_eq!(Quality::parse(q.name()), Ok(q));
+    }
+    let e = Quality::parse("ultra").unwrap_err();
+    assert!(e.contains("'ultra'") && e.contains("reference"), "{e}");
+    // `default` changes nothing: every render with it is today's default.
+    let d = Preset::of(Quality::Default);
+    assert_eq!(
+        (d.ibl, d.msaa, d.face_size, d.prefilter_samples),
+        (None, None, None, None)
+    );
+    assert_eq!(Preset::of(Quality::High).ibl, Some(IblMode::Fis(8)));
+    let r = Preset::of(Quality::Reference);
+    assert_eq!(
+        (r.ibl, r.msaa),
+        (Some(IblMode::Fis(ibl_fis::MAX_SAMPLES)), Some(8))
+    );
 }

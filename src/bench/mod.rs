@@ -101,6 +101,8 @@ pub struct Knobs {
     pub ibl_mc_samples: Vec<u32>,
     /// Filtered importance sampling (`--ibl fis:N`).
     pub ibl_fis_samples: Vec<u32>,
+    /// Quality presets (`--quality`; `shade::ibl_fis::Preset`).
+    pub quality: Vec<crate::scene::Quality>,
 }
 
 /// The resolutions, triangle counts and thread counts of the scaling runs.
@@ -191,6 +193,7 @@ impl Config {
                 msaa: vec![4],
                 ibl_mc_samples: vec![16, 64],
                 ibl_fis_samples: vec![4],
+                quality: vec![crate::scene::Quality::High],
             },
             skips: true,
             gpu: true,
@@ -234,6 +237,7 @@ impl Config {
                 msaa: vec![4, 8],
                 ibl_mc_samples: vec![16, 64, 256],
                 ibl_fis_samples: vec![2, 8, 32],
+                quality: crate::scene::Quality::ALL.to_vec(),
             },
             skips: true,
             gpu: true,

@@ -129,6 +129,7 @@ const KNOB_COLOURS: &[(&str, RGBColor)] = &[
     ("ibl_mc_samples", RGBColor(227, 119, 194)),
     ("ibl_fis_samples", RGBColor(23, 190, 207)),
     ("ibl_lights", RGBColor(214, 39, 40)),
+    ("quality", RGBColor(0, 0, 0)),
 ];
 
 /// Time against FLIP for one scene's sweep, its Pareto front and lavapipe.

@@ -307,6 +307,23 @@ fn settings_for(config: &Config, has_ibl: bool) -> Vec<Setting> {
             add("ibl_fis_samples", n.to_string(), d.clone(), opts);
         }
     }
+    // The presets as `specula render --quality` maps them (no explicit flags).
+    for &q in &k.quality {
+        let p = crate::shade::ibl_fis::Preset::of(q);
+        let ibl = IblSettings {
+            face_size: p.face_size.unwrap_or(d.face_size),
+            prefilter_samples: p.prefilter_samples.unwrap_or(d.prefilter_samples),
+            ..d.clone()
+        };
+        let (fis, mc) = p.ibl.map_or((0, 0), |m| m.samples());
+        let opts = RenderOptions {
+            msaa: p.msaa.unwrap_or(o.msaa),
+            ibl_fis_samples: if has_ibl { fis } else { 0 },
+            ibl_mc_samples: if has_ibl { mc } else { 0 },
+            ..o
+        };
+        add("quality", q.name().into(), ibl, opts);
+    }
     v
 }
 

@@ -51,6 +51,9 @@ struct FileRender {
     /// Image-light occlusion (`on`/`off`; default off).
     #[serde(default, deserialize_with = "on_off")]
     occlusion: Option<bool>,
+    /// Quality preset (`draft`, `default`, `high`, `reference`).
+    #[serde(default, deserialize_with = "quality_name")]
+    quality: Option<super::Quality>,
     /// `env`, `transparent` or `#rrggbb` (default `env`).
     #[serde(default, deserialize_with = "background_name")]
     background: Option<crate::output::Background>,
@@ -62,6 +65,16 @@ fn background_name<'de, D: serde::Deserializer<'de>>(
 ) -> std::result::Result<Option<crate::output::Background>, D::Error> {
     let s = String::deserialize(d)?;
     crate::output::Background::parse(&s)
+        .map(Some)
+        .map_err(serde::de::Error::custom)
+}
+
+/// A quality preset by name; anything else is a parse error at its line.
+fn quality_name<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<Option<super::Quality>, D::Error> {
+    let s = String::deserialize(d)?;
+    super::Quality::parse(&s)
         .map(Some)
         .map_err(serde::de::Error::custom)
 }
@@ -443,6 +456,7 @@ fn build(fs: FileScene, path: &Path, base: &Path, name: &str) -> Result<Scene> {
         ibl_direction: fs.render.ibl_direction.unwrap_or_default(),
         shadows: fs.render.shadows.unwrap_or(true),
         occlusion: fs.render.occlusion.unwrap_or(false),
+        quality: fs.render.quality.unwrap_or_default(),
         background: fs.render.background.unwrap_or_default(),
         textures: std::sync::Arc::new(textures),
         warnings,

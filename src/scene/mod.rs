@@ -187,6 +187,39 @@ impl clap::ValueEnum for Geometry {
 /// lobe widens (the "dominant direction"). Only the rasterizer and the WGSL renderer use it
 /// (`shade::ibl`, pbr.wgsl); the path tracer integrates the lobe and has no such choice.
 /// Measured in docs/performance.md ("Split-sum lookup direction").
+/// A quality preset: `draft`, `default`, `high`, `reference` (mapped to the image-light
+/// and anti-aliasing knobs by `shade::ibl_fis::Preset::of`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Quality {
+    Draft,
+    #[default]
+    Default,
+    High,
+    Reference,
+}
+
+impl Quality {
+    pub const ALL: [Self; 4] = [Self::Draft, Self::Default, Self::High, Self::Reference];
+    pub const NAMES: &'static str = "draft, default, high, reference";
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Draft => "draft",
+            Self::Default => "default",
+            Self::High => "high",
+            Self::Reference => "reference",
+        }
+    }
+
+    /// By name; an unknown one is an error naming it.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|q| q.name() == s)
+            .ok_or_else(|| format!("unknown quality '{s}' (one of: {})", Self::NAMES))
+    }
+}
+
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum IblDirection {
     /// r = 2(n·v)n − v.
@@ -583,6 +616,9 @@ pub struct Scene {
     /// the environment's dominant bright region is shadow-mapped and its blocked part
     /// removed from the image light (`shade::occlusion`, docs/shadows.md). Needs `shadows`.
     pub occlusion: bool,
+    /// The quality preset (TOML `[render] quality`, CLI `--quality`); what it sets is
+    /// `shade::ibl_fis::Preset` (docs/accuracy-fis.md).
+    pub quality: Quality,
     /// What is drawn where no geometry is (TOML `[render] background`, CLI `--background`):
     /// the environment (default), transparent or a plain colour.
     pub background: crate::output::Background,
@@ -801,6 +837,7 @@ pub fn standalone_scene(
         ibl_direction: IblDirection::default(),
         shadows: true,
         occlusion: false,
+        quality: Quality::Default,
         background: crate::output::Background::Env,
         textures: std::sync::Arc::new(textures),
         warnings,

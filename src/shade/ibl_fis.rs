@@ -37,6 +37,7 @@ use crate::env::Ibl;
 use crate::env::cubemap::CubeMips;
 use crate::env::ibl::CubeTexel;
 use crate::env::lights::CapLight;
+use crate::scene::Quality;
 use crate::simd::{F8, V3x8, select, splat};
 use glam::Vec3;
 use std::f32::consts::{PI, TAU};
@@ -288,8 +289,10 @@ impl<'a> FisIbl<'a> {
             wsum += w;
         }
         let has = wsum.simd_gt(F8::ZERO);
-        let fallback =
-            radiance.sample8(n * (splat(2.0) * n.dot(v)) - v, p.roughness * splat(self.max_lod));
+        let fallback = radiance.sample8(
+            n * (splat(2.0) * n.dot(v)) - v,
+            p.roughness * splat(self.max_lod),
+        );
         let inv_w = F8::ONE / select(has, wsum, F8::ONE);
         let spec = V3x8::select(has, sum * inv_w, fallback);
         let (a, b) = self.ibl.dfg8(nv, p.roughness);
@@ -304,6 +307,47 @@ impl<'a> FisIbl<'a> {
             select(sum.y.simd_eq(sum.y), sum.y, F8::ZERO),
             select(sum.z.simd_eq(sum.z), sum.z, F8::ZERO),
         )
+    }
+}
+
+/// What a [`Quality`] preset sets; `None`: the knob keeps its default (or the scene's
+/// value). Explicit flags override every field. Chosen by measurement (docs/accuracy-fis.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Preset {
+    pub ibl: Option<IblMode>,
+    pub msaa: Option<u32>,
+    pub face_size: Option<u32>,
+    pub prefilter_samples: Option<u32>,
+}
+
+impl Preset {
+    /// `draft`: a 64² cube prefiltered with 256 samples (cheaper preparation of a new map,
+    /// the frame as the default); `default`: nothing changed; `high`: FIS with 8 samples;
+    /// `reference`: FIS at [`MAX_SAMPLES`] and 8× MSAA.
+    pub fn of(q: Quality) -> Self {
+        let none = Self {
+            ibl: None,
+            msaa: None,
+            face_size: None,
+            prefilter_samples: None,
+        };
+        match q {
+            Quality::Default => none,
+            Quality::Draft => Self {
+                face_size: Some(64),
+                prefilter_samples: Some(256),
+                ..none
+            },
+            Quality::High => Self {
+                ibl: Some(IblMode::Fis(8)),
+                ..none
+            },
+            Quality::Reference => Self {
+                ibl: Some(IblMode::Fis(MAX_SAMPLES)),
+                msaa: Some(8),
+                ..none
+            },
+        }
     }
 }
 
