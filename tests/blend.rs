@@ -113,6 +113,7 @@ pub fn layered(w: u32, h: u32, emissive_only: bool) -> Scene {
         ibl_direction: Default::default(),
         shadows: false,
         occlusion: false,
+        quality: Default::default(),
         background: Default::default(),
         textures: Default::default(),
         warnings: Vec::new(),

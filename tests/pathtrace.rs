@@ -552,6 +552,7 @@ fn scene(
         ibl_direction: Default::default(),
         shadows: false,
         occlusion: false,
+        quality: Default::default(),
         background: Default::default(),
         textures: Default::default(),
         warnings: Vec::new(),

@@ -32,6 +32,7 @@
 //! wider than the lobe share they stand for), so there is none.
 //! [`FisIbl::shade`] is the scalar twin, sample for sample.
 
+use super::ibl::{cap_lights, cap_lights8};
 use crate::brdf::{self, BrdfParams, BrdfParams8, Geometry, KMode, shading_nv};
 use crate::env::Ibl;
 use crate::env::cubemap::CubeMips;
@@ -63,9 +64,11 @@ pub struct FisIbl<'a> {
     /// The radiance the samples read: the map's cube, or with bright regions split off
     /// ([`Ibl::fis_split`]) the cube of the rest.
     radiance: Option<&'a CubeMips<CubeTexel>>,
-    /// Per light, its [`CAP_POINTS`] fixed directions (equal solid angle) and each one's
-    /// ∫L dω.
-    cap_points: Vec<(Vec<Vec3>, Vec3)>,
+    /// The split-off lights.
+    lights: &'a [CapLight],
+    /// Per light, its [`CAP_POINTS`] fixed directions (equal solid angle), each one's
+    /// ∫L dω, and 1 / (twice their angular spacing).
+    cap_points: Vec<(Vec<Vec3>, Vec3, f32)>,
     /// log2 of the texel solid angle at mip 0.
     log2_texel: f32,
     max_lod: f32,
@@ -73,7 +76,7 @@ pub struct FisIbl<'a> {
 
 /// `m` directions spread evenly (equal solid angle, a golden-angle spiral) over the cap of
 /// `c`, and the ∫L dω each stands for (the cap taken as uniform).
-fn cap_points(c: &CapLight, m: u32) -> (Vec<Vec3>, Vec3) {
+fn cap_points(c: &CapLight, m: u32) -> (Vec<Vec3>, Vec3, f32) {
     let (t, b) = c.dir.any_orthonormal_pair();
     let golden = PI * (3.0 - 5.0f32.sqrt());
     let dirs = (0..m)
@@ -84,7 +87,9 @@ fn cap_points(c: &CapLight, m: u32) -> (Vec<Vec3>, Vec3) {
             (c.dir * ct + (t * cp + b * sp) * st).normalize()
         })
         .collect();
-    (dirs, c.power / m as f32)
+    // Angular spacing of m points on a cap of radius ρ: √(π ρ² / m).
+    let spacing = c.sin_r.asin().max(1e-4) * (PI / m as f32).sqrt();
+    (dirs, c.power / m as f32, 2.0 / spacing)
 }
 
 /// Van der Corput radical inverse in base 2.
@@ -119,24 +124,35 @@ impl<'a> FisIbl<'a> {
             geometry: ibl.settings().geometry,
             pattern,
             radiance,
+            lights,
             log2_texel: texel.log2(),
             max_lod: (levels - 1) as f32,
         }
     }
 
-    /// The split-off lights' specular: the exact BRDF summed over each cap's fixed points.
+    /// The split-off lights' specular: the exact BRDF summed over each cap's fixed points
+    /// where the lobe is wider than their spacing, the representative point
+    /// ([`cap_lights`]) where it is narrower (8 points seen in a polished metal are 8
+    /// highlights: relMSE on `spheres-studio` 0.09 → 0.35 with the points alone), blended
+    /// linearly in between: weight of the points clamp(2α / spacing − ½, 0, 1).
     fn lights_spec(&self, p: &BrdfParams, n: Vec3, v: Vec3) -> Vec3 {
         let spec = BrdfParams {
             diffuse: Vec3::ZERO,
             ..*p
         };
         let mut out = Vec3::ZERO;
-        for (dirs, w) in &self.cap_points {
+        for (c, (dirs, w, inv)) in self.lights.iter().zip(&self.cap_points) {
+            let rep = cap_lights(std::slice::from_ref(c), p, n, v, self.geometry);
+            let t = (p.alpha * inv - 0.5).clamp(0.0, 1.0);
+            if t == 0.0 {
+                out += rep;
+                continue;
+            }
             let mut f = Vec3::ZERO;
             for &l in dirs {
                 f += brdf::eval_cos(&spec, n, v, l, self.geometry, KMode::Ibl);
             }
-            out += f * *w;
+            out += rep + (f * *w - rep) * t;
         }
         out
     }
@@ -149,12 +165,20 @@ impl<'a> FisIbl<'a> {
         };
         let surf = brdf::Surface8::image_light(n, v, &spec, self.geometry);
         let mut out = V3x8::zero();
-        for (dirs, w) in &self.cap_points {
+        for (c, (dirs, w, inv)) in self.lights.iter().zip(&self.cap_points) {
+            let rep = cap_lights8(std::slice::from_ref(c), p, n, v, self.geometry);
+            let t = (p.alpha * splat(*inv) - splat(0.5))
+                .max(F8::ZERO)
+                .min(F8::ONE);
+            if crate::simd::mask_bits(t.simd_gt(F8::ZERO)) == 0 {
+                out += rep;
+                continue;
+            }
             let mut f = V3x8::zero();
             for &l in dirs {
                 f += brdf::eval_cos8(&spec, &surf, V3x8::splat(l));
             }
-            out += f.hadamard(V3x8::splat(*w));
+            out += rep + (f.hadamard(V3x8::splat(*w)) - rep) * t;
         }
         out
     }
