@@ -201,11 +201,12 @@ fn split_sum_and_fis_against_the_reference() {
         "spheres {w}x{h} pixel centres, reference noise {:.4}: split sum FLIP {fast:.4}, fis 2/8/32 {fis:?}",
         reference.mean_rel_std_error
     );
-    // Measured 2026-12-18 (reference noise printed above, ~0.02): see the println; before
-    // the bright regions were split off (docs/accuracy-fis.md) FIS 2/8/32 were
-    // 0.119/0.131/0.114 against a split sum of 0.067. Now FIS must beat the split sum at
-    // 8 and 32 samples and improve from 2 to 32. Bounds: the measured values plus ~0.01.
+    // Measured 2026-12-18 (reference noise 0.0195): split sum 0.0672, FIS 2/8/32
+    // 0.0497/0.0443/0.0424; before the bright regions were split off (docs/accuracy-fis.md)
+    // FIS was 0.119/0.131/0.114. FIS must beat the split sum at 8 and 32 samples, improve
+    // from 2 to 32, and stay near what was measured (bound: 0.0424 plus ~0.01).
     assert!(fast < 0.09, "split sum {fast}");
+    assert!(fis[2] < 0.055, "fis:32 {fis:?}");
     assert!(fis[2] < fis[0], "fis 2/8/32 {fis:?} must improve with N");
     assert!(fis[1] < fast && fis[2] < fast, "{fast} vs {fis:?}");
 }
@@ -235,9 +236,10 @@ fn fis_splits_the_bright_regions_off_once() {
     }
     .shade(&p, n, v, 0);
     let e = ((fis - mc).abs() / mc).max_element();
-    // Measured 2026-12-18 with the 32² test cube: printed; 0.15 allows the cube's coarseness.
+    // Measured 2026-12-18 with the 32² test cube: 0.0118 (MC at 20k samples has ~1% noise);
+    // 0.05 allows that and the cube's coarseness.
     println!("rough white metal: fis {fis:?} mc {mc:?} rel {e:.4}");
-    assert!(e < 0.15, "fis {fis:?} vs mc {mc:?}");
+    assert!(e < 0.05, "fis {fis:?} vs mc {mc:?}");
 }
 
 #[test]

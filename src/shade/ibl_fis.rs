@@ -1,35 +1,38 @@
 //! Filtered importance sampling (FIS) of the image light: the glossy mode between the split
 //! sum and Monte Carlo, deterministic (no noise), a few cube lookups per pixel.
 //!
-//! Takes: the prepared [`Ibl`] (its radiance cube with its full mip chain, its DFG table and
-//! irradiance), a sample count N and per pixel the material, n and v. Produces: outgoing
-//! radiance towards v, with the split sum's diffuse term and energy bookkeeping but the
-//! specular radiance integrated over the *actual* lobe for this view:
+//! Takes: the prepared [`Ibl`] (its DFG table, irradiance, and [`Ibl::fis_split`]: the
+//! map's [`FIS_LIGHTS`] brightest regions as cap lights plus the radiance cube, full mip
+//! chain, of the rest), a sample count N and per pixel the material, n and v. Produces:
+//! outgoing radiance towards v, with the split sum's diffuse term and energy bookkeeping
+//! but the specular integrated over the *actual* lobe for this view:
 //!
 //! ```text
 //! h_i    = GGX visible normal for (v, α) at the fixed point u_i   (Dupuy & Benyoub 2023)
 //! l_i    = reflect(−v, h_i),  pdf_i = G1(v) D(h_i) / (4 n·v)
 //! lod_i  = ½ log2(Ω_s / Ω_texel),  Ω_s = 1 / (N pdf_i),  Ω_texel = 4π / (6 face²)
 //! w_i    = Vis(n·v, n·l_i) (n·l_i)                 (∝ f cos / pdf without D and F)
-//! spec   = Σ w_i L(l_i, lod_i) / Σ w_i              (the radiance the lobe sees)
+//! spec   = Σ w_i L_rest(l_i, lod_i) / Σ w_i          (the radiance the lobe sees)
 //! out    = spec · E · comp + c_diff · E_irr/π · (1 − E·comp)    (as [`Ibl::shade8`])
+//!        + Σ_caps [ rep + t (Σ_j f(l_j) cos · ∫L dω / M − rep) ]
+//!          l_j: the cap's M = CAP_POINTS fixed points; rep: its representative point
+//!          ([`cap_lights`]); t = clamp(2α / spacing − ½, 0, 1)
 //! ```
 //!
 //! Why this way: the split sum's prefiltered cube assumes n = v = r, so the lobe it reads
-//! is round and centred on r; at grazing view the true lobe is stretched and pulled off r
-//! (polished metals at silhouettes, a flat floor seen at a low angle), which the dominant
-//! direction only partly mends. FIS (Křivánek & Colbert 2008) follows the true lobe with
-//! visible-normal samples and hides the few-sample noise by reading each sample from the
-//! mip level whose texel covers the sample's share of the lobe (Ω_s). The points u_i are
-//! one fixed 2D pattern (a Hammersley set, φ stratified), the same for every pixel, so the
-//! image has no noise and is the same for every thread count. The ratio Σ w L / Σ w
-//! normalises the weights: a constant environment gives exactly the split sum's white
-//! furnace answer for any N (F and the normalisation stay the DFG table's, measured and
-//! exact), and the error left is in the lobe's *shape*, which is what N buys.
-//! Measured (tests/ibl_fis.rs, `spheres` 96×54 at pixel centres, against a reference of
-//! noise 0.0195): split sum FLIP 0.131; FIS 2/8/32 samples 0.119/0.131/0.114 without lod
-//! bias, 0.148/0.169/0.145 with Colbert's +1 bias (too blurry: the mips are box filtered,
-//! wider than the lobe share they stand for), so there is none.
+//! is round and centred on r; at grazing view the true lobe is stretched and pulled off r.
+//! FIS (Křivánek & Colbert 2008) follows the true lobe with visible-normal samples and
+//! hides the few-sample noise by reading each sample at the mip whose texel covers its
+//! share of the lobe. On its own that was *worse* than the split sum (spheres-studio
+//! 960×540 FLIP 0.0912/0.0888/0.0790 at 2/8/32 against 0.0585): `studio` keeps most of its
+//! power in two small bright regions, and a fixed pattern of lobe samples hits or misses
+//! them in bands (the estimator itself is consistent: within 5–12% of Monte Carlo at 1024
+//! samples; a lod bias of −1/−2 did not help). Monte Carlo finds them with its environment
+//! technique; here they are split off and integrated at fixed points with the exact BRDF,
+//! and FIS reads only the smooth rest: 0.0484/0.0431/0.0411 (docs/accuracy-fis.md, every
+//! bench scene). The pattern u_i is one fixed Hammersley set (φ stratified), the same for
+//! every pixel: no noise, the same image for every thread count. Σ w L / Σ w normalises
+//! the weights, so a constant map gives the split sum's white-furnace answer for any N.
 //! [`FisIbl::shade`] is the scalar twin, sample for sample.
 
 use super::ibl::{cap_lights, cap_lights8};
