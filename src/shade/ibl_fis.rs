@@ -1,42 +1,58 @@
 //! Filtered importance sampling (FIS) of the image light: the glossy mode between the split
 //! sum and Monte Carlo, deterministic (no noise), a few cube lookups per pixel.
 //!
-//! Takes: the prepared [`Ibl`] (its radiance cube with its full mip chain, its DFG table and
-//! irradiance), a sample count N and per pixel the material, n and v. Produces: outgoing
-//! radiance towards v, with the split sum's diffuse term and energy bookkeeping but the
-//! specular radiance integrated over the *actual* lobe for this view:
+//! Takes: the prepared [`Ibl`] (its DFG table, irradiance, and [`Ibl::fis_split`]: the
+//! map's [`FIS_LIGHTS`] brightest regions as cap lights plus the radiance cube, full mip
+//! chain, of the rest), a sample count N and per pixel the material, n and v. Produces:
+//! outgoing radiance towards v, with the split sum's diffuse term and energy bookkeeping
+//! but the specular integrated over the *actual* lobe for this view:
 //!
 //! ```text
 //! h_i    = GGX visible normal for (v, α) at the fixed point u_i   (Dupuy & Benyoub 2023)
 //! l_i    = reflect(−v, h_i),  pdf_i = G1(v) D(h_i) / (4 n·v)
 //! lod_i  = ½ log2(Ω_s / Ω_texel),  Ω_s = 1 / (N pdf_i),  Ω_texel = 4π / (6 face²)
 //! w_i    = Vis(n·v, n·l_i) (n·l_i)                 (∝ f cos / pdf without D and F)
-//! spec   = Σ w_i L(l_i, lod_i) / Σ w_i              (the radiance the lobe sees)
+//! spec   = Σ w_i L_rest(l_i, lod_i) / Σ w_i          (the radiance the lobe sees)
 //! out    = spec · E · comp + c_diff · E_irr/π · (1 − E·comp)    (as [`Ibl::shade8`])
+//!        + Σ_caps [ rep + t (Σ_j f(l_j) cos · ∫L dω / M − rep) ]
+//!          l_j: the cap's M = CAP_POINTS fixed points; rep: its representative point
+//!          ([`cap_lights`]); t = clamp(2α / spacing − ½, 0, 1)
 //! ```
 //!
 //! Why this way: the split sum's prefiltered cube assumes n = v = r, so the lobe it reads
-//! is round and centred on r; at grazing view the true lobe is stretched and pulled off r
-//! (polished metals at silhouettes, a flat floor seen at a low angle), which the dominant
-//! direction only partly mends. FIS (Křivánek & Colbert 2008) follows the true lobe with
-//! visible-normal samples and hides the few-sample noise by reading each sample from the
-//! mip level whose texel covers the sample's share of the lobe (Ω_s). The points u_i are
-//! one fixed 2D pattern (a Hammersley set, φ stratified), the same for every pixel, so the
-//! image has no noise and is the same for every thread count. The ratio Σ w L / Σ w
-//! normalises the weights: a constant environment gives exactly the split sum's white
-//! furnace answer for any N (F and the normalisation stay the DFG table's, measured and
-//! exact), and the error left is in the lobe's *shape*, which is what N buys.
-//! Measured (tests/ibl_fis.rs, `spheres` 96×54 at pixel centres, against a reference of
-//! noise 0.0195): split sum FLIP 0.131; FIS 2/8/32 samples 0.119/0.131/0.114 without lod
-//! bias, 0.148/0.169/0.145 with Colbert's +1 bias (too blurry: the mips are box filtered,
-//! wider than the lobe share they stand for), so there is none.
+//! is round and centred on r; at grazing view the true lobe is stretched and pulled off r.
+//! FIS (Křivánek & Colbert 2008) follows the true lobe with visible-normal samples and
+//! hides the few-sample noise by reading each sample at the mip whose texel covers its
+//! share of the lobe. On its own that was *worse* than the split sum (spheres-studio
+//! 960×540 FLIP 0.0912/0.0888/0.0790 at 2/8/32 against 0.0585): `studio` keeps most of its
+//! power in two small bright regions, and a fixed pattern of lobe samples hits or misses
+//! them in bands (the estimator itself is consistent: within 5–12% of Monte Carlo at 1024
+//! samples; a lod bias of −1/−2 did not help). Monte Carlo finds them with its environment
+//! technique; here they are split off and integrated at fixed points with the exact BRDF,
+//! and FIS reads only the smooth rest: 0.0484/0.0431/0.0411 (docs/accuracy-fis.md, every
+//! bench scene). The pattern u_i is one fixed Hammersley set (φ stratified), the same for
+//! every pixel: no noise, the same image for every thread count. Σ w L / Σ w normalises
+//! the weights, so a constant map gives the split sum's white-furnace answer for any N.
 //! [`FisIbl::shade`] is the scalar twin, sample for sample.
 
+use super::ibl::{cap_lights, cap_lights8};
 use crate::brdf::{self, BrdfParams, BrdfParams8, Geometry, KMode, shading_nv};
 use crate::env::Ibl;
+use crate::env::cubemap::CubeMips;
+use crate::env::ibl::CubeTexel;
+use crate::env::lights::CapLight;
+use crate::scene::Quality;
 use crate::simd::{F8, V3x8, select, splat};
 use glam::Vec3;
 use std::f32::consts::{PI, TAU};
+
+/// Bright regions split off the map and shaded as cap lights when the scene's
+/// `bright_lights` is 0 (with it set, its count is used).
+pub const FIS_LIGHTS: u32 = 2;
+
+/// Fixed directions per split-off light (measured on `spheres-studio` 960×540, FIS 8: 8
+/// points FLIP 0.0431, 32 points 0.0429, one point per FIS sample 0.0431).
+pub const CAP_POINTS: u32 = 8;
 
 /// The most samples per pixel (the pattern is fixed per frame, the cost is linear in N).
 pub const MAX_SAMPLES: u32 = 256;
@@ -48,9 +64,35 @@ pub struct FisIbl<'a> {
     pub geometry: Geometry,
     /// Per sample: (cos φ, sin φ, u2).
     pattern: Vec<(f32, f32, f32)>,
+    /// The radiance the samples read: the map's cube, or with bright regions split off
+    /// ([`Ibl::fis_split`]) the cube of the rest.
+    radiance: Option<&'a CubeMips<CubeTexel>>,
+    /// The split-off lights.
+    lights: &'a [CapLight],
+    /// Per light, its [`CAP_POINTS`] fixed directions (equal solid angle), each one's
+    /// ∫L dω, and 1 / (twice their angular spacing).
+    cap_points: Vec<(Vec<Vec3>, Vec3, f32)>,
     /// log2 of the texel solid angle at mip 0.
     log2_texel: f32,
     max_lod: f32,
+}
+
+/// `m` directions spread evenly (equal solid angle, a golden-angle spiral) over the cap of
+/// `c`, and the ∫L dω each stands for (the cap taken as uniform).
+fn cap_points(c: &CapLight, m: u32) -> (Vec<Vec3>, Vec3, f32) {
+    let (t, b) = c.dir.any_orthonormal_pair();
+    let golden = PI * (3.0 - 5.0f32.sqrt());
+    let dirs = (0..m)
+        .map(|j| {
+            let ct = 1.0 - (1.0 - c.cos_r) * (j as f32 + 0.5) / m as f32;
+            let st = (1.0 - ct * ct).max(0.0).sqrt();
+            let (sp, cp) = (golden * j as f32).sin_cos();
+            (c.dir * ct + (t * cp + b * sp) * st).normalize()
+        })
+        .collect();
+    // Angular spacing of m points on a cap of radius ρ: √(π ρ² / m).
+    let spacing = c.sin_r.asin().max(1e-4) * (PI / m as f32).sqrt();
+    (dirs, c.power / m as f32, 2.0 / spacing)
 }
 
 /// Van der Corput radical inverse in base 2.
@@ -73,13 +115,75 @@ impl<'a> FisIbl<'a> {
             (c.radiance.levels[0].size.max(1), c.radiance.levels.len())
         });
         let texel = 4.0 * PI / (6.0 * (face * face) as f32);
+        let split = ibl.fis_split(FIS_LIGHTS);
+        let radiance = split
+            .and_then(|s| s.radiance.as_ref())
+            .or(ibl.cubes().map(|c| &c.radiance));
+        let lights: &[CapLight] = split.map_or(&[], |s| &s.lights);
+        let cap_points = lights.iter().map(|c| cap_points(c, CAP_POINTS)).collect();
         Self {
+            cap_points,
             ibl,
             geometry: ibl.settings().geometry,
             pattern,
+            radiance,
+            lights,
             log2_texel: texel.log2(),
             max_lod: (levels - 1) as f32,
         }
+    }
+
+    /// The split-off lights' specular: the exact BRDF summed over each cap's fixed points
+    /// where the lobe is wider than their spacing, the representative point
+    /// ([`cap_lights`]) where it is narrower (8 points seen in a polished metal are 8
+    /// highlights: relMSE on `spheres-studio` 0.09 → 0.35 with the points alone), blended
+    /// linearly in between: weight of the points clamp(2α / spacing − ½, 0, 1).
+    fn lights_spec(&self, p: &BrdfParams, n: Vec3, v: Vec3) -> Vec3 {
+        let spec = BrdfParams {
+            diffuse: Vec3::ZERO,
+            ..*p
+        };
+        let mut out = Vec3::ZERO;
+        for (c, (dirs, w, inv)) in self.lights.iter().zip(&self.cap_points) {
+            let rep = cap_lights(std::slice::from_ref(c), p, n, v, self.geometry);
+            let t = (p.alpha * inv - 0.5).clamp(0.0, 1.0);
+            if t == 0.0 {
+                out += rep;
+                continue;
+            }
+            let mut f = Vec3::ZERO;
+            for &l in dirs {
+                f += brdf::eval_cos(&spec, n, v, l, self.geometry, KMode::Ibl);
+            }
+            out += rep + (f * *w - rep) * t;
+        }
+        out
+    }
+
+    /// [`Self::lights_spec`], 8 lanes.
+    fn lights_spec8(&self, p: &BrdfParams8, n: V3x8, v: V3x8) -> V3x8 {
+        let spec = BrdfParams8 {
+            diffuse: V3x8::zero(),
+            ..*p
+        };
+        let surf = brdf::Surface8::image_light(n, v, &spec, self.geometry);
+        let mut out = V3x8::zero();
+        for (c, (dirs, w, inv)) in self.lights.iter().zip(&self.cap_points) {
+            let rep = cap_lights8(std::slice::from_ref(c), p, n, v, self.geometry);
+            let t = (p.alpha * splat(*inv) - splat(0.5))
+                .max(F8::ZERO)
+                .min(F8::ONE);
+            if crate::simd::mask_bits(t.simd_gt(F8::ZERO)) == 0 {
+                out += rep;
+                continue;
+            }
+            let mut f = V3x8::zero();
+            for &l in dirs {
+                f += brdf::eval_cos8(&spec, &surf, V3x8::splat(l));
+            }
+            out += rep + (f.hadamard(V3x8::splat(*w)) - rep) * t;
+        }
+        out
     }
 
     pub fn samples(&self) -> u32 {
@@ -88,7 +192,7 @@ impl<'a> FisIbl<'a> {
 
     /// Outgoing radiance towards `v` for one pixel; scalar twin of [`Self::shade8`].
     pub fn shade(&self, p: &BrdfParams, n: Vec3, v: Vec3) -> Vec3 {
-        let Some(cubes) = self.ibl.cubes() else {
+        let Some(radiance) = self.radiance else {
             return self.ibl.shade(p, n, v);
         };
         let nv = shading_nv(n.dot(v));
@@ -122,13 +226,15 @@ impl<'a> FisIbl<'a> {
             let lod =
                 (0.5 * (-(pdf * n_s).max(1e-30).log2() - self.log2_texel)).clamp(0.0, self.max_lod);
             let lw = t * l.x + bt * l.y + n * l.z;
-            sum += cubes.radiance.sample(lw, lod) * w;
+            sum += radiance.sample(lw, lod) * w;
             wsum += w;
         }
+        // Every sample under the horizon: the mirror direction, at the lod of the roughness
+        // (from the same cube, so split-off lights are not counted twice).
         let spec = if wsum > 0.0 {
             sum / wsum
         } else {
-            self.ibl.specular(n * (2.0 * n.dot(v)) - v, p.roughness)
+            radiance.sample(n * (2.0 * n.dot(v)) - v, p.roughness * self.max_lod)
         };
         let (a, b) = self.ibl.dfg(nv, p.roughness);
         let irr = self.ibl.irradiance(n);
@@ -146,16 +252,21 @@ impl<'a> FisIbl<'a> {
             );
             if out.is_nan() { 0.0 } else { out }
         };
-        Vec3::new(
+        let out = Vec3::new(
             chan(p.f0.x, p.diffuse.x, spec.x, irr.x),
             chan(p.f0.y, p.diffuse.y, spec.y, irr.y),
             chan(p.f0.z, p.diffuse.z, spec.z, irr.z),
-        )
+        );
+        if self.cap_points.is_empty() {
+            return out;
+        }
+        let sum = out + self.lights_spec(p, n, v);
+        Vec3::select(sum.cmpeq(sum), sum, Vec3::ZERO)
     }
 
     /// [`Self::shade`], 8 lanes (`nv` is the clamped n·v).
     pub fn shade8(&self, p: &BrdfParams8, n: V3x8, v: V3x8, nv: F8) -> V3x8 {
-        let Some(cubes) = self.ibl.cubes() else {
+        let Some(radiance) = self.radiance else {
             return self.ibl.shade8(p, n, v, nv);
         };
         let alpha = p.alpha;
@@ -201,18 +312,69 @@ impl<'a> FisIbl<'a> {
             .max(F8::ZERO)
             .min(splat(self.max_lod));
             let lw = t * lx + bt * ly + n * lz;
-            sum = cubes.radiance.sample8(lw, lod).mul_add(w, sum);
+            sum = radiance.sample8(lw, lod).mul_add(w, sum);
             wsum += w;
         }
         let has = wsum.simd_gt(F8::ZERO);
-        let fallback = self
-            .ibl
-            .specular8(n * (splat(2.0) * n.dot(v)) - v, p.roughness);
+        let fallback = radiance.sample8(
+            n * (splat(2.0) * n.dot(v)) - v,
+            p.roughness * splat(self.max_lod),
+        );
         let inv_w = F8::ONE / select(has, wsum, F8::ONE);
         let spec = V3x8::select(has, sum * inv_w, fallback);
         let (a, b) = self.ibl.dfg8(nv, p.roughness);
         let irr = self.ibl.irradiance8(n);
-        self.ibl.combine8(p, (a, b), spec, irr)
+        let out = self.ibl.combine8(p, (a, b), spec, irr);
+        if self.cap_points.is_empty() {
+            return out;
+        }
+        let sum = out + self.lights_spec8(p, n, v);
+        V3x8::new(
+            select(sum.x.simd_eq(sum.x), sum.x, F8::ZERO),
+            select(sum.y.simd_eq(sum.y), sum.y, F8::ZERO),
+            select(sum.z.simd_eq(sum.z), sum.z, F8::ZERO),
+        )
+    }
+}
+
+/// What a [`Quality`] preset sets; `None`: the knob keeps its default (or the scene's
+/// value). Explicit flags override every field. Chosen by measurement (docs/accuracy-fis.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Preset {
+    pub ibl: Option<IblMode>,
+    pub msaa: Option<u32>,
+    pub face_size: Option<u32>,
+    pub prefilter_samples: Option<u32>,
+}
+
+impl Preset {
+    /// `draft`: a 64² cube prefiltered with 256 samples (cheaper preparation of a new map,
+    /// the frame as the default); `default`: nothing changed; `high`: FIS with 8 samples;
+    /// `reference`: FIS at [`MAX_SAMPLES`] and 8× MSAA.
+    pub fn of(q: Quality) -> Self {
+        let none = Self {
+            ibl: None,
+            msaa: None,
+            face_size: None,
+            prefilter_samples: None,
+        };
+        match q {
+            Quality::Default => none,
+            Quality::Draft => Self {
+                face_size: Some(64),
+                prefilter_samples: Some(256),
+                ..none
+            },
+            Quality::High => Self {
+                ibl: Some(IblMode::Fis(8)),
+                ..none
+            },
+            Quality::Reference => Self {
+                ibl: Some(IblMode::Fis(MAX_SAMPLES)),
+                msaa: Some(8),
+                ..none
+            },
+        }
     }
 }
 
