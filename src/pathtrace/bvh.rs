@@ -46,6 +46,19 @@ struct Node {
     axis: u16,
 }
 
+impl Node {
+    /// An interior node's children (node `idx`'s) as (nearer, farther) for a ray whose
+    /// direction is negative along the split axis (`neg`) or not.
+    #[inline]
+    fn children(&self, idx: usize, neg: bool) -> (usize, usize) {
+        if neg {
+            (self.offset as usize, idx + 1)
+        } else {
+            (idx + 1, self.offset as usize)
+        }
+    }
+}
+
 // Two nodes per 64-byte cache line: traversal reads one node per step, and the layout
 // (two Vec3 bounds, a u32 and two u16) must not grow by accident.
 const _: () = assert!(std::mem::size_of::<Node>() == 32);
@@ -285,11 +298,7 @@ impl Bvh {
                     }
                 } else {
                     let lead = mask.trailing_zeros() as usize;
-                    let (near, far) = if inv[lead][node.axis as usize] < 0.0 {
-                        (node.offset as usize, idx + 1)
-                    } else {
-                        (idx + 1, node.offset as usize)
-                    };
+                    let (near, far) = node.children(idx, inv[lead][node.axis as usize] < 0.0);
                     stack[sp] = far as u32;
                     sp += 1;
                     idx = near;
@@ -333,11 +342,7 @@ impl Bvh {
                         }
                     }
                 } else {
-                    let (near, far) = if neg[node.axis as usize] {
-                        (node.offset as usize, idx + 1)
-                    } else {
-                        (idx + 1, node.offset as usize)
-                    };
+                    let (near, far) = node.children(idx, neg[node.axis as usize]);
                     stack[sp] = far as u32;
                     sp += 1;
                     idx = near;
