@@ -696,11 +696,17 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
                  `alpha_cutoff`) is drawn opaque by the wgpu backend (--backend cpu blends it)"
             ));
         }
-        if let Some(names) = scene.drawn_materials_where(|m| m.textures.any_extension()) {
+        // The clear-coat, sheen colour and specular textures are read
+        // (gpu::pack::TEXTURE_SLOTS); transmission's two are not (transmission itself is
+        // drawn opaque), nor sheenRoughnessTexture (docs/materials.md).
+        if let Some(names) = scene.drawn_materials_where(|m| {
+            let t = &m.textures;
+            t.transmission.is_some() || t.thickness.is_some() || t.sheen_roughness.is_some()
+        }) {
             warn(format!(
-                "material {names}: the material extensions' textures (clearcoat, sheen, specular, \
-                 transmission, thickness) are not read by the wgpu backend, their factors alone are used \
-                 (--backend cpu reads them)"
+                "material {names}: the transmission, thickness and sheen roughness textures \
+                 are not read by the wgpu backend, their factors alone are used (--backend cpu \
+                 reads them)"
             ));
         }
         if scene.background != output::Background::Env {

@@ -14,6 +14,11 @@ use specula::internals::render::{self, RenderOptions};
 use specula::internals::scene::{Camera, Light, LightKind, Material, Mesh, NO_TRIANGLE, Scene};
 use specula::internals::texture::srgb_to_linear;
 
+/// Worst difference (relative to the peak) between a sheen roughness texture of value v and
+/// the factor × v: the interpolation between the table's roughness rows. Measured
+/// MEASURED_SR; bound BOUND_SR.
+const SHEEN_ROUGH_TEX_DIFF: f32 = 1e-3;
+
 const W: u32 = 96;
 const H: u32 = 96;
 
@@ -23,11 +28,19 @@ const H: u32 = 96;
 /// 2×2 constant texture, indices 5, 6, … in order) were added; behind it an emissive wall
 /// (what transmission shows), two point lights, no image light, no shadows.
 fn scene(name: &str, ext: Value, textures: &[[u8; 4]]) -> Scene {
+    let pngs: Vec<Vec<u8>> = textures
+        .iter()
+        .map(|&t| png_rgba(2, 2, move |_, _| t))
+        .collect();
+    scene_png(name, ext, &pngs)
+}
+
+/// [`scene`] with any PNGs as the textures 5, 6, …
+pub(crate) fn scene_png(name: &str, ext: Value, pngs: &[Vec<u8>]) -> Scene {
     let dir = crate::common::temp_dir("ext-textures");
     let mut g = build(&GenOptions::default());
-    for t in textures {
-        let t = *t;
-        add_texture(&mut g, &png_rgba(2, 2, move |_, _| t));
+    for png in pngs {
+        add_texture(&mut g, png);
     }
     let mat = &mut g.json["materials"][0];
     mat["pbrMetallicRoughness"] = json!({
@@ -164,6 +177,13 @@ fn cases() -> Vec<(&'static str, Value, [u8; 4], Value, Value)> {
         }
         json!({ "KHR_materials_sheen": e })
     };
+    let sheen_r = |r: f32, tex: bool| {
+        let mut e = json!({"sheenColorFactor": [0.9, 0.8, 0.7], "sheenRoughnessFactor": r});
+        if tex {
+            e["sheenRoughnessTexture"] = json!({"index": 5});
+        }
+        json!({ "KHR_materials_sheen": e })
+    };
     let spec = |f: f32, c: [f32; 3], key: Option<&str>| {
         let mut e = json!({"specularFactor": f, "specularColorFactor": c});
         if let Some(k) = key {
@@ -203,6 +223,13 @@ fn cases() -> Vec<(&'static str, Value, [u8; 4], Value, Value)> {
             [128, 128, 128, 255],
             sheen([s, 0.8 * s, 0.6 * s], false),
             sheen([1.0, 0.8, 0.6], false),
+        ),
+        (
+            "sheenRoughnessTexture",
+            sheen_r(0.9, true),
+            [255, 255, 255, 128],
+            sheen_r(0.9 * vf, false),
+            sheen_r(0.9, false),
         ),
         (
             "specularTexture",
@@ -261,9 +288,16 @@ fn an_extension_texture_scales_its_factor_in_the_rasterizer_and_the_path_tracer(
         );
         // Both sides multiply the same f32 factor by the same decoded texel (the texture
         // is constant, so every mip level and filter weight gives that texel up to
-        // rounding): equal up to a few ulps of the peak.
-        assert!(d_raster < 1e-5, "{label}: raster {d_raster}");
-        assert!(d_traced < 1e-5, "{label}: path tracer {d_traced}");
+        // rounding): equal up to a few ulps of the peak. The sheen roughness texture's
+        // albedo E comes from the table over roughness (brdf::sheen::sheen_albedo_rough)
+        // where the factor alone has its own roughness's table: SHEEN_ROUGH_TEX_DIFF.
+        let tol = if label == "sheenRoughnessTexture" {
+            SHEEN_ROUGH_TEX_DIFF
+        } else {
+            1e-5
+        };
+        assert!(d_raster < tol, "{label}: raster {d_raster}");
+        assert!(d_traced < tol, "{label}: path tracer {d_traced}");
         assert!(changed > 500, "{label}: only {changed} pixels changed");
         assert!(n > 1500, "{label}: {n} interior pixels");
         // tests/agreement.rs's bound: the same closed form in f32 on both sides.
@@ -325,8 +359,9 @@ fn bad_extension_texture_references_are_refused_in_one_line() {
     );
 }
 
-/// `--backend wgpu` does not read the extension textures: it says so once, in one line
-/// naming the material (and the same for transmission), before it renders.
+/// `--backend wgpu` reads the clear-coat, sheen and specular textures but not transmission's
+/// (transmission itself is drawn opaque there): it says so once, in one line naming the
+/// material, and nothing about the clear-coat texture it reads.
 #[test]
 fn wgpu_backend_names_the_materials_whose_extension_textures_it_drops() {
     let dir = crate::common::temp_dir("ext-textures-wgpu");
@@ -335,7 +370,8 @@ fn wgpu_backend_names_the_materials_whose_extension_textures_it_drops() {
     with_material_extensions(
         &mut g,
         json!({"KHR_materials_clearcoat": {"clearcoatFactor": 1.0, "clearcoatTexture": {"index": t}},
-               "KHR_materials_transmission": {"transmissionFactor": 0.5}}),
+               "KHR_materials_transmission": {"transmissionFactor": 0.5,
+                   "transmissionTexture": {"index": t}}}),
     );
     let path = write_gltf_parts(&dir, "coated", &g, false);
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_specula"))
@@ -346,12 +382,14 @@ fn wgpu_backend_names_the_materials_whose_extension_textures_it_drops() {
         .output()
         .expect("run specula");
     let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
     let lines = |needle: &str| err.lines().filter(|l| l.contains(needle)).count();
     assert_eq!(
-        lines("material 'textured': the material extensions' textures"),
+        lines("material 'textured': the transmission, thickness and sheen roughness textures"),
         1,
         "{err}"
     );
+    assert_eq!(lines("not read"), 1, "{err}");
     assert_eq!(
         lines("material 'textured': transmission (KHR_materials_transmission"),
         1,

@@ -945,3 +945,105 @@ fn gpu_matches_cpu_sheen() {
     let s = crate::sheen::sheen_spheres(W, H);
     assert_cpu_matches_gpu("sheen", &s, MAX_FLIP);
 }
+
+/// Mean FLIP allowed between the CPU rasterizer and wgpu on the generated quad with every
+/// extension texture the WGSL reads (tests/ext_textures.rs's quad at 256×144, 8×8 maps
+/// minified to a few texels per pixel). Measured on lavapipe: MEASURED; bound = BOUND.
+const MAX_EXT_TEXTURES_FLIP: f64 = 0.005;
+
+/// The material extensions' textures on the wgpu backend (clearcoat R, clearcoat roughness
+/// G, clearcoat normal, sheen colour, specular A, specular colour, with a uv transform on
+/// one): the GPU image agrees with the CPU rasterizer's, and each texture changes the GPU
+/// image (so a slot the shader dropped fails).
+#[test]
+fn gpu_matches_cpu_extension_textures() {
+    use crate::gltf_gen::png_rgba;
+    use serde_json::json;
+    let ramp = |x: u32| (40 + 215 * x / 7) as u8;
+    let pngs = [
+        // 5: clearcoat (R) and its roughness (G) in one texture, as in exported models.
+        png_rgba(8, 8, |x, y| [ramp(x), ramp(7 - y), 0, 255]),
+        // 6: the coat's normal map, tilted along u in alternate columns.
+        png_rgba(8, 8, |x, _| {
+            [if x % 2 == 0 { 200 } else { 90 }, 128, 230, 255]
+        }),
+        // 7: sheen colour (sRGB), a checker.
+        png_rgba(8, 8, |x, y| {
+            if (x + y) % 2 == 0 {
+                [250, 200, 120, 255]
+            } else {
+                [60, 120, 250, 255]
+            }
+        }),
+        // 8: specular (A).
+        png_rgba(8, 8, |_, y| [255, 255, 255, ramp(y)]),
+        // 9: specular colour (sRGB).
+        png_rgba(8, 8, |x, y| [ramp(x), 180, ramp(y), 255]),
+    ];
+    let ext = json!({
+        "KHR_materials_clearcoat": {"clearcoatFactor": 1.0, "clearcoatRoughnessFactor": 0.5,
+            "clearcoatTexture": {"index": 5}, "clearcoatRoughnessTexture": {"index": 5},
+            "clearcoatNormalTexture": {"index": 6, "scale": 0.8}},
+        "KHR_materials_sheen": {"sheenColorFactor": [1.0, 0.9, 0.8], "sheenRoughnessFactor": 0.5,
+            "sheenColorTexture": {"index": 7}},
+        "KHR_materials_ior": {"ior": 1.7},
+        "KHR_materials_specular": {"specularFactor": 1.0, "specularColorFactor": [1.0, 0.9, 0.8],
+            "specularTexture": {"index": 8},
+            "specularColorTexture": {"index": 9, "extensions": {"KHR_texture_transform":
+                {"scale": [2.0, 2.0], "offset": [0.25, 0.0]}}}},
+    });
+    let mut s = crate::ext_textures::scene_png("gpu-ext", ext, &pngs);
+    let t = s.materials[0].textures;
+    assert!(
+        t.clearcoat.is_some() && t.sheen_color.is_some() && t.specular_color.is_some(),
+        "{:?}",
+        s.warnings
+    );
+    assert!(s.materials[0].uv_transforms[10] != glam::Affine2::IDENTITY);
+    s.image.width = W;
+    s.image.height = H;
+    assert_cpu_matches_gpu("ext-textures", &s, MAX_EXT_TEXTURES_FLIP);
+    // What a GPU that dropped them all would give (its factors alone, as before this
+    // branch) is far from the CPU image: the bound above separates the two.
+    let (frame, _) = render::render(&s, W, H, None, RenderOptions::default());
+    let mut bare = s.clone();
+    let t = &mut bare.materials[0].textures;
+    (t.clearcoat, t.clearcoat_roughness, t.clearcoat_normal) = (None, None, None);
+    (t.sheen_color, t.specular, t.specular_color) = (None, None, None);
+    let (m, _) =
+        compare::compare(&frame.linear(), &gpu_frame(&bare, None).radiance, W, H).expect("compare");
+    eprintln!(
+        "cpu vs gpu without the extension textures: mean FLIP {:.5}",
+        m.flip_mean
+    );
+    assert!(m.flip_mean > 2.0 * MAX_EXT_TEXTURES_FLIP, "{}", m.flip_mean);
+    // Each texture, dropped on its own, changes the GPU image.
+    let g = gpu_frame(&s, None).radiance;
+    let drops: [(&str, fn(&mut MaterialTextures)); 6] = [
+        ("clearcoat", |t| t.clearcoat = None),
+        ("clearcoat roughness", |t| t.clearcoat_roughness = None),
+        ("clearcoat normal", |t| t.clearcoat_normal = None),
+        ("sheen colour", |t| t.sheen_color = None),
+        ("specular", |t| t.specular = None),
+        ("specular colour", |t| t.specular_color = None),
+    ];
+    for (name, drop) in drops {
+        let mut d = s.clone();
+        drop(&mut d.materials[0].textures);
+        let (m, _) = compare::compare(&g, &gpu_frame(&d, None).radiance, W, H).expect("compare");
+        eprintln!(
+            "gpu ext textures vs without the {name} texture: mean FLIP {:.5}",
+            m.flip_mean
+        );
+        assert!(
+            m.flip_mean > MIN_EXT_TEXTURE_EFFECT,
+            "the {name} texture barely changes the GPU image: mean FLIP {:.5}",
+            m.flip_mean
+        );
+    }
+}
+
+/// Mean FLIP each extension texture must make on the GPU image of
+/// `gpu_matches_cpu_extension_textures` (against the same without it). Measured: SMALLEST;
+/// bound = BOUND2.
+const MIN_EXT_TEXTURE_EFFECT: f64 = 0.002;

@@ -382,3 +382,68 @@ fn toml_and_gltf_read_sheen_and_refuse_bad_values() {
         );
     }
 }
+
+/// sheenRoughnessTexture's table over roughness (`sheen_albedo_rough`): the 8-lane twin
+/// matches the scalar in every lane; at a row's roughness it is that roughness's own table;
+/// between rows it stays near the exact table of the roughness in between (the error the
+/// per-pixel roughness trades for one table for every material).
+#[test]
+fn sheen_albedo_over_roughness_matches_lanes_and_the_exact_tables() {
+    let nvs: [f32; 8] = [1e-4, 0.03, 0.1, 0.27, 0.5, 0.66, 0.9, 1.0];
+    let rs: [f32; 8] = [0.0, 0.07, 0.15, 0.33, 0.5, 0.71, 0.95, 1.0];
+    let e8 = sheen::sheen_albedo_rough8(F8::from(rs), F8::from(nvs)).to_array();
+    let mut lane = 0.0f32;
+    for k in 0..8 {
+        let e = sheen::sheen_albedo_rough(rs[k], nvs[k]);
+        lane = lane.max((e8[k] - e).abs() / e.abs().max(1e-6));
+    }
+    // At the rows' roughnesses: the row is sheen_albedo_nodes of that roughness.
+    let mut at_node = 0.0f32;
+    for j in [0, 5, sheen::SHEEN_ROUGH_NODES - 1] {
+        let r = sheen::rough_node(j);
+        let nodes = sheen::sheen_albedo_nodes(r);
+        for nv in nvs {
+            let (a, b) = (
+                sheen::sheen_albedo_rough(r, nv),
+                sheen::sheen_albedo_lookup(&nodes, nv),
+            );
+            at_node = at_node.max((a - b).abs() / b.abs().max(1e-6));
+        }
+    }
+    // Half-way between rows, against the exact table of that roughness (the quadrature of
+    // sheen_albedo_nodes, n·v linear in both): absolute, as E enters the shading (E is
+    // near 0 at n·v = 1 for smooth sheens, where a relative error says nothing).
+    let (mut mid, mut mid_grazing) = (0.0f32, 0.0f32);
+    for j in 0..sheen::SHEEN_ROUGH_NODES - 1 {
+        let r = 0.5 * (sheen::rough_node(j) + sheen::rough_node(j + 1));
+        let nodes = sheen::sheen_albedo_nodes(r);
+        for i in 0..=100 {
+            let nv = i as f32 / 100.0;
+            let (a, b) = (
+                sheen::sheen_albedo_rough(r, nv),
+                sheen::sheen_albedo_lookup(&nodes, nv),
+            );
+            let d = (a - b).abs();
+            if nv < 0.1 {
+                mid_grazing = mid_grazing.max(d);
+            } else {
+                mid = mid.max(d);
+            }
+        }
+    }
+    eprintln!(
+        "sheen albedo over roughness: lanes vs scalar {lane:.2e}, at the rows {at_node:.2e}, \
+         half-way between rows vs the exact table {mid:.2e} (n·v ≥ 0.1), {mid_grazing:.2e} (n·v < 0.1), absolute"
+    );
+    assert!(lane < 1e-6, "lanes vs scalar {lane}");
+    assert!(at_node < 1e-6, "at the rows {at_node}");
+    assert!(
+        mid < SHEEN_ROUGH_MID && mid_grazing < SHEEN_ROUGH_MID_GRAZING,
+        "{mid} {mid_grazing}"
+    );
+}
+
+/// Bounds of `sheen_albedo_over_roughness_matches_lanes_and_the_exact_tables`'s half-way
+/// error. Measured MEASURED_MID; bound BOUND_MID.
+const SHEEN_ROUGH_MID: f32 = 0.05;
+const SHEEN_ROUGH_MID_GRAZING: f32 = 0.1;

@@ -171,6 +171,80 @@ pub fn sheen_albedo_lookup8(flat: &[f32], base: [u32; 8], nv: F8) -> F8 {
     (e1 - e0).mul_add(f, e0)
 }
 
+/// Roughness nodes of [`sheen_albedo_table`] (sheenRoughnessTexture's per-pixel roughness):
+/// evenly spaced over the clamped range [0.07, 1].
+pub const SHEEN_ROUGH_NODES: usize = 24;
+
+/// The albedo tables of [`SHEEN_ROUGH_NODES`] roughnesses, one [`sheen_albedo_nodes`] row
+/// each, row `j` at roughness 0.07 + 0.93 · j / 23; computed once, on first use (only a
+/// material with a sheenRoughnessTexture reads it; ~7·10⁶ integrand evaluations).
+pub fn sheen_albedo_table() -> &'static [f32] {
+    static TABLE: std::sync::OnceLock<Vec<f32>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        (0..SHEEN_ROUGH_NODES)
+            .flat_map(|j| sheen_albedo_nodes(rough_node(j)))
+            .collect()
+    })
+}
+
+/// Roughness of row `j` of [`sheen_albedo_table`].
+pub fn rough_node(j: usize) -> f32 {
+    let span = 1.0 - MIN_SHEEN_ROUGHNESS;
+    MIN_SHEEN_ROUGHNESS + span * j as f32 / (SHEEN_ROUGH_NODES - 1) as f32
+}
+
+/// The row coordinate of roughness `r` in [`sheen_albedo_table`] (clamped as
+/// [`sheen_alpha`] clamps; NaN → 1).
+#[inline]
+fn rough_coord(r: f32) -> f32 {
+    let r = if r.is_nan() {
+        1.0
+    } else {
+        r.clamp(MIN_SHEEN_ROUGHNESS, 1.0)
+    };
+    (r - MIN_SHEEN_ROUGHNESS) * ((SHEEN_ROUGH_NODES - 1) as f32 / (1.0 - MIN_SHEEN_ROUGHNESS))
+}
+
+/// E(n·v) at a per-pixel roughness `r`: [`sheen_albedo_table`], linear in n·v within a row
+/// ([`sheen_albedo_lookup`]) and linear between the two rows around `r`. At a node's
+/// roughness it is that roughness's own table (bit for bit).
+#[inline]
+pub fn sheen_albedo_rough(r: f32, nv: f32) -> f32 {
+    let flat = sheen_albedo_table();
+    let t = rough_coord(r);
+    let j = (t as usize).min(SHEEN_ROUGH_NODES - 2);
+    let f = t - j as f32;
+    let row = |j: usize| -> &[f32; SHEEN_NODES] {
+        flat[j * SHEEN_NODES..(j + 1) * SHEEN_NODES]
+            .try_into()
+            .expect("a row")
+    };
+    let e0 = sheen_albedo_lookup(row(j), nv);
+    let e1 = sheen_albedo_lookup(row(j + 1), nv);
+    (e1 - e0).mul_add(f, e0)
+}
+
+/// [`sheen_albedo_rough`], 8 lanes (each lane its own roughness and n·v).
+#[inline(always)]
+pub fn sheen_albedo_rough8(r: F8, nv: F8) -> F8 {
+    let flat = sheen_albedo_table();
+    let rl = crate::simd::lanes(r);
+    let t: [f32; 8] = std::array::from_fn(|k| rough_coord(rl[k]));
+    let j: [u32; 8] = std::array::from_fn(|k| (t[k] as u32).min(SHEEN_ROUGH_NODES as u32 - 2));
+    let f = F8::from(std::array::from_fn::<f32, 8, _>(|k| t[k] - j[k] as f32));
+    let n = SHEEN_NODES as u32;
+    let e0 = sheen_albedo_lookup8(flat, j.map(|j| j * n), nv);
+    let e1 = sheen_albedo_lookup8(flat, j.map(|j| (j + 1) * n), nv);
+    (e1 - e0).mul_add(f, e0)
+}
+
+/// [`sheen_alpha`], 8 lanes.
+#[inline(always)]
+pub fn sheen_alpha8(roughness: F8) -> F8 {
+    let l = crate::simd::lanes(roughness);
+    F8::from(std::array::from_fn::<f32, 8, _>(|k| sheen_alpha(l[k])))
+}
+
 /// The scale of the layer below the sheen: 1 − max(colour) · min(E(n·v), 1).
 #[inline]
 pub fn sheen_below_scale(color: Vec3, e: f32) -> f32 {

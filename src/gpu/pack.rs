@@ -204,18 +204,33 @@ pub(super) fn mesh_mvps(scene: &Scene, width: u32, height: u32) -> Vec<[f32; 16]
     mvps
 }
 
-/// Texture slots per material (base colour, metallic-roughness, normal, occlusion,
-/// emissive): pbr.wgsl's group 1 binds texture `k` at binding `k` and its sampler at
-/// `k + TEXTURE_SLOTS`, and `Material` holds two uv-transform rows per slot.
-pub(super) const TEXTURE_SLOTS: usize = 5;
+/// Texture slots per material: the five core ones (base colour, metallic-roughness, normal,
+/// occlusion, emissive), then the material extensions' the WGSL reads (clearcoat R,
+/// clearcoatRoughness G, clearcoatNormal, sheenColor, specular A, specularColor): the first
+/// [`TEXTURE_SLOTS`] of [`crate::scene::slot`], in its order. pbr.wgsl's group 1 binds
+/// texture `k` at binding `k` and its sampler at `k + TEXTURE_SLOTS`, and `Material` holds
+/// two uv-transform rows per slot. With group 0's four textures and two samplers that is
+/// 15 sampled textures and 13 samplers per fragment stage, within WebGPU's default 16 / 16;
+/// transmission and thickness (drawn opaque here anyway) would make 17.
+pub(super) const TEXTURE_SLOTS: usize = crate::scene::slot::SPECULAR_COLOR + 1;
 /// Rows (4 words) per material in pbr.wgsl's `Material`: six named rows, two per slot, then
-/// the specular row (KHR_materials_ior / _specular), the clear-coat row, the sheen row and
-/// four rows of the sheen's albedo table.
-pub(super) const MATERIAL_ROWS: usize = 13 + 2 * TEXTURE_SLOTS;
+/// the specular row (KHR_materials_ior / _specular), the clear-coat row, the sheen row, four
+/// rows of the sheen's albedo table, and two rows the extension textures need (the
+/// specular colour and unclamped F0; the coat's normal scale and roughness factor).
+pub(super) const MATERIAL_ROWS: usize = 15 + 2 * TEXTURE_SLOTS;
 
-/// Materials as pbr.wgsl's `Material`: the untextured path's `BrdfParams` and emission,
-/// then the factors the textured path multiplies by its texels (and derives `BrdfParams`
-/// from per fragment), then flags.
+/// `Material.flags.w`: bit `k` set when texture slot `k` (an extension slot,
+/// [`crate::scene::slot::CLEARCOAT`] …) is bound to a texture of the material's, so that a
+/// material without one keeps the values (and bits) of its factors.
+pub(super) fn extension_mask(m: &crate::scene::Material) -> u32 {
+    m.textures.slots()[..TEXTURE_SLOTS]
+        .iter()
+        .enumerate()
+        .skip(crate::scene::slot::CLEARCOAT)
+        .filter(|(_, t)| t.is_some())
+        .fold(0, |acc, (k, _)| acc | 1 << k)
+}
+
 pub(super) fn material_rows(scene: &Scene) -> Vec<Row> {
     let f = |a: [f32; 4]| a.map(f32::to_bits);
     let mut rows = Vec::new();
@@ -235,7 +250,7 @@ pub(super) fn material_rows(scene: &Scene) -> Vec<Row> {
             m.double_sided as u32,
             m.alpha_cutoff.unwrap_or(-1.0).to_bits(),
             m.alpha.to_bits(),
-            0,
+            extension_mask(m),
         ]);
         // Per texture slot, the uv transform (KHR_texture_transform): the 2×2 matrix's
         // columns, then the translation and the texture coordinate set (0 or 1).
@@ -271,6 +286,19 @@ pub(super) fn material_rows(scene: &Scene) -> Vec<Row> {
         for r in e.chunks(4) {
             rows.push(f([r[0], r[1], r[2], r[3]]));
         }
+        // What the extension textures multiply: specularColorFactor beside the F0 before
+        // it (brdf::dielectric_f0_with's parts), the coat normal map's scale and the
+        // coat's roughness factor (clamped after the texel, as BrdfParams::coat).
+        rows.push(f(v4(
+            m.specular_color,
+            crate::brdf::ior_or_reflectance_f0(m),
+        )));
+        rows.push(f([
+            m.clearcoat_normal_scale,
+            m.clearcoat_roughness,
+            0.0,
+            0.0,
+        ]));
     }
     if rows.is_empty() {
         rows.resize(MATERIAL_ROWS, [0; 4]);
@@ -726,8 +754,15 @@ mod tests {
             0.5,
             glam::Vec2::new(0.25, -0.75),
         );
+        // Extension slots the WGSL reads set their bit; transmission (not read) does not.
+        s.materials[1].textures.clearcoat = Some(0);
+        s.materials[1].textures.specular_color = Some(0);
+        s.materials[1].textures.transmission = Some(0);
+        s.materials[1].textures.base_color = Some(0);
         let rows = material_rows(&s);
         assert_eq!(rows.len(), s.materials.len() * MATERIAL_ROWS);
+        assert_eq!(rows[MATERIAL_ROWS + 5][3], 1 << 5 | 1 << 10);
+        assert_eq!(rows[5][3], 0);
         let bits = |a: [f32; 4]| a.map(f32::to_bits);
         for (m, r) in s.materials.iter().zip(rows.chunks_exact(MATERIAL_ROWS)) {
             let p = BrdfParams::from_material(m);
@@ -750,7 +785,11 @@ mod tests {
             ];
             assert_eq!(r[4], bits(f));
             let cutoff = m.alpha_cutoff.map_or(-1.0f32, |c| c).to_bits();
-            assert_eq!(r[5], [m.double_sided as u32, cutoff, m.alpha.to_bits(), 0]);
+            let mask = extension_mask(m);
+            assert_eq!(
+                r[5],
+                [m.double_sided as u32, cutoff, m.alpha.to_bits(), mask]
+            );
             for (k, a) in m.uv_transforms.iter().take(TEXTURE_SLOTS).enumerate() {
                 let (c0, c1, t) = (a.matrix2.x_axis, a.matrix2.y_axis, a.translation);
                 assert_eq!(r[6 + 2 * k], bits([c0.x, c0.y, c1.x, c1.y]));
@@ -758,6 +797,11 @@ mod tests {
             }
             let d = crate::brdf::dielectric_f0(m);
             assert_eq!(r[6 + 2 * TEXTURE_SLOTS], bits([d.x, d.y, d.z, m.specular]));
+            let c = m.specular_color;
+            let f0 = crate::brdf::ior_or_reflectance_f0(m);
+            assert_eq!(r[MATERIAL_ROWS - 2], bits([c.x, c.y, c.z, f0]));
+            let coat = [m.clearcoat_normal_scale, m.clearcoat_roughness, 0.0, 0.0];
+            assert_eq!(r[MATERIAL_ROWS - 1], bits(coat));
         }
         assert_eq!(
             rows[MATERIAL_ROWS + 5][0],

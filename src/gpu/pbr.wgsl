@@ -73,10 +73,19 @@ struct FrameU {
 
 // Texture slots per material (base, metallic-roughness, normal, occlusion, emissive): group 1
 // binds texture k at binding k and its sampler at TEXTURE_SLOTS + k (gpu::pack::TEXTURE_SLOTS).
-const TEXTURE_SLOTS: u32 = 5u;
+// Texture slots (gpu::pack::TEXTURE_SLOTS): the five core ones, then the extensions' in
+// scene::slot order (clearcoat, clearcoat roughness, clearcoat normal, sheen colour,
+// specular, specular colour).
+const TEXTURE_SLOTS: u32 = 11u;
+const SLOT_CLEARCOAT: u32 = 5u;
+const SLOT_CLEARCOAT_ROUGHNESS: u32 = 6u;
+const SLOT_CLEARCOAT_NORMAL: u32 = 7u;
+const SLOT_SHEEN_COLOR: u32 = 8u;
+const SLOT_SPECULAR: u32 = 9u;
+const SLOT_SPECULAR_COLOR: u32 = 10u;
 // vec4 rows of Material: six named rows, then two per texture slot (gpu::pack::MATERIAL_ROWS).
-const MATERIAL_ROWS: u32 = 23u;
-const_assert MATERIAL_ROWS == 13u + 2u * TEXTURE_SLOTS;
+const MATERIAL_ROWS: u32 = 37u;
+const_assert MATERIAL_ROWS == 15u + 2u * TEXTURE_SLOTS;
 // n·v nodes of the sheen albedo table (brdf::sheen::SHEEN_NODES), four per row.
 const SHEEN_NODES: u32 = 16u;
 
@@ -91,9 +100,11 @@ struct Material {
     base_metallic: vec4<f32>,
     // x roughness (as authored), y reflectance, z normal_scale, w occlusion_strength
     factors: vec4<f32>,
-    // x double-sided (1) or not (0); y alpha cutoff (f32 bits; < 0: opaque); z alpha factor
+    // x double-sided (1) or not (0); y alpha cutoff (f32 bits; < 0: opaque); z alpha factor;
+    // w bit k: extension slot k has a texture (gpu::pack::extension_mask)
     flags: vec4<u32>,
-    // per texture slot (base, metallic-roughness, normal, occlusion, emissive): the uv
+    // per texture slot (base, metallic-roughness, normal, occlusion, emissive, then the
+    // extensions' six): the uv
     // transform's matrix columns (xy, zw), then its translation (xy) and the texture
     // coordinate set it reads (z: 0 or 1)
     uv_xform: array<vec4<f32>, 2u * TEXTURE_SLOTS>,
@@ -106,6 +117,11 @@ struct Material {
     // albedo E at n·v = i / 15, four nodes per row
     sheen: vec4<f32>,
     sheen_albedo: array<vec4<f32>, 4>,
+    // what the extension textures multiply: xyz specularColorFactor, w the F0 before it
+    // (brdf::ior_or_reflectance_f0)
+    specular_ext: vec4<f32>,
+    // x the coat normal map's scale, y the coat's roughness factor (unclamped)
+    coat_ext: vec4<f32>,
 }
 
 // A slot's uv after its transform (KHR_texture_transform; identity when absent): `a` holds
@@ -169,6 +185,18 @@ struct Light {
 @group(1) @binding(TEXTURE_SLOTS + 2u) var normal_smp: sampler;
 @group(1) @binding(TEXTURE_SLOTS + 3u) var occlusion_smp: sampler;
 @group(1) @binding(TEXTURE_SLOTS + 4u) var emissive_smp: sampler;
+@group(1) @binding(5) var clearcoat_tex: texture_2d<f32>;
+@group(1) @binding(6) var clearcoat_roughness_tex: texture_2d<f32>;
+@group(1) @binding(7) var clearcoat_normal_tex: texture_2d<f32>;
+@group(1) @binding(8) var sheen_color_tex: texture_2d<f32>;
+@group(1) @binding(9) var specular_tex: texture_2d<f32>;
+@group(1) @binding(10) var specular_color_tex: texture_2d<f32>;
+@group(1) @binding(TEXTURE_SLOTS + 5u) var clearcoat_smp: sampler;
+@group(1) @binding(TEXTURE_SLOTS + 6u) var clearcoat_roughness_smp: sampler;
+@group(1) @binding(TEXTURE_SLOTS + 7u) var clearcoat_normal_smp: sampler;
+@group(1) @binding(TEXTURE_SLOTS + 8u) var sheen_color_smp: sampler;
+@group(1) @binding(TEXTURE_SLOTS + 9u) var specular_smp: sampler;
+@group(1) @binding(TEXTURE_SLOTS + 10u) var specular_color_smp: sampler;
 
 // ---------------------------------------------------------------------------------------
 // helpers
@@ -895,6 +923,11 @@ fn mapped_normal(n: vec3<f32>, t_in: vec3<f32>, s: f32, tn_texel: vec3<f32>,
     return n;
 }
 
+// Whether extension slot `k` has a texture (Material.flags.w).
+fn has_slot(mask: u32, k: u32) -> bool {
+    return (mask & (1u << k)) != 0u;
+}
+
 @fragment
 fn fs_textured(in: TexVertexOut, @builtin(front_facing) front: bool) -> FragmentOut {
     return shade_textured(in, front);
@@ -930,6 +963,27 @@ fn shade_textured(in: TexVertexOut, front: bool) -> FragmentOut {
     let emissive_texel = textureSampleGrad(emissive_tex, emissive_smp,
         xform_uv(x[8], x[9], set_uv(x[9], uv)), xform_d(x[8], set_uv(x[9], dx)),
         xform_d(x[8], set_uv(x[9], dy))).rgb;
+    // The material extensions' textures (each × its factor, read only where the material
+    // has one: extension_mask; shade's and the path tracer's TexturedHit).
+    let cc_texel = textureSampleGrad(clearcoat_tex, clearcoat_smp,
+        xform_uv(x[10], x[11], set_uv(x[11], uv)), xform_d(x[10], set_uv(x[11], dx)),
+        xform_d(x[10], set_uv(x[11], dy))).r;
+    let ccr_texel = textureSampleGrad(clearcoat_roughness_tex, clearcoat_roughness_smp,
+        xform_uv(x[12], x[13], set_uv(x[13], uv)), xform_d(x[12], set_uv(x[13], dx)),
+        xform_d(x[12], set_uv(x[13], dy))).g;
+    let ccn_texel = textureSampleGrad(clearcoat_normal_tex, clearcoat_normal_smp,
+        xform_uv(x[14], x[15], set_uv(x[15], uv)), xform_d(x[14], set_uv(x[15], dx)),
+        xform_d(x[14], set_uv(x[15], dy))).rgb;
+    let sheen_texel = textureSampleGrad(sheen_color_tex, sheen_color_smp,
+        xform_uv(x[16], x[17], set_uv(x[17], uv)), xform_d(x[16], set_uv(x[17], dx)),
+        xform_d(x[16], set_uv(x[17], dy))).rgb;
+    // The specular texture's alpha, copied into a grey texture at load.
+    let spec_texel = textureSampleGrad(specular_tex, specular_smp,
+        xform_uv(x[18], x[19], set_uv(x[19], uv)), xform_d(x[18], set_uv(x[19], dx)),
+        xform_d(x[18], set_uv(x[19], dy))).r;
+    let spec_color_texel = textureSampleGrad(specular_color_tex, specular_color_smp,
+        xform_uv(x[20], x[21], set_uv(x[21], uv)), xform_d(x[20], set_uv(x[21], dx)),
+        xform_d(x[20], set_uv(x[21], dy))).rgb;
 
     // Alpha masking (after every sample: derivatives need the whole quad).
     let cutoff = bitcast<f32>(m.flags.y);
@@ -948,18 +1002,51 @@ fn shade_textured(in: TexVertexOut, front: bool) -> FragmentOut {
         t = -t;
         s = -s;
     }
-    let n_coat = n;
+    let ext = m.flags.w;
+    var n_coat = n;
+    if has_slot(ext, SLOT_CLEARCOAT_NORMAL) {
+        n_coat = mapped_normal(n, t, s, ccn_texel, m.coat_ext.x);
+    }
     n = mapped_normal(n, t, s, normal_texel, m.factors.z);
+    // The layers' factors × their texels, on a copy of the material coated() and sheened()
+    // read.
+    var mx = m;
+    if has_slot(ext, SLOT_CLEARCOAT) {
+        mx.coat.x = m.coat.x * cc_texel;
+    }
+    if has_slot(ext, SLOT_CLEARCOAT_ROUGHNESS) {
+        // BrdfParams::coat: clamp_roughness (NaN → 1), α = r².
+        var r = 1.0;
+        let rin = m.coat_ext.y * ccr_texel;
+        if !is_nan(rin) {
+            r = clamp(rin, MIN_ROUGHNESS, 1.0);
+        }
+        mx.coat.y = r;
+        mx.coat.z = r * r;
+    }
+    if has_slot(ext, SLOT_SHEEN_COLOR) {
+        mx.sheen = vec4<f32>(m.sheen.xyz * sheen_texel, m.sheen.w);
+    }
+    // brdf::dielectric_f0_with(f0, colour × texel) and specular × texel.
+    var d = m.specular.xyz;
+    if has_slot(ext, SLOT_SPECULAR_COLOR) {
+        d = min(vec3<f32>(m.specular_ext.w) * (m.specular_ext.xyz * spec_color_texel),
+            vec3<f32>(1.0));
+    }
+    var spec_w = m.specular.w;
+    if has_slot(ext, SLOT_SPECULAR) {
+        spec_w = m.specular.w * spec_texel;
+    }
     let base = m.base_metallic.xyz * base_texel * in.color;
     let metallic = m.base_metallic.w * mr_texel.b;
     let roughness = m.factors.x * mr_texel.g;
-    let brdf = brdf_params_specular(base, metallic, roughness, m.specular.xyz, m.specular.w);
+    let brdf = brdf_params_specular(base, metallic, roughness, d, spec_w);
     let emissive = m.emissive_alpha.xyz * emissive_texel;
     let ao = 1.0 + m.factors.w * (occlusion_texel - 1.0);
     var out: FragmentOut;
-    let c = sheened(shade_point(brdf, n, ray, p, emissive, ao, vec2<u32>(in.clip.xy)), m, n, ray,
+    let c = sheened(shade_point(brdf, n, ray, p, emissive, ao, vec2<u32>(in.clip.xy)), mx, n, ray,
         p, ao, vec2<u32>(in.clip.xy));
-    out.radiance = vec4<f32>(coated(c, m, n_coat, ray, p, ao, vec2<u32>(in.clip.xy)), 1.0);
+    out.radiance = vec4<f32>(coated(c, mx, n_coat, ray, p, ao, vec2<u32>(in.clip.xy)), 1.0);
     out.id = in.triangle;
     return out;
 }

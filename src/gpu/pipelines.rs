@@ -18,6 +18,7 @@ use super::readback::{COLOR_FORMAT, DEPTH_FORMAT, ID_FORMAT, Targets};
 use crate::error::{Error, Result};
 use crate::scene::NO_TRIANGLE;
 use crate::scene::Scene;
+use crate::scene::slot;
 use crate::texture::TextureSet;
 
 /// The material textures' slots, in pbr.wgsl's group 1 order (texture `k` at binding `k`,
@@ -162,13 +163,13 @@ pub(super) fn material_groups(
     for m in &scene.materials {
         let t = &m.textures;
         let white = TextureSet::WHITE;
-        let slots: [u32; TEXTURE_SLOTS] = [
-            t.base_color.unwrap_or(white),
-            t.metallic_roughness.unwrap_or(white),
-            t.normal.unwrap_or(TextureSet::FLAT_NORMAL),
-            t.occlusion.unwrap_or(white),
-            t.emissive.unwrap_or(white),
-        ];
+        // Empty slots bind white (the normal maps: the flat normal); the shader ignores an
+        // empty extension slot (pack::extension_mask), so its factor keeps its bits.
+        let all = t.slots();
+        let slots: [u32; TEXTURE_SLOTS] = std::array::from_fn(|k| {
+            let flat = k == slot::NORMAL || k == slot::CLEARCOAT_NORMAL;
+            all[k].unwrap_or(if flat { TextureSet::FLAT_NORMAL } else { white })
+        });
         if let Some(bad) = slots.iter().find(|&&i| i as usize >= views.len()) {
             return Err(Error::invalid(format!(
                 "material '{}' reads texture {bad}, but the scene has {}",

@@ -304,10 +304,18 @@ impl<'a> Prepared<'a> {
         // colour · D V (n·l), on the base's normal, below the coat.
         let nv_s = crate::brdf::shading_nv(n.dot(v));
         let sh = self.sheen[mat].as_ref().map(|nodes| {
-            let e = sheen::sheen_albedo_lookup(nodes, nv_s);
+            // sheenRoughnessTexture: E and α at the hit's roughness (the table over
+            // roughness, as the rasterizer).
+            let (e, r) = match layers.sheen_roughness {
+                Some(r) => (sheen::sheen_albedo_rough(r, nv_s), r),
+                None => (
+                    sheen::sheen_albedo_lookup(nodes, nv_s),
+                    material.sheen_roughness,
+                ),
+            };
             (
                 layers.sheen_color * sheen::sheen_norm(e),
-                sheen::sheen_alpha(material.sheen_roughness),
+                sheen::sheen_alpha(r),
                 sheen::sheen_below_scale(layers.sheen_color, e),
             )
         });
@@ -629,6 +637,9 @@ struct Layers {
     clearcoat: f32,
     clearcoat_roughness: f32,
     sheen_color: Vec3,
+    /// The sheen roughness where a sheenRoughnessTexture gives it (factor × texel; `None`:
+    /// the material's, with its own albedo table).
+    sheen_roughness: Option<f32>,
     tint: Vec3,
     fresnel: (Vec3, f32),
 }
@@ -639,6 +650,7 @@ impl Layers {
             clearcoat: m.clearcoat.min(1.0),
             clearcoat_roughness: m.clearcoat_roughness,
             sheen_color: m.sheen_color,
+            sheen_roughness: None,
             tint: transmission::tint(m),
             fresnel: transmission::dielectric_fresnel(m),
         }
@@ -708,6 +720,9 @@ impl Prepared<'_> {
         }
         if let Some(t) = s(tx.sheen_color, slot::SHEEN_COLOR) {
             layers.sheen_color *= t;
+        }
+        if let Some(t) = s(tx.sheen_roughness, slot::SHEEN_ROUGHNESS) {
+            layers.sheen_roughness = Some(m.sheen_roughness * t.x);
         }
         let spec_w = s(tx.specular, slot::SPECULAR).map(|t| t.x);
         let spec_c = s(tx.specular_color, slot::SPECULAR_COLOR);

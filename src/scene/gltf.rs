@@ -31,9 +31,9 @@
 //! F0 of dielectrics is 0.04 (our `reflectance` 0.5) unless `KHR_materials_ior` /
 //! `KHR_materials_specular` set it; `KHR_materials_clearcoat`, `_sheen`,
 //! `_transmission` / `_volume` likewise (factors and textures — each texture multiplies its
-//! factor, `Ctx::ext_texture`; sheenRoughnessTexture alone is dropped with a warning; see
-//! `brdf::transmission`); base colour, emissive, sheenColorTexture and specularColorTexture
-//! are sRGB, the others linear (specularTexture is its alpha); point and spot intensities are candela (our radiant intensity),
+//! factor, `Ctx::ext_texture`; see `brdf::transmission`); base colour, emissive,
+//! sheenColorTexture and specularColorTexture are sRGB, the others linear
+//! (specularTexture and sheenRoughnessTexture are their alpha); point and spot intensities are candela (our radiant intensity),
 //! directional intensity is lux (our illuminance). A node whose transform mirrors (negative
 //! determinant) gets its triangles' winding swapped and its tangents' bitangent sign
 //! negated, so front faces stay counter-clockwise in world space and the renderer's
@@ -1096,6 +1096,7 @@ impl Ctx<'_> {
         textures.specular_color = t[slot::SPECULAR_COLOR];
         textures.transmission = t[slot::TRANSMISSION];
         textures.thickness = t[slot::THICKNESS];
+        textures.sheen_roughness = t[slot::SHEEN_ROUGHNESS];
         Ok(Material {
             name: m.name().map(str::to_string).unwrap_or(name),
             base_color,
@@ -1203,8 +1204,7 @@ impl Ctx<'_> {
     }
 
     /// `KHR_materials_sheen` (sheenColorFactor, sheenRoughnessFactor) and sheenColorTexture
-    /// (sRGB) into `ext`; sheenRoughnessTexture is not read (warned: the lobe's albedo
-    /// table is per material, see `brdf::sheen`).
+    /// (sRGB) and sheenRoughnessTexture (A) into `ext`.
     fn sheen_ext(
         &mut self,
         m: &gltf::Material,
@@ -1246,11 +1246,9 @@ impl Ctx<'_> {
             Some(ColorSpace::Srgb),
             ext,
         )?;
-        if v.get("sheenRoughnessTexture").is_some() {
-            self.warnings.push(format!(
-                "{name}: {EXT}.sheenRoughnessTexture ignored (the factor alone is used)"
-            ));
-        }
+        // Its alpha, as linear grey (as specularTexture's).
+        let k = super::slot::SHEEN_ROUGHNESS;
+        self.ext_texture(v, EXT, "sheenRoughnessTexture", name, k, ALPHA, ext)?;
         Ok((color, rough))
     }
 

@@ -461,7 +461,8 @@ pub mod slot {
     /// The material extensions' textures (glTF `KHR_materials_*`): clearcoatTexture (R),
     /// clearcoatRoughnessTexture (G), clearcoatNormalTexture, sheenColorTexture (RGB,
     /// sRGB), specularTexture (its A, stored as grey), specularColorTexture (RGB, sRGB),
-    /// transmissionTexture (R), thicknessTexture (G).
+    /// transmissionTexture (R), thicknessTexture (G), sheenRoughnessTexture (its A, stored
+    /// as grey).
     pub const CLEARCOAT: usize = 5;
     pub const CLEARCOAT_ROUGHNESS: usize = 6;
     pub const CLEARCOAT_NORMAL: usize = 7;
@@ -470,8 +471,9 @@ pub mod slot {
     pub const SPECULAR_COLOR: usize = 10;
     pub const TRANSMISSION: usize = 11;
     pub const THICKNESS: usize = 12;
+    pub const SHEEN_ROUGHNESS: usize = 13;
     /// Number of slots.
-    pub const COUNT: usize = 13;
+    pub const COUNT: usize = 14;
 }
 
 /// A material's texture slots, each an index into [`Scene::textures`] (texture coordinate
@@ -494,6 +496,7 @@ pub struct MaterialTextures {
     pub specular_color: Option<u32>,
     pub transmission: Option<u32>,
     pub thickness: Option<u32>,
+    pub sheen_roughness: Option<u32>,
 }
 
 impl MaterialTextures {
@@ -517,6 +520,7 @@ impl MaterialTextures {
             self.specular_color,
             self.transmission,
             self.thickness,
+            self.sheen_roughness,
         ]
     }
 

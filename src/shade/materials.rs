@@ -84,6 +84,8 @@ pub struct MaterialTable {
     pub specular_color: [Vec<f32>; 3],
     pub coat_roughness_factor: Vec<f32>,
     pub coat_normal_scale: Vec<f32>,
+    /// sheenRoughnessFactor (what sheenRoughnessTexture multiplies).
+    pub sheen_roughness_factor: Vec<f32>,
     pub volume: Vec<(glam::Vec3, f32, f32)>,
     /// Alpha factor and mask cutoff per material (cutoff < 0: not masked).
     pub opacity: Vec<f32>,
@@ -141,6 +143,7 @@ impl MaterialTable {
             }
             t.coat_roughness_factor.push(m.clearcoat_roughness);
             t.coat_normal_scale.push(m.clearcoat_normal_scale);
+            t.sheen_roughness_factor.push(m.sheen_roughness);
             t.volume
                 .push((m.attenuation_color, m.attenuation_distance, m.thickness));
             t.ext_tex_any |= tx.any_extension();

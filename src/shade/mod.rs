@@ -384,6 +384,15 @@ impl<'a> ShadeCtx<'a> {
         } else {
             None
         };
+        if let (Some(sh), Some(r)) = (sheen.as_mut(), ext.sheen_roughness) {
+            // sheenRoughnessTexture × the factor: α and E(n·v) at the pixel's roughness
+            // (brdf::sheen::sheen_albedo_rough, the table over roughness).
+            let e = brdf::sheen::sheen_albedo_rough8(r, surf.nv);
+            sh.alpha = brdf::sheen::sheen_alpha8(r);
+            sh.e = e.min(F8::ONE);
+            sh.norm = brdf::sheen::sheen_norm8(e);
+            sh.below = brdf::sheen::sheen_below_scale8(sh.color, e);
+        }
         if let (Some(sh), Some(t)) = (sheen.as_mut(), ext.sheen) {
             // sheenColorTexture × the factor; what is below keeps 1 − max(colour)·E.
             sh.color = sh.color.hadamard(t);
@@ -715,6 +724,7 @@ struct Ext8 {
     coat_roughness: Option<F8>,
     n_coat: Option<V3x8>,
     sheen: Option<V3x8>,
+    sheen_roughness: Option<F8>,
     transmission: Option<F8>,
     thickness: Option<F8>,
     fresnel: Option<(V3x8, F8)>,
@@ -912,6 +922,8 @@ impl ShadeCtx<'_> {
                 ext.n_coat = Some(map_normal(t, frame(), gather8(&m.coat_normal_scale, mat)));
             }
             ext.sheen = sample(s::SHEEN_COLOR, w);
+            ext.sheen_roughness = sample(s::SHEEN_ROUGHNESS, w)
+                .map(|t| gather8(&m.sheen_roughness_factor, mat) * t.x);
             spec_w = sample(s::SPECULAR, w).map(|t| t.x);
             spec_c = sample(s::SPECULAR_COLOR, w);
             ext.transmission = sample(s::TRANSMISSION, w).map(|t| t.x);
