@@ -15,9 +15,9 @@ use specula::internals::scene::{Camera, Light, LightKind, Material, Mesh, NO_TRI
 use specula::internals::texture::srgb_to_linear;
 
 /// Worst difference (relative to the peak) between a sheen roughness texture of value v and
-/// the factor × v: the interpolation between the table's roughness rows. Measured
-/// MEASURED_SR; bound BOUND_SR.
-const SHEEN_ROUGH_TEX_DIFF: f32 = 1e-3;
+/// the factor × v: the interpolation between the table's roughness rows. Measured 1.10e-4
+/// (raster and path tracer alike, roughness 0.9 × 128/255); bound 2.5e-4.
+const SHEEN_ROUGH_TEX_DIFF: f32 = 2.5e-4;
 
 const W: u32 = 96;
 const H: u32 = 96;

@@ -948,7 +948,9 @@ fn gpu_matches_cpu_sheen() {
 
 /// Mean FLIP allowed between the CPU rasterizer and wgpu on the generated quad with every
 /// extension texture the WGSL reads (tests/ext_textures.rs's quad at 256×144, 8×8 maps
-/// minified to a few texels per pixel). Measured on lavapipe: MEASURED; bound = BOUND.
+/// minified to a few texels per pixel). Measured on lavapipe (Mesa 22.3.6, 2026-12-25):
+/// 0.00000 (RMSE 1.6e-6); the bound is the MAX_FLIP. The same GPU without the
+/// extension textures (its factors alone, what it drew before) measures 0.06623.
 const MAX_EXT_TEXTURES_FLIP: f64 = 0.005;
 
 /// The material extensions' textures on the wgpu backend (clearcoat R, clearcoat roughness
@@ -1044,6 +1046,7 @@ fn gpu_matches_cpu_extension_textures() {
 }
 
 /// Mean FLIP each extension texture must make on the GPU image of
-/// `gpu_matches_cpu_extension_textures` (against the same without it). Measured: SMALLEST;
-/// bound = BOUND2.
-const MIN_EXT_TEXTURE_EFFECT: f64 = 0.002;
+/// `gpu_matches_cpu_extension_textures` (against the same without it). Measured on
+/// lavapipe: 0.00824 (sheen colour, the smallest) to 0.02691 (specular colour); bound =
+/// half the smallest.
+const MIN_EXT_TEXTURE_EFFECT: f64 = 0.004;
