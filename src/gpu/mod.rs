@@ -48,8 +48,10 @@
 //! (whose image light is now multiplied by an ao of exactly 1), so their frames are what they
 //! were: the four CPU-vs-GPU comparisons measure the same to every printed digit.
 //!
-//! Binding: one bind group (group 1) per material with its five textures (empty slots bind
-//! the built-in white or flat-normal texture) and their samplers, and one draw call per run
+//! Binding: one bind group (group 1) per material with its eleven textures
+//! (`pack::TEXTURE_SLOTS`: base colour, metal-rough, normal, occlusion, emissive, then the
+//! six clear-coat, sheen-colour and specular ones; empty slots bind the built-in white or
+//! flat-normal texture) and their samplers, and one draw call per run
 //! of consecutive meshes sharing a material — in mesh order, so the draw order is still the
 //! triangle-id order the depth tie rule needs. Chosen over a binding array because it needs
 //! no optional feature (`TEXTURE_BINDING_ARRAY` + non-uniform indexing), works on any
