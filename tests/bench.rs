@@ -10,6 +10,7 @@ fn tiny() -> Config {
         quick: true,
         width: 64,
         height: 36,
+        error_size: None,
         ref_spp: 4,
         ref_noise: None,
         runs: 1,
@@ -171,8 +172,11 @@ fn tiny_bench_with_a_noise_target_states_the_two_seed_floor() {
     let floor = r.floor_flip.expect("two seeds give a floor");
     assert!(floor > 0.0 && floor < 0.5, "{floor}");
     // Both seeds are cached under their own names.
-    assert!(dir.join("refs/lights-none-64x36-256-n0.3.exr").exists());
-    assert!(dir.join("refs/lights-none-64x36-256-n0.3-s1.exr").exists());
+    assert!(dir.join("refs/lights-none-64x36-256-n0.3m2.exr").exists());
+    assert!(
+        dir.join("refs/lights-none-64x36-256-n0.3m2-s1.exr")
+            .exists()
+    );
     let md = std::fs::read_to_string(dir.join("results.md")).unwrap();
     assert!(md.contains("two-seed FLIP floor"), "{md}");
     let again = run_config(&config, &dir, "specula bench (test)").unwrap();
@@ -227,6 +231,7 @@ fn hand_made_results(floor: Option<f64>) -> specula::internals::bench::Results {
             ),
         ],
         refs: vec![reference(64, 36, floor), reference(128, 72, Some(0.0200))],
+        error_size: None,
         gpu_note: "lavapipe: test".into(),
         notes: vec![],
     }
@@ -280,4 +285,144 @@ fn time_vs_error_plot_draws_the_reference_floor() {
         (Err(e), _) | (_, Err(e)) => assert!(e.to_string().contains("TrueType"), "{e}"),
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn errors_are_measured_at_the_error_size_against_the_two_seed_mean() {
+    // Timed at 64×36, errors at 48×27: the rows keep the timed size, the reference is at
+    // the error size, and every error is the one a bench run at 48×27 measures (the same
+    // cached reference, the same deterministic frames).
+    let dir = std::env::temp_dir().join(format!("specula-bench-errsize-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let config = Config {
+        error_size: Some((48, 27)),
+        ref_spp: 256,
+        ref_noise: Some(0.3),
+        ..tiny()
+    };
+    let res = run_config(&config, &dir, "specula bench (test)").unwrap();
+    assert_eq!(res.refs.len(), 1);
+    let r = &res.refs[0];
+    assert_eq!((r.width, r.height), (48, 27), "{r:?}");
+    assert!(res.rows.iter().all(|x| (x.width, x.height) == (64, 36)));
+    // The mean of the two seeds: spp of both, noise of the mean at most the target.
+    let seed_spp = |name: &str| {
+        let text = std::fs::read_to_string(dir.join("refs").join(name)).unwrap();
+        let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+        json["spp"].as_u64().unwrap() as u32
+    };
+    let (s0, s1) = (
+        seed_spp("lights-none-48x27-256-n0.3m2.noise.json"),
+        seed_spp("lights-none-48x27-256-n0.3m2-s1.noise.json"),
+    );
+    assert_eq!(r.spp, s0 + s1);
+    assert!(r.mean_rel_std_error <= 0.3, "{r:?}");
+    let floor = r.floor_flip.expect("two seeds give a floor");
+    // Each error is printed beside its reference's noise and floor.
+    let md = std::fs::read_to_string(dir.join("results.md")).unwrap();
+    let line = md
+        .lines()
+        .find(|l| l.starts_with("| lights-none | ssaa | 2 |"))
+        .expect("the ssaa 2 row");
+    let beside = format!("| {:.4} | {floor:.4} |", r.mean_rel_std_error);
+    assert!(line.contains(&beside), "{line} lacks {beside}");
+    assert!(md.contains("measured at 48x27"), "{md}");
+
+    let at_error_size = run_config(
+        &Config {
+            width: 48,
+            height: 27,
+            ..config.clone()
+        },
+        &dir,
+        "specula bench (test)",
+    )
+    .unwrap();
+    assert_eq!(
+        at_error_size.refs[0].seconds, None,
+        "the same cached reference"
+    );
+    for (a, b) in res.rows.iter().zip(&at_error_size.rows) {
+        assert_eq!((&a.knob, &a.value), (&b.knob, &b.value));
+        assert_eq!(a.flip_mean, b.flip_mean, "{} {}", a.knob, a.value);
+        assert_eq!(a.relmse, b.relmse, "{} {}", a.knob, a.value);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The full bench's reference cost, measured at one thread (`cargo test --release --test
+/// integration -- --ignored reference_cost --nocapture`): each bench scene's reference at
+/// the error size, 128 samples (8 passes, so the batch-means noise is estimated), and the
+/// samples per second of its render loop; from these, the samples each seed needs for its
+/// share of the full noise target (noise ∝ 1/√spp) and their one-thread seconds. The
+/// numbers go to docs/performance.md ("References"); asserts only that they are sane.
+#[test]
+#[ignore]
+fn reference_cost_of_the_full_bench_at_one_thread() {
+    use specula::internals::pathtrace::{ReferenceSettings, render_reference};
+    let full = Config::full();
+    let (w, h) = full.error_dims();
+    let seed_target = full.ref_noise.unwrap() * std::f64::consts::SQRT_2;
+    let mut total = 0.0;
+    let hl = full.headline.clone().unwrap();
+    let mut headline_rate = None;
+    for spec in &full.scenes {
+        let s = spec.load(w, h).unwrap();
+        let (env, _) = specula::internals::env::load::load_environment(&s.environment).unwrap();
+        let set = ReferenceSettings {
+            visibility: false,
+            noise: Some(1e-6),
+            threads: Some(1),
+            ..ReferenceSettings::for_scene(&s, 128)
+        };
+        let img = render_reference(&s, &env, &set, false).unwrap();
+        assert!(img.radiance.iter().all(|c| c.is_finite()));
+        let need = (128.0 * (img.mean_rel_std_error / seed_target).powi(2))
+            .max(64.0)
+            .min(full.ref_spp as f64);
+        let secs = 2.0 * need * (w * h) as f64 / img.samples_per_sec;
+        total += secs;
+        if *spec == hl.scene {
+            headline_rate = Some(img.samples_per_sec);
+        }
+        println!(
+            "{}: {w}x{h} 128 spp noise {:.4}, {:.0} samples/s (1 thread); per seed {need:.0} spp for {seed_target:.4}; two seeds {secs:.0} s at 1 thread",
+            spec.label(),
+            img.mean_rel_std_error,
+            img.samples_per_sec
+        );
+    }
+    // The headline's reference at its size: its target needs fewer than the 64 samples per
+    // seed a progressive render takes at least (4 passes), at the swept scene's rate.
+    let rate = headline_rate.expect("the headline scene is a bench scene");
+    let hl_secs = 2.0 * 64.0 * (hl.width * hl.height) as f64 / rate;
+    total += hl_secs;
+    println!(
+        "headline {} {}x{}: two seeds of 64 spp, {hl_secs:.0} s at 1 thread",
+        hl.scene.label(),
+        hl.width,
+        hl.height
+    );
+    println!(
+        "total: {total:.0} s at 1 thread, {:.0} s on 2 cores",
+        total / 2.0
+    );
+}
+
+#[test]
+fn two_seed_mean_weights_by_samples_and_divides_the_spread() {
+    use glam::Vec3;
+    use specula::internals::bench::sweep::two_seed_mean;
+    let a = [Vec3::splat(1.0), Vec3::new(2.0, 0.0, 4.0)];
+    let b = [Vec3::splat(3.0), Vec3::new(2.0, 4.0, 0.0)];
+    // 16 and 48 samples: weights 1/4 and 3/4.
+    let (px, rel) = two_seed_mean((&a, 16, 0.2), (&b, 48, 0.2 / 3f64.sqrt()));
+    assert_eq!(px, vec![Vec3::splat(2.5), Vec3::new(2.0, 3.0, 1.0)]);
+    // Both seeds have per-sample spread 0.2·√16 = (0.2/√3)·√48 = 0.8: over 64 samples the
+    // mean's error is 0.8/8.
+    assert!((rel - 0.1).abs() < 1e-12, "{rel}");
+    // Equal samples: the plain mean, √2 less noisy than either.
+    let (px, rel) = two_seed_mean((&a, 32, 0.02), (&b, 32, 0.02));
+    assert_eq!(px[0], Vec3::splat(2.0));
+    assert!((rel - 0.02 / 2f64.sqrt()).abs() < 1e-12, "{rel}");
 }

@@ -8,7 +8,14 @@
 //! How it measures (see DESIGN.md, "Measuring"):
 //! - *Error* against a path-traced reference with visibility off, i.e. the integral the
 //!   rasterizer approximates; references are cached under `DIR/refs/` with their noise
-//!   level ([`sweep::reference`]), which the report states.
+//!   level ([`sweep::reference`]), which the report states next to every error with the
+//!   reference's two-seed floor.
+//! - *Error at its own size* ([`Config::error_size`]): the full run times frames at 960×540
+//!   but measures their error at 480×270 (the same settings rendered once more there, CPU
+//!   and lavapipe), because a reference converged enough to resolve the sweep's
+//!   differences costs samples per pixel: at 960×540 the old noise target 0.04 left FLIP
+//!   floors of 0.012–0.025, as large as the differences between knobs; a quarter of the
+//!   pixels buys four times the samples (docs/performance.md, "References").
 //! - *Time* is the median of several runs of [`crate::render::render`] (`Stats::total()`);
 //!   preparing the image light is not frame time and is reported on its own.
 //! - *One knob at a time* from the defaults ([`crate::env::ibl::IblSettings::default`],
@@ -125,19 +132,27 @@ pub struct Headline {
     pub width: u32,
     pub height: u32,
     pub ref_spp: u32,
+    /// The headline reference's noise target (as [`Config::ref_noise`]; its own, because a
+    /// 1080p reference costs four times the pixels of the bench size).
+    pub ref_noise: Option<f64>,
 }
 
 /// Everything a bench run does.
 #[derive(Clone, Debug)]
 pub struct Config {
     pub quick: bool,
-    /// Size of the error sweeps, the skips and the lavapipe comparison.
+    /// Size of the timed sweeps, the skips and the lavapipe comparison.
     pub width: u32,
     pub height: u32,
+    /// Size the sweep's and the lavapipe comparison's errors are measured at (each setting
+    /// rendered once more at this size against a reference of this size); `None`: the
+    /// timed frame itself, at `width × height`.
+    pub error_size: Option<(u32, u32)>,
     /// Samples per pixel of the references: the cap when `ref_noise` is set.
     pub ref_spp: u32,
-    /// References render progressively to this mean relative standard error (two seeds:
-    /// the second gives the FLIP floor); `None`: `ref_spp` samples, one seed.
+    /// References render progressively to this mean relative standard error (of the mean
+    /// of two seeds, each rendered to √2 × this; the FLIP between the two seeds is the
+    /// floor); `None`: `ref_spp` samples, one seed.
     pub ref_noise: Option<f64>,
     /// Timed runs per measurement (the median is reported).
     pub runs: usize,
@@ -158,6 +173,11 @@ pub struct Config {
 }
 
 impl Config {
+    /// The size errors are measured at ([`Config::error_size`], else the bench size).
+    pub fn error_dims(&self) -> (u32, u32) {
+        self.error_size.unwrap_or((self.width, self.height))
+    }
+
     /// The bench scenes: three under two maps each, the textured built-in under its own
     /// map, plus punctual-only `lights`.
     pub fn default_scenes() -> Vec<SceneSpec> {
@@ -178,8 +198,9 @@ impl Config {
             quick: true,
             width: 480,
             height: 270,
-            ref_spp: 256,
-            ref_noise: Some(0.08),
+            error_size: Some((240, 135)),
+            ref_spp: 1024,
+            ref_noise: Some(0.02),
             runs: 3,
             scenes: Self::default_scenes(),
             knobs: Knobs {
@@ -202,6 +223,7 @@ impl Config {
                 width: 1920,
                 height: 1080,
                 ref_spp: 64,
+                ref_noise: Some(0.08),
             }),
             large: None,
             scaling: Some(ScalingConfig {
@@ -222,8 +244,9 @@ impl Config {
             quick: false,
             width: 960,
             height: 540,
-            ref_spp: 1024,
-            ref_noise: Some(0.04),
+            error_size: Some((480, 270)),
+            ref_spp: 4096,
+            ref_noise: Some(0.01),
             runs: 7,
             scenes: Self::default_scenes(),
             knobs: Knobs {
@@ -246,6 +269,9 @@ impl Config {
                 width: 1920,
                 height: 1080,
                 ref_spp: 256,
+                // Two seeds of 64 samples (the least a progressive render takes) reach it:
+                // 0.0285 per seed at 1080p in the 2026-12-18 run.
+                ref_noise: Some(0.03),
             }),
             large: Some((1920, 1080)),
             scaling: Some(ScalingConfig {
@@ -314,17 +340,26 @@ pub struct RefInfo {
 pub struct Results {
     pub rows: Vec<Row>,
     pub refs: Vec<RefInfo>,
+    /// (timed size, error size) when the errors of rows at the timed size were measured
+    /// at another size ([`Config::error_size`]).
+    pub error_size: Option<((u32, u32), (u32, u32))>,
     /// "lavapipe: …" status line (adapter, or why it did not run).
     pub gpu_note: String,
     pub notes: Vec<String>,
 }
 
 impl Results {
-    /// The reference of `scene` at `width`×`height` the run used, if any.
+    /// The reference the errors of `scene`'s rows at `width`×`height` were measured
+    /// against, if any: the one of that size, or of the error size when the rows of that
+    /// size were timed there but measured at the error size ([`Results::error_size`]).
     pub fn reference_of(&self, scene: &str, width: u32, height: u32) -> Option<&RefInfo> {
+        let size = match self.error_size {
+            Some((timed, error)) if timed == (width, height) => error,
+            _ => (width, height),
+        };
         self.refs
             .iter()
-            .find(|r| r.scene == scene && (r.width, r.height) == (width, height))
+            .find(|r| r.scene == scene && (r.width, r.height) == size)
     }
 }
 
@@ -375,7 +410,13 @@ pub fn run(opts: &BenchOptions) -> Result<Results> {
 pub fn run_config(config: &Config, out: &Path, command_line: &str) -> Result<Results> {
     std::fs::create_dir_all(out.join("refs"))
         .map_err(|e| Error::file(out, format!("cannot create the output folder: {e}")))?;
-    let mut res = Results::default();
+    let mut res = Results {
+        error_size: config
+            .error_size
+            .filter(|&e| e != (config.width, config.height))
+            .map(|e| ((config.width, config.height), e)),
+        ..Results::default()
+    };
     sweep::run_sweeps(config, out, &mut res)?;
     if config.skips {
         sweep::run_skips(config, &mut res)?;

@@ -305,6 +305,16 @@ pub fn headline_errors(res: &Results) -> String {
     s
 }
 
+/// The mean relative standard error and the two-seed FLIP floor of the reference `r`'s
+/// error was measured against (at the error size: [`Results::reference_of`]), formatted;
+/// "–" where there is none.
+fn ref_noise_floor(res: &Results, r: &Row) -> (String, String) {
+    match res.reference_of(&r.scene, r.width, r.height) {
+        Some(x) => (f4(Some(x.mean_rel_std_error)), f4(x.floor_flip)),
+        None => ("–".into(), "–".into()),
+    }
+}
+
 fn verdict(m: Option<bool>) -> &'static str {
     match m {
         Some(true) => "met",
@@ -334,9 +344,18 @@ pub fn markdown(config: &Config, machine: &Machine, command_line: &str, res: &Re
         "- bench size {}x{}, {} timed runs per measurement (median; min–max in the CSV); frame time = `Stats::total()` (transform + setup/bin + tiles + downsample), image-light preparation not included (its own column; from the disk cache when already built)",
         config.width, config.height, config.runs
     );
+    let (ew, eh) = config.error_dims();
+    let at = if (ew, eh) == (config.width, config.height) {
+        "of the timed frame".to_string()
+    } else {
+        format!(
+            "measured at {ew}x{eh} (each setting rendered once more there, CPU and lavapipe; the timing stays at {}x{})",
+            config.width, config.height
+        )
+    };
     let _ = writeln!(
         s,
-        "- error: FLIP mean, relMSE, PSNR of the linear frame against a path-traced reference with visibility off (the integral the rasterizer approximates); so shadow maps are off in every row (CPU and lavapipe), though `specula render` draws them by default\n"
+        "- error: FLIP mean, relMSE, PSNR of the linear frame against a path-traced reference with visibility off (the integral the rasterizer approximates), {at}; each error is printed with its reference's mean relative standard error and two-seed FLIP floor; shadow maps are off in every row (CPU and lavapipe), though `specula render` draws them by default\n"
     );
 
     s.push_str("## Targets (headline)\n\n");
@@ -350,7 +369,7 @@ pub fn markdown(config: &Config, machine: &Machine, command_line: &str, res: &Re
     s.push('\n');
     s.push_str(&headline_errors(res));
 
-    s.push_str("## References\n\nPath traced, visibility off. The floor is the FLIP mean between two references of different seeds at the same settings: no error measured against a reference can be trusted below it.\n\n| scene | size | spp | noise target | mean rel. std. error | two-seed FLIP floor | render |\n|---|---|---|---|---|---|---|\n");
+    s.push_str("## References\n\nPath traced, visibility off. With a noise target the reference is the sample-weighted mean of two seeds, each rendered to √2 × the target (spp: both seeds together; noise: of the mean). The floor is the FLIP mean between the two seeds: no error measured against the reference can be trusted below it (the mean is √2 × less noisy than either seed, so the floor over-states its share).\n\n| scene | size | spp | noise target | mean rel. std. error | two-seed FLIP floor | render |\n|---|---|---|---|---|---|---|\n");
     for r in &res.refs {
         let _ = writeln!(
             s,
@@ -371,7 +390,7 @@ pub fn markdown(config: &Config, machine: &Machine, command_line: &str, res: &Re
     s.push('\n');
 
     s.push_str("## Quality sweep (one knob at a time from the defaults)\n\n");
-    s.push_str("| scene | knob | value | median ms | prepare ms | FLIP mean | relMSE | PSNR dB | Pareto |\n|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| scene | knob | value | median ms | prepare ms | FLIP mean | ref. noise | ref. floor | relMSE | PSNR dB | Pareto |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     let mut scenes: Vec<&str> = Vec::new();
     for r in res.rows.iter().filter(|r| r.section == "sweep") {
         if !scenes.contains(&r.scene.as_str()) {
@@ -390,9 +409,10 @@ pub fn markdown(config: &Config, machine: &Machine, command_line: &str, res: &Re
             .collect();
         let front = pareto_front(&pts);
         for (i, r) in rows.iter().enumerate() {
+            let (noise, floor) = ref_noise_floor(res, r);
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {:.2} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {:.2} | {} | {} | {noise} | {floor} | {} | {} | {} |",
                 r.scene,
                 r.knob,
                 r.value,
@@ -434,13 +454,14 @@ pub fn markdown(config: &Config, machine: &Machine, command_line: &str, res: &Re
 
     s.push_str("## CPU against lavapipe (default quality)\n\n");
     let _ = writeln!(s, "{}\n", res.gpu_note);
-    s.push_str("| scene | size | CPU ms | CPU FLIP | lavapipe render ms | readback ms | lavapipe ms | lavapipe FLIP | speed-up (lavapipe ÷ CPU) |\n|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| scene | size | CPU ms | CPU FLIP | lavapipe render ms | readback ms | lavapipe ms | lavapipe FLIP | ref. noise | ref. floor | speed-up (lavapipe ÷ CPU) |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     let mut all = pairs(&res.rows, "sweep", "lavapipe");
     all.extend(pairs(&res.rows, "headline", "headline"));
     for p in &all {
+        let (noise, floor) = ref_noise_floor(res, p.cpu);
         let _ = writeln!(
             s,
-            "| {} | {}x{} | {:.2} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {}x{} | {:.2} | {} | {} | {} | {} | {} | {noise} | {floor} | {} |",
             p.cpu.scene,
             p.cpu.width,
             p.cpu.height,
@@ -549,6 +570,7 @@ pub fn summary(config: &Config, machine: &Machine, command_line: &str, res: &Res
         },
         "quick": config.quick,
         "bench_size": [config.width, config.height],
+        "error_size": [config.error_dims().0, config.error_dims().1],
         "runs": config.runs,
         "lavapipe": res.gpu_note,
         "scenes": scenes,

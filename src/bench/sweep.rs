@@ -1,6 +1,8 @@
 //! The measurements at the bench size: references (cached on disk), the one-knob-at-a-time
 //! quality sweep, the skip on/off timings, and the lavapipe comparison with the 1080p
-//! headline.
+//! headline. Errors are measured at the error size ([`Config::error_size`]: each setting
+//! drawn once more there) against a reference of that size, the mean of two seeds
+//! ([`reference`]); the headline's at its own size.
 
 use super::{Config, RefInfo, Results, Row, SceneSpec, median_min_max};
 use crate::compare::compare;
@@ -29,7 +31,8 @@ pub fn bar(n: u64, msg: &str, show: bool) -> ProgressBar {
 }
 
 /// Where the reference of `label` at `w×h`, `spp` (the cap with a noise target) and `seed`
-/// is cached.
+/// is cached. `noise` is the target of the two-seed mean ([`reference`]): each seed's file
+/// is named `-n{noise}` though it was rendered to √2 × that.
 pub fn reference_path(
     out: &Path,
     label: &str,
@@ -39,7 +42,7 @@ pub fn reference_path(
     noise: Option<f64>,
     seed: u64,
 ) -> PathBuf {
-    let n = noise.map_or_else(String::new, |t| format!("-n{t}"));
+    let n = noise.map_or_else(String::new, |t| format!("-n{t}m2"));
     let s = if seed == 0 {
         String::new()
     } else {
@@ -53,12 +56,15 @@ pub fn reference_path(
 /// from the cache) and its path.
 type SeedRef = (Vec<Vec3>, u32, f64, Option<f64>, PathBuf);
 
-/// One cached reference image ([`SeedRef`]).
+/// One cached reference image ([`SeedRef`]) of `seed`, rendered to the noise target
+/// `seed_noise` (the file is named after `noise`, the two-seed mean's target).
+#[allow(clippy::too_many_arguments)]
 fn reference_seed(
     scene: &Scene,
     label: &str,
     spp: u32,
     noise: Option<f64>,
+    seed_noise: Option<f64>,
     seed: u64,
     out: &Path,
     progress: bool,
@@ -80,7 +86,7 @@ fn reference_seed(
     let (env, _) = crate::env::load::load_environment(&scene.environment)?;
     let settings = crate::pathtrace::ReferenceSettings {
         visibility: false,
-        noise,
+        noise: seed_noise,
         seed,
         ..crate::pathtrace::ReferenceSettings::for_scene(scene, spp)
     };
@@ -94,11 +100,33 @@ fn reference_seed(
     ))
 }
 
+/// The mean of two independent estimates of the same pixels with `n0` and `n1` samples,
+/// weighted by their samples (unbiased, and the least variance for estimates whose variance
+/// is ∝ 1/samples), and its mean relative standard error from theirs: each seed's
+/// error × √(its samples) is its per-sample spread, and the mean has n0 + n1 samples.
+pub fn two_seed_mean(a: (&[Vec3], u32, f64), b: (&[Vec3], u32, f64)) -> (Vec<Vec3>, f64) {
+    let (n0, n1) = (f64::from(a.1), f64::from(b.1));
+    let (w0, w1) = ((n0 / (n0 + n1)) as f32, (n1 / (n0 + n1)) as f32);
+    let px =
+        a.0.iter()
+            .zip(b.0)
+            .map(|(&x, &y)| x * w0 + y * w1)
+            .collect();
+    let spread = 0.5 * (a.2 * n0.sqrt() + b.2 * n1.sqrt());
+    (px, spread / (n0 + n1).sqrt())
+}
+
 /// The path-traced reference of `scene` (visibility off: the rasterizer's integral) at the
 /// scene's image size: read from `out/refs/` when there, else rendered and written there
-/// with its noise JSON. With a noise target a second reference (seed 1) is rendered too and
-/// the FLIP between the two is the floor ([`RefInfo::floor_flip`]); the error is measured
-/// against the seed-0 one.
+/// with its noise JSON.
+///
+/// With a noise target two independent references are rendered (seeds 0 and 1), each to
+/// √2 × the target, and the error is measured against their sample-weighted mean, whose
+/// noise is then the target ([`two_seed_mean`]): the same samples as one seed rendered to
+/// the target, but they also give the floor, the FLIP between the two seeds
+/// ([`RefInfo::floor_flip`]). That floor is of two images each √2 × noisier than the mean
+/// measured against, so it over-states (never hides) what the mean's noise adds to an error.
+/// Without a target: `spp` samples of seed 0, no floor.
 pub fn reference(
     scene: &Scene,
     label: &str,
@@ -108,17 +136,21 @@ pub fn reference(
     progress: bool,
 ) -> Result<(Vec<Vec3>, RefInfo)> {
     let (w, h) = (scene.image.width, scene.image.height);
-    let (px, got, rel, secs, path) = reference_seed(scene, label, spp, noise, 0, out, progress)?;
-    let (floor_flip, secs) = if noise.is_some() {
-        let (px1, _, _, secs1, _) = reference_seed(scene, label, spp, noise, 1, out, progress)?;
+    let seed_noise = noise.map(|t| t * std::f64::consts::SQRT_2);
+    let (px, got, rel, secs, path) =
+        reference_seed(scene, label, spp, noise, seed_noise, 0, out, progress)?;
+    let (px, got, rel, floor_flip, secs) = if noise.is_some() {
+        let (px1, got1, rel1, secs1, _) =
+            reference_seed(scene, label, spp, noise, seed_noise, 1, out, progress)?;
         let (m, _) = compare(&px, &px1, w, h)?;
         let secs = match (secs, secs1) {
             (None, None) => None,
             (a, b) => Some(a.unwrap_or(0.0) + b.unwrap_or(0.0)),
         };
-        (Some(m.flip_mean), secs)
+        let (mean, rel_mean) = two_seed_mean((&px, got, rel), (&px1, got1, rel1));
+        (mean, got + got1, rel_mean, Some(m.flip_mean), secs)
     } else {
-        (None, secs)
+        (px, got, rel, None, secs)
     };
     let info = RefInfo {
         scene: label.into(),
@@ -158,13 +190,15 @@ pub fn prepare(
 }
 
 /// Render one untimed frame, then `runs` frames of `scene` at its image size; the median of
-/// `Stats::total()` and the error of the last frame against `reference`.
+/// `Stats::total()`, and the error against `error`'s reference: of the last frame when the
+/// error scene has the same image size, else of one more frame of the error scene (the same
+/// scene at the error size, [`Config::error_size`]) with the same light and options.
 pub fn measure_cpu(
     scene: &Scene,
     ibl: Option<&Ibl>,
     opts: RenderOptions,
     runs: usize,
-    reference: Option<&[Vec3]>,
+    error: Option<(&Scene, &[Vec3])>,
 ) -> Result<Row> {
     let (w, h) = (scene.image.width, scene.image.height);
     let light = ibl.map(|i| i as &dyn ImageLight);
@@ -191,8 +225,14 @@ pub fn measure_cpu(
         max_ms: max,
         ..Row::default()
     };
-    if let (Some(r), Some(f)) = (reference, last) {
-        set_error(&mut row, r, &f.linear(), w, h)?;
+    if let (Some((es, r)), Some(f)) = (error, last) {
+        let (ew, eh) = (es.image.width, es.image.height);
+        let test = if (ew, eh) == (w, h) {
+            f.linear()
+        } else {
+            render::render(es, ew, eh, light, opts).0.linear()
+        };
+        set_error(&mut row, r, &test, ew, eh)?;
     }
     Ok(row)
 }
@@ -330,24 +370,26 @@ fn settings_for(config: &Config, has_ibl: bool) -> Vec<Setting> {
 /// The default-quality measurement and the sweep of every knob, on every bench scene.
 pub fn run_sweeps(config: &Config, out: &Path, res: &mut Results) -> Result<()> {
     let default_ibl = IblSettings::default();
-    let plans: Vec<(SceneSpec, Scene, Vec<Setting>)> = config
+    let (ew, eh) = config.error_dims();
+    let plans: Vec<(SceneSpec, Scene, Scene, Vec<Setting>)> = config
         .scenes
         .iter()
         .map(|spec| {
             let scene = spec.load(config.width, config.height)?;
+            let err_scene = spec.load(ew, eh)?;
             let has_ibl = crate::env::needs_preparing(&scene.environment);
             let s = settings_for(config, has_ibl);
-            Ok((spec.clone(), scene, s))
+            Ok((spec.clone(), scene, err_scene, s))
         })
         .collect::<Result<_>>()?;
-    let steps: usize = plans.iter().map(|p| p.2.len() + 2).sum();
+    let steps: usize = plans.iter().map(|p| p.3.len() + 2).sum();
     let pb = bar(steps as u64, "sweep", config.progress);
-    for (spec, scene, settings) in &plans {
+    for (spec, scene, err_scene, settings) in &plans {
         let label = spec.label();
         pb.set_message(format!("{label}: reference"));
         let (reference, info) = pb.suspend(|| {
             reference(
-                scene,
+                err_scene,
                 &label,
                 config.ref_spp,
                 config.ref_noise,
@@ -356,6 +398,7 @@ pub fn run_sweeps(config: &Config, out: &Path, res: &mut Results) -> Result<()> 
             )
         })?;
         res.refs.push(info);
+        let err = Some((err_scene, reference.as_slice()));
         pb.inc(1);
         pb.set_message(format!("{label}: default"));
         let (ibl, prep_ms, prep_note) = prepare(scene, &default_ibl)?;
@@ -364,7 +407,7 @@ pub fn run_sweeps(config: &Config, out: &Path, res: &mut Results) -> Result<()> 
             ibl.as_ref(),
             RenderOptions::ALL_SKIPS,
             config.runs,
-            Some(&reference),
+            err,
         )?;
         base.section = "sweep".into();
         base.scene = label.clone();
@@ -388,14 +431,12 @@ pub fn run_sweeps(config: &Config, out: &Path, res: &mut Results) -> Result<()> 
                     ..base.clone()
                 }
             } else if s.ibl == default_ibl {
-                let mut r =
-                    measure_cpu(scene, ibl.as_ref(), s.opts, config.runs, Some(&reference))?;
+                let mut r = measure_cpu(scene, ibl.as_ref(), s.opts, config.runs, err)?;
                 r.prepare_ms = prep_ms;
                 r
             } else {
                 let (ibl2, ms, _) = prepare(scene, &s.ibl)?;
-                let mut r =
-                    measure_cpu(scene, ibl2.as_ref(), s.opts, config.runs, Some(&reference))?;
+                let mut r = measure_cpu(scene, ibl2.as_ref(), s.opts, config.runs, err)?;
                 r.prepare_ms = ms;
                 r
             };
@@ -520,7 +561,7 @@ fn measure_gpu(
     scene: &Scene,
     ibl: Option<&Ibl>,
     runs: usize,
-    reference: &[Vec3],
+    (err_scene, reference): (&Scene, &[Vec3]),
 ) -> Result<(Row, String)> {
     let (w, h) = (scene.image.width, scene.image.height);
     let renderer = crate::gpu::GpuRenderer::new(scene, ibl, w, h)?;
@@ -548,12 +589,24 @@ fn measure_gpu(
         ..Row::default()
     };
     let last = frames.pop().expect("at least one frame");
-    set_error(&mut row, reference, &last.radiance, w, h)?;
+    let (ew, eh) = (err_scene.image.width, err_scene.image.height);
+    if (ew, eh) == (w, h) {
+        set_error(&mut row, reference, &last.radiance, w, h)?;
+    } else {
+        // The error at the error size: the same scene drawn there once.
+        let small = crate::gpu::GpuRenderer::new(err_scene, ibl, ew, eh)?.render()?;
+        set_error(&mut row, reference, &small.radiance, ew, eh)?;
+    }
     Ok((row, renderer.adapter().to_string()))
 }
 
 #[cfg(not(feature = "gpu"))]
-fn measure_gpu(_: &Scene, _: Option<&Ibl>, _: usize, _: &[Vec3]) -> Result<(Row, String)> {
+fn measure_gpu(
+    _: &Scene,
+    _: Option<&Ibl>,
+    _: usize,
+    _: (&Scene, &[Vec3]),
+) -> Result<(Row, String)> {
     Err(Error::invalid("not built with gpu"))
 }
 
@@ -574,10 +627,18 @@ pub fn run_gpu(config: &Config, out: &Path, res: &mut Results) -> Result<()> {
             let label = spec.label();
             pb.set_message(label.clone());
             let scene = spec.load(config.width, config.height)?;
-            let (reference, _) =
-                reference(&scene, &label, config.ref_spp, config.ref_noise, out, false)?;
+            let (ew, eh) = config.error_dims();
+            let err_scene = spec.load(ew, eh)?;
+            let (reference, _) = reference(
+                &err_scene,
+                &label,
+                config.ref_spp,
+                config.ref_noise,
+                out,
+                false,
+            )?;
             let (ibl, _, _) = prepare(&scene, &IblSettings::default())?;
-            match measure_gpu(&scene, ibl.as_ref(), config.runs, &reference) {
+            match measure_gpu(&scene, ibl.as_ref(), config.runs, (&err_scene, &reference)) {
                 Ok((row, adapter)) => {
                     res.gpu_note = format!("lavapipe: adapter {adapter}");
                     res.rows.push(Row {
@@ -606,7 +667,7 @@ pub fn run_gpu(config: &Config, out: &Path, res: &mut Results) -> Result<()> {
                 &scene,
                 &label,
                 hl.ref_spp,
-                config.ref_noise,
+                hl.ref_noise,
                 out,
                 config.progress,
             )
@@ -619,7 +680,7 @@ pub fn run_gpu(config: &Config, out: &Path, res: &mut Results) -> Result<()> {
             ibl.as_ref(),
             RenderOptions::ALL_SKIPS,
             config.runs,
-            Some(&reference),
+            Some((&scene, &reference)),
         )?;
         pb.inc(1);
         res.rows.push(Row {
@@ -632,7 +693,7 @@ pub fn run_gpu(config: &Config, out: &Path, res: &mut Results) -> Result<()> {
         });
         if gpu_ok {
             pb.set_message(format!("{label} {}x{}: lavapipe", hl.width, hl.height));
-            match measure_gpu(&scene, ibl.as_ref(), config.runs, &reference) {
+            match measure_gpu(&scene, ibl.as_ref(), config.runs, (&scene, &reference)) {
                 Ok((row, adapter)) => {
                     res.gpu_note = format!("lavapipe: adapter {adapter}");
                     res.rows.push(Row {
@@ -700,7 +761,7 @@ pub fn run_large(config: &Config, (w, h): (u32, u32), res: &mut Results) -> Resu
         if gpu_ok {
             let light = ibl.as_ref().map(|i| i as &dyn ImageLight);
             let image = render::render(&scene, w, h, light, opts).0.linear();
-            match measure_gpu(&scene, ibl.as_ref(), config.runs, &image) {
+            match measure_gpu(&scene, ibl.as_ref(), config.runs, (&scene, &image)) {
                 Ok((row, _)) => res.rows.push(row.in_section(&base)),
                 Err(e) => {
                     res.notes.push(format!("lavapipe at {w}x{h}: {e}"));
@@ -726,3 +787,4 @@ impl Row {
         }
     }
 }
+
