@@ -1140,3 +1140,76 @@ fn first_ring_equals_the_full_kernel_where_the_taps_agree() {
         );
     }
 }
+
+#[test]
+fn span_early_out_equals_the_full_filter_on_penumbrae() {
+    // The soft lights' per-span test (min/max pyramid, filter::span_early_out) decides a
+    // span's lanes lit or shadowed only when every tap's outcome is known, so the 8-lane
+    // lookup with it must equal the lookup without it bit for bit (bound 0). Spans of 8
+    // adjacent pixels where the camera ray meets the floor of `shadows` (three soft lights:
+    // sun, spot, point; the floor under the three casters holds umbrae and penumbrae), and
+    // of 8 points along a random segment (casters' surfaces and insides).
+    let (w, h) = (320, 180);
+    let s = builtin("shadows", w, h);
+    let sh = shadow::prepare(&s, w, h).expect("the scene casts");
+    let ls = |light: &LightKind, p: Vec3| match *light {
+        LightKind::Directional { direction } => -direction.normalize(),
+        LightKind::Point { position, .. } | LightKind::Spot { position, .. } => {
+            (position - p).normalize()
+        }
+    };
+    let (mut lanes, mut zero, mut one, mut partial) = (0usize, 0usize, 0usize, 0usize);
+    let mut check = |pts: [Vec3; 8], n: Vec3, x: u32, y: u32| {
+        for (li, light) in s.lights.iter().enumerate() {
+            let l = V3x8::from_lanes(std::array::from_fn(|i| ls(&light.kind, pts[i])));
+            let (p, n8) = (V3x8::from_lanes(pts), V3x8::splat(n));
+            let fast = sh.visibility8_with(li, p, n8, l, x, y, true).to_array();
+            let full = sh.visibility8_with(li, p, n8, l, x, y, false).to_array();
+            for i in 0..8 {
+                assert_eq!(
+                    fast[i].to_bits(),
+                    full[i].to_bits(),
+                    "light {li}, lane {i} at {}: {} with the span test, {} without",
+                    pts[i],
+                    fast[i],
+                    full[i]
+                );
+                lanes += 1;
+                match full[i] {
+                    0.0 => zero += 1,
+                    1.0 => one += 1,
+                    _ => partial += 1,
+                }
+            }
+        }
+    };
+    for y in 0..h {
+        for x in (0..w).step_by(8) {
+            let pts: Vec<Vec3> = (0..8)
+                .filter_map(|i| floor_point(&s, w, h, x + i, y))
+                .collect();
+            if let Ok(pts) = <[Vec3; 8]>::try_from(pts) {
+                check(pts, Vec3::Y, x, y);
+            }
+        }
+    }
+    let mut rng = Rng(5);
+    for _ in 0..4000 {
+        let a = Vec3::new(
+            rng.range(-2.0, 2.0),
+            rng.range(0.0, 1.3),
+            rng.range(-1.5, 1.5),
+        );
+        let d = Vec3::new(
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+        ) * 0.01;
+        let n = Vec3::new(rng.range(-1.0, 1.0), 1.0, rng.range(-1.0, 1.0)).normalize();
+        let (x, y) = ((rng.f32() * 300.0) as u32 & !7, (rng.f32() * 180.0) as u32);
+        check(std::array::from_fn(|i| a + d * i as f32), n, x, y);
+    }
+    eprintln!("{lanes} lanes: {zero} shadowed, {one} lit, {partial} in penumbrae");
+    // The test reaches all three cases (measured: see docs/shadows.md, "Measured").
+    assert!(partial > 1000 && zero > 1000 && one > 1000);
+}

@@ -21,14 +21,21 @@
 //! Early-outs (exact: they skip only taps whose outcome they know): a hard light's
 //! lookup reads the nearest and farthest depth of the 5×5 texels its taps can
 //! touch ([`ShadowMap::window`]); all lanes lit or shadowed there → 1 or 0 without taps.
-//! Other lights test the nearest depth of the 32×32 blocks the kernel can reach.
+//! A soft light's lookup takes one rectangle for its 8 lanes' blocker-search footprints
+//! and reads the (nearest, farthest) depth of the at most 2×2 blocks of its min/max
+//! pyramid that hold it ([`ShadowMap::depth_range`], four scalar reads): lit when the
+//! nearest is not before a lane's receiver, shadowed when the farthest over the search
+//! and the widest PCF footprint the blockers allow is before it ([`span_early_out`]).
+//! Measured on `shadows` 1080p (callgrind, frame instructions): lookups 364.6 M → 320.7 M
+//! with the pyramid's 8.7 M; the per-lane test on fixed 32×32 blocks (the scalar twin's)
+//! before it, or kept after it, was the costlier alternative (docs/shadows.md).
 //!
 //! θ is the angle between the normal and the light. A lane outside the map, or behind a
 //! perspective light, is lit. [`visibility`] is the scalar twin of [`visibility8`] (the
 //! test oracle: the same operations per lane).
 
 use super::map::{COARSE, Projection, ShadowMap};
-use crate::simd::{F8, V3x8, gather_with, gather8, gather8_clamped, select, splat, to_u32_lanes};
+use crate::simd::{F8, V3x8, gather_with, gather8_clamped, select, splat, to_u32_lanes};
 use glam::{Vec2, Vec3, Vec4Swizzles};
 
 /// Normal offset, in texels at the receiver, scaled by sin θ.
@@ -282,8 +289,25 @@ fn offsets8(map: &ShadowMap, tx: F8, ty: F8) -> [u32; 8] {
 }
 
 /// The light's visibility at 8 points (see the module doc); `x, y` is the span's first pixel.
-#[allow(clippy::too_many_arguments)]
 pub fn visibility8(map: &ShadowMap, soft: Soft, p: V3x8, n: V3x8, l: V3x8, x: u32, y: u32) -> F8 {
+    visibility8_with(map, soft, p, n, l, x, y, true)
+}
+
+/// [`visibility8`] with the soft lights' per-span early-out on or off (off: every
+/// undecided lane filters; the test oracle of the early-out, which must give the same
+/// bits).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn visibility8_with(
+    map: &ShadowMap,
+    soft: Soft,
+    p: V3x8,
+    n: V3x8,
+    l: V3x8,
+    x: u32,
+    y: u32,
+    span_test: bool,
+) -> F8 {
     let nl = n.dot(l).max(F8::ZERO).min(F8::ONE);
     let sin = (F8::ONE - nl * nl).max(F8::ZERO).sqrt();
     let axis = V3x8::splat(map.axis);
@@ -354,24 +378,12 @@ pub fn visibility8(map: &ShadowMap, soft: Soft, p: V3x8, n: V3x8, l: V3x8, x: u3
         if (all_lit | all_dark | !inside).to_bitmask() == 0xFF {
             return select(all_dark & inside, F8::ZERO, F8::ONE);
         }
-    } else if (reach.simd_lt(splat(COARSE as f32 * 0.5)) | !inside).to_bitmask() == 0xFF {
-        let nc = map.size / COARSE;
-        let inv = splat(1.0 / COARSE as f32);
-        let top = splat((nc - 1) as f32);
-        let b = |s: F8| ((s.floor().max(F8::ZERO).min(hi)) * inv).floor().min(top);
-        let mut zmin = splat(f32::INFINITY);
-        for (a, c) in [
-            (u - reach, v - reach),
-            (u + reach, v - reach),
-            (u - reach, v + reach),
-            (u + reach, v + reach),
-        ] {
-            let idx = to_u32_lanes(b(c).mul_add(splat(nc as f32), b(a)));
-            zmin = zmin.min(gather8(&map.coarse, idx));
-        }
-        if (zmin.simd_ge(dr) | !inside).to_bitmask() == 0xFF {
-            return F8::ONE;
-        }
+    } else if span_test && let Some(vis) = span_early_out(map, soft, (u, v, dr, tw), reach, inside)
+    {
+        // A soft light's map: the per-span test on its min/max pyramid. It replaced the
+        // per-lane test on the 32×32 coarse blocks (which the scalar twin keeps): keeping
+        // both cost 29 M instructions more on `shadows` 1080p than the span test alone.
+        return vis;
     }
     let kernel = &KERNEL[((x & 3) | (y & 3) << 2) as usize];
     let tap = |k: usize, r: F8| -> F8 {
@@ -431,6 +443,76 @@ pub fn visibility8(map: &ShadowMap, soft: Soft, p: V3x8, n: V3x8, l: V3x8, x: u3
     }
     let vis = select(agree, ring_vis, lit * splat(1.0 / 16.0));
     select(counted, vis, F8::ONE)
+}
+
+/// The texel rectangle (x0, y0, x1, y1) every tap of reach `r` texels from the lanes
+/// `m` of (u, v) can read (clamped to the map as the taps are); `None` for no lane.
+#[inline(always)]
+fn span_rect(size: u32, u: F8, v: F8, r: F8, m: F8) -> Option<(u32, u32, u32, u32)> {
+    if m.to_bitmask() == 0 {
+        return None;
+    }
+    let inf = splat(f32::INFINITY);
+    let lo = |s: F8| {
+        select(m, s - r, inf)
+            .to_array()
+            .into_iter()
+            .fold(f32::INFINITY, f32::min)
+    };
+    let hi = |s: F8| {
+        let t = select(m, s + r, -inf).to_array();
+        t.into_iter().fold(f32::NEG_INFINITY, f32::max)
+    };
+    let top = (size - 1) as f32;
+    let c = |s: f32| s.floor().clamp(0.0, top) as u32;
+    Some((c(lo(u)), c(lo(v)), c(hi(u)), c(hi(v))))
+}
+
+/// The per-span early-out of a soft light (PCSS), from the min/max pyramid
+/// ([`ShadowMap::depth_range`]), exact (it decides a lane only when every tap's outcome
+/// is known). One rectangle for the 8 lanes' blocker-search footprints (`reach`, texels):
+/// nearest depth not before a lane's receiver → no blocker, 1; farthest depth before it
+/// → all 8 search taps are blockers, so the mean blocker depth is at least that
+/// rectangle's nearest and the PCF radius at most the one it gives (the penumbra width
+/// decreases with the blocker depth); if the farthest depth over that PCF footprint is
+/// before the receiver too (the search footprint's, when the PCF one fits inside it),
+/// every PCF tap fails: 0. `Some` when every inside lane is decided.
+#[inline(always)]
+fn span_early_out(
+    map: &ShadowMap,
+    soft: Soft,
+    (u, v, dr, tw): (F8, F8, F8, F8),
+    reach: F8,
+    inside: F8,
+) -> Option<F8> {
+    let (x0, y0, x1, y1) = span_rect(map.size, u, v, reach, inside)?;
+    let [zmin, zmax] = map.depth_range(x0, y0, x1, y1)?;
+    let lit = splat(zmin).simd_ge(dr);
+    let mut dark = splat(zmax).simd_lt(dr) & inside;
+    if (lit | dark | !inside).to_bitmask() != 0xFF {
+        return None;
+    }
+    if dark.to_bitmask() != 0 {
+        // Mean blocker depth ≥ zmin (less a margin for the rounding of the 8-term sum:
+        // relative 7·2⁻²⁴ at most).
+        let db = splat((zmin * (1.0 - 1e-5)).max(1e-6));
+        let w = match soft {
+            Soft::Radius(r) => splat(r) * (dr - db) / db,
+            Soft::Angle(t) => splat(t) * (dr - db),
+            Soft::Hard => F8::ZERO,
+        };
+        let radius = (w / tw).max(splat(PCF_RADIUS)).min(splat(MAX_FILTER));
+        let pcf = splat(TAP_REACH) * radius;
+        let wider = dark & pcf.simd_gt(reach);
+        if let Some((a, b, c, d)) = span_rect(map.size, u, v, pcf, wider) {
+            let [_, zmax2] = map.depth_range(a, b, c, d)?;
+            dark &= !wider | splat(zmax2).simd_lt(dr);
+            if (lit | dark | !inside).to_bitmask() != 0xFF {
+                return None;
+            }
+        }
+    }
+    Some(select(dark, F8::ZERO, F8::ONE))
 }
 
 /// The world → texel projection of a point (for tests): (u, v, depth).

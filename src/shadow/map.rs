@@ -44,6 +44,18 @@ pub const COARSE: u32 = 32;
 /// [`super::filter::HARD_REACH`] < 2 texels each way, so its taps lie in 5 columns and
 /// 5 rows from `floor(u − HARD_REACH)`.
 pub const WINDOW: usize = 5;
+/// log2 of the side of the finest blocks of [`ShadowMap::mip`] (4 texels: divides the
+/// 64-texel tile, so every level up to 64 tiles the map exactly).
+pub const MIP_FIRST: u32 = 2;
+
+/// One level of [`ShadowMap::mip`]: the (nearest, farthest) depth of every block of
+/// `1 << shift` texels square, row-major, `side` blocks per row (the last ones clipped at
+/// the map's edge).
+pub struct MipLevel {
+    pub shift: u32,
+    pub side: u32,
+    pub range: Vec<[f32; 2]>,
+}
 
 /// How a map's clip space maps depth.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -78,6 +90,10 @@ pub struct ShadowMap {
     /// drawn with `windows` (hard lights): the lookup's exact all-lit / all-shadowed test
     /// ([`super::filter`]).
     pub window: Vec<[f32; 2]>,
+    /// Min/max depth pyramid: blocks of 4, 8, 16, … texels, up to a level of at most 2×2
+    /// blocks. Empty unless the map was drawn without `windows` (soft lights): the
+    /// lookup's per-span all-lit / all-shadowed test ([`ShadowMap::depth_range`]).
+    pub mip: Vec<MipLevel>,
     /// What the pass drew and skipped.
     pub counters: MapCounters,
 }
@@ -111,6 +127,35 @@ impl ShadowMap {
             Projection::Ortho { .. } => self.texel,
             Projection::Perspective { .. } => self.texel * d,
         }
+    }
+    /// (nearest, farthest) depth over a set of texels holding every texel of the
+    /// rectangle [x0, x1] × [y0, y1] (inclusive, x0 ≤ x1 < size, y0 ≤ y1 < size): the at
+    /// most 2×2 blocks of the finest [`ShadowMap::mip`] level whose blocks hold it — four
+    /// scalar reads. `None` without a pyramid.
+    #[inline]
+    pub fn depth_range(&self, x0: u32, y0: u32, x1: u32, y1: u32) -> Option<[f32; 2]> {
+        let e = (x1 - x0).max(y1 - y0);
+        // 2^k > e: the rectangle spans at most two blocks per axis; one level finer may
+        // too, by alignment.
+        let k = (32 - e.leading_zeros()).max(MIP_FIRST + 1) - 1;
+        let first = ((k - MIP_FIRST) as usize).min(self.mip.len().saturating_sub(1));
+        for lv in self.mip.get(first..)? {
+            let s = lv.shift;
+            let (bx0, bx1, by0, by1) = (x0 >> s, x1 >> s, y0 >> s, y1 >> s);
+            if bx1 - bx0 <= 1 && by1 - by0 <= 1 {
+                let w = lv.side;
+                let r = &lv.range;
+                let a = r[(by0 * w + bx0) as usize];
+                let b = r[(by0 * w + bx1) as usize];
+                let c = r[(by1 * w + bx0) as usize];
+                let d = r[(by1 * w + bx1) as usize];
+                return Some([
+                    min(min(a[0], b[0]), min(c[0], d[0])),
+                    max(max(a[1], b[1]), max(c[1], d[1])),
+                ]);
+            }
+        }
+        None
     }
 }
 
@@ -311,6 +356,11 @@ pub fn render(
     } else {
         Vec::new()
     };
+    let mip = if windows {
+        Vec::new()
+    } else {
+        mip_of(&depth, size)
+    };
     ShadowMap {
         view_proj,
         projection,
@@ -321,8 +371,73 @@ pub fn render(
         depth,
         coarse,
         window,
+        mip,
         counters,
     }
+}
+
+/// The min/max pyramid of a row-major `size × size` depth map ([`ShadowMap::mip`]; `size`
+/// a multiple of 64): 4×4 blocks from the texels (per block row: the four source rows'
+/// element-wise extremes, then per 4 columns), then each level from the one below (2×2,
+/// clipped at the edge), until a level has at most 2 blocks per side.
+fn mip_of(depth: &[f32], size: u32) -> Vec<MipLevel> {
+    let n = size as usize;
+    let b = 1usize << MIP_FIRST;
+    let side = n / b;
+    let mut first = vec![[0.0f32; 2]; side * side];
+    first.par_chunks_mut(side).enumerate().for_each_init(
+        || (vec![0.0f32; n], vec![0.0f32; n]),
+        |(lo, hi), (by, dst)| {
+            let r0 = by * b * n;
+            lo.copy_from_slice(&depth[r0..r0 + n]);
+            hi.copy_from_slice(&depth[r0..r0 + n]);
+            for k in 1..b {
+                let row = &depth[r0 + k * n..r0 + k * n + n];
+                for ((l, h), &d) in lo.iter_mut().zip(hi.iter_mut()).zip(row) {
+                    *l = min(*l, d);
+                    *h = max(*h, d);
+                }
+            }
+            for ((d, l), h) in dst
+                .iter_mut()
+                .zip(lo.chunks_exact(b))
+                .zip(hi.chunks_exact(b))
+            {
+                *d = [
+                    min(min(l[0], l[1]), min(l[2], l[3])),
+                    max(max(h[0], h[1]), max(h[2], h[3])),
+                ];
+            }
+        },
+    );
+    let mut levels = vec![MipLevel {
+        shift: MIP_FIRST,
+        side: side as u32,
+        range: first,
+    }];
+    while levels.last().is_some_and(|l| l.side > 2) {
+        let prev = levels.last().expect("one level at least");
+        let (p, q) = (prev.side as usize, prev.side.div_ceil(2) as usize);
+        let mut range = vec![[0.0f32; 2]; q * q];
+        for (y, row) in range.chunks_exact_mut(q).enumerate() {
+            let (y0, y1) = (2 * y, (2 * y + 1).min(p - 1));
+            for (x, d) in row.iter_mut().enumerate() {
+                let (x0, x1) = (2 * x, (2 * x + 1).min(p - 1));
+                let g = |yy: usize, xx: usize| prev.range[yy * p + xx];
+                let (a, b, c, e) = (g(y0, x0), g(y0, x1), g(y1, x0), g(y1, x1));
+                *d = [
+                    min(min(a[0], b[0]), min(c[0], e[0])),
+                    max(max(a[1], b[1]), max(c[1], e[1])),
+                ];
+            }
+        }
+        levels.push(MipLevel {
+            shift: prev.shift + 1,
+            side: q as u32,
+            range,
+        });
+    }
+    levels
 }
 
 /// The (min, max) of every [`WINDOW`]² window of a row-major `size × size` depth map

@@ -636,11 +636,28 @@ impl Shadows {
     /// Visibility of light `li` at 8 points (1 where it casts no shadow); see [`filter`].
     #[inline]
     pub fn visibility8(&self, li: usize, p: V3x8, n: V3x8, l: V3x8, x: u32, y: u32) -> F8 {
+        self.visibility8_with(li, p, n, l, x, y, true)
+    }
+
+    /// [`Shadows::visibility8`], with the soft lights' per-span early-out
+    /// ([`filter::visibility8_with`]) on or off (off: the test oracle).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn visibility8_with(
+        &self,
+        li: usize,
+        p: V3x8,
+        n: V3x8,
+        l: V3x8,
+        x: u32,
+        y: u32,
+        span_test: bool,
+    ) -> F8 {
         let Some(Some(s)) = self.lights.get(li) else {
             return F8::ONE;
         };
         match s.cube_at {
-            None => filter::visibility8(&s.maps[0], s.soft, p, n, l, x, y),
+            None => filter::visibility8_with(&s.maps[0], s.soft, p, n, l, x, y, span_test),
             Some(c) => {
                 let d = p - V3x8::splat(c);
                 let (ax, ay, az) = (d.x.abs(), d.y.abs(), d.z.abs());
@@ -659,7 +676,8 @@ impl Shadows {
                 let mut vis = F8::ONE;
                 for (f, m) in masks.iter().enumerate() {
                     if m.to_bitmask() != 0 {
-                        let v = filter::visibility8(&s.maps[f], s.soft, p, n, l, x, y);
+                        let v =
+                            filter::visibility8_with(&s.maps[f], s.soft, p, n, l, x, y, span_test);
                         vis = select(*m, v, vis);
                     }
                 }
