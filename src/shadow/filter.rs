@@ -26,9 +26,9 @@
 //! pyramid that hold it ([`ShadowMap::depth_range`], four scalar reads): lit when the
 //! nearest is not before a lane's receiver, shadowed when the farthest over the search
 //! and the widest PCF footprint the blockers allow is before it ([`span_early_out`]).
-//! Measured on `shadows` 1080p (callgrind, frame instructions): lookups 364.6 M → 320.7 M
-//! with the pyramid's 8.7 M; the per-lane test on fixed 32×32 blocks (the scalar twin's)
-//! before it, or kept after it, was the costlier alternative (docs/shadows.md).
+//! Measured on `shadows` 1080p (callgrind): lookups 364.6 M → 314.3 M for 8.2 M more in
+//! the maps (the pyramids); the alternative, the per-lane test on fixed 32×32 blocks (the
+//! scalar twin's) kept after the span test, cost 29 M more per frame (docs/shadows.md).
 //!
 //! θ is the angle between the normal and the light. A lane outside the map, or behind a
 //! perspective light, is lit. [`visibility`] is the scalar twin of [`visibility8`] (the
