@@ -32,6 +32,7 @@ fn main() {
         grid,
         color,
         ids,
+        encoded: None,
     };
     let mut times = Vec::new();
     let mut sum = 0u64;

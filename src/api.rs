@@ -411,6 +411,7 @@ impl Image {
             grid,
             color,
             ids: Vec::new(),
+            encoded: None,
         }
     }
 }

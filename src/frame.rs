@@ -24,6 +24,34 @@ pub struct Frame {
     pub grid: Grid,
     pub color: Vec<Vec3>,
     pub ids: Vec<u32>,
+    /// The 8-bit sRGB pixels, when the tile pass encoded them as each tile finished
+    /// (`render::render_encoded`): what `resolve` copies instead of tone mapping again.
+    pub encoded: Option<Encoded>,
+}
+
+/// A frame's pixels tone mapped and sRGB-encoded by the tile pass: tile-major like
+/// [`Frame::color`], 3 bytes a pixel (`TILE_PIXELS * 3` per tile; bytes past the image edge
+/// of border tiles are stale), valid for this exposure and tone curve only.
+pub struct Encoded {
+    pub exposure: f32,
+    pub tonemap: crate::scene::Tonemap,
+    pub rgb: Vec<u8>,
+}
+
+/// Encoded-pixel buffers of dropped frames (see [`FRAME_POOL`]).
+static ENCODED_POOL: Mutex<Vec<Vec<u8>>> = Mutex::new(Vec::new());
+
+/// A buffer of `n` bytes for [`Encoded::rgb`], from a dropped frame when one is large
+/// enough (contents stale: the tile pass writes every byte that is read), else fresh.
+pub(crate) fn encoded_buffer(n: usize) -> Vec<u8> {
+    let reused = ENCODED_POOL.lock().ok().and_then(|mut pool| {
+        let i = pool.iter().position(|b| b.capacity() >= n)?;
+        Some(pool.swap_remove(i))
+    });
+    let mut b = reused.unwrap_or_default();
+    b.resize(n, 0);
+    b.truncate(n);
+    b
 }
 
 /// Buffers of dropped frames, reused by the next frame of the same or smaller size: a
@@ -40,6 +68,12 @@ impl Drop for Frame {
                 std::mem::take(&mut self.color),
                 std::mem::take(&mut self.ids),
             ));
+        }
+        if let Some(e) = self.encoded.take()
+            && let Ok(mut pool) = ENCODED_POOL.lock()
+            && pool.len() < 2
+        {
+            pool.push(e.rgb);
         }
     }
 }
@@ -69,6 +103,7 @@ impl Frame {
             grid,
             color,
             ids,
+            encoded: None,
         }
     }
 
@@ -103,6 +138,7 @@ impl Frame {
             grid,
             color: vec![Vec3::ZERO; grid.tiles() * TILE_PIXELS],
             ids: vec![NO_TRIANGLE; grid.tiles() * TILE_PIXELS],
+            encoded: None,
         };
         let inv = 1.0 / (s * s) as f32;
         out.color

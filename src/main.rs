@@ -766,7 +766,10 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         for _ in 0..a.repeat {
             // Keep only the last frame: a dropped frame's buffers are reused by the next.
             drop(last.take());
-            let (f, st) = render::render(&scene, w, h, light, opts);
+            // A PNG's 8-bit encode runs in the tile pass, each tile while it is in cache.
+            let encode =
+                (format == output::Format::Png).then_some(render::Encode { exposure, tonemap });
+            let (f, st) = render::render_encoded(&scene, w, h, light, opts, encode);
             totals_ms.push(st.total().as_secs_f64() * 1e3);
             last = Some((f, st));
         }

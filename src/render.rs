@@ -213,6 +213,30 @@ pub fn render(
     ibl: Option<&dyn ImageLight>,
     opts: RenderOptions,
 ) -> (Frame, Stats) {
+    render_encoded(scene, width, height, ibl, opts, None)
+}
+
+/// The 8-bit encode the tile pass can apply to each tile as it finishes: the exposure (EV)
+/// and tone curve the frame will be resolved with ([`crate::resolve::resolve_background`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Encode {
+    pub exposure: f32,
+    pub tonemap: crate::scene::Tonemap,
+}
+
+/// [`render`], and with `encode` each tile is also tone mapped and sRGB-encoded to 8 bits
+/// right after it is shaded, while its 48 KiB of radiance is still in the core's cache
+/// ([`Frame::encoded`]); the resolve then only rearranges bytes. The same function on the
+/// same values as the resolve's own encode, so the bytes are the same. A supersampled
+/// frame is encoded by the resolve (the box filter comes first).
+pub fn render_encoded(
+    scene: &Scene,
+    width: u32,
+    height: u32,
+    ibl: Option<&dyn ImageLight>,
+    opts: RenderOptions,
+    encode: Option<Encode>,
+) -> (Frame, Stats) {
     if let Some(l) = ibl {
         assert_eq!(
             l.geometry(),
@@ -227,11 +251,11 @@ pub fn render(
     };
     let s = opts.ssaa.max(1);
     if s == 1 {
-        return render_once(scene, width, height, ibl, opts);
+        return render_once(scene, width, height, ibl, opts, encode);
     }
     // Supersampling: an s×s ordered grid of samples per pixel, i.e. the frame at s times
     // the resolution, box-filtered down. Every sample is shaded (s² shader runs per pixel).
-    let (big, mut stats) = render_once(scene, width * s, height * s, ibl, opts);
+    let (big, mut stats) = render_once(scene, width * s, height * s, ibl, opts, None);
     let t = Instant::now();
     let frame = big.downsample(s, width, height);
     stats.blend_coverage = downsample_coverage(&stats.blend_coverage, s, width, height);
@@ -245,6 +269,7 @@ fn render_once(
     height: u32,
     ibl: Option<&dyn ImageLight>,
     opts: RenderOptions,
+    encode: Option<Encode>,
 ) -> (Frame, Stats) {
     let mut stats = Stats::default();
     let cam = &scene.camera;
@@ -387,16 +412,31 @@ fn render_once(
     // Without blending: one (unused) value per tile.
     let chunk = if blended.is_empty() { 1 } else { TILE_PIXELS };
     let mut trans = vec![1.0f32; chunk * grid.tiles()];
+    // The tiles' 8-bit pixels when asked for (one unused byte per tile otherwise).
+    let enc_chunk = if encode.is_some() { TILE_PIXELS * 3 } else { 1 };
+    let mut rgb8 = match encode {
+        Some(_) => crate::frame::encoded_buffer(enc_chunk * grid.tiles()),
+        None => vec![0u8; grid.tiles()],
+    };
     frame
         .color
         .par_chunks_mut(TILE_PIXELS)
         .zip(frame.ids.par_chunks_mut(TILE_PIXELS))
         .zip(trans.par_chunks_mut(chunk))
+        .zip(rgb8.par_chunks_mut(enc_chunk))
         .enumerate()
-        .for_each(|(ti, ((color, ids), trans))| {
+        .for_each(|(ti, (((color, ids), trans), rgb8))| {
             let tt = render_tile(ti, &binned, &ctx, &opts, &blended, color, ids, trans);
+            if let Some(e) = encode {
+                crate::resolve::encode_tile(color, grid.rect(ti), e.exposure, e.tonemap, rgb8);
+            }
             totals.lock().map(|mut t| t.add(&tt)).ok();
         });
+    frame.encoded = encode.map(|e| crate::frame::Encoded {
+        exposure: e.exposure,
+        tonemap: e.tonemap,
+        rgb: rgb8,
+    });
     stats.tiles = t2.elapsed();
     let tt = totals.into_inner().unwrap_or_default();
     stats.raster_cpu = tt.raster;

@@ -15,10 +15,18 @@
 //! `--background` modes other than `env` ([`Background`]) are applied here, after the tone
 //! map, from the frame's triangle ids: a plain colour is written as the exact bytes asked
 //! for, and `transparent` gives RGBA with alpha = coverage.
+//!
+//! When the tile pass already encoded the frame ([`encode_tile`], run by
+//! `render::render_encoded` on each tile right after it is shaded, while its 48 KiB of
+//! radiance is in the core's cache; the CLI asks for it when writing a PNG), the resolve
+//! copies those bytes instead (192 bytes per tile row) and only applies the background
+//! mode. Measured on the 1080p `spheres` frame (docs/performance.md, "Resolve and PNG,
+//! 2026-12-25"): reading the 25 MB tile-major radiance back from memory for the encode was
+//! most of the resolve's time; the encode's instructions are the same in the tile pass.
 
 use crate::frame::Frame;
 use crate::output::Background;
-use crate::raster::tile::{TILE, TILE_PIXELS};
+use crate::raster::tile::{TILE, TILE_PIXELS, TileRect};
 use crate::scene::NO_TRIANGLE;
 use crate::scene::Tonemap;
 use crate::simd::{self, F8, select, splat};
@@ -146,6 +154,22 @@ pub fn encode_values(src: &[f32], dst: &mut [u8], scale: f32, op: Tonemap) {
     }
 }
 
+/// Encode one finished tile (`color`: its `TILE_PIXELS` radiance values, row stride
+/// `TILE`; `rect`: the part inside the image) into `rgb8` (`TILE_PIXELS * 3` bytes, the same
+/// layout): each row of the rect through [`encode_values`], cut exactly as
+/// [`resolve_background`] cuts the tile rows it encodes, so that the two give the same
+/// bytes (the 8-lane groups start at the same values, the scalar tail is the same values).
+/// What the tile pass runs with [`crate::render::render_encoded`].
+pub fn encode_tile(color: &[Vec3], rect: TileRect, exposure: f32, op: Tonemap, rgb8: &mut [u8]) {
+    let scale = exposure.exp2();
+    let n = (rect.x1 - rect.x0) as usize;
+    for r in 0..(rect.y1 - rect.y0) as usize {
+        let o = r * TILE as usize;
+        let vals: &[f32] = bytemuck::cast_slice(&color[o..o + n]);
+        encode_values(vals, &mut rgb8[o * 3..(o + n) * 3], scale, op);
+    }
+}
+
 /// Image rows per rayon task of [`resolve`].
 const BAND: usize = 16;
 
@@ -169,25 +193,42 @@ pub fn resolve_background(
     let w = frame.width as usize;
     let scale = exposure.exp2();
     let ch = if bg == Background::Transparent { 4 } else { 3 };
+    // The tile pass's bytes, when it encoded this frame with these settings.
+    let enc = frame
+        .encoded
+        .as_ref()
+        .filter(|e| {
+            e.exposure.to_bits() == exposure.to_bits()
+                && e.tonemap == op
+                && e.rgb.len() == frame.color.len() * 3
+        })
+        .map(|e| &e.rgb[..]);
     let mut out = vec![0u8; w * frame.height as usize * ch];
     out.par_chunks_mut(w * ch * BAND)
         .enumerate()
         .for_each(|(b, band)| {
             for (r, row) in band.chunks_mut(w * ch).enumerate() {
-                resolve_row(frame, (b * BAND + r) as u32, scale, op, bg, row);
+                resolve_row(frame, enc, (b * BAND + r) as u32, scale, op, bg, row);
             }
         });
     (out, ch)
 }
 
-/// One image row of [`resolve_background`].
-fn resolve_row(frame: &Frame, y: u32, scale: f32, op: Tonemap, bg: Background, row: &mut [u8]) {
+/// One image row of [`resolve_background`]; `enc`: the frame's tile-major 8-bit pixels
+/// from the tile pass (copied), or None (encoded here).
+fn resolve_row(
+    frame: &Frame,
+    enc: Option<&[u8]>,
+    y: u32,
+    scale: f32,
+    op: Tonemap,
+    bg: Background,
+    row: &mut [u8],
+) {
     let w = frame.width as usize;
     for tx in 0..frame.grid.tiles_x {
         let x0 = (tx * TILE) as usize;
         let n = (w - x0).min(TILE as usize);
-        let src = frame.tile_row(tx, y);
-        let vals: &[f32] = bytemuck::cast_slice(&src[..n]);
         // The tile row's triangle ids (same tile-major offset as its colours); a frame
         // without ids (built from pixels alone, e.g. by the library's `Image`) counts as
         // covered everywhere.
@@ -195,11 +236,18 @@ fn resolve_row(frame: &Frame, y: u32, scale: f32, op: Tonemap, bg: Background, r
         let start = t * TILE_PIXELS + ((y % TILE) * TILE) as usize;
         const COVERED: [u32; TILE as usize] = [0; TILE as usize];
         let ids = frame.ids.get(start..start + n).unwrap_or(&COVERED[..n]);
+        let encode = |dst: &mut [u8]| match enc {
+            Some(e) => dst.copy_from_slice(&e[start * 3..(start + n) * 3]),
+            None => {
+                let vals: &[f32] = bytemuck::cast_slice(&frame.tile_row(tx, y)[..n]);
+                encode_values(vals, dst, scale, op)
+            }
+        };
         match bg {
-            Background::Env => encode_values(vals, &mut row[x0 * 3..(x0 + n) * 3], scale, op),
+            Background::Env => encode(&mut row[x0 * 3..(x0 + n) * 3]),
             Background::Colour(c) => {
                 let dst = &mut row[x0 * 3..(x0 + n) * 3];
-                encode_values(vals, dst, scale, op);
+                encode(dst);
                 for (px, id) in dst.chunks_exact_mut(3).zip(ids) {
                     if *id == NO_TRIANGLE {
                         px.copy_from_slice(&c);
@@ -208,7 +256,7 @@ fn resolve_row(frame: &Frame, y: u32, scale: f32, op: Tonemap, bg: Background, r
             }
             Background::Transparent => {
                 let mut rgb = [0u8; TILE as usize * 3];
-                encode_values(vals, &mut rgb[..n * 3], scale, op);
+                encode(&mut rgb[..n * 3]);
                 let dst = &mut row[x0 * 4..(x0 + n) * 4];
                 for ((px, c), id) in dst.chunks_exact_mut(4).zip(rgb.chunks_exact(3)).zip(ids) {
                     px[..3].copy_from_slice(c);
@@ -326,6 +374,47 @@ mod tests {
         let want = [-1i32, 65536, 70000, i32::MAX, i32::MIN, 3, 65535, 0]
             .map(|q| t[(q & 0xffff) as usize]);
         assert_eq!(got, want);
+    }
+
+    /// The tile pass's encode (`render_encoded`) gives the resolve the same bytes as the
+    /// resolve's own encode, in every background mode, for a size with partial border
+    /// tiles (and tile rows whose 3·n values leave a scalar tail: 101 − 64 = 37 pixels),
+    /// and a frame encoded for other settings is encoded again, not copied.
+    #[test]
+    fn tile_pass_encode_equals_resolve_encode() {
+        use crate::render::{Encode, RenderOptions, render, render_encoded};
+        let mut s = crate::scene::load("spheres").expect("built-in scene");
+        let (w, h) = (101, 70);
+        let opts = RenderOptions::ALL_SKIPS;
+        for bg in [
+            Background::Env,
+            Background::Colour([0x80, 0x12, 0xfe]),
+            Background::Transparent,
+        ] {
+            s.background = bg;
+            let plain = render(&s, w, h, None, opts).0;
+            assert!(plain.encoded.is_none());
+            for op in [Tonemap::Aces, Tonemap::None, Tonemap::Reinhard] {
+                let e = Encode {
+                    exposure: 0.7,
+                    tonemap: op,
+                };
+                let fused = render_encoded(&s, w, h, None, opts, Some(e)).0;
+                assert!(fused.encoded.is_some());
+                assert!(fused.color == plain.color, "{bg} {op:?}: radiance changed");
+                let want = resolve_background(&plain, 0.7, op, bg);
+                let got = resolve_background(&fused, 0.7, op, bg);
+                assert_eq!(got.1, want.1);
+                let diff = got.0.iter().zip(&want.0).filter(|(a, b)| a != b).count();
+                assert_eq!(diff, 0, "{bg} {op:?}: {diff} bytes differ");
+                // Other settings than the tile pass's: encoded here, same as the plain frame.
+                let other = resolve_background(&fused, 1.5, op, bg);
+                assert!(
+                    other == resolve_background(&plain, 1.5, op, bg),
+                    "{bg} {op:?}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -102,24 +102,22 @@ pub fn encode(width: u32, height: u32, channels: usize, px: &[u8]) -> Vec<u8> {
             },
         )
         .collect();
-    let mut adler = 1u32;
-    let mut idat = Vec::with_capacity(2 + bands.iter().map(|b| b.deflate.len()).sum::<usize>() + 4);
-    // zlib header: deflate with a 32 KiB window, no dictionary, "fastest" level; the check
-    // bits make 0x7801 a multiple of 31.
-    idat.extend_from_slice(&[0x78, 0x01]);
-    if bands.is_empty() {
-        // A zero-height image still needs one (final, empty) block.
+    // A zero-height image still needs one (final, empty) block.
+    let empty = if bands.is_empty() {
         let mut bw = BitWriter::with_capacity(8);
         compress_band(&[], true, &mut bw, &mut Vec::new());
-        idat.extend_from_slice(&bw.finish());
-    }
+        bw.finish()
+    } else {
+        Vec::new()
+    };
+    let mut adler = 1u32;
     for b in &bands {
-        idat.extend_from_slice(&b.deflate);
         adler = adler32_combine(adler, b.adler, b.len);
     }
-    idat.extend_from_slice(&adler.to_be_bytes());
+    let pieces = || std::iter::once(&empty[..]).chain(bands.iter().map(|b| &b.deflate[..]));
+    let idat_len = 2 + pieces().map(<[u8]>::len).sum::<usize>() + 4;
 
-    let mut out = Vec::with_capacity(idat.len() + 64);
+    let mut out = Vec::with_capacity(idat_len + 64);
     out.extend_from_slice(&[137, 80, 78, 71, 13, 10, 26, 10]);
     let mut ihdr = Vec::with_capacity(13);
     ihdr.extend_from_slice(&width.to_be_bytes());
@@ -127,9 +125,34 @@ pub fn encode(width: u32, height: u32, channels: usize, px: &[u8]) -> Vec<u8> {
     // Bit depth 8; colour type 2 (RGB) or 6 (RGBA); deflate, adaptive filters, no interlace.
     ihdr.extend_from_slice(&[8, if channels == 4 { 6 } else { 2 }, 0, 0, 0]);
     chunk(&mut out, b"IHDR", &ihdr);
-    // PNG chunks hold at most 2³¹ − 1 bytes; the zlib stream may span several IDATs.
-    for piece in idat.chunks(1 << 30) {
-        chunk(&mut out, b"IDAT", piece);
+    // zlib header: deflate with a 32 KiB window, no dictionary, "fastest" level; the check
+    // bits make 0x7801 a multiple of 31.
+    let zlib_head = [0x78u8, 0x01];
+    let zlib_tail = adler.to_be_bytes();
+    if idat_len <= 1 << 30 {
+        // One IDAT, the bands' pieces copied once, straight into the file (was: joined into
+        // a zlib stream, then copied into the chunk: two more fresh ~0.8 MB buffers at 1080p).
+        out.extend_from_slice(&(idat_len as u32).to_be_bytes());
+        let body = out.len();
+        out.extend_from_slice(b"IDAT");
+        out.extend_from_slice(&zlib_head);
+        for p in pieces() {
+            out.extend_from_slice(p);
+        }
+        out.extend_from_slice(&zlib_tail);
+        let crc = crc32fast::hash(&out[body..]);
+        out.extend_from_slice(&crc.to_be_bytes());
+    } else {
+        // PNG chunks hold at most 2³¹ − 1 bytes; the zlib stream spans several IDATs.
+        let mut idat = Vec::with_capacity(idat_len);
+        idat.extend_from_slice(&zlib_head);
+        for p in pieces() {
+            idat.extend_from_slice(p);
+        }
+        idat.extend_from_slice(&zlib_tail);
+        for piece in idat.chunks(1 << 30) {
+            chunk(&mut out, b"IDAT", piece);
+        }
     }
     chunk(&mut out, b"IEND", &[]);
     out
@@ -144,4 +167,36 @@ fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
     crc.update(kind);
     crc.update(data);
     out.extend_from_slice(&crc.finalize().to_be_bytes());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The file decodes (with the `png` crate) to the pixels at sizes of one and of several
+    /// bands, RGB and RGBA, and its one IDAT's length and CRC are right (the decoder
+    /// checks the CRC).
+    #[test]
+    fn encoded_png_decodes_to_the_pixels() {
+        for (w, h, ch) in [
+            (1u32, 1u32, 3usize),
+            (37, 5, 4),
+            (300, 700, 3),
+            (1001, 97, 4),
+        ] {
+            let px: Vec<u8> = (0..w as usize * h as usize * ch)
+                .map(|i| ((i * 7 + i / 301) % 251) as u8 & if i % 5 == 0 { 0xff } else { 0x0f })
+                .collect();
+            let file = encode(w, h, ch, &px);
+            let mut dec = png::Decoder::new(std::io::Cursor::new(&file[..]));
+            dec.ignore_checksums(false);
+            let mut r = dec.read_info().expect("PNG header");
+            let mut got = vec![0u8; r.output_buffer_size().expect("size")];
+            let info = r.next_frame(&mut got).expect("PNG data");
+            assert_eq!((info.width, info.height), (w, h));
+            assert!(got[..info.buffer_size()] == px[..], "{w}x{h}x{ch}");
+            let idats = file.windows(4).filter(|k| *k == b"IDAT").count();
+            assert_eq!(idats, 1, "{w}x{h}x{ch}");
+        }
+    }
 }
