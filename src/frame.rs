@@ -31,7 +31,8 @@ pub struct Frame {
 
 /// A frame's pixels tone mapped and sRGB-encoded by the tile pass: tile-major like
 /// [`Frame::color`], 3 bytes a pixel (`TILE_PIXELS * 3` per tile; bytes past the image edge
-/// of border tiles are stale), valid for this exposure and tone curve only.
+/// of border tiles are stale), valid for this exposure and tone curve only, and only while
+/// [`Frame::color`] is unchanged (whoever edits the radiance sets `encoded` to None).
 pub struct Encoded {
     pub exposure: f32,
     pub tonemap: crate::scene::Tonemap,

@@ -20,9 +20,10 @@
 //! `render::render_encoded` on each tile right after it is shaded, while its 48 KiB of
 //! radiance is in the core's cache; the CLI asks for it when writing a PNG), the resolve
 //! copies those bytes instead (192 bytes per tile row) and only applies the background
-//! mode. Measured on the 1080p `spheres` frame (docs/performance.md, "Resolve and PNG,
-//! 2026-12-25"): reading the 25 MB tile-major radiance back from memory for the encode was
-//! most of the resolve's time; the encode's instructions are the same in the tile pass.
+//! mode: the encode's work is the same, but done on data in cache instead of reading the
+//! 25 MB tile-major radiance back from memory after the frame. Measured on the 1080p
+//! `spheres` frame (callgrind, one thread; docs/performance.md, "Resolve and PNG,
+//! 2026-12-25"): the resolve 45.9 M → 8.4 M instructions, the tile pass +44.5 M.
 
 use crate::frame::Frame;
 use crate::output::Background;
