@@ -1021,7 +1021,8 @@ fn gpu_matches_cpu_extension_textures() {
     assert!(m.flip_mean > 2.0 * MAX_EXT_TEXTURES_FLIP, "{}", m.flip_mean);
     // Each texture, dropped on its own, changes the GPU image.
     let g = gpu_frame(&s, None).radiance;
-    let drops: [(&str, fn(&mut MaterialTextures)); 6] = [
+    type Drop = (&'static str, fn(&mut MaterialTextures));
+    let drops: [Drop; 6] = [
         ("clearcoat", |t| t.clearcoat = None),
         ("clearcoat roughness", |t| t.clearcoat_roughness = None),
         ("clearcoat normal", |t| t.clearcoat_normal = None),
