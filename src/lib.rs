@@ -78,6 +78,7 @@ mod resolve;
 mod scene;
 mod shade;
 mod shadow;
+mod tonemap;
 // The one module allowed `unsafe` (unchecked gather loads, each with a `// SAFETY:` line).
 #[allow(unsafe_code)]
 mod simd;
@@ -170,6 +171,10 @@ pub mod internals {
     pub mod texture {
         //! See the crate-internal module of the same name.
         pub use crate::texture::*;
+    }
+    pub mod tonemap {
+        //! See the crate-internal module of the same name.
+        pub use crate::tonemap::*;
     }
     #[cfg(feature = "window")]
     pub mod view {

@@ -428,7 +428,16 @@ fn render_once(
         .for_each(|(ti, (((color, ids), trans), rgb8))| {
             let tt = render_tile(ti, &binned, &ctx, &opts, &blended, color, ids, trans);
             if let Some(e) = encode {
-                crate::resolve::encode_tile(color, grid.rect(ti), e.exposure, e.tonemap, rgb8);
+                let r = grid.rect(ti);
+                let size = ((r.x1 - r.x0) as usize, (r.y1 - r.y0) as usize);
+                crate::tonemap::encode_tile(
+                    color,
+                    TILE as usize,
+                    size,
+                    e.exposure,
+                    e.tonemap,
+                    rgb8,
+                );
             }
             totals.lock().map(|mut t| t.add(&tt)).ok();
         });

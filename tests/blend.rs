@@ -401,7 +401,7 @@ fn classified(s: &Scene) -> Vec<(u32, u32, bool, bool, bool)> {
 fn transparent_and_colour_backgrounds_take_the_blended_coverage() {
     use specula::internals::matte;
     use specula::internals::output::Background;
-    use specula::internals::resolve;
+    use specula::internals::{resolve, tonemap};
     let (w, h) = (96, 72);
     let mut s = layered(w, h, true);
     s.background = Background::Transparent;
@@ -454,7 +454,7 @@ fn transparent_and_colour_backgrounds_take_the_blended_coverage() {
             continue;
         }
         // Straight colour: the layers' radiance ÷ coverage, encoded.
-        let straight = resolve::encode_pixel(c / a, 1.0, op);
+        let straight = tonemap::encode_pixel(c / a, 1.0, op);
         assert_eq!(&rgba[i * 4..i * 4 + 3], &straight, "({x}, {y})");
         // Over a colour: the transparent pixel composited over it in display space.
         for j in 0..3 {

@@ -5,9 +5,9 @@ use crate::common::{Rng, assert_error, builtin, temp_dir};
 use specula::internals::env::ibl::{Ibl, IblSettings};
 use specula::internals::output::{self, Background, PngCompression};
 use specula::internals::render::{self, Frame, RenderOptions};
-use specula::internals::resolve;
 use specula::internals::scene::{NO_TRIANGLE, Scene, Tonemap};
 use specula::internals::shade::ImageLight;
+use specula::internals::{resolve, tonemap};
 use std::process::Command;
 
 /// Pixels with what image rows have: smooth gradients, flat runs, zero runs and noise.
@@ -126,9 +126,9 @@ fn resolve_lanes_match_the_scalar_encoder_on_every_lane() {
             for ev in [-2.0f32, 0.0, 1.5] {
                 let scale = ev.exp2();
                 let mut got = vec![0u8; len];
-                resolve::encode_values(src, &mut got, scale, op);
+                tonemap::encode_values(src, &mut got, scale, op);
                 for (k, (&x, &g)) in src.iter().zip(&got).enumerate() {
-                    let want = resolve::encode_pixel(glam::Vec3::splat(x), scale, op)[0];
+                    let want = tonemap::encode_pixel(glam::Vec3::splat(x), scale, op)[0];
                     assert_eq!(
                         g,
                         want,
@@ -175,7 +175,7 @@ fn resolve_equals_the_scalar_encoder_pixel_for_pixel() {
     let want: Vec<u8> = f
         .linear()
         .iter()
-        .flat_map(|c| resolve::encode_pixel(*c, 0.5f32.exp2(), Tonemap::Aces))
+        .flat_map(|c| tonemap::encode_pixel(*c, 0.5f32.exp2(), Tonemap::Aces))
         .collect();
     assert!(got == want);
 }

@@ -17,6 +17,8 @@ const LAYERS: &[(&str, u32, Option<&str>)] = &[
     ("texture", 2, None),
     ("scene", 3, None),
     ("brdf", 4, None),
+    // The display encode: used by the tile pass (encode while in cache) and the resolve.
+    ("tonemap", 4, None),
     ("env", 5, None),
     ("raster", 6, Some("rasterizer")),
     // Shadow maps are drawn by the rasterizer's front end but read by two renderers (the
