@@ -1353,3 +1353,50 @@ fn bright_lights_extraction_and_known_answers() {
         Vec3::ZERO
     );
 }
+
+/// The cap lights' lobe widening against the cap integrated numerically: a white conductor
+/// under a uniform cap centred on its mirror direction, roughness 0.05–0.6 × n·v 1 and
+/// 0.35 × radius 1°–12.4° (the two `studio` lights are 3.6° and 12.4°). Measured
+/// (`examples/cap_widening.rs`, 2026-12-25): value / integrated 0.963–1.128 for the form in
+/// use; the linear form α + ¼ tan ρ it replaced gave 1.75–3.53 at roughness 0.05 (a
+/// polished metal saw a cap 1.75–3.5× too bright) and 0.80–0.95 on rough lobes. The
+/// bounds sit just outside the measured range; the mirror limit (roughness 0.05, radius
+/// 3.6°, small enough for the form's small-angle exactness: 0.997–0.998) is held to 4%.
+#[test]
+fn cap_light_widening_against_the_integrated_cap() {
+    use specula::internals::env::lights::CapLight;
+    use specula::internals::shade::ibl::{cap_integrated_f64, cap_lights, cap_lights_f64};
+    let n = DVec3::Y;
+    for rough in [0.05f32, 0.1, 0.2, 0.4, 0.6] {
+        for nv in [1.0f64, 0.35] {
+            let v = DVec3::new((1.0 - nv * nv).sqrt(), nv, 0.0);
+            let r = n * (2.0 * nv) - v;
+            for deg in [1.0f64, 3.6, 12.4] {
+                let rho = deg.to_radians();
+                let omega = std::f64::consts::TAU * (1.0 - rho.cos());
+                let cap = CapLight {
+                    dir: r.as_vec3(),
+                    power: Vec3::splat(omega as f32),
+                    cos_r: rho.cos() as f32,
+                    sin_r: rho.sin() as f32,
+                };
+                let p = BrdfParams::new(Vec3::ONE, 1.0, rough, 0.5);
+                let want = cap_integrated_f64(&p, n, v, r, rho.cos(), DVec3::ONE, 400).x;
+                let got = cap_lights_f64(&[cap], &p, n, v, Geometry::SchlickGgx).x;
+                let q = got / want;
+                let what = format!("roughness {rough} n·v {nv} radius {deg}°: {got} vs {want}");
+                assert!((0.95..=1.15).contains(&q), "{what} ({q:.3})");
+                if rough == 0.05 && deg == 3.6 {
+                    assert!((q - 1.0).abs() < 0.04, "mirror limit: {what} ({q:.3})");
+                }
+                // The f32 path agrees with its f64 oracle.
+                let g32 = cap_lights(&[cap], &p, n.as_vec3(), v.as_vec3(), Geometry::SchlickGgx);
+                assert!(
+                    (g32.x as f64 - got).abs() <= 1e-3 * got.abs() + 1e-6,
+                    "{what}: f32 {}",
+                    g32.x
+                );
+            }
+        }
+    }
+}

@@ -362,6 +362,8 @@ fn bad_extension_texture_references_are_refused_in_one_line() {
 /// `--backend wgpu` reads the clear-coat, sheen and specular textures but not transmission's
 /// (transmission itself is drawn opaque there): it says so once, in one line naming the
 /// material, and nothing about the clear-coat texture it reads.
+// Needs the wgpu backend built in (without it the CLI refuses `--backend wgpu`).
+#[cfg(feature = "gpu")]
 #[test]
 fn wgpu_backend_names_the_materials_whose_extension_textures_it_drops() {
     let dir = crate::common::temp_dir("ext-textures-wgpu");

@@ -156,7 +156,7 @@ impl Ibl {
 /// stays in the irradiance, which is built from the whole map): per light, the GGX
 /// specular × n·l at the *representative point* — the direction on the cap closest to the
 /// mirror direction r (Karis 2013, "Real Shading in Unreal Engine 4", sphere lights) — ×
-/// the cap's ∫L dω, × the energy normalisation (α/α′)² with α′ = min(α + ½ sin ρ / cos ρ, 1)
+/// the cap's ∫L dω, × the energy normalisation (α/α′)² with α′ = [`widened_alpha`]
 /// for the cap's angular radius ρ. The BRDF is the image light's (k = α/2 for
 /// Schlick-GGX), zero where n·l ≤ 0: the horizon and the lobe's stretch at grazing view
 /// come from the real n and v, which is what the split sum's round lobe misses.
@@ -175,19 +175,35 @@ pub fn cap_lights(lights: &[CapLight], p: &BrdfParams, n: Vec3, v: Vec3, g: Geom
         } else {
             (c.dir * c.cos_r + perp * c.sin_r).normalize_or_zero()
         };
-        let a2 = (p.alpha + KAPPA * c.sin_r / c.cos_r.max(0.05)).min(1.0);
+        let a2 = widened_alpha(p.alpha, n.dot(v), c.cos_r, c.sin_r);
         let norm = (p.alpha / a2) * (p.alpha / a2) * horizon_fraction(n.dot(c.dir), c.sin_r);
         out += brdf::eval_cos(&spec, n, v, l, g, KMode::Ibl) * c.power * norm;
     }
     out
 }
 
-/// The widening of the lobe by a cap light of angular radius ρ: α′ = α + κ tan ρ. Karis'
-/// sphere-light form has κ = ½; fitted against Monte Carlo on `studio` (floor pixels of
-/// `textured`, roughness 0.4, n·v 0.27–0.41, the two extracted lights of radius 3.6° and
-/// 12.4°) the cap part was 25%, 21% and 24% low with κ = ½, 8%, 6% and 9% low with κ = ¼
-/// and 18–25% high with κ = 0.
-pub const KAPPA: f32 = 0.25;
+/// The widening of the lobe by a cap light of angular radius ρ, added in quadrature:
+/// α′² = α² + (κ tan ρ)² / (n·v) with κ = ½. A cap of radius ρ around the mirror direction
+/// is, in half-vector space, an ellipse of radii ρ/2 and ρ/(2 v·h) (v·h = n·v there), so
+/// its area-equivalent round width is κ tan ρ / √(n·v). It is exact at both limits: a
+/// point-like cap (ρ ≪ α) leaves α′ = α, and a mirror (α ≪ ρ) sees the cap's radiance L,
+/// since there the value is F·L·Ω / (4π α′² n·v) → F·L. The linear form α′ = α + κ tan ρ it
+/// replaces was fitted to κ = ¼ on `textured`'s floor (roughness 0.4: cap part 6–9% low)
+/// but gives F·L / (4κ² n·v) in the mirror limit, 4× at normal view and more at grazing:
+/// polished metals seeing esplanade's sun came out far too bright (relMSE 0.022 → 17.65 with
+/// `--quality high`, bench of 2026-12-25). Both forms against the cap integrated
+/// numerically: `examples/cap_widening.rs`, docs/accuracy-grazing.md; test
+/// `cap_light_widening_against_the_integrated_cap`.
+pub const KAPPA: f32 = 0.5;
+
+/// α′ of [`KAPPA`] for a cap with the given cos and sin of its radius, seen at `nv` = n·v
+/// (clamped to [`brdf::MIN_NV`], 1): √(α² + (κ tan ρ)² / n·v), at most 1.
+#[inline]
+pub fn widened_alpha(alpha: f32, nv: f32, cos_r: f32, sin_r: f32) -> f32 {
+    let w = KAPPA * sin_r / cos_r.max(0.05);
+    let nv = nv.clamp(brdf::MIN_NV, 1.0);
+    (alpha * alpha + w * w / nv).sqrt().min(1.0)
+}
 
 /// The fraction of a cap light above the surface's horizon: the cap as a disc of radius
 /// sin ρ whose centre lies n·d above the horizon's great circle, its cut-off share
@@ -217,6 +233,7 @@ pub fn cap_lights8(lights: &[CapLight], p: &BrdfParams8, n: V3x8, v: V3x8, g: Ge
     };
     let surf = Surface8::image_light(n, v, &spec, g);
     let r = n * (splat(2.0) * n.dot(v)) - v;
+    let nv = n.dot(v).max(splat(brdf::MIN_NV)).min(F8::ONE);
     let mut out = V3x8::zero();
     for c in lights {
         let d = V3x8::splat(c.dir);
@@ -229,7 +246,8 @@ pub fn cap_lights8(lights: &[CapLight], p: &BrdfParams8, n: V3x8, v: V3x8, g: Ge
             select(inside, r.y, edge.y),
             select(inside, r.z, edge.z),
         );
-        let a2 = (p.alpha + splat(KAPPA * c.sin_r / c.cos_r.max(0.05))).min(F8::ONE);
+        let w = KAPPA * c.sin_r / c.cos_r.max(0.05);
+        let a2 = (p.alpha * p.alpha + splat(w * w) / nv).sqrt().min(F8::ONE);
         let q = p.alpha / a2;
         let w = q * q * horizon_fraction8(n.dot(d), c.sin_r);
         let f = brdf::eval_cos8(&spec, &surf, l) * w;
@@ -265,13 +283,57 @@ pub fn cap_lights_f64(
         } else {
             (dir * cos_r + perp * sin_r).normalize_or_zero()
         };
-        let a2 = (alpha + KAPPA as f64 * sin_r / cos_r.max(0.05)).min(1.0);
+        let w = KAPPA as f64 * sin_r / cos_r.max(0.05);
+        let nv = n.dot(v).clamp(brdf::MIN_NV as f64, 1.0);
+        let a2 = (alpha * alpha + w * w / nv).sqrt().min(1.0);
         let x = (n.dot(dir) / sin_r.max(1e-4)).clamp(-1.0, 1.0);
         let frac = 0.5 + 0.25 * x * (3.0 - x * x);
         let norm = (alpha / a2) * (alpha / a2) * frac;
         out += brdf::oracle::eval_cos_g(&spec, n, v, l, g, true) * c.power.as_dvec3() * norm;
     }
     out
+}
+
+/// The specular a cap of uniform radiance `radiance` (RGB) around `dir` with angular radius
+/// acos `cos_r` adds, integrated numerically over a `rings` × `4·rings` polar grid of the
+/// cap (midpoint rule, f64): the known answer [`cap_lights_f64`] approximates. The oracle
+/// of the widening's tests and of `examples/cap_widening.rs`; not a shading path.
+pub fn cap_integrated_f64(
+    p: &BrdfParams,
+    n: DVec3,
+    v: DVec3,
+    dir: DVec3,
+    cos_r: f64,
+    radiance: DVec3,
+    rings: u32,
+) -> DVec3 {
+    let spec = brdf::oracle::Params {
+        f0: p.f0.as_dvec3(),
+        f90: p.f90 as f64,
+        diffuse: DVec3::ZERO,
+        roughness: p.roughness as f64,
+    };
+    let rho = cos_r.clamp(-1.0, 1.0).acos();
+    let (nt, np) = (rings.max(1), 4 * rings.max(1));
+    let t = if dir.x.abs() < 0.9 {
+        DVec3::X
+    } else {
+        DVec3::Y
+    };
+    let b1 = dir.cross(t).normalize();
+    let b2 = dir.cross(b1);
+    let (dth, dph) = (rho / nt as f64, std::f64::consts::TAU / np as f64);
+    let mut sum = DVec3::ZERO;
+    for i in 0..nt {
+        let th = (i as f64 + 0.5) * dth;
+        for j in 0..np {
+            let ph = (j as f64 + 0.5) * dph;
+            let l = dir * th.cos() + (b1 * ph.cos() + b2 * ph.sin()) * th.sin();
+            sum += brdf::oracle::eval_cos_g(&spec, n, v, l, Geometry::SchlickGgx, true)
+                * (th.sin() * dth * dph);
+        }
+    }
+    sum * radiance
 }
 
 /// The direction the split sum reads the prefiltered radiance along, for the scene's
