@@ -20,24 +20,17 @@ use crate::simd::{self, F8, select, splat};
 use glam::Vec3;
 use std::sync::OnceLock;
 
-/// Linear → sRGB (the IEC 61966-2-1 curve), for values in [0, 1].
+/// Linear → sRGB (the IEC 61966-2-1 curve), for values in [0, 1]: the output module's
+/// [`crate::output::linear_to_srgb`], the one definition.
 #[inline]
 pub fn srgb_encode(x: f32) -> f32 {
-    if x <= 0.003_130_8 {
-        12.92 * x
-    } else {
-        1.055 * x.powf(1.0 / 2.4) - 0.055
-    }
+    crate::output::linear_to_srgb(x)
 }
 
-/// sRGB → linear.
+/// sRGB → linear ([`crate::output::srgb_to_linear`]).
 #[inline]
 pub fn srgb_decode(x: f32) -> f32 {
-    if x <= 0.040_45 {
-        x / 12.92
-    } else {
-        ((x + 0.055) / 1.055).powf(2.4)
-    }
+    crate::output::srgb_to_linear(x)
 }
 
 /// Entry `i` of the sRGB table: the 8-bit level of `i / 65535`.

@@ -256,6 +256,16 @@ pub fn cap_lights8(lights: &[CapLight], p: &BrdfParams8, n: V3x8, v: V3x8, g: Ge
     out
 }
 
+/// The f64 oracle's parameters for `p`'s specular part alone (no diffuse).
+fn specular_oracle(p: &BrdfParams) -> brdf::oracle::Params {
+    brdf::oracle::Params {
+        f0: p.f0.as_dvec3(),
+        f90: p.f90 as f64,
+        diffuse: DVec3::ZERO,
+        roughness: p.roughness as f64,
+    }
+}
+
 /// [`cap_lights`], f64 (the oracle).
 pub fn cap_lights_f64(
     lights: &[CapLight],
@@ -264,12 +274,7 @@ pub fn cap_lights_f64(
     v: DVec3,
     g: Geometry,
 ) -> DVec3 {
-    let spec = brdf::oracle::Params {
-        f0: p.f0.as_dvec3(),
-        f90: p.f90 as f64,
-        diffuse: DVec3::ZERO,
-        roughness: p.roughness as f64,
-    };
+    let spec = specular_oracle(p);
     let alpha = p.alpha as f64;
     let r = n * (2.0 * n.dot(v)) - v;
     let mut out = DVec3::ZERO;
@@ -307,12 +312,7 @@ pub fn cap_integrated_f64(
     radiance: DVec3,
     rings: u32,
 ) -> DVec3 {
-    let spec = brdf::oracle::Params {
-        f0: p.f0.as_dvec3(),
-        f90: p.f90 as f64,
-        diffuse: DVec3::ZERO,
-        roughness: p.roughness as f64,
-    };
+    let spec = specular_oracle(p);
     let rho = cos_r.clamp(-1.0, 1.0).acos();
     let (nt, np) = (rings.max(1), 4 * rings.max(1));
     let t = if dir.x.abs() < 0.9 {
