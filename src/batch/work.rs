@@ -12,7 +12,7 @@
 //! thread of the pool (tiles in parallel), so frames run one after another rather than side
 //! by side: that keeps one frame's buffers in memory and makes the progress bar's rate the
 //! frame rate. A frame's pixels go through exactly the CLI's `render` steps
-//! ([`crate::render::render`], [`crate::resolve::resolve`], the same encoders), so a batch
+//! ([`crate::render::render_encoded`], [`crate::resolve::resolve`], the same encoders), so a batch
 //! frame is byte for byte the file `specula render` writes for that scene, camera and size.
 
 use super::camera;
@@ -216,7 +216,11 @@ pub fn render_frames(
             let path = out.join(&f.spec.file);
             let light = ibl.map(|i| i as &dyn ImageLight);
             render::check_blend(&scene, opts.msaa).map_err(frame_err)?;
-            let (frame, st) = pool.install(|| render::render(&scene, w, h, light, opts));
+            // A PNG's 8-bit encode runs in the tile pass, each tile while it is in cache (as
+            // `specula render` does; the resolve then copies tile rows).
+            let encode = (s.format != "exr").then_some(render::Encode { exposure, tonemap });
+            let (frame, st) =
+                pool.install(|| render::render_encoded(&scene, w, h, light, opts, encode));
             // The scene's `[render] background` (env unless the file says otherwise); where
             // only alpha-blended surfaces cover a pixel, `matte` applies their coverage.
             let bg = scene.background;
