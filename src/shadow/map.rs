@@ -149,10 +149,7 @@ impl ShadowMap {
                 let b = r[(by0 * w + bx1) as usize];
                 let c = r[(by1 * w + bx0) as usize];
                 let d = r[(by1 * w + bx1) as usize];
-                return Some([
-                    min(min(a[0], b[0]), min(c[0], d[0])),
-                    max(max(a[1], b[1]), max(c[1], d[1])),
-                ]);
+                return Some(union4(a, b, c, d));
             }
         }
         None
@@ -425,10 +422,7 @@ fn mip_of(depth: &[f32], size: u32) -> Vec<MipLevel> {
                 let (x0, x1) = (2 * x, (2 * x + 1).min(p - 1));
                 let g = |yy: usize, xx: usize| prev.range[yy * p + xx];
                 let (a, b, c, e) = (g(y0, x0), g(y0, x1), g(y1, x0), g(y1, x1));
-                *d = [
-                    min(min(a[0], b[0]), min(c[0], e[0])),
-                    max(max(a[1], b[1]), max(c[1], e[1])),
-                ];
+                *d = union4(a, b, c, e);
             }
         }
         levels.push(MipLevel {
@@ -495,6 +489,15 @@ fn to_linear_row(z: &[f32], out: &mut [f32], projection: Projection) {
             }
         }
     }
+}
+
+/// The [min, max] range covering four [min, max] ranges.
+#[inline(always)]
+fn union4(a: [f32; 2], b: [f32; 2], c: [f32; 2], d: [f32; 2]) -> [f32; 2] {
+    [
+        min(min(a[0], b[0]), min(c[0], d[0])),
+        max(max(a[1], b[1]), max(c[1], d[1])),
+    ]
 }
 
 /// `a.min(b)` for values that are never NaN, as a plain compare (vectorises; `f32::min`'s
