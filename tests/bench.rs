@@ -258,6 +258,55 @@ fn headline_error_table_states_the_reference_noise_and_floor() {
 }
 
 #[test]
+fn headline_states_msaa_and_high_cost_and_error_against_the_targets() {
+    use specula::internals::bench::Row;
+    use specula::internals::bench::report::{headline_errors, headline_targets};
+    let mut res = hand_made_results(Some(0.01));
+    let at = |knob: &str, value: &str, ms, flip| Row {
+        section: "headline".into(),
+        scene: "lights-none".into(),
+        knob: knob.into(),
+        value: value.into(),
+        backend: "cpu".into(),
+        width: 128,
+        height: 72,
+        median_ms: ms,
+        flip_mean: Some(flip),
+        ..Row::default()
+    };
+    // Against the 4 ms default: 4× MSAA at 1.45× (met) with FLIP 0.0400 (met); `high` at
+    // 3.5× (not met) with FLIP 0.0290 (met).
+    res.rows.push(at("msaa", "4", 5.8, 0.04));
+    res.rows.push(at("quality", "high", 14.0, 0.029));
+    let md = headline_errors(&res);
+    assert!(
+        md.contains("| CPU, 4× MSAA | 5.80 | 0.0400 | 0.0200 |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| CPU, --quality high | 14.00 | 0.0290 | 0.0090 |"),
+        "{md}"
+    );
+    let t = headline_targets(&res);
+    let find = |needle: &str| {
+        t.iter()
+            .find(|(s, _)| s.contains(needle))
+            .unwrap_or_else(|| panic!("no verdict with {needle:?}: {t:?}"))
+            .1
+    };
+    assert_eq!(find("4× MSAA 5.80 ms = 1.45×"), Some(true));
+    assert_eq!(find("4× MSAA FLIP mean 0.0400"), Some(true));
+    assert_eq!(find("--quality high 14.00 ms = 3.50×"), Some(false));
+    assert_eq!(find("--quality high FLIP mean 0.0290"), Some(true));
+    // Rows of another size are not the headline's.
+    res.rows
+        .iter_mut()
+        .filter(|r| r.knob != "default")
+        .for_each(|r| r.width = 64);
+    assert!(!headline_errors(&res).contains("MSAA"));
+}
+
+#[test]
 fn time_vs_error_plot_draws_the_reference_floor() {
     use specula::internals::bench::plot::write_plots;
     let dir = std::env::temp_dir().join(format!("specula-bench-plot-{}", std::process::id()));

@@ -254,7 +254,42 @@ pub fn headline_targets(res: &Results) -> Vec<(String, Option<bool>)> {
         ),
         Some(c.median_ms <= 16.0),
     ));
+    // Issue #16's targets at the headline size: 4× MSAA's cost and error, `high`'s error
+    // at ≤ 3× the default frame.
+    for r in headline_settings(res, c) {
+        let ratio = r.median_ms / c.median_ms;
+        let (name, cost_max, flip_max) = match r.knob.as_str() {
+            "msaa" => ("4× MSAA", 1.5, 0.05),
+            _ => ("--quality high", 3.0, 0.03),
+        };
+        v.push((
+            format!(
+                "{what}: {name} {:.2} ms = {ratio:.2}× the default frame (target ≤ {cost_max}×)",
+                r.median_ms
+            ),
+            Some(ratio <= cost_max),
+        ));
+        v.push((
+            format!(
+                "{what}: {name} FLIP mean {} (target ≤ {flip_max})",
+                f4(r.flip_mean)
+            ),
+            r.flip_mean.map(|f| f <= flip_max),
+        ));
+    }
     v
+}
+
+/// The headline's CPU rows at other settings than the default (4× MSAA, `high`).
+fn headline_settings<'a>(res: &'a Results, c: &Row) -> impl Iterator<Item = &'a Row> {
+    let (scene, size) = (c.scene.clone(), (c.width, c.height));
+    res.rows.iter().filter(move |r| {
+        r.section == "headline"
+            && r.backend == "cpu"
+            && r.knob != "default"
+            && r.scene == scene
+            && (r.width, r.height) == size
+    })
 }
 
 /// The headline's error table: CPU and lavapipe against the headline's own reference (at
@@ -290,7 +325,14 @@ pub fn headline_errors(res: &Results) -> String {
         (Some(f), Some(fl)) => format!("{:.4}", f - fl),
         _ => "–".into(),
     };
-    for (name, r) in std::iter::once(("CPU", c)).chain(p.gpu.map(|g| ("lavapipe", g))) {
+    let named = |r: &Row| match r.knob.as_str() {
+        "msaa" => format!("CPU, {}× MSAA", r.value),
+        _ => format!("CPU, --{} {}", r.knob, r.value),
+    };
+    let rows = std::iter::once(("CPU".to_string(), c))
+        .chain(p.gpu.map(|g| ("lavapipe".to_string(), g)))
+        .chain(headline_settings(res, c).map(|r| (named(r), r)));
+    for (name, r) in rows {
         let _ = writeln!(
             s,
             "| {name} | {:.2} | {} | {} | {} | {} |",

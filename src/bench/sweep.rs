@@ -349,22 +349,31 @@ fn settings_for(config: &Config, has_ibl: bool) -> Vec<Setting> {
     }
     // The presets as `specula render --quality` maps them (no explicit flags).
     for &q in &k.quality {
-        let p = crate::shade::ibl_fis::Preset::of(q);
-        let ibl = IblSettings {
-            face_size: p.face_size.unwrap_or(d.face_size),
-            prefilter_samples: p.prefilter_samples.unwrap_or(d.prefilter_samples),
-            ..d.clone()
-        };
-        let (fis, mc) = p.ibl.map_or((0, 0), |m| m.samples());
-        let opts = RenderOptions {
-            msaa: p.msaa.unwrap_or(o.msaa),
-            ibl_fis_samples: if has_ibl { fis } else { 0 },
-            ibl_mc_samples: if has_ibl { mc } else { 0 },
-            ..o
-        };
+        let (ibl, opts) = preset(q, has_ibl);
         add("quality", q.name().into(), ibl, opts);
     }
     v
+}
+
+/// The image-light settings and render options `specula render --quality q` uses (no
+/// explicit flags), from the bench's defaults.
+fn preset(q: crate::scene::Quality, has_ibl: bool) -> (IblSettings, RenderOptions) {
+    let d = IblSettings::default();
+    let o = RenderOptions::ALL_SKIPS;
+    let p = crate::shade::ibl_fis::Preset::of(q);
+    let ibl = IblSettings {
+        face_size: p.face_size.unwrap_or(d.face_size),
+        prefilter_samples: p.prefilter_samples.unwrap_or(d.prefilter_samples),
+        ..d
+    };
+    let (fis, mc) = p.ibl.map_or((0, 0), |m| m.samples());
+    let opts = RenderOptions {
+        msaa: p.msaa.unwrap_or(o.msaa),
+        ibl_fis_samples: if has_ibl { fis } else { 0 },
+        ibl_mc_samples: if has_ibl { mc } else { 0 },
+        ..o
+    };
+    (ibl, opts)
 }
 
 /// The default-quality measurement and the sweep of every knob, on every bench scene.
@@ -691,6 +700,35 @@ pub fn run_gpu(config: &Config, out: &Path, res: &mut Results) -> Result<()> {
             prepare_ms: prep_ms,
             ..cpu
         });
+        // The accuracy settings at the headline size (issue #16 states its MSAA cost and
+        // its error targets at 1080p): 4× MSAA and the `high` preset, CPU only, against
+        // the same reference.
+        let has_ibl = crate::env::needs_preparing(&scene.environment);
+        let msaa = RenderOptions {
+            msaa: 4,
+            ..RenderOptions::ALL_SKIPS
+        };
+        let high = preset(crate::scene::Quality::High, has_ibl);
+        for (knob, value, settings) in [
+            ("msaa", "4", (IblSettings::default(), msaa)),
+            ("quality", "high", high),
+        ] {
+            pb.set_message(format!(
+                "{label} {}x{}: cpu {knob} {value}",
+                hl.width, hl.height
+            ));
+            let (ibl2, ms, _) = prepare(&scene, &settings.0)?;
+            let err = Some((&scene, reference.as_slice()));
+            let row = measure_cpu(&scene, ibl2.as_ref(), settings.1, config.runs, err)?;
+            res.rows.push(Row {
+                section: "headline".into(),
+                scene: label.clone(),
+                knob: knob.into(),
+                value: value.into(),
+                prepare_ms: ms,
+                ..row
+            });
+        }
         if gpu_ok {
             pb.set_message(format!("{label} {}x{}: lavapipe", hl.width, hl.height));
             match measure_gpu(&scene, ibl.as_ref(), config.runs, (&scene, &reference)) {
