@@ -615,6 +615,142 @@ pub fn decode_etc1s(
     Ok(out)
 }
 
+/// Bytes of UASTC blocks (16 per 4×4 block, partial edge blocks whole) of a `w`×`h` image.
+pub fn uastc_size((w, h): (u32, u32)) -> usize {
+    w.div_ceil(4) as usize * h.div_ceil(4) as usize * 16
+}
+
+/// Where the blocks start in the KTX2 file [`uastc_ktx2`] writes: the 80-byte header, one
+/// 24-byte level index entry and the 44-byte data format descriptor, to 16 bytes.
+const UASTC_AT: usize = 160;
+
+/// A minimal KTX2 file for `basisu`: one level of `len` bytes of UASTC blocks (left zero
+/// for the caller to fill at [`UASTC_AT`]), no key/value data, a data format descriptor of
+/// one UASTC sample (RGB, or RGBA when `alpha`). The crate only ever sees headers written
+/// here, never the file's own: it trusts some header fields (a garbled level length makes
+/// it allocate that much and abort, a garbled key/value length can make it index past its
+/// input; measured, docs/textures-compressed.md), which `decode_uastc`'s callers have
+/// checked by then.
+fn uastc_ktx2((w, h): (u32, u32), len: usize, alpha: bool) -> Vec<u8> {
+    let mut k = vec![0u8; UASTC_AT + len];
+    let mut put = |o: usize, v: &[u8]| k[o..o + v.len()].copy_from_slice(v);
+    put(0, b"\xabKTX 20\xbb\r\n\x1a\n");
+    // vkFormat 0, typeSize 1, width, height, depth 0, layers 0, faces 1, levels 1,
+    // supercompression 0.
+    for (i, v) in [0, 1, w, h, 0, 0, 1, 1, 0].into_iter().enumerate() {
+        put(12 + 4 * i, &v.to_le_bytes());
+    }
+    put(48, &104u32.to_le_bytes()); // DFD offset
+    put(52, &44u32.to_le_bytes()); // DFD length
+    put(80, &(UASTC_AT as u64).to_le_bytes()); // level 0: offset, length, uncompressed
+    put(88, &(len as u64).to_le_bytes());
+    put(96, &(len as u64).to_le_bytes());
+    // DFD: total size; basic block (vendor 0, type 0, version 2, 40 bytes); colour model
+    // 166 (UASTC), primaries BT.709, linear transfer; 4×4×1×1 texel block; 16 bytes per
+    // plane; one sample of 128 bits, channel 0 (RGB) or 3 (RGBA).
+    put(104, &44u32.to_le_bytes());
+    put(112, &[2, 0, 40, 0, 166, 1, 1, 0, 3, 3, 0, 0, 16]);
+    put(128, &[0, 0, 127, if alpha { 3 } else { 0 }]);
+    put(136, &0u32.to_le_bytes());
+    put(140, &u32::MAX.to_le_bytes());
+    k
+}
+
+/// Level 0 of a UASTC KTX2 file to 8-bit texels: RGBA8 when `alpha` (the data format
+/// descriptor's channel is RGBA or RRRG), else RGB8. `data` is the level's bytes as
+/// stored; `zstd` is `Some(uncompressed length)` for Zstandard supercompression (scheme 2).
+/// The blocks are decoded by the `basisu` crate (a port of basisu's own transcoder): its
+/// RGBA32 target is the UASTC block decoded as the ASTC 4×4 block it stands for, in ASTC's
+/// linear (not sRGB) decode mode, as basisu decodes it; the texture slot decides the
+/// colour space, as for every other format.
+pub fn decode_uastc(
+    data: &[u8],
+    zstd: Option<u64>,
+    (w, h): (u32, u32),
+    alpha: bool,
+) -> Result<Vec<u8>, String> {
+    let need = uastc_size((w, h));
+    let mut ktx = uastc_ktx2((w, h), need, alpha);
+    let blocks = &mut ktx[UASTC_AT..];
+    match zstd {
+        None if data.len() != need => {
+            return Err(format!(
+                "level 0 holds {} bytes, {w}x{h} in 4x4 blocks of 16 bytes needs {need}",
+                data.len()
+            ));
+        }
+        None => blocks.copy_from_slice(data),
+        Some(u) if u != need as u64 => {
+            return Err(format!(
+                "level 0's uncompressed length is {u} bytes, {w}x{h} in 4x4 blocks of 16 bytes needs {need}"
+            ));
+        }
+        Some(_) => zstd_inflate(data, blocks)?,
+    }
+    let t = basisu::Transcoder::new(&ktx)
+        .map_err(|e| format!("basisu refuses the UASTC header ({e:?})"))?;
+    let rgba = t
+        .transcode(0, basisu::TargetFormat::Rgba32, basisu::DecodeFlags::NONE)
+        .map_err(|_| bad_uastc_block(&ktx[UASTC_AT..], w))?;
+    Ok(if alpha {
+        rgba
+    } else {
+        rgba.chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect()
+    })
+}
+
+/// The error for blocks `basisu` does not decode: the first block that fails alone (a
+/// UASTC mode that does not exist, or a layout the mode does not allow).
+fn bad_uastc_block(blocks: &[u8], w: u32) -> String {
+    let bx = w.div_ceil(4) as usize;
+    let bad = blocks.chunks_exact(16).position(|b| {
+        let mut one = uastc_ktx2((4, 4), 16, true);
+        one[UASTC_AT..].copy_from_slice(b);
+        basisu::Transcoder::new(&one)
+            .and_then(|t| t.transcode(0, basisu::TargetFormat::Rgba32, basisu::DecodeFlags::NONE))
+            .is_err()
+    });
+    match bad {
+        Some(i) => format!(
+            "UASTC block {i} (x {}, y {}) is not a valid UASTC block",
+            i % bx * 4,
+            i / bx * 4
+        ),
+        None => "basisu does not decode the UASTC blocks".into(),
+    }
+}
+
+/// Inflate a Zstandard frame (KTX2 supercompression scheme 2) into exactly `out`.
+fn zstd_inflate(data: &[u8], out: &mut [u8]) -> Result<(), String> {
+    use super::gltf_image::one_line;
+    use ruzstd::io::Read;
+    let bad =
+        |e: &dyn std::fmt::Display| one_line(format!("its Zstandard data does not inflate: {e}"));
+    let mut src = data;
+    let mut dec = ruzstd::StreamingDecoder::new(&mut src).map_err(|e| bad(&e))?;
+    dec.read_exact(out).map_err(|e| {
+        // The decoder's own message when it has one, else the error kind.
+        let why = e
+            .get_ref()
+            .map_or_else(|| e.kind().to_string(), |m| m.to_string());
+        one_line(format!(
+            "its Zstandard data inflates to fewer than the {} bytes its level index says ({why})",
+            out.len()
+        ))
+    })?;
+    let mut extra = [0u8; 1];
+    match dec.read(&mut extra) {
+        Ok(0) => Ok(()),
+        Ok(_) => Err(format!(
+            "its Zstandard data inflates to more than the {} bytes its level index says",
+            out.len()
+        )),
+        Err(e) => Err(bad(&e)),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -280,7 +280,7 @@ fn from_dynamic(img: image::DynamicImage) -> gltf::image::Data {
 }
 
 /// One line of a decoder's error text.
-fn one_line(s: String) -> String {
+pub(super) fn one_line(s: String) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
@@ -318,16 +318,17 @@ pub fn decode_ktx2(bytes: &[u8]) -> Result<gltf::image::Data, Failure> {
     let r = ktx2::Reader::new(bytes)
         .map_err(|e| Failure::Broken(format!("not a valid KTX2 file ({e})")))?;
     let h = r.header();
-    let basis = "UASTC transcoding is not supported yet (docs/textures-compressed.md)";
     if h.supercompression_scheme == Some(S::BasisLZ) {
         return decode_etc1s(&r);
     }
     let Some(format) = h.format else {
-        return Err(if r.color_model() == Some(ktx2::ColorModel::UASTC) {
-            unsupported(format!("with a Basis Universal UASTC payload: {basis}"))
+        return if r.color_model() == Some(ktx2::ColorModel::UASTC) {
+            decode_uastc(&r)
         } else {
-            unsupported("with vkFormat 0 (UNDEFINED) and no Basis payload".into())
-        });
+            Err(unsupported(
+                "with vkFormat 0 (UNDEFINED) and no Basis payload".into(),
+            ))
+        };
     };
     let Some(&(_, channels, _)) = KTX2_FORMATS.iter().find(|(f, _, _)| *f == format) else {
         let names: Vec<&str> = KTX2_FORMATS.iter().map(|f| f.2).collect();
@@ -433,6 +434,57 @@ fn decode_etc1s<D: AsRef<[u8]>>(r: &ktx2::Reader<D>) -> Result<gltf::image::Data
     .map_err(broken)?;
     let pixels =
         basis::decode_etc1s(&g, level.data, (w, ht), 1 + alpha as usize).map_err(broken)?;
+    Ok(gltf::image::Data {
+        pixels,
+        format: if alpha { F::R8G8B8A8 } else { F::R8G8B8 },
+        width: w,
+        height: ht,
+    })
+}
+
+/// Basis Universal UASTC (LDR 4×4), uncompressed or Zstandard: level 0 through
+/// [`basis::decode_uastc`]. The DFD's one sample says RGB (channel 0), RGBA (3), RRR (4),
+/// RRRG (5) or RG (6); the two with a second value in alpha give RGBA8, the rest RGB8.
+fn decode_uastc<D: AsRef<[u8]>>(r: &ktx2::Reader<D>) -> Result<gltf::image::Data, Failure> {
+    use gltf::image::Format as F;
+    use ktx2::SupercompressionScheme as S;
+    let broken = |m: String| Failure::Broken(format!("KTX2 UASTC: {m}"));
+    let h = r.header();
+    let (w, ht) = check_2d(&h)?;
+    let zstd = match h.supercompression_scheme {
+        None => false,
+        Some(S::Zstandard) => true,
+        Some(s) => {
+            return Err(Failure::Unsupported(format!(
+                "KTX2 UASTC with supercompression scheme {} ({s:?}) is not supported (none or Zstandard are read)",
+                s.value()
+            )));
+        }
+    };
+    let channels: Vec<u8> = r
+        .basic_dfd()
+        .map(|d| {
+            d.sample_information
+                .iter()
+                .map(|s| s.channel_type)
+                .collect()
+        })
+        .unwrap_or_default();
+    let alpha = match channels.as_slice() {
+        [0] | [4] | [6] => false,
+        [3] | [5] => true,
+        other => {
+            return Err(Failure::Unsupported(format!(
+                "KTX2 UASTC with DFD channels {other:?}: one sample of RGB, RGBA, RRR, RRRG or RG (0, 3, 4, 5 or 6) is read"
+            )));
+        }
+    };
+    let level = r
+        .levels()
+        .next()
+        .ok_or_else(|| broken("the file has no mip level".into()))?;
+    let zstd = zstd.then_some(level.uncompressed_byte_length);
+    let pixels = basis::decode_uastc(level.data, zstd, (w, ht), alpha).map_err(broken)?;
     Ok(gltf::image::Data {
         pixels,
         format: if alpha { F::R8G8B8A8 } else { F::R8G8B8 },
