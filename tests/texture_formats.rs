@@ -307,31 +307,10 @@ fn broken_or_refused_texture_images_are_one_line_errors_naming_the_file() {
         ),
     ];
     let d = temp_dir("texture_formats_broken");
-    for (name, bytes, want) in &cases {
-        let p = d.join(format!("{name}.glb"));
-        std::fs::write(&p, bytes).unwrap();
-        let e = match scene::load(p.to_str().unwrap()) {
-            Ok(_) => panic!("{name} loaded but should not"),
-            Err(e) => e.to_string(),
-        };
-        assert!(e.contains(&*p.to_string_lossy()), "{name}: {e}");
-        assert!(e.contains(want), "{name}: {e}");
-        assert!(!e.contains('\n'), "{name}: {e}");
-    }
+    assert_load_errors(&d, &cases, "");
     // The CLI: exit 2, one error line naming the file, no panic.
     for name in ["webp_truncated", "ktx2_bc7"] {
-        let p = d.join(format!("{name}.glb"));
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_specula"))
-            .args(["render", p.to_str().unwrap(), "-o"])
-            .arg(d.join("out.png"))
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
-        let lines: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
-        assert_eq!(lines.len(), 1, "{name}: {err}");
-        assert!(lines[0].contains(&*p.to_string_lossy()), "{name}: {err}");
-        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert_cli_error(&d.join(format!("{name}.glb")), &d);
     }
     // Damage anywhere in the images never panics.
     for f in [&webp, &ktx] {
@@ -465,18 +444,7 @@ const ETC1S_CODEC: f32 = 0.08;
 
 #[test]
 fn etc1s_model_renders_like_the_png_original() {
-    let want = render(load(&data("bricks_png.glb")));
-    let got = render(load(&data("bricks_etc1s.glb")));
-    let m = specula::compare(&want, &got).unwrap();
-    println!(
-        "ETC1S cube vs PNG cube: FLIP mean {:.4}, RMSE {:.2e}",
-        m.flip_mean, m.rmse
-    );
-    let r = specula::compare(&render(load(&data("bricks_etc1s_basisu.glb"))), &got).unwrap();
-    // Same texels as basisu's decoding: the same picture.
-    assert_eq!(r.rmse, 0.0, "FLIP {}", r.flip_mean);
-    // The codec's loss against the deterministic PNG render (noise 0): see ETC1S_FLIP.
-    assert!(m.flip_mean < ETC1S_FLIP, "FLIP mean {}", m.flip_mean);
+    assert_renders_like("bricks_etc1s.glb", "bricks_etc1s_basisu.glb", ETC1S_FLIP);
 }
 
 /// FLIP bound of the ETC1S cube against the PNG cube (128x96, deterministic: noise 0):
@@ -556,31 +524,8 @@ fn broken_etc1s_payloads_are_one_line_errors_naming_the_file() {
         ),
     ];
     let d = temp_dir("texture_formats_etc1s_broken");
-    for (name, bytes, want) in &cases {
-        let p = d.join(format!("{name}.glb"));
-        std::fs::write(&p, bytes).unwrap();
-        let e = match scene::load(p.to_str().unwrap()) {
-            Ok(_) => panic!("{name} loaded but should not"),
-            Err(e) => e.to_string(),
-        };
-        assert!(e.contains(&*p.to_string_lossy()), "{name}: {e}");
-        assert!(e.contains(&format!("image 0: {want}")), "{name}: {e}");
-        assert!(!e.contains('\n'), "{name}: {e}");
-    }
-    let p = d.join("etc1s_huffman_table.glb");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_specula"))
-        .args(["render", p.to_str().unwrap(), "-o"])
-        .arg(d.join("out.png"))
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    let lines: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
-    assert_eq!(lines.len(), 1, "{err}");
-    assert!(
-        lines[0].contains(&*p.to_string_lossy()) && !err.contains("panicked"),
-        "{err}"
-    );
+    assert_load_errors(&d, &cases, "image 0: ");
+    assert_cli_error(&d.join("etc1s_huffman_table.glb"), &d);
     // Damage anywhere in the global data and the slice never panics.
     for step in [3usize, 7, 17, 101] {
         for start in [0usize, 40, 200] {
@@ -660,18 +605,7 @@ const UASTC_CODEC: f32 = 0.02;
 
 #[test]
 fn uastc_model_renders_like_the_png_original() {
-    let want = render(load(&data("bricks_png.glb")));
-    let got = render(load(&data("bricks_uastc.glb")));
-    let m = specula::compare(&want, &got).unwrap();
-    println!(
-        "UASTC cube vs PNG cube: FLIP mean {:.4}, RMSE {:.2e}",
-        m.flip_mean, m.rmse
-    );
-    let r = specula::compare(&render(load(&data("bricks_uastc_basisu.glb"))), &got).unwrap();
-    // Same texels as basisu's decoding: the same picture.
-    assert_eq!(r.rmse, 0.0, "FLIP {}", r.flip_mean);
-    // The codec's loss against the deterministic PNG render (noise 0): see UASTC_FLIP.
-    assert!(m.flip_mean < UASTC_FLIP, "FLIP mean {}", m.flip_mean);
+    assert_renders_like("bricks_uastc.glb", "bricks_uastc_basisu.glb", UASTC_FLIP);
 }
 
 /// FLIP bound of the UASTC cube against the PNG cube (128x96, deterministic: noise 0):
@@ -791,32 +725,8 @@ fn broken_uastc_payloads_are_one_line_errors_naming_the_file() {
         ),
     ];
     let d = temp_dir("texture_formats_uastc_broken");
-    for (name, bytes, want) in &cases {
-        let p = d.join(format!("{name}.glb"));
-        std::fs::write(&p, bytes).unwrap();
-        let e = match scene::load(p.to_str().unwrap()) {
-            Ok(_) => panic!("{name} loaded but should not"),
-            Err(e) => e.to_string(),
-        };
-        println!("{name}: {e}");
-        assert!(e.contains(&*p.to_string_lossy()), "{name}: {e}");
-        assert!(e.contains(&format!("image 0: {want}")), "{name}: {e}");
-        assert!(!e.contains('\n'), "{name}: {e}");
-    }
-    let p = d.join("uastc_raw_bad_block.glb");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_specula"))
-        .args(["render", p.to_str().unwrap(), "-o"])
-        .arg(d.join("out.png"))
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    let lines: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
-    assert_eq!(lines.len(), 1, "{err}");
-    assert!(
-        lines[0].contains(&*p.to_string_lossy()) && !err.contains("panicked"),
-        "{err}"
-    );
+    assert_load_errors(&d, &cases, "image 0: ");
+    assert_cli_error(&d.join("uastc_raw_bad_block.glb"), &d);
     // Damage anywhere, header and payload, Zstandard or not, never panics; some of it
     // decodes (a changed block that is still a valid one), the rest is one line.
     let (mut loaded, mut failed) = (0, 0);
@@ -844,4 +754,53 @@ fn broken_uastc_payloads_are_one_line_errors_naming_the_file() {
     }
     println!("damaged UASTC files: {loaded} loaded, {failed} one-line errors");
     assert!(failed > 0);
+}
+
+/// Each case `(name, GLB bytes, wanted text)` written to `d` and loaded: an error of one
+/// line naming the file and containing `prefix` + the wanted text.
+fn assert_load_errors(d: &Path, cases: &[(&str, Vec<u8>, &str)], prefix: &str) {
+    for (name, bytes, want) in cases {
+        let p = d.join(format!("{name}.glb"));
+        std::fs::write(&p, bytes).unwrap();
+        let e = match scene::load(p.to_str().unwrap()) {
+            Ok(_) => panic!("{name} loaded but should not"),
+            Err(e) => e.to_string(),
+        };
+        println!("{name}: {e}");
+        assert!(e.contains(&*p.to_string_lossy()), "{name}: {e}");
+        assert!(e.contains(&format!("{prefix}{want}")), "{name}: {e}");
+        assert!(!e.contains('\n'), "{name}: {e}");
+    }
+}
+
+/// `specula render p`: exit 2, one error line naming the file, no panic.
+fn assert_cli_error(p: &Path, d: &Path) {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_specula"))
+        .args(["render", p.to_str().unwrap(), "-o"])
+        .arg(d.join("out.png"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{}: {err}", p.display());
+    let lines: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
+    assert_eq!(lines.len(), 1, "{}: {err}", p.display());
+    assert!(lines[0].contains(&*p.to_string_lossy()), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+/// The 128x96 render of `model` against the PNG original's (deterministic: noise 0) and
+/// against `reference`'s (basisu's decoding of the same files): the latter must be the
+/// same picture, the former within `flip` (the codec's loss).
+fn assert_renders_like(model: &str, reference: &str, flip: f64) {
+    let want = render(load(&data("bricks_png.glb")));
+    let got = render(load(&data(model)));
+    let m = specula::compare(&want, &got).unwrap();
+    println!(
+        "{model} cube vs PNG cube: FLIP mean {:.4}, RMSE {:.2e}",
+        m.flip_mean, m.rmse
+    );
+    let r = specula::compare(&render(load(&data(reference))), &got).unwrap();
+    // Same texels as basisu's decoding: the same picture.
+    assert_eq!(r.rmse, 0.0, "{model}: FLIP {}", r.flip_mean);
+    assert!(m.flip_mean < flip, "{model}: FLIP mean {}", m.flip_mean);
 }

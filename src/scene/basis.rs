@@ -1,5 +1,6 @@
-//! Basis Universal ETC1S transcoding: the BasisLZ payload of a KTX2 file
-//! (`supercompressionScheme` 1) to 8-bit texels.
+//! Basis Universal transcoding to 8-bit texels: ETC1S (the BasisLZ payload of a KTX2 file,
+//! `supercompressionScheme` 1) by our own transcoder, and UASTC LDR 4×4 (uncompressed or
+//! Zstandard) through the `basisu` crate ([`decode_uastc`], at the end of the file).
 //!
 //! Takes: the KTX2 supercompression global data (endpoint and selector codebooks, the
 //! slice Huffman tables, one image descriptor per image), level 0's bytes, the image size
@@ -17,9 +18,10 @@
 //! (expanded to 8 bits by repeating its top 3 bits), one of the 8 intensity modifier
 //! tables and 16 two-bit selectors.
 //!
-//! Why our own: the one crates.io binding (`basis-universal` 0.3.1) has no KTX2 transcoder
-//! (see docs/textures-compressed.md). Checked against basisu 1.16.3's own decoding of the
-//! same files, texel for texel (tests/texture_formats.rs).
+//! Why our own ETC1S: when it was written the one crates.io binding (`basis-universal`
+//! 0.3.1) had no KTX2 transcoder; the `basisu` crate added later for UASTC decodes ETC1S
+//! to the same texels but slower (docs/textures-compressed.md). Both checked against
+//! basisu 1.16.3's own decoding of the same files, texel for texel (tests/texture_formats.rs).
 //!
 //! Speed: about 20 ms per 2048² texture on one core (docs/textures-compressed.md: Huffman
 //! decoding through one lookup table per code, a 4-colour palette per block).
