@@ -1051,3 +1051,79 @@ fn gpu_matches_cpu_extension_textures() {
 /// lavapipe: 0.00824 (sheen colour, the smallest) to 0.02691 (specular colour); bound =
 /// half the smallest.
 const MIN_EXT_TEXTURE_EFFECT: f64 = 0.004;
+
+// ---- alpha blending and transmission (the blend pass, pbr_blend.wgsl)
+
+/// Mean FLIP between the CPU frame of `cpu` and the GPU frame of `gpu` (two versions of
+/// one scene; the image light prepared for `cpu`'s environment).
+fn cpu_vs_gpu(cpu: &Scene, gpu_scene: &Scene) -> compare::Metrics {
+    let ibl = prepare(cpu);
+    let light = ibl.as_ref().map(|i| i as &dyn ImageLight);
+    let (frame, _) = render::render(cpu, W, H, light, RenderOptions::default());
+    let g = gpu_frame(gpu_scene, ibl.as_ref());
+    compare::compare(&frame.linear(), &g.radiance, W, H)
+        .expect("compare frames")
+        .0
+}
+
+/// `s` with every material drawn opaque (no blending, no transmission).
+fn all_opaque(s: &Scene) -> Scene {
+    let mut o = s.clone();
+    for m in &mut o.materials {
+        m.blend = false;
+        m.transmission = 0.0;
+    }
+    assert!(!o.has_blend());
+    o
+}
+
+/// tests/blend.rs's two blended squares over an opaque wall, plus a closed blended ball
+/// (double-sided, so its back shows through its front) in front of them: the triangle
+/// order matters where the ball's faces overlap each other and the squares.
+fn blended_ball(w: u32, h: u32) -> Scene {
+    use specula::internals::scene::Material;
+    let mut s = crate::blend::layered(w, h, false);
+    s.materials.push(Material {
+        name: "ball".into(),
+        base_color: Vec3::new(0.3, 0.9, 0.4),
+        alpha: 0.35,
+        blend: true,
+        double_sided: true,
+        roughness: 0.3,
+        ..Default::default()
+    });
+    let mut ball = specula::internals::scene::primitives::uv_sphere(0.45, 32, 16);
+    ball.transform = glam::Mat4::from_translation(Vec3::new(0.1, -0.25, 0.9));
+    ball.material = 3;
+    s.meshes.push(ball);
+    s
+}
+
+#[test]
+fn gpu_matches_cpu_blended_layers() {
+    for (name, s, bound, opaque_min) in [
+        ("blend-layers", crate::blend::layered(W, H, false), 0.0, 0.0),
+        ("blend-ball", blended_ball(W, H), 0.0, 0.0),
+    ] {
+        let m = assert_cpu_matches_gpu(name, &s, bound);
+        let o = cpu_vs_gpu(&s, &all_opaque(&s));
+        eprintln!(
+            "  '{name}': the GPU drawing every material opaque vs the CPU blending: mean FLIP {:.5}",
+            o.flip_mean
+        );
+        assert!(o.flip_mean > opaque_min, "'{name}': {}", m.flip_mean);
+    }
+}
+
+#[test]
+fn gpu_matches_cpu_transmission() {
+    let mut s = crate::transmission::glass_layers(W, H);
+    s.environment = specula::internals::scene::default_environment();
+    let m = assert_cpu_matches_gpu("transmission", &s, 0.0);
+    let o = cpu_vs_gpu(&s, &all_opaque(&s));
+    eprintln!(
+        "  'transmission': the GPU drawing every material opaque vs the CPU: mean FLIP {:.5}",
+        o.flip_mean
+    );
+    assert!(o.flip_mean > 0.0, "{}", m.flip_mean);
+}

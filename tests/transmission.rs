@@ -212,7 +212,7 @@ fn an_emitter_seen_through_thin_glass_is_multiplied_by_its_tint() {
     assert!(worst < 1e-5, "path tracer differs by {worst}");
 }
 
-fn glass_layers(w: u32, h: u32) -> Scene {
+pub fn glass_layers(w: u32, h: u32) -> Scene {
     let mut s = layered(w, h, false);
     // Red (z = 0): opaque-mode glass, t = 0.9. Blue (z = 0.5): alpha 0.6 over glass with
     // t = 0.5 and a volume.

@@ -10,7 +10,7 @@
 //! Rgba16Float clamped at 65504) and every `create_*_with_data` lives in one place, shared by
 //! the renderer and the compute kernels, so both see the very same uploads.
 
-use super::pack::{self, Draw, INDEXED_SHADER, SHADER, TEXTURED_VERTEX_WORDS};
+use super::pack::{self, BLEND_SHADER, Draw, INDEXED_SHADER, SHADER, TEXTURED_VERTEX_WORDS};
 use crate::env::ibl::Ibl;
 use crate::error::{Error, Result};
 use crate::scene::Scene;
@@ -35,6 +35,11 @@ pub(super) struct Gpu {
     /// The render targets (Rgba32Float radiance, R32Uint ids, Depth32Float) can be 4×
     /// multisampled (`TEXTURE_ADAPTER_SPECIFIC_FORMAT_FEATURES`; lavapipe offers it).
     pub msaa4: bool,
+    /// The blend pass can run: two-source blending (`DUAL_SOURCE_BLENDING`) into the
+    /// Rgba32Float radiance target (`FLOAT32_BLENDABLE`); lavapipe has both.
+    pub blend: bool,
+    /// Sampled textures per shader stage the device allows (the adapter's limit).
+    pub max_sampled_textures: u32,
 }
 
 pub(super) fn gpu_error(what: &str, e: impl std::fmt::Display) -> Error {
@@ -86,6 +91,12 @@ impl Gpu {
         if msaa4 {
             required_features |= specific;
         }
+        let blend_features =
+            wgpu::Features::DUAL_SOURCE_BLENDING | wgpu::Features::FLOAT32_BLENDABLE;
+        let blend = adapter.features().contains(blend_features);
+        if blend {
+            required_features |= blend_features;
+        }
         let limits = adapter.limits();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("specula"),
@@ -102,6 +113,8 @@ impl Gpu {
             primitive_index,
             max_texture: limits.max_texture_dimension_2d,
             msaa4,
+            blend,
+            max_sampled_textures: limits.max_sampled_textures_per_shader_stage,
         })
     }
 
@@ -123,6 +136,15 @@ impl Gpu {
                 } else {
                     SHADER.into()
                 }),
+            })
+    }
+
+    /// The shader module of the blend pass ([`BLEND_SHADER`]; only where [`Self::blend`]).
+    pub fn blend_shader(&self) -> wgpu::ShaderModule {
+        self.device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("pbr_blend.wgsl"),
+                source: wgpu::ShaderSource::Wgsl(BLEND_SHADER.into()),
             })
     }
 
@@ -359,6 +381,10 @@ pub(super) struct SceneBuffers {
     /// The index buffer of indexed draws (shared vertices), or `None` (de-indexed vertices).
     pub indices: Option<wgpu::Buffer>,
     pub draws: Vec<Draw>,
+    /// The blended triangles, back to front ([`pack::blend_draws`]): their index buffer
+    /// (into `vertices`) and draws; `None` and empty when the scene blends nothing.
+    pub blend_indices: Option<wgpu::Buffer>,
+    pub blend_draws: Vec<Draw>,
     /// The vertices carry uvs, tangents and colours (the scene is textured).
     pub textured: bool,
     /// The CPU's shadow maps (group 0, bindings 10–12).
@@ -412,6 +438,14 @@ impl Gpu {
             bytemuck::cast_slice(&vwords)
         };
         let vertices = self.buffer("vertices", vbytes, wgpu::BufferUsages::VERTEX);
+        let (bwords, blend_draws) = pack::blend_draws(scene, indexed, textured);
+        let blend_indices = (!bwords.is_empty()).then(|| {
+            self.buffer(
+                "blend indices",
+                bytemuck::cast_slice(&bwords),
+                wgpu::BufferUsages::INDEX,
+            )
+        });
         let w = super::shadow::scene_shadow_words(scene, width, height);
         let shadows = super::shadow::ShadowBuffers {
             lights: self.buffer("shadow lights", bytemuck::cast_slice(&w.lights), storage),
@@ -427,6 +461,8 @@ impl Gpu {
             vertices,
             indices,
             draws: pack::draws(scene, &ranges, textured),
+            blend_indices,
+            blend_draws,
             textured,
             shadows,
         }

@@ -233,6 +233,20 @@ impl GpuRenderer {
                 gpu.adapter
             )));
         }
+        if scene.has_blend() {
+            // As the CPU (render::check_blend): blended layers are composited per pixel.
+            if samples > 1 {
+                return Err(Error::invalid(format!(
+                    "--msaa {samples}: alpha-blended or transmissive materials are drawn without MSAA only (use --msaa 1)"
+                )));
+            }
+            if !gpu.blend {
+                return Err(Error::invalid(format!(
+                    "the adapter {} has no dual-source blending into Rgba32Float, which alpha-blended and transmissive materials need (use --backend cpu)",
+                    gpu.adapter
+                )));
+            }
+        }
         let light = gpu.image_light(ibl)?;
         let buffers = gpu.scene_buffers(scene, ibl, (width, height), indexed);
         // All material textures, every level from the pool.
@@ -246,12 +260,17 @@ impl GpuRenderer {
             (None, Vec::new())
         };
         let two_sided = buffers.draws.iter().any(|d| d.double_sided);
+        let bd = &buffers.blend_draws;
+        let blend = (!bd.is_empty()).then(|| {
+            let culled = bd.iter().any(|d| !d.double_sided);
+            (culled, bd.iter().any(|d| d.double_sided))
+        });
         let indexed = buffers.indices.is_some();
         let pipelines = Pipelines::new(
             &gpu,
             &frame_layout,
             material_layout.as_ref(),
-            two_sided,
+            (two_sided, blend),
             indexed,
             samples,
         );
@@ -270,6 +289,8 @@ impl GpuRenderer {
                 vertices: buffers.vertices,
                 indices: buffers.indices,
                 draws: buffers.draws,
+                blend_indices: buffers.blend_indices,
+                blend_draws: buffers.blend_draws,
             },
             textures,
             targets,

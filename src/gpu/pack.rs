@@ -38,6 +38,14 @@ pub const INDEXED_SHADER: &str = concat!(
     include_str!("pbr_indexed.wgsl")
 );
 
+/// [`SHADER`] with the blend pass's fragment entry points (`pbr_blend.wgsl`), which write
+/// two blend sources: compiled only on adapters with `DUAL_SOURCE_BLENDING`.
+pub const BLEND_SHADER: &str = concat!(
+    "enable dual_source_blending;\n",
+    include_str!("pbr.wgsl"),
+    include_str!("pbr_blend.wgsl")
+);
+
 /// One WGSL `vec4<f32>` or `vec4<u32>` of a uniform or storage struct, as four words.
 pub(super) type Row = [u32; 4];
 
@@ -210,14 +218,19 @@ pub(super) fn mesh_mvps(scene: &Scene, width: u32, height: u32) -> Vec<[f32; 16]
 /// [`TEXTURE_SLOTS`] of [`crate::scene::slot`], in its order. pbr.wgsl's group 1 binds
 /// texture `k` at binding `k` and its sampler at `k + TEXTURE_SLOTS`, and `Material` holds
 /// two uv-transform rows per slot. With group 0's four textures and two samplers that is
-/// 15 sampled textures and 13 samplers per fragment stage, within WebGPU's default 16 / 16;
-/// transmission and thickness (drawn opaque here anyway) would make 17.
-pub(super) const TEXTURE_SLOTS: usize = crate::scene::slot::SPECULAR_COLOR + 1;
+/// 18 sampled textures and 16 samplers per fragment stage: past WebGPU's default 16
+/// sampled textures, so the device is opened with the adapter's own limits (lavapipe's
+/// are far higher) and an adapter below 18 is refused in one line.
+pub(super) const TEXTURE_SLOTS: usize = crate::scene::slot::COUNT;
+/// Sampled textures per fragment stage of the textured pipelines (group 0's four and the
+/// material's).
+pub(super) const SAMPLED_TEXTURES: u32 = 4 + TEXTURE_SLOTS as u32;
 /// Rows (4 words) per material in pbr.wgsl's `Material`: six named rows, two per slot, then
 /// the specular row (KHR_materials_ior / _specular), the clear-coat row, the sheen row, four
-/// rows of the sheen's albedo table, and two rows the extension textures need (the
-/// specular colour and unclamped F0; the coat's normal scale and roughness factor).
-pub(super) const MATERIAL_ROWS: usize = 15 + 2 * TEXTURE_SLOTS;
+/// rows of the sheen's albedo table, two rows the extension textures need (the
+/// specular colour and unclamped F0; the coat's normal scale and roughness factor), and
+/// four of KHR_materials_transmission / _volume (see [`material_rows`]).
+pub(super) const MATERIAL_ROWS: usize = 19 + 2 * TEXTURE_SLOTS;
 
 /// `Material.flags.w`: bit `k` set when texture slot `k` (an extension slot,
 /// [`crate::scene::slot::CLEARCOAT`] …) is bound to a texture of the material's, so that a
@@ -236,8 +249,10 @@ pub(super) fn material_rows(scene: &Scene) -> Vec<Row> {
     let mut rows = Vec::new();
     for m in &scene.materials {
         let p = BrdfParams::from_material(m);
+        // KHR_materials_transmission: the Lambert lobe keeps 1 − t (shade's MaterialTable).
+        let tw = crate::brdf::transmission::weight(m);
         rows.push(f(v4(p.f0, p.f90)));
-        rows.push(f(v4(p.diffuse, p.roughness)));
+        rows.push(f(v4(p.diffuse * (1.0 - tw), p.roughness)));
         rows.push(f(v4(m.emissive, p.alpha)));
         rows.push(f(v4(m.base_color, m.metallic)));
         rows.push(f([
@@ -297,6 +312,21 @@ pub(super) fn material_rows(scene: &Scene) -> Vec<Row> {
             m.clearcoat_normal_scale,
             m.clearcoat_roughness,
             0.0,
+            0.0,
+        ]));
+        // Transmission (brdf::transmission): t · A and t; the transmitted share's Fresnel
+        // F0_d, f90_d; the volume (attenuation colour, distance) and thickness, then
+        // whether the material covers fully (transmissive but not alpha-blended: alpha 1,
+        // as render.rs's `transmit_opaque`) and the sheen roughness factor.
+        rows.push(f(v4(crate::brdf::transmission::tint(m), tw)));
+        let (tf0, tf90) = crate::brdf::transmission::dielectric_fresnel(m);
+        rows.push(f(v4(tf0, tf90)));
+        rows.push(f(v4(m.attenuation_color, m.attenuation_distance)));
+        let covers = tw > 0.0 && !m.blend;
+        rows.push(f([
+            m.thickness,
+            covers as u32 as f32,
+            m.sheen_roughness,
             0.0,
         ]));
     }
@@ -468,32 +498,101 @@ pub(super) struct Draw {
 
 /// Draw calls for `ranges` in mesh order (so draw order stays triangle-id order, which the
 /// depth test's tie rule needs): consecutive meshes that share a pipeline and (when
-/// `textured`) a material are merged into one call.
+/// `textured`) a material are merged into one call. Meshes of alpha-blended or transmissive
+/// materials ([`crate::scene::Material::is_blended`]) are left out: [`blend_draws`] draws
+/// them after the opaque pass, as the rasterizer leaves them out of its depth buffer.
 pub(super) fn draws(scene: &Scene, ranges: &[(u32, u32)], textured: bool) -> Vec<Draw> {
     let mut out: Vec<Draw> = Vec::new();
     for (mesh, &(first, count)) in scene.meshes.iter().zip(ranges) {
-        if count == 0 {
+        let m = mesh.material as usize;
+        let blended = scene.materials.get(m).is_some_and(|m| m.is_blended());
+        if count == 0 || blended {
             continue;
         }
-        let m = mesh.material as usize;
-        let d = Draw {
-            first,
-            count,
-            material: if textured { m } else { 0 },
-            double_sided: scene.materials.get(m).is_some_and(|m| m.double_sided),
-        };
-        match out.last_mut() {
-            Some(last)
-                if last.material == d.material
-                    && last.double_sided == d.double_sided
-                    && last.first + last.count == first =>
-            {
-                last.count += count
-            }
-            _ => out.push(d),
-        }
+        push_draw(&mut out, draw_of(scene, m, first, count, textured));
     }
     out
+}
+
+/// A draw of `count` vertices (or indices) from `first` with material `m`'s pipeline and
+/// (when `textured`) bind group.
+fn draw_of(scene: &Scene, m: usize, first: u32, count: u32, textured: bool) -> Draw {
+    Draw {
+        first,
+        count,
+        material: if textured { m } else { 0 },
+        double_sided: scene.materials.get(m).is_some_and(|m| m.double_sided),
+    }
+}
+
+/// Append `d`, merged into the last draw when it continues it with the same pipeline and
+/// material.
+fn push_draw(out: &mut Vec<Draw>, d: Draw) {
+    match out.last_mut() {
+        Some(last)
+            if last.material == d.material
+                && last.double_sided == d.double_sided
+                && last.first + last.count == d.first =>
+        {
+            last.count += d.count
+        }
+        _ => out.push(d),
+    }
+}
+
+/// The blended triangles' draws: every triangle of a mesh whose material is
+/// [`crate::scene::Material::is_blended`], sorted back to front by its view-space depth
+/// ([`blend_key`]; ties: the lower triangle id first, as the rasterizer's per-pixel sort
+/// puts it behind), as an index list into the vertex buffer (`indexed`: the shared
+/// vertices of [`indexed_words`]; else the de-indexed ones of [`vertex_words`]), and the
+/// draw calls over it — runs of consecutive triangles sharing a pipeline and (when
+/// `textured`) a material. The camera does not move between frames, so the order is
+/// computed once, at upload.
+pub(super) fn blend_draws(scene: &Scene, indexed: bool, textured: bool) -> (Vec<u32>, Vec<Draw>) {
+    let view = scene.camera.view();
+    // (depth, triangle id, material, the three vertex indices)
+    let mut tris: Vec<(f32, u32, usize, [u32; 3])> = Vec::new();
+    let (mut base, mut id) = (0u32, 0u32);
+    for mesh in &scene.meshes {
+        let m = mesh.material as usize;
+        let blended = scene.materials.get(m).is_some_and(|m| m.is_blended());
+        if blended {
+            let mv = view * mesh.transform;
+            for (t, idx) in mesh.indices.iter().enumerate() {
+                let p = idx.map(|v| mv.transform_point3(mesh.positions[v as usize]));
+                let v = if indexed {
+                    idx.map(|v| base + v)
+                } else {
+                    std::array::from_fn(|c| base + 3 * t as u32 + c as u32)
+                };
+                tris.push((blend_key(p), id + t as u32, m, v));
+            }
+        }
+        id += mesh.indices.len() as u32;
+        base += if indexed {
+            mesh.positions.len() as u32
+        } else {
+            3 * mesh.indices.len() as u32
+        };
+    }
+    // Farthest first; equal depths in triangle-id order.
+    tris.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    let mut indices = Vec::with_capacity(3 * tris.len());
+    let mut out = Vec::new();
+    for (_, _, m, v) in tris {
+        push_draw(
+            &mut out,
+            draw_of(scene, m, indices.len() as u32, 3, textured),
+        );
+        indices.extend(v);
+    }
+    (indices, out)
+}
+
+/// The sort key of a blended triangle from its view-space corners (camera looking along
+/// −z): the distance along the view axis of its centroid.
+fn blend_key(p: [Vec3; 3]) -> f32 {
+    -(p[0].z + p[1].z + p[2].z) / 3.0
 }
 
 // ---- the layouts against pbr.wgsl, checked at compile time

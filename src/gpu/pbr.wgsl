@@ -75,17 +75,20 @@ struct FrameU {
 // binds texture k at binding k and its sampler at TEXTURE_SLOTS + k (gpu::pack::TEXTURE_SLOTS).
 // Texture slots (gpu::pack::TEXTURE_SLOTS): the five core ones, then the extensions' in
 // scene::slot order (clearcoat, clearcoat roughness, clearcoat normal, sheen colour,
-// specular, specular colour).
-const TEXTURE_SLOTS: u32 = 11u;
+// specular, specular colour, transmission, thickness, sheen roughness).
+const TEXTURE_SLOTS: u32 = 14u;
 const SLOT_CLEARCOAT: u32 = 5u;
 const SLOT_CLEARCOAT_ROUGHNESS: u32 = 6u;
 const SLOT_CLEARCOAT_NORMAL: u32 = 7u;
 const SLOT_SHEEN_COLOR: u32 = 8u;
 const SLOT_SPECULAR: u32 = 9u;
 const SLOT_SPECULAR_COLOR: u32 = 10u;
+const SLOT_TRANSMISSION: u32 = 11u;
+const SLOT_THICKNESS: u32 = 12u;
+const SLOT_SHEEN_ROUGHNESS: u32 = 13u;
 // vec4 rows of Material: six named rows, then two per texture slot (gpu::pack::MATERIAL_ROWS).
-const MATERIAL_ROWS: u32 = 37u;
-const_assert MATERIAL_ROWS == 15u + 2u * TEXTURE_SLOTS;
+const MATERIAL_ROWS: u32 = 47u;
+const_assert MATERIAL_ROWS == 19u + 2u * TEXTURE_SLOTS;
 // n·v nodes of the sheen albedo table (brdf::sheen::SHEEN_NODES), four per row.
 const SHEEN_NODES: u32 = 16u;
 
@@ -122,6 +125,15 @@ struct Material {
     specular_ext: vec4<f32>,
     // x the coat normal map's scale, y the coat's roughness factor (unclamped)
     coat_ext: vec4<f32>,
+    // KHR_materials_transmission / _volume (brdf::transmission): xyz t · A, w t
+    transmission: vec4<f32>,
+    // the transmitted share's Fresnel: xyz F0_d, w f90_d (transmission::dielectric_fresnel)
+    transmission_fresnel: vec4<f32>,
+    // xyz the attenuation colour, w the attenuation distance (+Inf: none)
+    volume: vec4<f32>,
+    // x the thickness factor, y 1 when the material covers fully (transmissive and not
+    // alpha-blended: alpha 1), z the sheen roughness factor
+    blend: vec4<f32>,
 }
 
 // A slot's uv after its transform (KHR_texture_transform; identity when absent): `a` holds
@@ -197,6 +209,12 @@ struct Light {
 @group(1) @binding(TEXTURE_SLOTS + 8u) var sheen_color_smp: sampler;
 @group(1) @binding(TEXTURE_SLOTS + 9u) var specular_smp: sampler;
 @group(1) @binding(TEXTURE_SLOTS + 10u) var specular_color_smp: sampler;
+@group(1) @binding(11) var transmission_tex: texture_2d<f32>;
+@group(1) @binding(12) var thickness_tex: texture_2d<f32>;
+@group(1) @binding(13) var sheen_roughness_tex: texture_2d<f32>;
+@group(1) @binding(TEXTURE_SLOTS + 11u) var transmission_smp: sampler;
+@group(1) @binding(TEXTURE_SLOTS + 12u) var thickness_smp: sampler;
+@group(1) @binding(TEXTURE_SLOTS + 13u) var sheen_roughness_smp: sampler;
 
 // ---------------------------------------------------------------------------------------
 // helpers
@@ -748,12 +766,17 @@ fn coated(c: vec3<f32>, m: Material, n_coat: vec3<f32>, ray: vec3<f32>, p: vec3<
         return c;
     }
     let v = normalize_or_zero(-ray);
-    let x = clamp(1.0 - shading_nv(dot(n_coat, v)), 0.0, 1.0);
-    let x2 = x * x;
-    let w = m.coat.x * fma(0.96, x2 * x2 * x, 0.04);
+    let w = coat_weight(m, n_coat, v);
     let layer = Brdf(vec3<f32>(1.0), 1.0, vec3<f32>(0.0), m.coat.y, m.coat.z);
     let cl = shade_point(layer, n_coat, ray, p, vec3<f32>(0.0), ao, pix);
     return finite_or_zero(c * (1.0 - w) + cl * w);
+}
+
+// The coat's weight w = clearcoat · Fc(n_c·v) (brdf::coat_fresnel8).
+fn coat_weight(m: Material, n_coat: vec3<f32>, v: vec3<f32>) -> f32 {
+    let x = clamp(1.0 - shading_nv(dot(n_coat, v)), 0.0, 1.0);
+    let x2 = x * x;
+    return m.coat.x * fma(0.96, x2 * x2 * x, 0.04);
 }
 
 // KHR_materials_sheen (brdf::sheen): the Charlie lobe with the Ashikhmin/Neubelt visibility
@@ -815,6 +838,68 @@ fn sheened(c: vec3<f32>, m: Material, n: vec3<f32>, ray: vec3<f32>, p: vec3<f32>
     return finite_or_zero(c * below + cs);
 }
 
+// What a sheen lets through to the layers below it: 1 − max(colour)·min(E(n·v), 1)
+// (brdf::sheen::sheen_below_scale), 1 without a sheen.
+fn sheen_below(m: Material, n: vec3<f32>, v: vec3<f32>) -> f32 {
+    let top = max(m.sheen.x, max(m.sheen.y, m.sheen.z));
+    if top <= 0.0 {
+        return 1.0;
+    }
+    return 1.0 - top * min(sheen_albedo(m, shading_nv(dot(n, v))), 1.0);
+}
+
+// ---------------------------------------------------------------------------------------
+// transmission (brdf::transmission; shade's shade8_transmit)
+
+// transmission::attenuation: colour^(thickness / distance) per channel; 1 for a thin wall
+// (thickness ≤ 0 or NaN) or a distance that is not finite and positive.
+fn volume_attenuation(c: vec3<f32>, d: f32, thickness: f32) -> vec3<f32> {
+    let finite = (bitcast<u32>(d) & 0x7fffffffu) < 0x7f800000u;
+    if is_nan(thickness) || thickness <= 0.0 || !finite || d <= 0.0 {
+        return vec3<f32>(1.0);
+    }
+    return pow(clamp(c, vec3<f32>(0.0), vec3<f32>(1.0)), vec3<f32>(thickness / d));
+}
+
+// transmission::transmitted8: T = tint · base · (1 − F_d(n·v)) · (1 − metallic), ≥ 0.
+fn transmitted(tint: vec3<f32>, base: vec3<f32>, metallic_in: f32, f0: vec3<f32>, f90: f32,
+        nv: f32) -> vec3<f32> {
+    let m = clamp(metallic_in, 0.0, 1.0);
+    let w = schlick_w(nv);
+    let f = vec3<f32>(1.0) - fma(vec3<f32>(f90) - f0, vec3<f32>(w), f0);
+    return max(tint * base * f * (1.0 - m), vec3<f32>(0.0));
+}
+
+// T below the layers: what the sheen and the clear coat let through scale it (as they
+// scale everything below them); `mx` holds the layers' textured factors.
+fn transmitted_layered(t: vec3<f32>, mx: Material, n: vec3<f32>, n_coat: vec3<f32>,
+        ray: vec3<f32>) -> vec3<f32> {
+    let v = normalize_or_zero(-ray);
+    var tt = t * sheen_below(mx, n, v);
+    if mx.coat.x > 0.0 {
+        tt = tt * (1.0 - coat_weight(mx, n_coat, v));
+    }
+    return finite_or_zero(tt);
+}
+
+// A surface point as the blend pass composites it: its radiance S, the colour T that
+// multiplies what is behind it (zero when it does not transmit) and its alpha in (0, 1]
+// (≤ 0 or NaN: not drawn).
+struct Shaded {
+    radiance: vec3<f32>,
+    transmit: vec3<f32>,
+    alpha: f32,
+}
+
+// The alpha of a blended fragment: the material's factor × the base colour map's alpha
+// (render.rs's alpha8), 1 for a transmissive material that is not alpha-blended.
+fn blend_alpha(m: Material, texel_alpha: f32) -> f32 {
+    if m.blend.y != 0.0 {
+        return 1.0;
+    }
+    return min(bitcast<f32>(m.flags.z) * texel_alpha, 1.0);
+}
+
 // The world position of a fragment from its depth: distance along forward = near / (z/w).
 fn world_position(clip: vec4<f32>, ray: vec3<f32>) -> vec3<f32> {
     let dist = frame.eye.w / max(clip.z, 1e-30);
@@ -827,6 +912,13 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> FragmentOut {
 }
 
 fn shade_geometry(in: VertexOut, front: bool) -> FragmentOut {
+    var out: FragmentOut;
+    out.radiance = vec4<f32>(shade_plain(in, front).radiance, 1.0);
+    out.id = in.triangle;
+    return out;
+}
+
+fn shade_plain(in: VertexOut, front: bool) -> Shaded {
     let ray = camera_ray(in.clip.xy);
     let p = world_position(in.clip, ray);
     let m = materials[in.material];
@@ -835,12 +927,17 @@ fn shade_geometry(in: VertexOut, front: bool) -> FragmentOut {
     if m.flags.x != 0u && !front {
         n = -n;
     }
-    var out: FragmentOut;
     let c = sheened(shade_point(material_brdf(m), n, ray, p, m.emissive_alpha.xyz, 1.0,
         vec2<u32>(in.clip.xy)), m, n, ray, p, 1.0, vec2<u32>(in.clip.xy));
-    out.radiance = vec4<f32>(coated(c, m, n, ray, p, 1.0, vec2<u32>(in.clip.xy)), 1.0);
-    out.id = in.triangle;
-    return out;
+    let radiance = coated(c, m, n, ray, p, 1.0, vec2<u32>(in.clip.xy));
+    var t = vec3<f32>(0.0);
+    if m.transmission.w > 0.0 {
+        let nv = shading_nv(dot(n, normalize_or_zero(-ray)));
+        t = transmitted(m.transmission.xyz, m.base_metallic.xyz, m.base_metallic.w,
+            m.transmission_fresnel.xyz, m.transmission_fresnel.w, nv);
+        t = transmitted_layered(t, m, n, n, ray);
+    }
+    return Shaded(radiance, t, blend_alpha(m, 1.0));
 }
 
 // ---------------------------------------------------------------------------------------
@@ -934,6 +1031,13 @@ fn fs_textured(in: TexVertexOut, @builtin(front_facing) front: bool) -> Fragment
 }
 
 fn shade_textured(in: TexVertexOut, front: bool) -> FragmentOut {
+    var out: FragmentOut;
+    out.radiance = vec4<f32>(shade_textured_point(in, front).radiance, 1.0);
+    out.id = in.triangle;
+    return out;
+}
+
+fn shade_textured_point(in: TexVertexOut, front: bool) -> Shaded {
     // Every sample first, in uniform control flow, each slot at its own transformed uv.
     // The gradients are the quad's derivatives of the interpolated uv (varyings, exact in
     // helper lanes too) mapped by the slot's matrix: computing them from the transformed
@@ -984,6 +1088,12 @@ fn shade_textured(in: TexVertexOut, front: bool) -> FragmentOut {
     let spec_color_texel = textureSampleGrad(specular_color_tex, specular_color_smp,
         xform_uv(x[20], x[21], set_uv(x[21], uv)), xform_d(x[20], set_uv(x[21], dx)),
         xform_d(x[20], set_uv(x[21], dy))).rgb;
+    let trans_texel = textureSampleGrad(transmission_tex, transmission_smp,
+        xform_uv(x[22], x[23], set_uv(x[23], uv)), xform_d(x[22], set_uv(x[23], dx)),
+        xform_d(x[22], set_uv(x[23], dy))).r;
+    let thick_texel = textureSampleGrad(thickness_tex, thickness_smp,
+        xform_uv(x[24], x[25], set_uv(x[25], uv)), xform_d(x[24], set_uv(x[25], dx)),
+        xform_d(x[24], set_uv(x[25], dy))).g;
 
     // Alpha masking (after every sample: derivatives need the whole quad).
     let cutoff = bitcast<f32>(m.flags.y);
@@ -1040,15 +1150,44 @@ fn shade_textured(in: TexVertexOut, front: bool) -> FragmentOut {
     let base = m.base_metallic.xyz * base_texel * in.color;
     let metallic = m.base_metallic.w * mr_texel.b;
     let roughness = m.factors.x * mr_texel.g;
-    let brdf = brdf_params_specular(base, metallic, roughness, d, spec_w);
+    var brdf = brdf_params_specular(base, metallic, roughness, d, spec_w);
+    // KHR_materials_transmission: t × its texel; the Lambert lobe keeps 1 − t.
+    var tw = m.transmission.w;
+    if has_slot(ext, SLOT_TRANSMISSION) {
+        tw = tw * trans_texel;
+    }
+    if m.transmission.w > 0.0 {
+        brdf.diffuse = brdf.diffuse * (1.0 - tw);
+    }
     let emissive = m.emissive_alpha.xyz * emissive_texel;
     let ao = 1.0 + m.factors.w * (occlusion_texel - 1.0);
-    var out: FragmentOut;
     let c = sheened(shade_point(brdf, n, ray, p, emissive, ao, vec2<u32>(in.clip.xy)), mx, n, ray,
         p, ao, vec2<u32>(in.clip.xy));
-    out.radiance = vec4<f32>(coated(c, mx, n_coat, ray, p, ao, vec2<u32>(in.clip.xy)), 1.0);
-    out.id = in.triangle;
-    return out;
+    let radiance = coated(c, mx, n_coat, ray, p, ao, vec2<u32>(in.clip.xy));
+    var tr = vec3<f32>(0.0);
+    if m.transmission.w > 0.0 {
+        // t · A, A at the textured thickness (per fragment), or the material's t · A × the
+        // transmission texel.
+        var tint = m.transmission.xyz;
+        if has_slot(ext, SLOT_THICKNESS) {
+            tint = volume_attenuation(m.volume.xyz, m.volume.w, m.blend.x * thick_texel) * tw;
+        } else if has_slot(ext, SLOT_TRANSMISSION) {
+            tint = tint * trans_texel;
+        }
+        // The transmitted share's Fresnel from the textured specular (as brdf_params_specular
+        // before the metal mix), else the material's.
+        var tf0 = m.transmission_fresnel.xyz;
+        var tf90 = m.transmission_fresnel.w;
+        if has_slot(ext, SLOT_SPECULAR) || has_slot(ext, SLOT_SPECULAR_COLOR) {
+            let wc = clamp(spec_w, 0.0, 1.0);
+            tf0 = d * wc;
+            tf90 = clamp(16.5 * (d.x + d.y + d.z), 0.0, 1.0) * wc;
+        }
+        let nv = shading_nv(dot(n, normalize_or_zero(-ray)));
+        tr = transmitted_layered(transmitted(tint, base, metallic, tf0, tf90, nv), mx, n,
+            n_coat, ray);
+    }
+    return Shaded(radiance, tr, blend_alpha(m, base_rgba.a));
 }
 
 // ---------------------------------------------------------------------------------------

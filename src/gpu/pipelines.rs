@@ -141,6 +141,14 @@ pub(super) fn material_groups(
     textures: &[wgpu::Texture],
 ) -> Result<(wgpu::BindGroupLayout, Vec<wgpu::BindGroup>)> {
     let dev = &gpu.device;
+    if gpu.max_sampled_textures < super::pack::SAMPLED_TEXTURES {
+        return Err(Error::invalid(format!(
+            "the adapter {} allows {} sampled textures per shader stage; textured scenes need {}",
+            gpu.adapter,
+            gpu.max_sampled_textures,
+            super::pack::SAMPLED_TEXTURES
+        )));
+    }
     let mut entries: Vec<wgpu::BindGroupLayoutEntry> = (0..SLOTS)
         .map(|k| texture_entry(k, wgpu::TextureViewDimension::D2, true))
         .collect();
@@ -206,6 +214,32 @@ pub(super) struct Pipelines {
     /// No culling (double-sided materials); only when the scene has some.
     pub geometry_two_sided: Option<wgpu::RenderPipeline>,
     pub background: wgpu::RenderPipeline,
+    /// The blend pass (back faces culled, and without culling when a blended material is
+    /// double-sided); only when the scene blends something.
+    pub blend: Option<wgpu::RenderPipeline>,
+    pub blend_two_sided: Option<wgpu::RenderPipeline>,
+}
+
+/// The blend pass's one target: the radiance, C ← src0 + src1 · C (pbr_blend.wgsl); the
+/// alpha channel (unread) is kept.
+fn blend_target() -> [Option<wgpu::ColorTargetState>; 1] {
+    let keep = wgpu::BlendComponent {
+        src_factor: wgpu::BlendFactor::Zero,
+        dst_factor: wgpu::BlendFactor::One,
+        operation: wgpu::BlendOperation::Add,
+    };
+    [Some(wgpu::ColorTargetState {
+        format: COLOR_FORMAT,
+        blend: Some(wgpu::BlendState {
+            color: wgpu::BlendComponent {
+                src_factor: wgpu::BlendFactor::One,
+                dst_factor: wgpu::BlendFactor::Src1,
+                operation: wgpu::BlendOperation::Add,
+            },
+            alpha: keep,
+        }),
+        write_mask: wgpu::ColorWrites::ALL,
+    })]
 }
 
 /// The two colour targets every pass writes: radiance and triangle id.
@@ -222,11 +256,12 @@ fn color_targets() -> [Option<wgpu::ColorTargetState>; 2] {
 impl Pipelines {
     /// The pipelines over group 0 (`frame`) and, for textured scenes, group 1 (`material`);
     /// the culling-free geometry pipeline only when `two_sided`.
+    /// `blend`: which blend pipelines the scene needs (culled, without culling), if any.
     pub fn new(
         gpu: &Gpu,
         frame: &wgpu::BindGroupLayout,
         material: Option<&wgpu::BindGroupLayout>,
-        two_sided: bool,
+        (two_sided, blend): (bool, Option<(bool, bool)>),
         indexed: bool,
         samples: u32,
     ) -> Self {
@@ -247,12 +282,23 @@ impl Pipelines {
         let geometry_layout = textured_layout.as_ref().unwrap_or(&pipeline_layout);
         let textured = textured_layout.is_some();
         let ms = multisample(samples);
-        let geometry =
-            |cull| geometry_pipeline(dev, &shader, geometry_layout, (textured, indexed), cull, ms);
+        let geometry = |cull| {
+            let mode = (textured, indexed, false);
+            geometry_pipeline(dev, &shader, geometry_layout, mode, cull, ms)
+        };
+        let blend_shader = blend.map(|_| gpu.blend_shader());
+        let blend_pipeline = |cull| {
+            let shader = blend_shader.as_ref().expect("a blend shader");
+            let mode = (textured, indexed, true);
+            geometry_pipeline(dev, shader, geometry_layout, mode, cull, ms)
+        };
+        let (culled, uncull) = blend.unwrap_or((false, false));
         Self {
             geometry: geometry(Some(wgpu::Face::Back)),
             geometry_two_sided: two_sided.then(|| geometry(None)),
             background: background_pipeline(dev, &shader, &pipeline_layout, ms),
+            blend: culled.then(|| blend_pipeline(Some(wgpu::Face::Back))),
+            blend_two_sided: uncull.then(|| blend_pipeline(None)),
         }
     }
 }
@@ -269,12 +315,14 @@ fn multisample(samples: u32) -> wgpu::MultisampleState {
 /// The geometry pipeline: `vs_main`/`fs_main` on [`VERTEX_WORDS`]-word vertices, or
 /// `vs_textured`/`fs_textured` on [`TEXTURED_VERTEX_WORDS`]-word ones (their `_indexed`
 /// twins for indexed draws); depth compare Greater (reversed-Z, ties kept by the earlier
-/// triangle), counter-clockwise front faces.
+/// triangle), counter-clockwise front faces. `blend`: the blend pass's (`fs_blend` /
+/// `fs_textured_blend` from the blend shader, the radiance target alone blended as
+/// [`blend_target`], the depth tested against the opaque pass's and not written).
 fn geometry_pipeline(
     dev: &wgpu::Device,
     shader: &wgpu::ShaderModule,
     layout: &wgpu::PipelineLayout,
-    (textured, indexed): (bool, bool),
+    (textured, indexed, blend): (bool, bool, bool),
     cull: Option<wgpu::Face>,
     multisample: wgpu::MultisampleState,
 ) -> wgpu::RenderPipeline {
@@ -295,6 +343,17 @@ fn geometry_pipeline(
             (false, false) => ("vs_main", "fs_main", VERTEX_WORDS, &PLAIN_ATTRIBUTES),
             (false, true) => ("vs_indexed", "fs_indexed", VERTEX_WORDS, &PLAIN_ATTRIBUTES),
         };
+    let fs = match (blend, textured) {
+        (false, _) => fs,
+        (true, false) => "fs_blend",
+        (true, true) => "fs_textured_blend",
+    };
+    let (opaque_targets, blend_targets) = (color_targets(), blend_target());
+    let targets: &[Option<wgpu::ColorTargetState>] = if blend {
+        &blend_targets
+    } else {
+        &opaque_targets
+    };
     dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some(fs),
         layout: Some(layout),
@@ -316,7 +375,7 @@ fn geometry_pipeline(
         },
         depth_stencil: Some(wgpu::DepthStencilState {
             format: DEPTH_FORMAT,
-            depth_write_enabled: Some(true),
+            depth_write_enabled: Some(!blend),
             depth_compare: Some(wgpu::CompareFunction::Greater),
             stencil: Default::default(),
             bias: Default::default(),
@@ -326,7 +385,7 @@ fn geometry_pipeline(
             module: shader,
             entry_point: Some(fs),
             compilation_options: Default::default(),
-            targets: &color_targets(),
+            targets,
         }),
         multiview_mask: None,
         cache: None,
@@ -370,6 +429,58 @@ fn background_pipeline(
     })
 }
 
+impl Pipelines {
+    /// The blend pass, after the opaque one: the blended triangles back to front over the
+    /// radiance target (loaded), depth-tested against the opaque depth (read only).
+    fn blend_pass(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        d: &Drawables,
+        ib: &wgpu::Buffer,
+        (color, depth): (&wgpu::TextureView, &wgpu::TextureView),
+    ) {
+        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("blend"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: color,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Load,
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Load,
+                    store: wgpu::StoreOp::Store,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_bind_group(0, &d.bind_group, &[]);
+        pass.set_vertex_buffer(0, d.vertices.slice(..));
+        pass.set_index_buffer(ib.slice(..), wgpu::IndexFormat::Uint32);
+        for draw in &d.blend_draws {
+            let pipeline = if draw.double_sided {
+                &self.blend_two_sided
+            } else {
+                &self.blend
+            };
+            let Some(pipeline) = pipeline else { continue };
+            pass.set_pipeline(pipeline);
+            if let Some(g) = d.material_groups.get(draw.material) {
+                pass.set_bind_group(1, g, &[]);
+            }
+            pass.draw_indexed(draw.first..draw.first + draw.count, 0, 0..1);
+        }
+    }
+}
+
 /// A colour attachment cleared to `clear` and stored.
 fn attachment(view: &wgpu::TextureView, clear: wgpu::Color) -> wgpu::RenderPassColorAttachment<'_> {
     wgpu::RenderPassColorAttachment {
@@ -392,6 +503,9 @@ pub(super) struct Drawables {
     /// Indexed draws' index buffer (u32), or `None` for de-indexed vertices.
     pub indices: Option<wgpu::Buffer>,
     pub draws: Vec<Draw>,
+    /// The blend pass's index buffer and draws (empty: no blend pass).
+    pub blend_indices: Option<wgpu::Buffer>,
+    pub blend_draws: Vec<Draw>,
 }
 
 impl Pipelines {
@@ -459,6 +573,9 @@ impl Pipelines {
             }
             pass.set_pipeline(&self.background);
             pass.draw(0..3, 0..1);
+        }
+        if let Some(ib) = &d.blend_indices {
+            self.blend_pass(&mut enc, d, ib, (&color_view, &t.depth));
         }
         gpu.queue.submit([enc.finish()]);
         gpu.wait("render")
