@@ -680,33 +680,13 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
                 "--ibl-lights: the wgpu backend does not shade the extracted lights, so their specular is missing (--backend cpu shades them)",
             );
         }
-        // What the WGSL renderer does not draw, named per material (docs/materials.md).
-        if let Some(names) = scene.drawn_materials_where(|m| m.transmission > 0.0) {
+        // What the WGSL renderer does not read, named per material (docs/materials.md):
+        // alpha blending and transmission are drawn by its blend pass (docs/gpu.md), the
+        // extension textures are read except sheenRoughnessTexture.
+        if let Some(names) = scene.drawn_materials_where(|m| m.textures.sheen_roughness.is_some()) {
             warn(format!(
-                "material {names}: transmission (KHR_materials_transmission, or a TOML \
-                 `transmission`) is drawn opaque by the wgpu backend (--backend cpu shows what is behind)"
-            ));
-        }
-        if let Some(names) = scene
-            .drawn_materials_where(|m| m.blend && m.alpha_cutoff.is_none() && m.transmission <= 0.0)
-        {
-            // As before blending existed: the WGSL renderer draws them opaque.
-            warn(format!(
-                "material {names}: alpha blending (alphaMode BLEND, or a TOML `alpha` without \
-                 `alpha_cutoff`) is drawn opaque by the wgpu backend (--backend cpu blends it)"
-            ));
-        }
-        // The clear-coat, sheen colour and specular textures are read
-        // (gpu::pack::TEXTURE_SLOTS); transmission's two are not (transmission itself is
-        // drawn opaque), nor sheenRoughnessTexture (docs/materials.md).
-        if let Some(names) = scene.drawn_materials_where(|m| {
-            let t = &m.textures;
-            t.transmission.is_some() || t.thickness.is_some() || t.sheen_roughness.is_some()
-        }) {
-            warn(format!(
-                "material {names}: the transmission, thickness and sheen roughness textures \
-                 are not read by the wgpu backend, their factors alone are used (--backend cpu \
-                 reads them)"
+                "material {names}: the sheen roughness texture is not read by the wgpu backend, \
+                 its factor alone is used (--backend cpu reads it)"
             ));
         }
         if scene.background != output::Background::Env {

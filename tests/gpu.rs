@@ -1099,11 +1099,34 @@ fn blended_ball(w: u32, h: u32) -> Scene {
     s
 }
 
+/// Mean FLIP allowed on tests/blend.rs's layered squares (256×144): measured on lavapipe
+/// (Mesa 22.3.6) 0.00000 to five places (RMSE 9.8e-9: the same shader, the same order);
+/// the bound is a round 1e-4, far under what the GPU gives drawing them opaque (0.12068).
+const MAX_BLEND_LAYERS_FLIP: f64 = 1e-4;
+/// The same with [`blended_ball`]: measured 0.00039 (p99 0.0115), where the per-triangle
+/// order of the ball's faces differs from the CPU's per-pixel one (pack::blend_key);
+/// bound = 1.5 × that. Drawn opaque: 0.13670.
+const MAX_BLEND_BALL_FLIP: f64 = 0.0006;
+/// tests/transmission.rs's glass layers (opaque-mode glass, t = 0.9, behind alpha glass
+/// with t = 0.5 and a volume) in the studio environment: measured 0.00022 (p99 0.0049);
+/// bound = 1.5 × that. Drawn opaque: 0.15902.
+const MAX_TRANSMISSION_FLIP: f64 = 0.00035;
+/// The glTF quad with transmission and thickness textures (and a volume): measured
+/// 0.00000 to five places (RMSE 1.1e-7); a round 1e-4, far under the GPU without the two
+/// textures (0.10061).
+const MAX_TRANSMISSION_TEXTURES_FLIP: f64 = 1e-4;
+
 #[test]
 fn gpu_matches_cpu_blended_layers() {
+    // (scene, bound, least FLIP of the GPU drawing it opaque: half the measured value)
     for (name, s, bound, opaque_min) in [
-        ("blend-layers", crate::blend::layered(W, H, false), 0.0, 0.0),
-        ("blend-ball", blended_ball(W, H), 0.0, 0.0),
+        (
+            "blend-layers",
+            crate::blend::layered(W, H, false),
+            MAX_BLEND_LAYERS_FLIP,
+            0.06,
+        ),
+        ("blend-ball", blended_ball(W, H), MAX_BLEND_BALL_FLIP, 0.07),
     ] {
         let m = assert_cpu_matches_gpu(name, &s, bound);
         let o = cpu_vs_gpu(&s, &all_opaque(&s));
@@ -1119,11 +1142,50 @@ fn gpu_matches_cpu_blended_layers() {
 fn gpu_matches_cpu_transmission() {
     let mut s = crate::transmission::glass_layers(W, H);
     s.environment = specula::internals::scene::default_environment();
-    let m = assert_cpu_matches_gpu("transmission", &s, 0.0);
+    let m = assert_cpu_matches_gpu("transmission", &s, MAX_TRANSMISSION_FLIP);
     let o = cpu_vs_gpu(&s, &all_opaque(&s));
     eprintln!(
         "  'transmission': the GPU drawing every material opaque vs the CPU: mean FLIP {:.5}",
         o.flip_mean
     );
-    assert!(o.flip_mean > 0.0, "{}", m.flip_mean);
+    // Half the measured 0.15902.
+    assert!(o.flip_mean > 0.08, "{}", m.flip_mean);
+}
+
+#[test]
+fn gpu_matches_cpu_transmission_textures() {
+    use crate::gltf_gen::png_rgba;
+    use serde_json::json;
+    let ramp = |x: u32| (40 + 215 * x / 7) as u8;
+    let pngs = [
+        // 5: transmission (R), a ramp along u.
+        png_rgba(8, 8, |x, _| [ramp(x), 0, 0, 255]),
+        // 6: thickness (G), a ramp along v.
+        png_rgba(8, 8, |_, y| [0, ramp(y), 0, 255]),
+    ];
+    let ext = json!({
+        "KHR_materials_transmission": {"transmissionFactor": 0.9,
+            "transmissionTexture": {"index": 5}},
+        "KHR_materials_volume": {"thicknessFactor": 0.5, "thicknessTexture": {"index": 6},
+            "attenuationColor": [0.9, 0.5, 0.2], "attenuationDistance": 0.3},
+    });
+    let s = crate::ext_textures::scene_png("gpu-trans-tex", ext, &pngs);
+    let t = s.materials[0].textures;
+    assert!(
+        t.transmission.is_some() && t.thickness.is_some(),
+        "{:?}",
+        s.warnings
+    );
+    assert_cpu_matches_gpu("transmission-textures", &s, MAX_TRANSMISSION_TEXTURES_FLIP);
+    let (frame, _) = render::render(&s, W, H, None, RenderOptions::default());
+    let mut bare = s.clone();
+    let t = &mut bare.materials[0].textures;
+    (t.transmission, t.thickness) = (None, None);
+    let (b, _) =
+        compare::compare(&frame.linear(), &gpu_frame(&bare, None).radiance, W, H).expect("compare");
+    eprintln!(
+        "cpu vs gpu without the transmission and thickness textures: mean FLIP {:.5}",
+        b.flip_mean
+    );
+    assert!(b.flip_mean > 0.05, "{}", b.flip_mean);
 }

@@ -589,10 +589,13 @@ pub(super) fn blend_draws(scene: &Scene, indexed: bool, textured: bool) -> (Vec<
     (indices, out)
 }
 
-/// The sort key of a blended triangle from its view-space corners (camera looking along
-/// −z): the distance along the view axis of its centroid.
+/// The sort key of a blended triangle from its view-space corners (the eye at the
+/// origin): the distance from the eye to its centroid. Measured against the CPU's exact
+/// per-pixel order on tests/gpu.rs's blended ball (256×144, mean FLIP): centroid distance
+/// 0.00039, centroid depth along the view axis 0.00041, nearest corner's depth 0.00054,
+/// farthest corner's 0.00102.
 fn blend_key(p: [Vec3; 3]) -> f32 {
-    -(p[0].z + p[1].z + p[2].z) / 3.0
+    ((p[0] + p[1] + p[2]) / 3.0).length()
 }
 
 // ---- the layouts against pbr.wgsl, checked at compile time
@@ -853,23 +856,26 @@ mod tests {
             0.5,
             glam::Vec2::new(0.25, -0.75),
         );
-        // Extension slots the WGSL reads set their bit; transmission (not read) does not.
+        // Extension slots with a texture set their bit; the core slots do not.
         s.materials[1].textures.clearcoat = Some(0);
         s.materials[1].textures.specular_color = Some(0);
         s.materials[1].textures.transmission = Some(0);
         s.materials[1].textures.base_color = Some(0);
+        s.materials[3].transmission = 0.75;
+        s.materials[3].thickness = 0.5;
+        s.materials[3].attenuation_color = Vec3::new(0.5, 0.25, 0.125);
+        s.materials[3].attenuation_distance = 2.0;
         let rows = material_rows(&s);
         assert_eq!(rows.len(), s.materials.len() * MATERIAL_ROWS);
-        assert_eq!(rows[MATERIAL_ROWS + 5][3], 1 << 5 | 1 << 10);
+        assert_eq!(rows[MATERIAL_ROWS + 5][3], 1 << 5 | 1 << 10 | 1 << 11);
         assert_eq!(rows[5][3], 0);
         let bits = |a: [f32; 4]| a.map(f32::to_bits);
         for (m, r) in s.materials.iter().zip(rows.chunks_exact(MATERIAL_ROWS)) {
             let p = BrdfParams::from_material(m);
             assert_eq!(r[0], bits([p.f0.x, p.f0.y, p.f0.z, p.f90]), "{}", m.name);
-            assert_eq!(
-                r[1],
-                bits([p.diffuse.x, p.diffuse.y, p.diffuse.z, p.roughness])
-            );
+            // The Lambert lobe keeps 1 − t.
+            let d = p.diffuse * (1.0 - crate::brdf::transmission::weight(m));
+            assert_eq!(r[1], bits([d.x, d.y, d.z, p.roughness]));
             assert_eq!(
                 r[2],
                 bits([m.emissive.x, m.emissive.y, m.emissive.z, p.alpha])
@@ -898,10 +904,29 @@ mod tests {
             assert_eq!(r[6 + 2 * TEXTURE_SLOTS], bits([d.x, d.y, d.z, m.specular]));
             let c = m.specular_color;
             let f0 = crate::brdf::ior_or_reflectance_f0(m);
-            assert_eq!(r[MATERIAL_ROWS - 2], bits([c.x, c.y, c.z, f0]));
+            assert_eq!(r[MATERIAL_ROWS - 6], bits([c.x, c.y, c.z, f0]));
             let coat = [m.clearcoat_normal_scale, m.clearcoat_roughness, 0.0, 0.0];
-            assert_eq!(r[MATERIAL_ROWS - 1], bits(coat));
+            assert_eq!(r[MATERIAL_ROWS - 5], bits(coat));
+            let tw = crate::brdf::transmission::weight(m);
+            let tint = crate::brdf::transmission::tint(m);
+            assert_eq!(r[MATERIAL_ROWS - 4], bits([tint.x, tint.y, tint.z, tw]));
+            let (tf0, tf90) = crate::brdf::transmission::dielectric_fresnel(m);
+            assert_eq!(r[MATERIAL_ROWS - 3], bits([tf0.x, tf0.y, tf0.z, tf90]));
+            let a = m.attenuation_color;
+            let vol = [a.x, a.y, a.z, m.attenuation_distance];
+            assert_eq!(r[MATERIAL_ROWS - 2], bits(vol));
+            let covers = if tw > 0.0 && !m.blend { 1.0 } else { 0.0 };
+            let last = [m.thickness, covers, m.sheen_roughness, 0.0];
+            assert_eq!(r[MATERIAL_ROWS - 1], bits(last));
         }
+        // Material 3 transmits: t · A = 0.75 · (0.5, 0.25, 0.125)^(0.5 / 2).
+        let t3 = f32::from_bits(rows[4 * MATERIAL_ROWS - 4][0]);
+        assert!((t3 - 0.75 * 0.5f32.powf(0.25)).abs() < 1e-6, "{t3}");
+        assert_eq!(
+            f32::from_bits(rows[4 * MATERIAL_ROWS - 1][1]),
+            1.0,
+            "covers"
+        );
         assert_eq!(
             rows[MATERIAL_ROWS + 5][0],
             1,
