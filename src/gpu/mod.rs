@@ -48,10 +48,10 @@
 //! (whose image light is now multiplied by an ao of exactly 1), so their frames are what they
 //! were: the four CPU-vs-GPU comparisons measure the same to every printed digit.
 //!
-//! Binding: one bind group (group 1) per material with its eleven textures
+//! Binding: one bind group (group 1) per material with its fourteen textures
 //! (`pack::TEXTURE_SLOTS`: base colour, metal-rough, normal, occlusion, emissive, then the
-//! six clear-coat, sheen-colour and specular ones; empty slots bind the built-in white or
-//! flat-normal texture) and their samplers, and one draw call per run
+//! nine clear-coat, sheen, specular, transmission and thickness ones; empty slots bind the
+//! built-in white or flat-normal texture) and their samplers, and one draw call per run
 //! of consecutive meshes sharing a material — in mesh order, so the draw order is still the
 //! triangle-id order the depth tie rule needs. Chosen over a binding array because it needs
 //! no optional feature (`TEXTURE_BINDING_ARRAY` + non-uniform indexing), works on any
@@ -80,6 +80,12 @@
 //! Background pixels are filled by a full-screen triangle at depth 0 drawn after the
 //! geometry with compare Equal, so only uncovered pixels run the background shader.
 //!
+//! Alpha-blended and transmissive materials (`Material::is_blended`) are left out of that
+//! pass and drawn after it by a blend pass: their triangles sorted back to front at upload
+//! (`pack::blend_draws`), depth-tested against the opaque depth, each fragment writing two
+//! blend sources (α·S and α·T + 1 − α, `pbr_blend.wgsl`) that the blend unit combines into
+//! the CPU's `C ← α·(S + T·C) + (1 − α)·C` (docs/transparency.md).
+//!
 //! Files:
 //!
 //! ```text
@@ -95,7 +101,8 @@
 //! shadow.rs     the CPU's shadow maps (crate::shadow::prepare) and the filter's kernel
 //!               packed into the three storage buffers pbr.wgsl's shadow_visibility reads
 //! kernels.rs    compute kernels for the tests: eval_cos, texture sampling
-//! pbr.wgsl      the shaders
+//! pbr.wgsl      the shaders (pbr_indexed.wgsl, pbr_blend.wgsl: entry points appended
+//!               where the adapter has the feature they enable)
 //! ```
 
 mod device;

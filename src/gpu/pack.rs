@@ -719,7 +719,7 @@ mod tests {
 
     #[test]
     fn wgsl_const_reads_the_declarations() {
-        assert_eq!(wgsl_const(SHADER, "MATERIAL_ROWS"), 37);
+        assert_eq!(wgsl_const(SHADER, "MATERIAL_ROWS"), 47);
         assert_eq!(wgsl_const(SHADER, "VERTEX_WORDS"), 9);
         assert_eq!(wgsl_const(SHADER, "TEXTURED_VERTEX_WORDS"), 20);
         let src = "// const A: u32 = 1u;\nconst AB: u32 = 2u;\nconst A: u32 = 30u;\n";

@@ -13,6 +13,8 @@
 //                       adapter has the feature; gpu::pack::INDEXED_SHADER)
 //   vs_textured /       the same plus uvs and world tangents, sampling the material's
 //   fs_textured         textures (group 1); used for every mesh when the scene is textured
+//   fs_blend,           (pbr_blend.wgsl) the blend pass: alpha-blended and transmissive
+//   fs_textured_blend   materials after the opaque pass, two blend sources (α·S, α·T + 1 − α)
 //   vs_background /     full-screen triangle at depth 0 drawn after the geometry with depth
 //   fs_background       compare Equal, so it fills exactly the pixels no triangle covered
 //   cs_brdf             eval_cos over a buffer of inputs (the BRDF test against Rust)
@@ -185,7 +187,7 @@ struct Light {
 @group(0) @binding(11) var<storage, read> shadow_maps: array<ShadowMapRow>;
 @group(0) @binding(12) var<storage, read> shadow_data: array<f32>;
 
-// Group 1 (textured scenes only): the material's five textures, each with its own sampler
+// Group 1 (textured scenes only): the material's TEXTURE_SLOTS textures, each with its own sampler
 // (its wrap modes; trilinear). Empty slots bind the built-in white / flat-normal texture.
 @group(1) @binding(0) var base_color_tex: texture_2d<f32>;
 @group(1) @binding(1) var metallic_roughness_tex: texture_2d<f32>;

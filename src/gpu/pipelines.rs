@@ -3,8 +3,9 @@
 //! Takes: the uploads of [`super::device`] (scene buffers, image light, material textures)
 //! and the shader module. Produces: the bind-group layouts and groups (group 0 for the frame,
 //! group 1 per material in textured scenes), the geometry pipelines (back faces culled, and
-//! one without culling when a material is double-sided), the background pipeline, and
-//! [`GpuRenderer::draw_frame`], which records and runs the frame's one render pass.
+//! one without culling when a material is double-sided), the background pipeline, the
+//! blend pass's pipelines (blended and transmissive materials, two-source blending), and
+//! `draw_frame`, which records and runs the frame's render pass and the blend pass.
 //!
 //! Why here: these are the places where the binding numbers, vertex layouts and depth rules
 //! of `pbr.wgsl` meet the Rust side; the depth conventions (reversed-Z, compare Greater for
@@ -132,9 +133,11 @@ pub(super) fn frame_bind_group(
     })
 }
 
-/// Group 1: one bind group per material holding its five textures (base colour,
-/// metallic-roughness, normal, occlusion, emissive; an empty slot binds the built-in white,
-/// or flat normal, texture) with each texture's own sampler.
+/// Group 1: one bind group per material holding its [`TEXTURE_SLOTS`] textures (base
+/// colour, metallic-roughness, normal, occlusion, emissive, then the extensions'; an empty
+/// slot binds the built-in white, or flat normal, texture) with each texture's own sampler.
+/// Refused in one line where the adapter allows fewer sampled textures per stage than the
+/// pipelines bind ([`super::pack::SAMPLED_TEXTURES`]).
 pub(super) fn material_groups(
     gpu: &Gpu,
     scene: &Scene,
@@ -450,14 +453,7 @@ impl Pipelines {
                     store: wgpu::StoreOp::Store,
                 },
             })],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: depth,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Load,
-                    store: wgpu::StoreOp::Store,
-                }),
-                stencil_ops: None,
-            }),
+            depth_stencil_attachment: Some(depth_attachment(depth, wgpu::LoadOp::Load)),
             timestamp_writes: None,
             occlusion_query_set: None,
             multiview_mask: None,
@@ -478,6 +474,21 @@ impl Pipelines {
             }
             pass.draw_indexed(draw.first..draw.first + draw.count, 0, 0..1);
         }
+    }
+}
+
+/// The depth attachment, loaded (or cleared) by `load` and stored.
+fn depth_attachment(
+    view: &wgpu::TextureView,
+    load: wgpu::LoadOp<f32>,
+) -> wgpu::RenderPassDepthStencilAttachment<'_> {
+    wgpu::RenderPassDepthStencilAttachment {
+        view,
+        depth_ops: Some(wgpu::Operations {
+            load,
+            store: wgpu::StoreOp::Store,
+        }),
+        stencil_ops: None,
     }
 }
 
@@ -535,14 +546,10 @@ impl Pipelines {
                         no_triangle,
                     )),
                 ],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &t.depth,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(0.0),
-                        store: wgpu::StoreOp::Store,
-                    }),
-                    stencil_ops: None,
-                }),
+                depth_stencil_attachment: Some(depth_attachment(
+                    &t.depth,
+                    wgpu::LoadOp::Clear(0.0),
+                )),
                 timestamp_writes: None,
                 occlusion_query_set: None,
                 multiview_mask: None,
