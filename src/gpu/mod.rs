@@ -48,10 +48,10 @@
 //! (whose image light is now multiplied by an ao of exactly 1), so their frames are what they
 //! were: the four CPU-vs-GPU comparisons measure the same to every printed digit.
 //!
-//! Binding: one bind group (group 1) per material with its eleven textures
+//! Binding: one bind group (group 1) per material with its fourteen textures
 //! (`pack::TEXTURE_SLOTS`: base colour, metal-rough, normal, occlusion, emissive, then the
-//! six clear-coat, sheen-colour and specular ones; empty slots bind the built-in white or
-//! flat-normal texture) and their samplers, and one draw call per run
+//! nine clear-coat, sheen, specular, transmission and thickness ones; empty slots bind the
+//! built-in white or flat-normal texture) and their samplers, and one draw call per run
 //! of consecutive meshes sharing a material — in mesh order, so the draw order is still the
 //! triangle-id order the depth tie rule needs. Chosen over a binding array because it needs
 //! no optional feature (`TEXTURE_BINDING_ARRAY` + non-uniform indexing), works on any
@@ -80,6 +80,12 @@
 //! Background pixels are filled by a full-screen triangle at depth 0 drawn after the
 //! geometry with compare Equal, so only uncovered pixels run the background shader.
 //!
+//! Alpha-blended and transmissive materials (`Material::is_blended`) are left out of that
+//! pass and drawn after it by a blend pass: their triangles sorted back to front at upload
+//! (`pack::blend_draws`), depth-tested against the opaque depth, each fragment writing two
+//! blend sources (α·S and α·T + 1 − α, `pbr_blend.wgsl`) that the blend unit combines into
+//! the CPU's `C ← α·(S + T·C) + (1 − α)·C` (docs/transparency.md).
+//!
 //! Files:
 //!
 //! ```text
@@ -95,7 +101,8 @@
 //! shadow.rs     the CPU's shadow maps (crate::shadow::prepare) and the filter's kernel
 //!               packed into the three storage buffers pbr.wgsl's shadow_visibility reads
 //! kernels.rs    compute kernels for the tests: eval_cos, texture sampling
-//! pbr.wgsl      the shaders
+//! pbr.wgsl      the shaders (pbr_indexed.wgsl, pbr_blend.wgsl: entry points appended
+//!               where the adapter has the feature they enable)
 //! ```
 
 mod device;
@@ -233,6 +240,20 @@ impl GpuRenderer {
                 gpu.adapter
             )));
         }
+        if scene.has_blend() {
+            // As the CPU (render::check_blend): blended layers are composited per pixel.
+            if samples > 1 {
+                return Err(Error::invalid(format!(
+                    "--msaa {samples}: alpha-blended or transmissive materials are drawn without MSAA only (use --msaa 1)"
+                )));
+            }
+            if !gpu.blend {
+                return Err(Error::invalid(format!(
+                    "the adapter {} has no dual-source blending into Rgba32Float, which alpha-blended and transmissive materials need (use --backend cpu)",
+                    gpu.adapter
+                )));
+            }
+        }
         let light = gpu.image_light(ibl)?;
         let buffers = gpu.scene_buffers(scene, ibl, (width, height), indexed);
         // All material textures, every level from the pool.
@@ -246,12 +267,17 @@ impl GpuRenderer {
             (None, Vec::new())
         };
         let two_sided = buffers.draws.iter().any(|d| d.double_sided);
+        let bd = &buffers.blend_draws;
+        let blend = (!bd.is_empty()).then(|| {
+            let culled = bd.iter().any(|d| !d.double_sided);
+            (culled, bd.iter().any(|d| d.double_sided))
+        });
         let indexed = buffers.indices.is_some();
         let pipelines = Pipelines::new(
             &gpu,
             &frame_layout,
             material_layout.as_ref(),
-            two_sided,
+            (two_sided, blend),
             indexed,
             samples,
         );
@@ -270,6 +296,8 @@ impl GpuRenderer {
                 vertices: buffers.vertices,
                 indices: buffers.indices,
                 draws: buffers.draws,
+                blend_indices: buffers.blend_indices,
+                blend_draws: buffers.blend_draws,
             },
             textures,
             targets,
