@@ -447,25 +447,54 @@ pub fn visibility8_with(
 
 /// The texel rectangle (x0, y0, x1, y1) every tap of reach `r` texels from the lanes
 /// `m` of (u, v) can read (clamped to the map as the taps are); `None` for no lane.
+/// The four folds over the lanes are one [`min_lanes4`] (the maxima as minima of the
+/// negated sums, exact); floor and clamp are monotone, so taking them after the fold
+/// gives what taking them per lane would.
 #[inline(always)]
 fn span_rect(size: u32, u: F8, v: F8, r: F8, m: F8) -> Option<(u32, u32, u32, u32)> {
     if m.to_bitmask() == 0 {
         return None;
     }
     let inf = splat(f32::INFINITY);
-    let lo = |s: F8| {
-        select(m, s - r, inf)
-            .to_array()
-            .into_iter()
-            .fold(f32::INFINITY, f32::min)
-    };
-    let hi = |s: F8| {
-        let t = select(m, s + r, -inf).to_array();
-        t.into_iter().fold(f32::NEG_INFINITY, f32::max)
-    };
+    let [u0, v0, nu1, nv1] = min_lanes4(
+        select(m, u - r, inf),
+        select(m, v - r, inf),
+        select(m, -(u + r), inf),
+        select(m, -(v + r), inf),
+    );
     let top = (size - 1) as f32;
     let c = |s: f32| s.floor().clamp(0.0, top) as u32;
-    Some((c(lo(u)), c(lo(v)), c(hi(u)), c(hi(v))))
+    Some((c(u0), c(v0), c(-nu1), c(-nv1)))
+}
+
+/// The smallest lane of each of four vectors, for lanes that are never NaN (the
+/// rectangle's coordinates: finite, or +∞ for a masked lane) — plain compares, so the
+/// same value as a fold with `f32::min`, whose NaN rule made the folds cost ~100
+/// instructions per span (42.8 M on `shadows` 1080p). With AVX: two lane-half permutes,
+/// one shuffle and one in-lane permute reduce all four together.
+#[inline(always)]
+fn min_lanes4(a: F8, b: F8, c: F8, d: F8) -> [f32; 4] {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use safe_arch::*;
+        let m = |x: F8| -> m256 { bytemuck::cast(x) };
+        let (a, b, c, d) = (m(a), m(b), m(c), m(d));
+        // Low half: the minima of a's two halves, high half: b's (and c's, d's).
+        let x = min_m256(permute2z_m256::<0x20>(a, b), permute2z_m256::<0x31>(a, b));
+        let y = min_m256(permute2z_m256::<0x20>(c, d), permute2z_m256::<0x31>(c, d));
+        // Per half: [x0 x1 y0 y1] against [x2 x3 y2 y3], then the pairs swapped.
+        let z = min_m256(shuffle_m256::<0x44>(x, y), shuffle_m256::<0xEE>(x, y));
+        let w: [f32; 8] = bytemuck::cast(min_m256(z, permute_m256::<0xB1>(z)));
+        [w[0], w[4], w[2], w[6]]
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        let fold = |x: F8| {
+            let t = x.to_array();
+            t.into_iter().fold(t[0], |a, b| if b < a { b } else { a })
+        };
+        [fold(a), fold(b), fold(c), fold(d)]
+    }
 }
 
 /// The per-span early-out of a soft light (PCSS), from the min/max pyramid

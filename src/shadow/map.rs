@@ -135,24 +135,25 @@ impl ShadowMap {
     #[inline]
     pub fn depth_range(&self, x0: u32, y0: u32, x1: u32, y1: u32) -> Option<[f32; 2]> {
         let e = (x1 - x0).max(y1 - y0);
-        // 2^k > e: the rectangle spans at most two blocks per axis; one level finer may
-        // too, by alignment.
+        // 2^k ≤ e < 2^(k+1) (k at least MIP_FIRST): at shift k + 1 the rectangle spans at
+        // most two blocks per axis; at shift k it may too, by alignment. The top level
+        // (side ≤ 2) holds any rectangle.
         let k = (32 - e.leading_zeros()).max(MIP_FIRST + 1) - 1;
-        let first = ((k - MIP_FIRST) as usize).min(self.mip.len().saturating_sub(1));
-        for lv in self.mip.get(first..)? {
-            let s = lv.shift;
-            let (bx0, bx1, by0, by1) = (x0 >> s, x1 >> s, y0 >> s, y1 >> s);
-            if bx1 - bx0 <= 1 && by1 - by0 <= 1 {
-                let w = lv.side;
-                let r = &lv.range;
-                let a = r[(by0 * w + bx0) as usize];
-                let b = r[(by0 * w + bx1) as usize];
-                let c = r[(by1 * w + bx0) as usize];
-                let d = r[(by1 * w + bx1) as usize];
-                return Some(union4(a, b, c, d));
-            }
+        let last = self.mip.len().checked_sub(1)?;
+        let mut lv = &self.mip[((k - MIP_FIRST) as usize).min(last)];
+        let spans = |s: u32| (x1 >> s) - (x0 >> s) > 1 || (y1 >> s) - (y0 >> s) > 1;
+        if spans(lv.shift) {
+            lv = &self.mip[((k + 1 - MIP_FIRST) as usize).min(last)];
         }
-        None
+        let s = lv.shift;
+        let (bx0, bx1, by0, by1) = (x0 >> s, x1 >> s, y0 >> s, y1 >> s);
+        let w = lv.side;
+        let r = &lv.range;
+        let a = r[(by0 * w + bx0) as usize];
+        let b = r[(by0 * w + bx1) as usize];
+        let c = r[(by1 * w + bx0) as usize];
+        let d = r[(by1 * w + bx1) as usize];
+        Some(union4(a, b, c, d))
     }
 }
 
