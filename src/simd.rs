@@ -105,9 +105,19 @@ pub fn gather8(table: &[f32], idx: [u32; 8]) -> F8 {
 pub fn gather8_clamped(table: &[f32], idx: [u32; 8]) -> F8 {
     assert!(!table.is_empty(), "gather8_clamped: empty table");
     let last = (table.len() - 1).min(u32::MAX as usize) as u32;
-    let idx = wide::u32x8::from(idx)
-        .min(wide::u32x8::splat(last))
-        .to_array();
+    let idx = wide::u32x8::from(idx).min(wide::u32x8::splat(last));
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    if last <= i32::MAX as u32 {
+        use std::arch::x86_64::*;
+        // SAFETY: AVX2 is enabled at compile time (this block exists only then). Every lane
+        // is <= last = table.len() - 1 <= i32::MAX, so the signed 32-bit gather reads
+        // inside `table`. One `vgatherdps` instead of 8 loads and inserts (the shadow taps).
+        unsafe {
+            let vi: __m256i = bytemuck::cast(idx);
+            return bytemuck::cast(_mm256_i32gather_ps::<4>(table.as_ptr(), vi));
+        }
+    }
+    let idx = idx.to_array();
     // SAFETY: every lane is <= last = table.len() - 1.
     let lanes: [f32; 8] = std::array::from_fn(|i| unsafe { *table.get_unchecked(idx[i] as usize) });
     F8::from(lanes)

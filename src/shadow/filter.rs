@@ -281,11 +281,14 @@ fn scalar(
     lit * (1.0 / 16.0)
 }
 
-/// Texel offsets (row-major) of 8 texel coordinates (floats holding integers in range:
-/// below 2048² < 2²⁴, so the multiply-add is exact).
+/// The depths of 8 taps at texel coordinates `tx`, `ty` (floats holding integers in
+/// [0, size − 1], clamped by the caller), row-major: offset `ty·size + tx`, exact in f32
+/// (below 2048² < 2²⁴), so a plain truncation (`fast_trunc_int`: no NaN or negative
+/// lane to fix up) gives the index.
 #[inline(always)]
-fn offsets8(map: &ShadowMap, tx: F8, ty: F8) -> [u32; 8] {
-    to_u32_lanes(ty.mul_add(splat(map.size as f32), tx))
+fn tap_depth8(map: &ShadowMap, tx: F8, ty: F8) -> F8 {
+    let at = ty.mul_add(splat(map.size as f32), tx);
+    gather8_clamped(&map.depth, bytemuck::cast(at.fast_trunc_int()))
 }
 
 /// The light's visibility at 8 points (see the module doc); `x, y` is the span's first pixel.
@@ -308,14 +311,19 @@ pub fn visibility8_with(
     y: u32,
     span_test: bool,
 ) -> F8 {
-    let nl = n.dot(l).max(F8::ZERO).min(F8::ONE);
-    let sin = (F8::ONE - nl * nl).max(F8::ZERO).sqrt();
+    // `fast_max` / `fast_min` throughout: `wide`'s `max` / `min` test their right operand
+    // for NaN and blend (LLVM keeps the test even for a constant: two more instructions
+    // per use, ~20% of a span's set-up); every right operand here is a constant or the
+    // map's last texel coordinate, never NaN, and then `vmaxps` / `vminps` alone give
+    // the same bits (a NaN left operand yields the right one either way).
+    let nl = n.dot(l).fast_max(F8::ZERO).fast_min(F8::ONE);
+    let sin = (F8::ONE - nl * nl).fast_max(F8::ZERO).sqrt();
     let axis = V3x8::splat(map.axis);
     let origin = V3x8::splat(map.origin);
     let d0 = (p - origin).dot(axis);
     let tw = match map.projection {
         Projection::Ortho { .. } => splat(map.texel),
-        Projection::Perspective { .. } => splat(map.texel) * d0.max(splat(1e-6)),
+        Projection::Perspective { .. } => splat(map.texel) * d0.fast_max(splat(1e-6)),
     };
     let q = n.mul_add(tw * splat(NORMAL_OFFSET) * sin, p);
     let m = map.view_proj;
@@ -335,10 +343,10 @@ pub fn visibility8_with(
     // How far the receiver is behind the map's near plane (what a directional light's
     // penumbra grows with).
     let behind = match map.projection {
-        Projection::Ortho { near, .. } => (d - splat(near)).max(F8::ZERO),
+        Projection::Ortho { near, .. } => (d - splat(near)).fast_max(F8::ZERO),
         Projection::Perspective { .. } => d,
     };
-    let tan = (sin / nl.max(splat(1e-3))).min(splat(10.0));
+    let tan = (sin / nl.fast_max(splat(1e-3))).fast_min(splat(10.0));
     let dr = d - tw * splat(SLOPE_BIAS).mul_add(tan, splat(CONST_BIAS));
     let persp = matches!(map.projection, Projection::Perspective { .. });
     let mut inside = u.simd_ge(F8::ZERO) & u.simd_lt(splat(size)) & v.simd_ge(F8::ZERO);
@@ -361,17 +369,22 @@ pub fn visibility8_with(
         * match soft {
             Soft::Hard => splat(PCF_RADIUS),
             Soft::Radius(r) => (splat(r) / tw)
-                .max(splat(PCF_RADIUS))
-                .min(splat(MAX_FILTER)),
+                .fast_max(splat(PCF_RADIUS))
+                .fast_min(splat(MAX_FILTER)),
             Soft::Angle(t) => (splat(t) * behind / tw)
-                .max(splat(PCF_RADIUS))
-                .min(splat(MAX_FILTER)),
+                .fast_max(splat(PCF_RADIUS))
+                .fast_min(splat(MAX_FILTER)),
         };
     if soft == Soft::Hard && !map.window.is_empty() {
         // Hard light: every tap lies in the WINDOW² texels from floor(u − HARD_REACH) (both
         // clamped to the map as the taps are): their nearest depth not before the receiver
         // means every tap passes (1), their farthest before it that none does (0). Exact.
-        let corner = |s: F8| (s - splat(HARD_REACH)).floor().max(F8::ZERO).min(hi);
+        let corner = |s: F8| {
+            (s - splat(HARD_REACH))
+                .floor()
+                .fast_max(F8::ZERO)
+                .fast_min(hi)
+        };
         let idx = to_u32_lanes(corner(v).mul_add(splat(size), corner(u)));
         let [near, far] = gather_with(&map.window, idx, |w| *w);
         let (all_lit, all_dark) = (near.simd_ge(dr), far.simd_lt(dr));
@@ -390,10 +403,9 @@ pub fn visibility8_with(
         let [kx, ky] = kernel[k];
         let ox = F8::from(kx) * r;
         let oy = F8::from(ky) * r;
-        let tx = (u + ox).floor().max(F8::ZERO).min(hi);
-        let ty = (v + oy).floor().max(F8::ZERO).min(hi);
-        // tx, ty are clamped to the map: the index is in range, no assert needed.
-        gather8_clamped(&map.depth, offsets8(map, tx, ty))
+        let tx = (u + ox).floor().fast_max(F8::ZERO).fast_min(hi);
+        let ty = (v + oy).floor().fast_max(F8::ZERO).fast_min(hi);
+        tap_depth8(map, tx, ty)
     };
     let mut lit_always = F8::ZERO;
     let radius = match soft {
@@ -404,7 +416,9 @@ pub fn visibility8_with(
                 Soft::Angle(t) => splat(t) * behind,
                 Soft::Hard => F8::ZERO,
             };
-            let rs_tex = (search / tw).max(splat(PCF_RADIUS)).min(splat(MAX_FILTER));
+            let rs_tex = (search / tw)
+                .fast_max(splat(PCF_RADIUS))
+                .fast_min(splat(MAX_FILTER));
             let (mut sum, mut count) = (F8::ZERO, F8::ZERO);
             for k in (0..16).step_by(2) {
                 let z = tap(k, rs_tex);
@@ -417,13 +431,15 @@ pub fn visibility8_with(
                 return F8::ONE;
             }
             lit_always = none;
-            let db = (sum / count.max(F8::ONE)).max(splat(1e-6));
+            let db = (sum / count.fast_max(F8::ONE)).fast_max(splat(1e-6));
             let w = match soft {
                 Soft::Radius(r) => splat(r) * (dr - db) / db,
                 Soft::Angle(t) => splat(t) * (dr - db),
                 Soft::Hard => F8::ZERO,
             };
-            (w / tw).max(splat(PCF_RADIUS)).min(splat(MAX_FILTER))
+            (w / tw)
+                .fast_max(splat(PCF_RADIUS))
+                .fast_min(splat(MAX_FILTER))
         }
     };
     // The first ring; a lane whose ring taps agree is 0 or 1 without the others.
@@ -530,7 +546,9 @@ fn span_early_out(
             Soft::Angle(t) => splat(t) * (dr - db),
             Soft::Hard => F8::ZERO,
         };
-        let radius = (w / tw).max(splat(PCF_RADIUS)).min(splat(MAX_FILTER));
+        let radius = (w / tw)
+            .fast_max(splat(PCF_RADIUS))
+            .fast_min(splat(MAX_FILTER));
         let pcf = splat(TAP_REACH) * radius;
         let wider = dark & pcf.simd_gt(reach);
         if let Some((a, b, c, d)) = span_rect(map.size, u, v, pcf, wider) {
