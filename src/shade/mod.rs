@@ -48,6 +48,12 @@ use crate::simd::{
     F8, V3x8, gather_rows4, gather_rows8, gather_with, gather8, iota8, select, splat,
 };
 use crate::texture::TexTri;
+
+/// Flag on an entry of a tile's light list (`tile::tile_light_list`): no blocker in the
+/// light's shadow map lies before any visible point of the tile
+/// (`shadow::Shadows::box_lit`), so its lookups would all return 1 and are skipped. The
+/// low bits hold the light's index.
+pub(crate) const SHADOW_FREE: u16 = 0x8000;
 use crate::texture::TextureSet;
 use glam::Vec3;
 
@@ -411,10 +417,11 @@ impl<'a> ShadeCtx<'a> {
                         geometry: $g,
                         ..surf
                     };
-                    for &li in lights {
+                    for &tagged in lights {
+                        let li = tagged & !SHADOW_FREE;
                         let light = &self.lights[li as usize];
                         let (l, mut falloff) = lights::incident8(light, p);
-                        if let Some(s) = self.shadows {
+                        if let Some(s) = self.shadows.filter(|_| tagged & SHADOW_FREE == 0) {
                             // Only lanes the light reaches, facing it, ask the map.
                             let lit = falloff.simd_gt(F8::ZERO) & n.dot(l).simd_gt(F8::ZERO);
                             if lit.to_bitmask() != 0 {

@@ -482,7 +482,18 @@ pub(super) fn tile_light_list(
     let mut lights: Vec<u16> = Vec::new();
     if ctx.variant.lights && any {
         match (opts.light_culling, visible_bounds(ctx, rect, ids, depth)) {
-            (true, Some((lo, hi))) => tile_lights::cull(ctx.lights, lo, hi, &mut lights),
+            (true, Some((lo, hi))) => {
+                tile_lights::cull(ctx.lights, lo, hi, &mut lights);
+                // A light whose map has no blocker before any visible point of the tile:
+                // its lookups would all return 1, so the tile's spans skip them.
+                if let Some(s) = ctx.shadows {
+                    for li in lights.iter_mut() {
+                        if *li < super::SHADOW_FREE && s.box_lit(*li as usize, lo, hi) {
+                            *li |= super::SHADOW_FREE;
+                        }
+                    }
+                }
+            }
             (true, None) => {}
             (false, _) => tile_lights::all(ctx.lights, &mut lights),
         }

@@ -562,6 +562,85 @@ fn span_early_out(
     Some(select(dark, F8::ZERO, F8::ONE))
 }
 
+/// Whether a soft light's lookup at any point of the world box `lo..hi` (with any unit
+/// normal, any pixel) returns 1 because its blocker search finds no blocker — then the
+/// caller may skip the lookups of every point in the box (the same bits: [`visibility8`]
+/// returns exactly 1 there). Conservative (`false` when unsure: a hard light, no
+/// pyramid, a box reaching behind a perspective light). The box is grown by the largest
+/// normal offset; its corners' projections bound every offset point's (u, v) (a convex
+/// box in front of the light projects into the hull of its corners' images), grown by the
+/// widest blocker search over the box plus a texel for rounding; no texel of the pyramid
+/// blocks covering that rectangle may lie before the box's farthest depth (with a margin
+/// for rounding), which bounds every lane's biased receiver depth from above.
+pub fn box_lit(map: &ShadowMap, soft: Soft, lo: Vec3, hi: Vec3) -> bool {
+    if soft == Soft::Hard || map.mip.is_empty() || !(lo.is_finite() && hi.is_finite()) {
+        return false;
+    }
+    let corners = |lo: Vec3, hi: Vec3| {
+        (0..8).map(move |i| {
+            Vec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            )
+        })
+    };
+    let depth = |p: Vec3| (p - map.origin).dot(map.axis);
+    let (d0_lo, d0_hi) = corners(lo, hi).fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| {
+        let d = depth(p);
+        (a.min(d), b.max(d))
+    });
+    let persp = matches!(map.projection, Projection::Perspective { .. });
+    // The largest texel at a receiver, and the largest normal offset (1.01: unit normals
+    // up to rounding, and the texel's own rounding).
+    let tw_hi = map.texel_at(d0_hi.max(1e-6));
+    let grow = Vec3::splat(tw_hi * NORMAL_OFFSET * 1.01);
+    let (elo, ehi) = (lo - grow, hi + grow);
+    let size = map.size as f32;
+    let (mut u0, mut u1, mut v0, mut v1) = (
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+    );
+    let mut d_hi = f32::NEG_INFINITY;
+    for q in corners(elo, ehi) {
+        let c = map.view_proj * q.extend(1.0);
+        if persp && c.w <= 1e-6 {
+            return false;
+        }
+        let u = (c.x / c.w * 0.5 + 0.5) * size;
+        let v = (0.5 - c.y / c.w * 0.5) * size;
+        (u0, u1, v0, v1) = (u0.min(u), u1.max(u), v0.min(v), v1.max(v));
+        d_hi = d_hi.max(depth(q));
+    }
+    // The widest blocker search over the box, texels (the lookup's rs_tex, bounded).
+    let search = match soft {
+        Soft::Radius(r) => r / map.texel_at(d0_lo.max(1e-6)),
+        Soft::Angle(t) => {
+            let near = match map.projection {
+                Projection::Ortho { near, .. } => near,
+                Projection::Perspective { .. } => 0.0,
+            };
+            t * (d_hi - near).max(0.0) / map.texel_at(d0_lo.max(1e-6))
+        }
+        Soft::Hard => PCF_RADIUS,
+    };
+    let reach = TAP_REACH * search.clamp(PCF_RADIUS, MAX_FILTER) * 1.001 + 1.0;
+    if !(u0.is_finite() && u1.is_finite() && v0.is_finite() && v1.is_finite() && reach.is_finite())
+    {
+        return false;
+    }
+    let top = size - 1.0;
+    let c = |s: f32| s.floor().clamp(0.0, top) as u32;
+    let Some([zmin, _]) =
+        map.depth_range(c(u0 - reach), c(v0 - reach), c(u1 + reach), c(v1 + reach))
+    else {
+        return false;
+    };
+    zmin >= d_hi + d_hi.abs() * 1e-4 + 1e-6
+}
+
 /// The world → texel projection of a point (for tests): (u, v, depth).
 pub fn project(map: &ShadowMap, p: Vec3) -> Vec3 {
     let c = map.view_proj * p.extend(1.0);

@@ -686,6 +686,21 @@ impl Shadows {
         }
     }
 
+    /// Whether every lookup of light `li` at a point of the world box `lo..hi` returns 1
+    /// ([`filter::box_lit`]; for a cube, on every face a point of the box can pick):
+    /// the shader then skips them for a tile whose visible points the box holds.
+    /// Conservative: `false` when unsure.
+    pub fn box_lit(&self, li: usize, lo: Vec3, hi: Vec3) -> bool {
+        let Some(Some(s)) = self.lights.get(li) else {
+            return true;
+        };
+        match s.cube_at {
+            None => filter::box_lit(&s.maps[0], s.soft, lo, hi),
+            Some(c) => (0..6)
+                .all(|f| !face_used(f, c, lo, hi) || filter::box_lit(&s.maps[f], s.soft, lo, hi)),
+        }
+    }
+
     /// Scalar twin of [`Shadows::visibility8`] for one point at pixel (x, y).
     pub fn visibility(&self, li: usize, p: Vec3, n: Vec3, l: Vec3, x: u32, y: u32) -> f32 {
         let Some(Some(s)) = self.lights.get(li) else {
