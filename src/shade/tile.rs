@@ -86,7 +86,12 @@ pub fn shade_tile(
     let (rect, ids, depth) = (vis.rect, vis.ids, vis.depth);
     let lights = tile_light_list(ctx, opts, vis.any, rect, ids, &depth[..]);
     let skip_bg = opts.skip_black_background && ctx.background_is_black();
+    let mut band = Vec::with_capacity(lights.len());
     for y in rect.y0..rect.y1 {
+        if (y - rect.y0) % SHADOW_BAND == 0 {
+            band_lights(ctx, vis, &lights, y, &mut band);
+        }
+        let lights = &band;
         let row = ((y - rect.y0) * TILE) as usize;
         let mut x = rect.x0;
         while x < rect.x1 {
@@ -484,15 +489,7 @@ pub(super) fn tile_light_list(
         match (opts.light_culling, visible_bounds(ctx, rect, ids, depth)) {
             (true, Some((lo, hi))) => {
                 tile_lights::cull(ctx.lights, lo, hi, &mut lights);
-                // A light whose map has no blocker before any visible point of the tile:
-                // its lookups would all return 1, so the tile's spans skip them.
-                if let Some(s) = ctx.shadows {
-                    for li in lights.iter_mut() {
-                        if *li < super::SHADOW_FREE && s.box_lit(*li as usize, lo, hi) {
-                            *li |= super::SHADOW_FREE;
-                        }
-                    }
-                }
+                flag_shadow_free(ctx, lo, hi, &mut lights);
             }
             (true, None) => {}
             (false, _) => tile_lights::all(ctx.lights, &mut lights),
@@ -501,11 +498,53 @@ pub(super) fn tile_light_list(
     lights
 }
 
+/// Flags ([`super::SHADOW_FREE`]) the lights of `lights` whose shadow map has no blocker
+/// before any point of the box `lo..hi` (`shadow::Shadows::box_lit`): their lookups
+/// there would all return 1, so the spans inside skip them (the same bits).
+fn flag_shadow_free(ctx: &ShadeCtx, lo: Vec3, hi: Vec3, lights: &mut [u16]) {
+    if let Some(s) = ctx.shadows {
+        for li in lights.iter_mut() {
+            if *li < super::SHADOW_FREE && s.box_lit(*li as usize, lo, hi) {
+                *li |= super::SHADOW_FREE;
+            }
+        }
+    }
+}
+
+/// Rows per band of [`band_lights`]: a band's box is a quarter of the tile's, so more of
+/// a tile near a shadow is found free of it (`shadows` 1080p, docs/shadows.md).
+const SHADOW_BAND: u32 = 16;
+
+/// The light list of the band of rows from `y` (at most [`SHADOW_BAND`]): the tile's
+/// `lights`, with the lights not already shadow-free flagged by the band's own box.
+fn band_lights(ctx: &ShadeCtx, vis: &TileVisible, lights: &[u16], y: u32, band: &mut Vec<u16>) {
+    band.clear();
+    band.extend_from_slice(lights);
+    if ctx.shadows.is_none() || lights.iter().all(|&li| li >= super::SHADOW_FREE) {
+        return;
+    }
+    let rows = y..(y + SHADOW_BAND).min(vis.rect.y1);
+    if let Some((lo, hi)) = visible_bounds_rows(ctx, vis.rect, vis.ids, &vis.depth[..], rows) {
+        flag_shadow_free(ctx, lo, hi, band);
+    }
+}
+
 fn visible_bounds(
     ctx: &ShadeCtx,
     rect: TileRect,
     ids: &[u32],
     depth: &[f32],
+) -> Option<(Vec3, Vec3)> {
+    visible_bounds_rows(ctx, rect, ids, depth, rect.y0..rect.y1)
+}
+
+/// [`visible_bounds`] of the tile's rows `rows` (absolute pixel rows inside `rect`).
+fn visible_bounds_rows(
+    ctx: &ShadeCtx,
+    rect: TileRect,
+    ids: &[u32],
+    depth: &[f32],
+    rows: std::ops::Range<u32>,
 ) -> Option<(Vec3, Vec3)> {
     // 8 lanes at a time (min and max are exact: the same bounds as a scalar loop; the
     // multisampled tile has 4-8 planes, where the scalar loop cost ~1% of the frame).
@@ -521,7 +560,7 @@ fn visible_bounds(
         .collect();
     for plane in 0..(ids.len() / TILE_PIXELS).max(1) {
         let base = plane * TILE_PIXELS;
-        for y in 0..(rect.y1 - rect.y0) {
+        for y in (rows.start - rect.y0)..(rows.end - rect.y0) {
             for (xi, x) in (0..w).step_by(8).enumerate() {
                 let o = base + (y * TILE + x) as usize;
                 let id8: [u32; 8] = ids[o..o + 8].try_into().expect("span of 8");
@@ -548,10 +587,10 @@ fn visible_bounds(
     };
     let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
     for (px, py) in [
-        (rect.x0, rect.y0),
-        (rect.x1, rect.y0),
-        (rect.x0, rect.y1),
-        (rect.x1, rect.y1),
+        (rect.x0, rows.start),
+        (rect.x1, rows.start),
+        (rect.x0, rows.end),
+        (rect.x1, rows.end),
     ] {
         let (nx, ny) = ndc(px, py);
         let dir = ctx.forward + ctx.right * nx + ctx.up * ny;
