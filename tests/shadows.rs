@@ -1213,3 +1213,71 @@ fn span_early_out_equals_the_full_filter_on_penumbrae() {
     // The test reaches all three cases (measured: see docs/shadows.md, "Measured").
     assert!(partial > 1000 && zero > 1000 && one > 1000);
 }
+
+#[test]
+fn box_lit_boxes_give_only_lit_lookups() {
+    // The shader skips a light's lookups for a tile (or band of rows) whose visible points'
+    // box `Shadows::box_lit` calls free of blockers: every lookup at a point of such a box,
+    // with any normal and at any pixel, must then return exactly 1. Random boxes over the
+    // floor and casters of `shadows` (three soft lights), 64 points per box and light:
+    // the corners and random interior points, random normals.
+    let (w, h) = (320, 180);
+    let s = builtin("shadows", w, h);
+    let sh = shadow::prepare(&s, w, h).expect("the scene casts");
+    let ls = |light: &LightKind, p: Vec3| match *light {
+        LightKind::Directional { direction } => -direction.normalize(),
+        LightKind::Point { position, .. } | LightKind::Spot { position, .. } => {
+            (position - p).normalize()
+        }
+    };
+    let mut rng = Rng(11);
+    let (mut lit, mut unsure) = (0usize, 0usize);
+    for _ in 0..3000 {
+        let c = Vec3::new(
+            rng.range(-3.0, 3.0),
+            rng.range(0.0, 1.4),
+            rng.range(-2.5, 2.5),
+        );
+        let e = Vec3::new(rng.f32(), rng.f32() * 0.3, rng.f32()) * rng.range(0.01, 0.6);
+        let (lo, hi) = (c - e, c + e);
+        for (li, light) in s.lights.iter().enumerate() {
+            if !sh.box_lit(li, lo, hi) {
+                unsure += 1;
+                continue;
+            }
+            lit += 1;
+            for k in 0..8 {
+                let pts: [Vec3; 8] = std::array::from_fn(|i| {
+                    let t = if k == 0 {
+                        // The corners first.
+                        Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32)
+                    } else {
+                        Vec3::new(rng.f32(), rng.f32(), rng.f32())
+                    };
+                    lo + (hi - lo) * t
+                });
+                let n = Vec3::new(
+                    rng.range(-1.0, 1.0),
+                    rng.range(-0.2, 1.0),
+                    rng.range(-1.0, 1.0),
+                )
+                .normalize_or(Vec3::Y);
+                let l = V3x8::from_lanes(std::array::from_fn(|i| ls(&light.kind, pts[i])));
+                let (x, y) = ((rng.f32() * 300.0) as u32 & !7, (rng.f32() * 180.0) as u32);
+                let v = sh
+                    .visibility8(li, V3x8::from_lanes(pts), V3x8::splat(n), l, x, y)
+                    .to_array();
+                for i in 0..8 {
+                    assert_eq!(
+                        v[i], 1.0,
+                        "light {li}, box {lo}..{hi} called lit, but {} sees {}",
+                        pts[i], v[i]
+                    );
+                }
+            }
+        }
+    }
+    eprintln!("box_lit: {lit} boxes lit, {unsure} not decided");
+    // Both outcomes are reached, so the check above has boxes to check.
+    assert!(lit > 500 && unsure > 500, "{lit} lit, {unsure} not decided");
+}

@@ -511,9 +511,9 @@ fn flag_shadow_free(ctx: &ShadeCtx, lo: Vec3, hi: Vec3, lights: &mut [u16]) {
     }
 }
 
-/// Rows per band of [`band_lights`]: a band's box is a quarter of the tile's, so more of
+/// Rows per band of [`band_lights`]: a band's box is an eighth of the tile's, so more of
 /// a tile near a shadow is found free of it (`shadows` 1080p, docs/shadows.md).
-const SHADOW_BAND: u32 = 16;
+const SHADOW_BAND: u32 = 8;
 
 /// The light list of the band of rows from `y` (at most [`SHADOW_BAND`]): the tile's
 /// `lights`, with the lights not already shadow-free flagged by the band's own box.
