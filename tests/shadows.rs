@@ -1152,12 +1152,7 @@ fn span_early_out_equals_the_full_filter_on_penumbrae() {
     let (w, h) = (320, 180);
     let s = builtin("shadows", w, h);
     let sh = shadow::prepare(&s, w, h).expect("the scene casts");
-    let ls = |light: &LightKind, p: Vec3| match *light {
-        LightKind::Directional { direction } => -direction.normalize(),
-        LightKind::Point { position, .. } | LightKind::Spot { position, .. } => {
-            (position - p).normalize()
-        }
-    };
+    let ls = light_dir;
     let (mut lanes, mut zero, mut one, mut partial) = (0usize, 0usize, 0usize, 0usize);
     let mut check = |pts: [Vec3; 8], n: Vec3, x: u32, y: u32| {
         for (li, light) in s.lights.iter().enumerate() {
@@ -1224,12 +1219,7 @@ fn box_lit_boxes_give_only_lit_lookups() {
     let (w, h) = (320, 180);
     let s = builtin("shadows", w, h);
     let sh = shadow::prepare(&s, w, h).expect("the scene casts");
-    let ls = |light: &LightKind, p: Vec3| match *light {
-        LightKind::Directional { direction } => -direction.normalize(),
-        LightKind::Point { position, .. } | LightKind::Spot { position, .. } => {
-            (position - p).normalize()
-        }
-    };
+    let ls = light_dir;
     let mut rng = Rng(11);
     let (mut lit, mut unsure) = (0usize, 0usize);
     for _ in 0..3000 {
@@ -1280,4 +1270,14 @@ fn box_lit_boxes_give_only_lit_lookups() {
     eprintln!("box_lit: {lit} boxes lit, {unsure} not decided");
     // Both outcomes are reached, so the check above has boxes to check.
     assert!(lit > 500 && unsure > 500, "{lit} lit, {unsure} not decided");
+}
+
+/// The unit direction from `p` towards a light.
+fn light_dir(light: &LightKind, p: Vec3) -> Vec3 {
+    match *light {
+        LightKind::Directional { direction } => -direction.normalize(),
+        LightKind::Point { position, .. } | LightKind::Spot { position, .. } => {
+            (position - p).normalize()
+        }
+    }
 }

@@ -114,7 +114,7 @@ pub fn shade_tile(
                 sc.lanes += 8;
                 sc.light_evals += lights.len() as u64;
                 let d = F8::from(<[f32; 8]>::try_from(&depth[off..off + 8]).expect("span of 8"));
-                ctx.shade8(&binned.shade, &binned.tex, lane_ids, d, x, y, &lights)
+                ctx.shade8(&binned.shade, &binned.tex, lane_ids, d, x, y, lights)
             };
             let n = ((rect.x1 - x) as usize).min(8);
             crate::simd::store_rgb8(c, bytemuck::cast_slice_mut(&mut color[off..off + n]));
@@ -520,7 +520,11 @@ const SHADOW_BAND: u32 = 8;
 fn band_lights(ctx: &ShadeCtx, vis: &TileVisible, lights: &[u16], y: u32, band: &mut Vec<u16>) {
     band.clear();
     band.extend_from_slice(lights);
-    if ctx.shadows.is_none() || lights.iter().all(|&li| li >= super::SHADOW_FREE) {
+    let Some(s) = ctx.shadows else { return };
+    if !lights
+        .iter()
+        .any(|&li| li < super::SHADOW_FREE && s.may_box_lit(li as usize))
+    {
         return;
     }
     let rows = y..(y + SHADOW_BAND).min(vis.rect.y1);

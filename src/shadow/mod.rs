@@ -691,6 +691,9 @@ impl Shadows {
     /// the shader then skips them for a tile whose visible points the box holds.
     /// Conservative: `false` when unsure.
     pub fn box_lit(&self, li: usize, lo: Vec3, hi: Vec3) -> bool {
+        if !self.may_box_lit(li) {
+            return false;
+        }
         let Some(Some(s)) = self.lights.get(li) else {
             return true;
         };
@@ -698,6 +701,16 @@ impl Shadows {
             None => filter::box_lit(&s.maps[0], s.soft, lo, hi),
             Some(c) => (0..6)
                 .all(|f| !face_used(f, c, lo, hi) || filter::box_lit(&s.maps[f], s.soft, lo, hi)),
+        }
+    }
+
+    /// Whether [`Shadows::box_lit`] can return true for light `li` (a soft light's maps,
+    /// which have the min/max pyramid; a light without a map is always lit): the shader
+    /// skips the boxes of smaller blocks when no light of a tile passes this.
+    pub fn may_box_lit(&self, li: usize) -> bool {
+        match self.lights.get(li) {
+            Some(Some(s)) => s.soft != Soft::Hard,
+            _ => true,
         }
     }
 
