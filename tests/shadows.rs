@@ -1214,10 +1214,15 @@ fn box_lit_boxes_give_only_lit_lookups() {
     // The shader skips a light's lookups for a tile (or band of rows) whose visible points'
     // box `Shadows::box_lit` calls free of blockers: every lookup at a point of such a box,
     // with any normal and at any pixel, must then return exactly 1. Random boxes over the
-    // floor and casters of `shadows` (three soft lights), 64 points per box and light:
-    // the corners and random interior points, random normals.
+    // floor and casters of `shadows` (three soft lights, their sizes raised so the blocker
+    // search reaches far past the pyramid blocks' slack: with the search reach dropped
+    // from box_lit, this test fails), 64 points per box and light: the corners and random
+    // interior points, random normals.
     let (w, h) = (320, 180);
-    let s = builtin("shadows", w, h);
+    let mut s = builtin("shadows", w, h);
+    for l in &mut s.lights {
+        l.size *= 10.0;
+    }
     let sh = shadow::prepare(&s, w, h).expect("the scene casts");
     let ls = light_dir;
     let mut rng = Rng(11);
