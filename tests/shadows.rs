@@ -1152,12 +1152,7 @@ fn span_early_out_equals_the_full_filter_on_penumbrae() {
     let (w, h) = (320, 180);
     let s = builtin("shadows", w, h);
     let sh = shadow::prepare(&s, w, h).expect("the scene casts");
-    let ls = |light: &LightKind, p: Vec3| match *light {
-        LightKind::Directional { direction } => -direction.normalize(),
-        LightKind::Point { position, .. } | LightKind::Spot { position, .. } => {
-            (position - p).normalize()
-        }
-    };
+    let ls = light_dir;
     let (mut lanes, mut zero, mut one, mut partial) = (0usize, 0usize, 0usize, 0usize);
     let mut check = |pts: [Vec3; 8], n: Vec3, x: u32, y: u32| {
         for (li, light) in s.lights.iter().enumerate() {
@@ -1212,4 +1207,82 @@ fn span_early_out_equals_the_full_filter_on_penumbrae() {
     eprintln!("{lanes} lanes: {zero} shadowed, {one} lit, {partial} in penumbrae");
     // The test reaches all three cases (measured: see docs/shadows.md, "Measured").
     assert!(partial > 1000 && zero > 1000 && one > 1000);
+}
+
+#[test]
+fn box_lit_boxes_give_only_lit_lookups() {
+    // The shader skips a light's lookups for a tile (or band of rows) whose visible points'
+    // box `Shadows::box_lit` calls free of blockers: every lookup at a point of such a box,
+    // with any normal and at any pixel, must then return exactly 1. Random boxes over the
+    // floor and casters of `shadows` (three soft lights, their sizes raised so the blocker
+    // search reaches far past the pyramid blocks' slack: with the search reach dropped
+    // from box_lit, this test fails), 64 points per box and light: the corners and random
+    // interior points, random normals.
+    let (w, h) = (320, 180);
+    let mut s = builtin("shadows", w, h);
+    for l in &mut s.lights {
+        l.size *= 10.0;
+    }
+    let sh = shadow::prepare(&s, w, h).expect("the scene casts");
+    let ls = light_dir;
+    let mut rng = Rng(11);
+    let (mut lit, mut unsure) = (0usize, 0usize);
+    for _ in 0..3000 {
+        let c = Vec3::new(
+            rng.range(-3.0, 3.0),
+            rng.range(0.0, 1.4),
+            rng.range(-2.5, 2.5),
+        );
+        let e = Vec3::new(rng.f32(), rng.f32() * 0.3, rng.f32()) * rng.range(0.01, 0.6);
+        let (lo, hi) = (c - e, c + e);
+        for (li, light) in s.lights.iter().enumerate() {
+            if !sh.box_lit(li, lo, hi) {
+                unsure += 1;
+                continue;
+            }
+            lit += 1;
+            for k in 0..8 {
+                let pts: [Vec3; 8] = std::array::from_fn(|i| {
+                    let t = if k == 0 {
+                        // The corners first.
+                        Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32)
+                    } else {
+                        Vec3::new(rng.f32(), rng.f32(), rng.f32())
+                    };
+                    lo + (hi - lo) * t
+                });
+                let n = Vec3::new(
+                    rng.range(-1.0, 1.0),
+                    rng.range(-0.2, 1.0),
+                    rng.range(-1.0, 1.0),
+                )
+                .normalize_or(Vec3::Y);
+                let l = V3x8::from_lanes(std::array::from_fn(|i| ls(&light.kind, pts[i])));
+                let (x, y) = ((rng.f32() * 300.0) as u32 & !7, (rng.f32() * 180.0) as u32);
+                let v = sh
+                    .visibility8(li, V3x8::from_lanes(pts), V3x8::splat(n), l, x, y)
+                    .to_array();
+                for i in 0..8 {
+                    assert_eq!(
+                        v[i], 1.0,
+                        "light {li}, box {lo}..{hi} called lit, but {} sees {}",
+                        pts[i], v[i]
+                    );
+                }
+            }
+        }
+    }
+    eprintln!("box_lit: {lit} boxes lit, {unsure} not decided");
+    // Both outcomes are reached, so the check above has boxes to check.
+    assert!(lit > 500 && unsure > 500, "{lit} lit, {unsure} not decided");
+}
+
+/// The unit direction from `p` towards a light.
+fn light_dir(light: &LightKind, p: Vec3) -> Vec3 {
+    match *light {
+        LightKind::Directional { direction } => -direction.normalize(),
+        LightKind::Point { position, .. } | LightKind::Spot { position, .. } => {
+            (position - p).normalize()
+        }
+    }
 }

@@ -281,11 +281,14 @@ fn scalar(
     lit * (1.0 / 16.0)
 }
 
-/// Texel offsets (row-major) of 8 texel coordinates (floats holding integers in range:
-/// below 2048² < 2²⁴, so the multiply-add is exact).
+/// The depths of 8 taps at texel coordinates `tx`, `ty` (floats holding integers in
+/// [0, size − 1], clamped by the caller), row-major: offset `ty·size + tx`, exact in f32
+/// (below 2048² < 2²⁴), so a plain truncation (`fast_trunc_int`: no NaN or negative
+/// lane to fix up) gives the index.
 #[inline(always)]
-fn offsets8(map: &ShadowMap, tx: F8, ty: F8) -> [u32; 8] {
-    to_u32_lanes(ty.mul_add(splat(map.size as f32), tx))
+fn tap_depth8(map: &ShadowMap, tx: F8, ty: F8) -> F8 {
+    let at = ty.mul_add(splat(map.size as f32), tx);
+    gather8_clamped(&map.depth, bytemuck::cast(at.fast_trunc_int()))
 }
 
 /// The light's visibility at 8 points (see the module doc); `x, y` is the span's first pixel.
@@ -308,14 +311,19 @@ pub fn visibility8_with(
     y: u32,
     span_test: bool,
 ) -> F8 {
-    let nl = n.dot(l).max(F8::ZERO).min(F8::ONE);
-    let sin = (F8::ONE - nl * nl).max(F8::ZERO).sqrt();
+    // `fast_max` / `fast_min` throughout: `wide`'s `max` / `min` test their right operand
+    // for NaN and blend (LLVM keeps the test even for a constant: two more instructions
+    // per use, ~20% of a span's set-up); every right operand here is a constant or the
+    // map's last texel coordinate, never NaN, and then `vmaxps` / `vminps` alone give
+    // the same bits (a NaN left operand yields the right one either way).
+    let nl = n.dot(l).fast_max(F8::ZERO).fast_min(F8::ONE);
+    let sin = (F8::ONE - nl * nl).fast_max(F8::ZERO).sqrt();
     let axis = V3x8::splat(map.axis);
     let origin = V3x8::splat(map.origin);
     let d0 = (p - origin).dot(axis);
     let tw = match map.projection {
         Projection::Ortho { .. } => splat(map.texel),
-        Projection::Perspective { .. } => splat(map.texel) * d0.max(splat(1e-6)),
+        Projection::Perspective { .. } => splat(map.texel) * d0.fast_max(splat(1e-6)),
     };
     let q = n.mul_add(tw * splat(NORMAL_OFFSET) * sin, p);
     let m = map.view_proj;
@@ -335,10 +343,10 @@ pub fn visibility8_with(
     // How far the receiver is behind the map's near plane (what a directional light's
     // penumbra grows with).
     let behind = match map.projection {
-        Projection::Ortho { near, .. } => (d - splat(near)).max(F8::ZERO),
+        Projection::Ortho { near, .. } => (d - splat(near)).fast_max(F8::ZERO),
         Projection::Perspective { .. } => d,
     };
-    let tan = (sin / nl.max(splat(1e-3))).min(splat(10.0));
+    let tan = (sin / nl.fast_max(splat(1e-3))).fast_min(splat(10.0));
     let dr = d - tw * splat(SLOPE_BIAS).mul_add(tan, splat(CONST_BIAS));
     let persp = matches!(map.projection, Projection::Perspective { .. });
     let mut inside = u.simd_ge(F8::ZERO) & u.simd_lt(splat(size)) & v.simd_ge(F8::ZERO);
@@ -361,17 +369,22 @@ pub fn visibility8_with(
         * match soft {
             Soft::Hard => splat(PCF_RADIUS),
             Soft::Radius(r) => (splat(r) / tw)
-                .max(splat(PCF_RADIUS))
-                .min(splat(MAX_FILTER)),
+                .fast_max(splat(PCF_RADIUS))
+                .fast_min(splat(MAX_FILTER)),
             Soft::Angle(t) => (splat(t) * behind / tw)
-                .max(splat(PCF_RADIUS))
-                .min(splat(MAX_FILTER)),
+                .fast_max(splat(PCF_RADIUS))
+                .fast_min(splat(MAX_FILTER)),
         };
     if soft == Soft::Hard && !map.window.is_empty() {
         // Hard light: every tap lies in the WINDOW² texels from floor(u − HARD_REACH) (both
         // clamped to the map as the taps are): their nearest depth not before the receiver
         // means every tap passes (1), their farthest before it that none does (0). Exact.
-        let corner = |s: F8| (s - splat(HARD_REACH)).floor().max(F8::ZERO).min(hi);
+        let corner = |s: F8| {
+            (s - splat(HARD_REACH))
+                .floor()
+                .fast_max(F8::ZERO)
+                .fast_min(hi)
+        };
         let idx = to_u32_lanes(corner(v).mul_add(splat(size), corner(u)));
         let [near, far] = gather_with(&map.window, idx, |w| *w);
         let (all_lit, all_dark) = (near.simd_ge(dr), far.simd_lt(dr));
@@ -390,10 +403,9 @@ pub fn visibility8_with(
         let [kx, ky] = kernel[k];
         let ox = F8::from(kx) * r;
         let oy = F8::from(ky) * r;
-        let tx = (u + ox).floor().max(F8::ZERO).min(hi);
-        let ty = (v + oy).floor().max(F8::ZERO).min(hi);
-        // tx, ty are clamped to the map: the index is in range, no assert needed.
-        gather8_clamped(&map.depth, offsets8(map, tx, ty))
+        let tx = (u + ox).floor().fast_max(F8::ZERO).fast_min(hi);
+        let ty = (v + oy).floor().fast_max(F8::ZERO).fast_min(hi);
+        tap_depth8(map, tx, ty)
     };
     let mut lit_always = F8::ZERO;
     let radius = match soft {
@@ -404,7 +416,9 @@ pub fn visibility8_with(
                 Soft::Angle(t) => splat(t) * behind,
                 Soft::Hard => F8::ZERO,
             };
-            let rs_tex = (search / tw).max(splat(PCF_RADIUS)).min(splat(MAX_FILTER));
+            let rs_tex = (search / tw)
+                .fast_max(splat(PCF_RADIUS))
+                .fast_min(splat(MAX_FILTER));
             let (mut sum, mut count) = (F8::ZERO, F8::ZERO);
             for k in (0..16).step_by(2) {
                 let z = tap(k, rs_tex);
@@ -417,13 +431,15 @@ pub fn visibility8_with(
                 return F8::ONE;
             }
             lit_always = none;
-            let db = (sum / count.max(F8::ONE)).max(splat(1e-6));
+            let db = (sum / count.fast_max(F8::ONE)).fast_max(splat(1e-6));
             let w = match soft {
                 Soft::Radius(r) => splat(r) * (dr - db) / db,
                 Soft::Angle(t) => splat(t) * (dr - db),
                 Soft::Hard => F8::ZERO,
             };
-            (w / tw).max(splat(PCF_RADIUS)).min(splat(MAX_FILTER))
+            (w / tw)
+                .fast_max(splat(PCF_RADIUS))
+                .fast_min(splat(MAX_FILTER))
         }
     };
     // The first ring; a lane whose ring taps agree is 0 or 1 without the others.
@@ -447,25 +463,54 @@ pub fn visibility8_with(
 
 /// The texel rectangle (x0, y0, x1, y1) every tap of reach `r` texels from the lanes
 /// `m` of (u, v) can read (clamped to the map as the taps are); `None` for no lane.
+/// The four folds over the lanes are one [`min_lanes4`] (the maxima as minima of the
+/// negated sums, exact); floor and clamp are monotone, so taking them after the fold
+/// gives what taking them per lane would.
 #[inline(always)]
 fn span_rect(size: u32, u: F8, v: F8, r: F8, m: F8) -> Option<(u32, u32, u32, u32)> {
     if m.to_bitmask() == 0 {
         return None;
     }
     let inf = splat(f32::INFINITY);
-    let lo = |s: F8| {
-        select(m, s - r, inf)
-            .to_array()
-            .into_iter()
-            .fold(f32::INFINITY, f32::min)
-    };
-    let hi = |s: F8| {
-        let t = select(m, s + r, -inf).to_array();
-        t.into_iter().fold(f32::NEG_INFINITY, f32::max)
-    };
+    let [u0, v0, nu1, nv1] = min_lanes4(
+        select(m, u - r, inf),
+        select(m, v - r, inf),
+        select(m, -(u + r), inf),
+        select(m, -(v + r), inf),
+    );
     let top = (size - 1) as f32;
     let c = |s: f32| s.floor().clamp(0.0, top) as u32;
-    Some((c(lo(u)), c(lo(v)), c(hi(u)), c(hi(v))))
+    Some((c(u0), c(v0), c(-nu1), c(-nv1)))
+}
+
+/// The smallest lane of each of four vectors, for lanes that are never NaN (the
+/// rectangle's coordinates: finite, or +∞ for a masked lane) — plain compares, so the
+/// same value as a fold with `f32::min`, whose NaN rule made the folds cost ~100
+/// instructions per span (42.8 M on `shadows` 1080p). With AVX: two lane-half permutes,
+/// one shuffle and one in-lane permute reduce all four together.
+#[inline(always)]
+fn min_lanes4(a: F8, b: F8, c: F8, d: F8) -> [f32; 4] {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use safe_arch::*;
+        let m = |x: F8| -> m256 { bytemuck::cast(x) };
+        let (a, b, c, d) = (m(a), m(b), m(c), m(d));
+        // Low half: the minima of a's two halves, high half: b's (and c's, d's).
+        let x = min_m256(permute2z_m256::<0x20>(a, b), permute2z_m256::<0x31>(a, b));
+        let y = min_m256(permute2z_m256::<0x20>(c, d), permute2z_m256::<0x31>(c, d));
+        // Per half: [x0 x1 y0 y1] against [x2 x3 y2 y3], then the pairs swapped.
+        let z = min_m256(shuffle_m256::<0x44>(x, y), shuffle_m256::<0xEE>(x, y));
+        let w: [f32; 8] = bytemuck::cast(min_m256(z, permute_m256::<0xB1>(z)));
+        [w[0], w[4], w[2], w[6]]
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        let fold = |x: F8| {
+            let t = x.to_array();
+            t.into_iter().fold(t[0], |a, b| if b < a { b } else { a })
+        };
+        [fold(a), fold(b), fold(c), fold(d)]
+    }
 }
 
 /// The per-span early-out of a soft light (PCSS), from the min/max pyramid
@@ -501,7 +546,9 @@ fn span_early_out(
             Soft::Angle(t) => splat(t) * (dr - db),
             Soft::Hard => F8::ZERO,
         };
-        let radius = (w / tw).max(splat(PCF_RADIUS)).min(splat(MAX_FILTER));
+        let radius = (w / tw)
+            .fast_max(splat(PCF_RADIUS))
+            .fast_min(splat(MAX_FILTER));
         let pcf = splat(TAP_REACH) * radius;
         let wider = dark & pcf.simd_gt(reach);
         if let Some((a, b, c, d)) = span_rect(map.size, u, v, pcf, wider) {
@@ -513,6 +560,85 @@ fn span_early_out(
         }
     }
     Some(select(dark, F8::ZERO, F8::ONE))
+}
+
+/// Whether a soft light's lookup at any point of the world box `lo..hi` (with any unit
+/// normal, any pixel) returns 1 because its blocker search finds no blocker — then the
+/// caller may skip the lookups of every point in the box (the same bits: [`visibility8`]
+/// returns exactly 1 there). Conservative (`false` when unsure: a hard light, no
+/// pyramid, a box reaching behind a perspective light). The box is grown by the largest
+/// normal offset; its corners' projections bound every offset point's (u, v) (a convex
+/// box in front of the light projects into the hull of its corners' images), grown by the
+/// widest blocker search over the box plus a texel for rounding; no texel of the pyramid
+/// blocks covering that rectangle may lie before the box's farthest depth (with a margin
+/// for rounding), which bounds every lane's biased receiver depth from above.
+pub fn box_lit(map: &ShadowMap, soft: Soft, lo: Vec3, hi: Vec3) -> bool {
+    if soft == Soft::Hard || map.mip.is_empty() || !(lo.is_finite() && hi.is_finite()) {
+        return false;
+    }
+    let corners = |lo: Vec3, hi: Vec3| {
+        (0..8).map(move |i| {
+            Vec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            )
+        })
+    };
+    let depth = |p: Vec3| (p - map.origin).dot(map.axis);
+    let (d0_lo, d0_hi) = corners(lo, hi).fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| {
+        let d = depth(p);
+        (a.min(d), b.max(d))
+    });
+    let persp = matches!(map.projection, Projection::Perspective { .. });
+    // The largest texel at a receiver, and the largest normal offset (1.01: unit normals
+    // up to rounding, and the texel's own rounding).
+    let tw_hi = map.texel_at(d0_hi.max(1e-6));
+    let grow = Vec3::splat(tw_hi * NORMAL_OFFSET * 1.01);
+    let (elo, ehi) = (lo - grow, hi + grow);
+    let size = map.size as f32;
+    let (mut u0, mut u1, mut v0, mut v1) = (
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+    );
+    let mut d_hi = f32::NEG_INFINITY;
+    for q in corners(elo, ehi) {
+        let c = map.view_proj * q.extend(1.0);
+        if persp && c.w <= 1e-6 {
+            return false;
+        }
+        let u = (c.x / c.w * 0.5 + 0.5) * size;
+        let v = (0.5 - c.y / c.w * 0.5) * size;
+        (u0, u1, v0, v1) = (u0.min(u), u1.max(u), v0.min(v), v1.max(v));
+        d_hi = d_hi.max(depth(q));
+    }
+    // The widest blocker search over the box, texels (the lookup's rs_tex, bounded).
+    let search = match soft {
+        Soft::Radius(r) => r / map.texel_at(d0_lo.max(1e-6)),
+        Soft::Angle(t) => {
+            let near = match map.projection {
+                Projection::Ortho { near, .. } => near,
+                Projection::Perspective { .. } => 0.0,
+            };
+            t * (d_hi - near).max(0.0) / map.texel_at(d0_lo.max(1e-6))
+        }
+        Soft::Hard => PCF_RADIUS,
+    };
+    let reach = TAP_REACH * search.clamp(PCF_RADIUS, MAX_FILTER) * 1.001 + 1.0;
+    if !(u0.is_finite() && u1.is_finite() && v0.is_finite() && v1.is_finite() && reach.is_finite())
+    {
+        return false;
+    }
+    let top = size - 1.0;
+    let c = |s: f32| s.floor().clamp(0.0, top) as u32;
+    let Some([zmin, _]) =
+        map.depth_range(c(u0 - reach), c(v0 - reach), c(u1 + reach), c(v1 + reach))
+    else {
+        return false;
+    };
+    zmin >= d_hi + d_hi.abs() * 1e-4 + 1e-6
 }
 
 /// The world → texel projection of a point (for tests): (u, v, depth).

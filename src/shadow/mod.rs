@@ -686,6 +686,34 @@ impl Shadows {
         }
     }
 
+    /// Whether every lookup of light `li` at a point of the world box `lo..hi` returns 1
+    /// ([`filter::box_lit`]; for a cube, on every face a point of the box can pick):
+    /// the shader then skips them for a tile whose visible points the box holds.
+    /// Conservative: `false` when unsure.
+    pub fn box_lit(&self, li: usize, lo: Vec3, hi: Vec3) -> bool {
+        if !self.may_box_lit(li) {
+            return false;
+        }
+        let Some(Some(s)) = self.lights.get(li) else {
+            return true;
+        };
+        match s.cube_at {
+            None => filter::box_lit(&s.maps[0], s.soft, lo, hi),
+            Some(c) => (0..6)
+                .all(|f| !face_used(f, c, lo, hi) || filter::box_lit(&s.maps[f], s.soft, lo, hi)),
+        }
+    }
+
+    /// Whether [`Shadows::box_lit`] can return true for light `li` (a soft light's maps,
+    /// which have the min/max pyramid; a light without a map is always lit): the shader
+    /// skips the boxes of smaller blocks when no light of a tile passes this.
+    pub fn may_box_lit(&self, li: usize) -> bool {
+        match self.lights.get(li) {
+            Some(Some(s)) => s.soft != Soft::Hard,
+            _ => true,
+        }
+    }
+
     /// Scalar twin of [`Shadows::visibility8`] for one point at pixel (x, y).
     pub fn visibility(&self, li: usize, p: Vec3, n: Vec3, l: Vec3, x: u32, y: u32) -> f32 {
         let Some(Some(s)) = self.lights.get(li) else {
