@@ -69,6 +69,9 @@ mod error;
 mod frame;
 #[cfg(feature = "gpu")]
 mod gpu;
+// The process allocator's huge-page advice (`madvise`, one `unsafe` with its `// SAFETY:`).
+#[allow(unsafe_code)]
+mod hugepages;
 mod matte;
 mod output;
 mod pathtrace;
@@ -127,6 +130,10 @@ pub mod internals {
     pub mod gpu {
         //! See the crate-internal module of the same name.
         pub use crate::gpu::*;
+    }
+    pub mod hugepages {
+        //! See the crate-internal module of the same name.
+        pub use crate::hugepages::*;
     }
     pub mod output {
         //! See the crate-internal module of the same name.

@@ -17,6 +17,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
+/// The system allocator with huge pages advised on large blocks (frame buffers, shadow
+/// maps): fewer page faults per run (src/hugepages.rs).
+#[global_allocator]
+static ALLOC: specula::internals::hugepages::HugePages = specula::internals::hugepages::HugePages;
+
 #[derive(Parser)]
 #[command(name = "specula", version, about = "A GPU-free physically based renderer", long_about = None)]
 struct Cli {

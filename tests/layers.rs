@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 const LAYERS: &[(&str, u32, Option<&str>)] = &[
     ("error", 0, None),
     ("simd", 0, None),
+    ("hugepages", 0, None),
     ("assets", 1, None),
     ("output", 1, None),
     ("texture", 2, None),
