@@ -167,12 +167,12 @@ mod tests {
         let mut inside = false;
         for line in smaps.lines() {
             let first = line.split_whitespace().next().unwrap_or("");
-            if let Some((s, e)) = first.split_once('-') {
-                if let (Ok(s), Ok(e)) = (usize::from_str_radix(s, 16), usize::from_str_radix(e, 16))
-                {
-                    inside = s < hi && e > lo;
-                    continue;
-                }
+            let range = first
+                .split_once('-')
+                .map(|(s, e)| (usize::from_str_radix(s, 16), usize::from_str_radix(e, 16)));
+            if let Some((Ok(s), Ok(e))) = range {
+                inside = s < hi && e > lo;
+                continue;
             }
             if inside && let Some(v) = line.strip_prefix("AnonHugePages:") {
                 total += v
