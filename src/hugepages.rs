@@ -138,7 +138,10 @@ mod tests {
             .unwrap_or_default();
         let offered = mode.contains("[madvise]") || mode.contains("[always]");
         let a = HugePages;
-        let n = 16 << 20;
+        // 64 MiB: above glibc's largest dynamic mmap threshold (32 MiB), so the block is a
+        // fresh mapping even while other tests free and reuse heap memory (reused pages,
+        // already backed by 4 KiB pages, would stay so).
+        let n = 64 << 20;
         let layout = Layout::from_size_align(n, 8).unwrap();
         // SAFETY: non-zero layout; the block is written within its bytes and freed once.
         unsafe {
@@ -150,9 +153,9 @@ mod tests {
             let huge_kb: usize = vma_huge_kb(&smaps, lo, hi);
             a.dealloc(p, layout);
             if offered {
-                // 16 MiB at any offset holds at least 7 whole aligned 2 MiB pages.
+                // 64 MiB at any offset holds at least 31 whole aligned 2 MiB pages.
                 assert!(
-                    huge_kb >= 7 * 2048,
+                    huge_kb >= 31 * 2048,
                     "THP mode {mode:?}: only {huge_kb} kB of the block in huge pages"
                 );
             } else {
