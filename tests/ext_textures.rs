@@ -359,9 +359,9 @@ fn bad_extension_texture_references_are_refused_in_one_line() {
     );
 }
 
-/// `--backend wgpu` reads the clear-coat, sheen and specular textures but not transmission's
-/// (transmission itself is drawn opaque there): it says so once, in one line naming the
-/// material, and nothing about the clear-coat texture it reads.
+/// `--backend wgpu` reads every extension texture but sheenRoughnessTexture (its blend
+/// pass draws transmission, with its transmission and thickness textures): it says so once,
+/// in one line naming the material, and nothing about the textures it reads.
 // Needs the wgpu backend built in (without it the CLI refuses `--backend wgpu`).
 #[cfg(feature = "gpu")]
 #[test]
@@ -373,7 +373,9 @@ fn wgpu_backend_names_the_materials_whose_extension_textures_it_drops() {
         &mut g,
         json!({"KHR_materials_clearcoat": {"clearcoatFactor": 1.0, "clearcoatTexture": {"index": t}},
                "KHR_materials_transmission": {"transmissionFactor": 0.5,
-                   "transmissionTexture": {"index": t}}}),
+                   "transmissionTexture": {"index": t}},
+               "KHR_materials_sheen": {"sheenColorFactor": [1.0, 1.0, 1.0],
+                   "sheenRoughnessFactor": 0.5, "sheenRoughnessTexture": {"index": t}}}),
     );
     let path = write_gltf_parts(&dir, "coated", &g, false);
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_specula"))
@@ -387,16 +389,13 @@ fn wgpu_backend_names_the_materials_whose_extension_textures_it_drops() {
     assert!(out.status.success(), "{err}");
     let lines = |needle: &str| err.lines().filter(|l| l.contains(needle)).count();
     assert_eq!(
-        lines("material 'textured': the transmission, thickness and sheen roughness textures"),
+        lines("material 'textured': the sheen roughness texture is not read by the wgpu backend"),
         1,
         "{err}"
     );
     assert_eq!(lines("not read"), 1, "{err}");
-    assert_eq!(
-        lines("material 'textured': transmission (KHR_materials_transmission"),
-        1,
-        "{err}"
-    );
+    assert_eq!(lines("transmission"), 0, "{err}");
+    assert_eq!(lines("clearcoat"), 0, "{err}");
     // The CPU backend reads them: no such warning.
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_specula"))
         .arg("render")

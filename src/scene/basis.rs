@@ -724,9 +724,14 @@ fn bad_uastc_block(blocks: &[u8], w: u32) -> String {
     }
 }
 
+/// `s` on one line: every run of whitespace (newlines of a decoder's message included)
+/// becomes one space.
+pub(super) fn one_line(s: String) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
 /// Inflate a Zstandard frame (KTX2 supercompression scheme 2) into exactly `out`.
 fn zstd_inflate(data: &[u8], out: &mut [u8]) -> Result<(), String> {
-    use super::gltf_image::one_line;
     use ruzstd::io::Read;
     let bad =
         |e: &dyn std::fmt::Display| one_line(format!("its Zstandard data does not inflate: {e}"));

@@ -281,9 +281,7 @@ fn from_dynamic(img: image::DynamicImage) -> gltf::image::Data {
 }
 
 /// One line of a decoder's error text.
-pub(super) fn one_line(s: String) -> String {
-    s.split_whitespace().collect::<Vec<_>>().join(" ")
-}
+pub(super) use super::basis::one_line;
 
 fn decode_webp(bytes: &[u8]) -> Result<gltf::image::Data, Failure> {
     let mut reader =
