@@ -48,14 +48,14 @@ use crate::simd::{
     F8, V3x8, gather_rows4, gather_rows8, gather_with, gather8, iota8, select, splat,
 };
 use crate::texture::TexTri;
+use crate::texture::TextureSet;
+use glam::Vec3;
 
 /// Flag on an entry of a tile's light list (`tile::tile_light_list`): no blocker in the
 /// light's shadow map lies before any visible point of the tile
 /// (`shadow::Shadows::box_lit`), so its lookups would all return 1 and are skipped. The
 /// low bits hold the light's index.
 pub(crate) const SHADOW_FREE: u16 = 0x8000;
-use crate::texture::TextureSet;
-use glam::Vec3;
 
 /// Image-based lighting as the shader sees it (implemented by `env::ibl::Ibl`).
 pub trait ImageLight: Sync {

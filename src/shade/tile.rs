@@ -86,12 +86,19 @@ pub fn shade_tile(
     let (rect, ids, depth) = (vis.rect, vis.ids, vis.depth);
     let lights = tile_light_list(ctx, opts, vis.any, rect, ids, &depth[..]);
     let skip_bg = opts.skip_black_background && ctx.background_is_black();
-    let mut band = Vec::with_capacity(lights.len());
+    // Bands only where one of the tile's lights can be found shadow-free there (a soft
+    // light's map); otherwise every row uses the tile's list as it is.
+    let banded = ctx.shadows.is_some_and(|s| {
+        lights
+            .iter()
+            .any(|&li| li < super::SHADOW_FREE && s.may_box_lit(li as usize))
+    });
+    let mut band = Vec::with_capacity(if banded { lights.len() } else { 0 });
     for y in rect.y0..rect.y1 {
-        if (y - rect.y0) % SHADOW_BAND == 0 {
+        if banded && (y - rect.y0) % SHADOW_BAND == 0 {
             band_lights(ctx, vis, &lights, y, &mut band);
         }
-        let lights = &band;
+        let lights: &[u16] = if banded { &band } else { &lights };
         let row = ((y - rect.y0) * TILE) as usize;
         let mut x = rect.x0;
         while x < rect.x1 {
@@ -516,17 +523,11 @@ fn flag_shadow_free(ctx: &ShadeCtx, lo: Vec3, hi: Vec3, lights: &mut [u16]) {
 const SHADOW_BAND: u32 = 8;
 
 /// The light list of the band of rows from `y` (at most [`SHADOW_BAND`]): the tile's
-/// `lights`, with the lights not already shadow-free flagged by the band's own box.
+/// `lights`, with the lights not already shadow-free flagged by the band's own box. Called
+/// only for tiles with shadows and a light that can be found shadow-free.
 fn band_lights(ctx: &ShadeCtx, vis: &TileVisible, lights: &[u16], y: u32, band: &mut Vec<u16>) {
     band.clear();
     band.extend_from_slice(lights);
-    let Some(s) = ctx.shadows else { return };
-    if !lights
-        .iter()
-        .any(|&li| li < super::SHADOW_FREE && s.may_box_lit(li as usize))
-    {
-        return;
-    }
     let rows = y..(y + SHADOW_BAND).min(vis.rect.y1);
     if let Some((lo, hi)) = visible_bounds_rows(ctx, vis.rect, vis.ids, &vis.depth[..], rows) {
         flag_shadow_free(ctx, lo, hi, band);
